@@ -1,0 +1,85 @@
+//! The backend trait: the tensor operations the model is written over. The CPU reference
+//! ([`cpu::Cpu`]) is the first backend and the oracle for every other one; a backend's tensors are
+//! opaque handles, so a GPU backend can record the same calls as a plan.
+
+pub mod cpu;
+
+use crate::error::Result;
+use crate::model::{ConvBlock, Detect};
+use crate::tensor::Tensor;
+
+/// Monte-Carlo dropout applied to one convolution's output (before its folded bias and SiLU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dropout {
+    pub seed: u32,
+    /// 0: main (thermal) branch, 1: auxiliary (radar) branch.
+    pub branch: u32,
+    /// [`crate::rng::conv_id`] of the convolution.
+    pub conv: u32,
+    /// Drop rate `p`; kept values are scaled by `1 / (1 - p)`.
+    pub p: f32,
+    /// Number of passes T: the output has batch T; the input has batch 1 (shared) or T.
+    pub passes: usize,
+}
+
+/// What a convolution does after its accumulation, in this order:
+/// `y = acc * mask / (1 - p)` (dropout), `y += bias`, `y = silu(y)` (when the block has an activation),
+/// `y += residual`.
+pub struct Epilogue<'a, T> {
+    pub dropout: Option<Dropout>,
+    /// Added after the activation; batch 1 broadcasts over the passes.
+    pub residual: Option<&'a T>,
+}
+
+impl<T> Default for Epilogue<'_, T> {
+    fn default() -> Self {
+        Epilogue { dropout: None, residual: None }
+    }
+}
+
+/// The axis a softmax normalises over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SoftmaxAxis {
+    /// Over the h*w positions of each channel.
+    Spatial,
+    /// Over the channels at each position.
+    Channel,
+}
+
+/// The operations of the UTM forward. Tensors are rank 4 `(N, C, H, W)` except [`Backend::decode`]'s
+/// output `(1, rows, 5 + nc)`; N is 1 or the number of MC passes.
+pub trait Backend {
+    type Tensor: Clone;
+
+    /// A human-readable name of the device this backend runs on.
+    fn name(&self) -> String;
+    /// Host tensor to backend tensor.
+    fn upload(&mut self, xs: &Tensor) -> Result<Self::Tensor>;
+    /// Backend tensor to host tensor.
+    fn download(&mut self, xs: &Self::Tensor) -> Result<Tensor>;
+    /// The shape of a backend tensor.
+    fn shape(&self, xs: &Self::Tensor) -> Vec<usize>;
+
+    /// Convolution with the folded weights and bias of `conv`, then the epilogue.
+    fn conv(&mut self, xs: &Self::Tensor, conv: &ConvBlock, epi: Epilogue<'_, Self::Tensor>) -> Result<Self::Tensor>;
+    /// Channel `c` of `xs` as a one-channel tensor.
+    fn take_channel(&mut self, xs: &Self::Tensor, c: usize) -> Result<Self::Tensor>;
+    /// Concatenation along channels, in order; batch-1 inputs broadcast over the passes.
+    fn concat(&mut self, xs: &[&Self::Tensor]) -> Result<Self::Tensor>;
+    /// Max pool, kernel `k`, stride 1, padding `k / 2` (padding never wins).
+    fn max_pool(&mut self, xs: &Self::Tensor, k: usize) -> Result<Self::Tensor>;
+    /// Nearest-neighbour upsampling by 2.
+    fn upsample2(&mut self, xs: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Mean and unbiased variance over the batch (the MC passes); a batch of 1 gives variance 0.
+    fn mean_var(&mut self, xs: &Self::Tensor) -> Result<(Self::Tensor, Self::Tensor)>;
+    /// Elementwise logistic sigmoid.
+    fn sigmoid(&mut self, xs: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Softmax over positions or channels.
+    fn softmax(&mut self, xs: &Self::Tensor, axis: SoftmaxAxis) -> Result<Self::Tensor>;
+    /// Elementwise product (same shapes).
+    fn mul(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Elementwise sum (same shapes).
+    fn add(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Detect decode (MODEL.md section 4) of the per-level head convolution outputs.
+    fn decode(&mut self, xs: &[&Self::Tensor], head: &Detect) -> Result<Self::Tensor>;
+}

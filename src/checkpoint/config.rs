@@ -1,0 +1,170 @@
+//! The checkpoint's `__metadata__`: the model yaml as JSON (`config`), strides, class names and the
+//! UTM settings (`fusion_method`, `dropout_rate`, `dropout_on_layer`, `dropout_T`).
+
+use std::collections::HashMap;
+
+use serde_json::Value;
+
+use crate::error::{Result, UtmError};
+
+/// One row `[from, number, module, args]` of `backbone + head`.
+#[derive(Clone, Debug)]
+pub struct LayerSpec {
+    /// Input layers; `-1` is the previous layer, other negatives count back from this one.
+    pub from: Vec<i64>,
+    /// The repeat count before the depth multiple.
+    pub number: i64,
+    /// The module name (`Conv`, `C3`, `SPPF`, `nn.Upsample`, `Concat`, `Detect`).
+    pub module: String,
+    /// The module arguments as written in the yaml.
+    pub args: Vec<Value>,
+}
+
+/// The model yaml.
+#[derive(Clone, Debug)]
+pub struct ModelConfig {
+    pub nc: usize,
+    pub depth_multiple: f64,
+    pub width_multiple: f64,
+    /// Input channels (`ch`, default 3).
+    pub ch: usize,
+    pub layers: Vec<LayerSpec>,
+}
+
+/// The UTM settings of a two-branch checkpoint, as stored.
+#[derive(Clone, Debug)]
+pub struct UtmMeta {
+    pub fusion_method: String,
+    pub dropout_rate: f32,
+    pub dropout_on_layer: Vec<usize>,
+    pub dropout_t: usize,
+}
+
+/// Everything the metadata says.
+#[derive(Clone, Debug)]
+pub struct Metadata {
+    pub config: ModelConfig,
+    pub stride: Option<Vec<f32>>,
+    pub names: Option<Vec<String>>,
+    /// Present when the metadata carries `fusion_method`.
+    pub utm: Option<UtmMeta>,
+}
+
+fn bad(key: &str, reason: impl Into<String>) -> UtmError {
+    UtmError::Metadata { key: key.to_string(), reason: reason.into() }
+}
+
+fn json(meta: &HashMap<String, String>, key: &str) -> Result<Option<Value>> {
+    match meta.get(key) {
+        None => Ok(None),
+        Some(s) => serde_json::from_str(s).map(Some).map_err(|e| bad(key, format!("not valid JSON: {e}"))),
+    }
+}
+
+impl Metadata {
+    /// Parse the metadata strings; `config` is required, the rest optional.
+    pub fn parse(meta: &HashMap<String, String>) -> Result<Self> {
+        let config = json(meta, "config")?.ok_or_else(|| bad("config", "missing (the model yaml as JSON)"))?;
+        let config = ModelConfig::from_json(&config)?;
+        let stride = match json(meta, "stride")? {
+            None => None,
+            Some(v) => Some(
+                serde_json::from_value::<Vec<f32>>(v).map_err(|e| bad("stride", format!("a list of numbers: {e}")))?,
+            ),
+        };
+        let names = match json(meta, "names")? {
+            None => None,
+            Some(Value::Object(map)) => Some(names_from_map(map)?),
+            Some(v) => Some(serde_json::from_value(v).map_err(|e| bad("names", format!("a list of strings: {e}")))?),
+        };
+        let utm = match meta.get("fusion_method") {
+            None => None,
+            Some(f) => Some(UtmMeta::parse(f, meta)?),
+        };
+        Ok(Metadata { config, stride, names, utm })
+    }
+}
+
+/// YOLOv5 also writes names as `{"0": "person", ...}`.
+fn names_from_map(map: serde_json::Map<String, Value>) -> Result<Vec<String>> {
+    let mut pairs = Vec::new();
+    for (k, v) in map {
+        let i: usize = k.parse().map_err(|_| bad("names", format!("key `{k}` is not a class index")))?;
+        let s = v.as_str().ok_or_else(|| bad("names", format!("name of class {i} is not a string")))?;
+        pairs.push((i, s.to_string()));
+    }
+    pairs.sort();
+    if pairs.iter().enumerate().any(|(j, (i, _))| *i != j) {
+        return Err(bad("names", "class indices are not 0..n"));
+    }
+    Ok(pairs.into_iter().map(|(_, s)| s).collect())
+}
+
+impl UtmMeta {
+    fn parse(fusion: &str, meta: &HashMap<String, String>) -> Result<Self> {
+        let rate = match meta.get("dropout_rate") {
+            None => 0.2,
+            Some(s) => s.trim().parse::<f32>().map_err(|_| bad("dropout_rate", format!("`{s}` is not a number")))?,
+        };
+        if !(0.0..1.0).contains(&rate) {
+            return Err(bad("dropout_rate", format!("{rate} is outside [0, 1)")));
+        }
+        let layers = match json(meta, "dropout_on_layer")? {
+            None => vec![3, 4],
+            Some(v) => serde_json::from_value(v).map_err(|e| bad("dropout_on_layer", format!("a list of layer indices: {e}")))?,
+        };
+        let t = match meta.get("dropout_T") {
+            None => 5,
+            Some(s) => s.trim().parse::<usize>().map_err(|_| bad("dropout_T", format!("`{s}` is not a count")))?,
+        };
+        if t == 0 {
+            return Err(bad("dropout_T", "must be at least 1"));
+        }
+        Ok(UtmMeta { fusion_method: fusion.to_string(), dropout_rate: rate, dropout_on_layer: layers, dropout_t: t })
+    }
+}
+
+fn cfg_err(msg: impl Into<String>) -> UtmError {
+    UtmError::Config(msg.into())
+}
+
+impl ModelConfig {
+    /// The config from the yaml's JSON form.
+    pub fn from_json(v: &Value) -> Result<Self> {
+        let num = |key: &str| v.get(key).and_then(Value::as_f64);
+        let nc = num("nc").ok_or_else(|| cfg_err("`nc` missing or not a number"))?;
+        if nc < 1.0 || nc.fract() != 0.0 {
+            return Err(cfg_err(format!("`nc` = {nc} is not a positive class count")));
+        }
+        let depth_multiple = num("depth_multiple").unwrap_or(1.0);
+        let width_multiple = num("width_multiple").unwrap_or(1.0);
+        if !(depth_multiple > 0.0 && width_multiple > 0.0) {
+            return Err(cfg_err("depth_multiple and width_multiple must be positive"));
+        }
+        let ch = num("ch").unwrap_or(3.0) as usize;
+        let mut layers = Vec::new();
+        for part in ["backbone", "head"] {
+            let rows = v.get(part).and_then(Value::as_array).ok_or_else(|| cfg_err(format!("`{part}` missing")))?;
+            for row in rows {
+                layers.push(LayerSpec::from_json(layers.len(), row)?);
+            }
+        }
+        Ok(ModelConfig { nc: nc as usize, depth_multiple, width_multiple, ch, layers })
+    }
+}
+
+impl LayerSpec {
+    fn from_json(i: usize, row: &Value) -> Result<Self> {
+        let err = |what: &str| cfg_err(format!("layer {i}: {what} in {row}"));
+        let cols = row.as_array().filter(|a| a.len() == 4).ok_or_else(|| err("expected [from, number, module, args]"))?;
+        let from = match &cols[0] {
+            Value::Array(a) => a.iter().map(Value::as_i64).collect::<Option<Vec<_>>>(),
+            other => other.as_i64().map(|f| vec![f]),
+        }
+        .ok_or_else(|| err("`from` is not an index or a list of indices"))?;
+        let number = cols[1].as_i64().filter(|n| *n >= 1).ok_or_else(|| err("`number` is not a positive integer"))?;
+        let module = cols[2].as_str().ok_or_else(|| err("module name is not a string"))?.to_string();
+        let args = cols[3].as_array().ok_or_else(|| err("`args` is not a list"))?.clone();
+        Ok(LayerSpec { from, number, module, args })
+    }
+}

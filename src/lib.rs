@@ -1,0 +1,20 @@
+//! utm: an inference engine for UTM, the uncertainty-guided thermal + mmWave radar human detector
+//! (EWSN'23), and for plain YOLOv5 detectors.
+//!
+//! The architecture, from checkpoint to detections:
+//! - [`checkpoint`]: the safetensors `state_dict` and its metadata;
+//! - [`model`]: the layer graph, UTM's branches, MC dropout and fusion, written over
+//! - [`backend`]: the tensor operations, with the CPU reference as the oracle;
+//! - [`pre`]: images, letterbox, thermal frames, radar point clouds, calibration and projection;
+//! - [`post`]: non-maximum suppression;
+//! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]).
+
+pub mod backend;
+pub mod checkpoint;
+pub mod error;
+pub mod model;
+pub mod rng;
+pub mod tensor;
+
+pub use error::{Result, UtmError};
+pub use tensor::Tensor;

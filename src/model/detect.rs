@@ -1,0 +1,65 @@
+//! The YOLOv5 Detect head: one 1x1 convolution with bias per level, then the decode of MODEL.md
+//! section 4 (done by the backend).
+
+use crate::backend::Backend;
+use crate::checkpoint::Vars;
+use crate::error::{Result, UtmError};
+use crate::model::ConvBlock;
+
+/// The Detect head.
+#[derive(Clone, Debug)]
+pub struct Detect {
+    /// One per level: c_l -> na * (5 + nc), with bias, no activation.
+    pub convs: Vec<ConvBlock>,
+    /// (nl, na, 2) anchor sizes in stride units, as stored in `anchors`.
+    pub anchors: Vec<f32>,
+    /// (nl) stride of each level in input pixels.
+    pub strides: Vec<f32>,
+    pub na: usize,
+    pub nc: usize,
+}
+
+impl Detect {
+    /// Values per anchor: box (4), objectness, class scores.
+    pub fn no(&self) -> usize {
+        5 + self.nc
+    }
+
+    pub fn nl(&self) -> usize {
+        self.convs.len()
+    }
+
+    pub fn load(vars: &Vars, c_in: &[usize], nc: usize, strides: Vec<f32>) -> Result<Self> {
+        let (shape, anchors) = vars.get_any("anchors")?;
+        let nl = c_in.len();
+        let na = match shape[..] {
+            [l, na, 2] if l == nl && na > 0 => na,
+            _ => {
+                return Err(UtmError::ShapeMismatch {
+                    name: vars.key("anchors"),
+                    expected: vec![nl, 3, 2],
+                    found: shape,
+                });
+            }
+        };
+        if strides.len() != nl {
+            return Err(UtmError::Config(format!("Detect has {nl} levels but {} strides", strides.len())));
+        }
+        let no = 5 + nc;
+        let mut convs = Vec::with_capacity(nl);
+        for (l, c1) in c_in.iter().enumerate() {
+            convs.push(ConvBlock::load_plain(&vars.pp("m").pp(l), *c1, na * no, 1)?);
+        }
+        Ok(Detect { convs, anchors, strides, na, nc })
+    }
+
+    /// The head convolutions, then the decode: `(1, sum_l na * ny * nx, 5 + nc)` in input pixels.
+    pub fn forward<B: Backend>(&self, b: &mut B, xs: &[&B::Tensor]) -> Result<B::Tensor> {
+        let mut outs = Vec::with_capacity(xs.len());
+        for (conv, x) in self.convs.iter().zip(xs) {
+            outs.push(b.conv(x, conv, Default::default())?);
+        }
+        let refs: Vec<&B::Tensor> = outs.iter().collect();
+        b.decode(&refs, self)
+    }
+}

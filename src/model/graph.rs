@@ -1,0 +1,236 @@
+//! The layer graph of a YOLOv5 v6 config (MODEL.md section 2): one [`Layer`] per yaml row, built with
+//! the width and depth multiples, its inputs resolved, and run over any backend.
+
+use serde_json::Value;
+
+use crate::backend::Backend;
+use crate::checkpoint::{LayerSpec, ModelConfig, Vars};
+use crate::error::{Result, UtmError};
+use crate::model::blocks::{C3, ConvBlock, LayerDropout, Sppf};
+use crate::model::Detect;
+
+/// Where a layer's input comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Src {
+    /// The network (or branch) input.
+    Input,
+    /// The output of layer `j`.
+    Layer(usize),
+}
+
+/// What a layer computes.
+#[derive(Clone, Debug)]
+pub enum Module {
+    Conv(ConvBlock),
+    C3(C3),
+    Sppf(Sppf),
+    Upsample,
+    Concat,
+    Detect(Detect),
+}
+
+/// One row of the graph.
+#[derive(Clone, Debug)]
+pub struct Layer {
+    pub index: usize,
+    pub from: Vec<Src>,
+    /// Repeats after the depth multiple (C3 bottlenecks).
+    pub n: usize,
+    /// The yaml module name, for display.
+    pub kind: String,
+    pub module: Module,
+    /// Output channels.
+    pub c2: usize,
+    /// Output stride relative to the input.
+    pub stride: usize,
+}
+
+impl Layer {
+    /// Run the layer on its inputs (in `from` order).
+    pub fn forward<B: Backend>(&self, b: &mut B, xs: &[&B::Tensor], d: Option<&LayerDropout>) -> Result<B::Tensor> {
+        match &self.module {
+            Module::Conv(c) => c.forward(b, xs[0], d.map(|d| d.at(0)), None),
+            Module::C3(c) => c.forward(b, xs[0], d),
+            Module::Sppf(s) => s.forward(b, xs[0], d),
+            Module::Upsample => b.upsample2(xs[0]),
+            Module::Concat => b.concat(xs),
+            Module::Detect(h) => h.forward(b, xs),
+        }
+    }
+
+    /// Every convolution of the layer in module order.
+    pub fn convs(&self) -> Vec<&ConvBlock> {
+        match &self.module {
+            Module::Conv(c) => vec![c],
+            Module::C3(c) => c.convs(),
+            Module::Sppf(s) => vec![&s.cv1, &s.cv2],
+            Module::Detect(h) => h.convs.iter().collect(),
+            Module::Upsample | Module::Concat => vec![],
+        }
+    }
+
+    pub fn params(&self) -> usize {
+        let mut n: usize = self.convs().iter().map(|c| c.weight.len() + c.bias.len()).sum();
+        if let Module::Detect(h) = &self.module {
+            n += h.anchors.len();
+        }
+        n
+    }
+}
+
+/// `ceil(x / 8) * 8`, YOLOv5's `make_divisible`.
+fn make_divisible(x: f64) -> usize {
+    ((x / 8.0).ceil() * 8.0) as usize
+}
+
+fn arg_usize(i: usize, args: &[Value], at: usize, default: Option<usize>) -> Result<usize> {
+    match args.get(at) {
+        None | Some(Value::Null) => default.ok_or_else(|| UtmError::Config(format!("layer {i}: argument {at} missing"))),
+        Some(v) => v
+            .as_u64()
+            .map(|x| x as usize)
+            .ok_or_else(|| UtmError::Config(format!("layer {i}: argument {at} = {v} is not a non-negative integer"))),
+    }
+}
+
+/// What building a layer needs to know about the graph so far.
+pub struct BuildCtx<'a> {
+    pub cfg: &'a ModelConfig,
+    /// Output channels of layers 0..i.
+    pub ch: &'a [usize],
+    /// Output strides of layers 0..i.
+    pub strides: &'a [usize],
+    /// Channels of the network input.
+    pub in_ch: usize,
+}
+
+impl BuildCtx<'_> {
+    fn resolve(&self, i: usize, f: i64) -> Result<Src> {
+        let j = if f < 0 { i as i64 + f } else { f };
+        if f == -1 && i == 0 {
+            return Ok(Src::Input);
+        }
+        if j < 0 || j >= i as i64 {
+            return Err(UtmError::Config(format!("layer {i}: input {f} does not name an earlier layer")));
+        }
+        Ok(Src::Layer(j as usize))
+    }
+
+    fn channels(&self, s: Src) -> usize {
+        match s {
+            Src::Input => self.in_ch,
+            Src::Layer(j) => self.ch[j],
+        }
+    }
+
+    fn stride(&self, s: Src) -> usize {
+        match s {
+            Src::Input => 1,
+            Src::Layer(j) => self.strides[j],
+        }
+    }
+}
+
+/// Build layer `i` from its spec, loading its weights under `vars` (`model.{i}` or `aux_encoder.{i}`).
+pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> Result<Layer> {
+    let from = spec.from.iter().map(|f| ctx.resolve(i, *f)).collect::<Result<Vec<_>>>()?;
+    let cfg = ctx.cfg;
+    let n = if spec.number > 1 { (spec.number as f64 * cfg.depth_multiple).round_ties_even().max(1.0) as usize } else { 1 };
+    let c1 = ctx.channels(from[0]);
+    let s_in = ctx.stride(from[0]);
+    let a = &spec.args;
+    let width = |at: usize| -> Result<usize> { Ok(make_divisible(arg_usize(i, a, at, None)? as f64 * cfg.width_multiple)) };
+    if n > 1 && spec.module != "C3" {
+        return Err(UtmError::Config(format!("layer {i}: repeated {} (number {}) is not supported", spec.module, spec.number)));
+    }
+    let single = |what: &str| -> Result<()> {
+        if from.len() != 1 { Err(UtmError::Config(format!("layer {i}: {what} takes one input"))) } else { Ok(()) }
+    };
+    let (module, c2, stride) = match spec.module.as_str() {
+        "Conv" => {
+            single("Conv")?;
+            let c2 = width(0)?;
+            let k = arg_usize(i, a, 1, Some(1))?;
+            let s = arg_usize(i, a, 2, Some(1))?;
+            let p = arg_usize(i, a, 3, Some(k / 2))?;
+            if a.len() > 4 || k == 0 || s == 0 {
+                return Err(UtmError::Config(format!("layer {i}: Conv arguments {a:?} are not supported (groups, dilation)")));
+            }
+            (Module::Conv(ConvBlock::load(vars, c1, c2, k, s, p)?), c2, s_in * s)
+        }
+        "C3" => {
+            single("C3")?;
+            let c2 = width(0)?;
+            let shortcut = match a.get(1) {
+                None => true,
+                Some(v) => v.as_bool().ok_or_else(|| UtmError::Config(format!("layer {i}: C3 shortcut {v} is not a bool")))?,
+            };
+            (Module::C3(C3::load(vars, c1, c2, n, shortcut)?), c2, s_in)
+        }
+        "SPPF" => {
+            single("SPPF")?;
+            let c2 = width(0)?;
+            let k = arg_usize(i, a, 1, Some(5))?;
+            if k % 2 == 0 {
+                return Err(UtmError::Config(format!("layer {i}: SPPF kernel {k} must be odd")));
+            }
+            (Module::Sppf(Sppf::load(vars, c1, c2, k)?), c2, s_in)
+        }
+        "nn.Upsample" | "Upsample" => {
+            single("Upsample")?;
+            let scale = a.get(1).and_then(Value::as_f64);
+            let mode = a.get(2).and_then(Value::as_str).unwrap_or("nearest");
+            if scale != Some(2.0) || mode != "nearest" || s_in % 2 != 0 {
+                return Err(UtmError::Config(format!("layer {i}: only nearest x2 upsampling is supported, got {a:?}")));
+            }
+            (Module::Upsample, c1, s_in / 2)
+        }
+        "Concat" => {
+            if a.first().and_then(Value::as_i64).unwrap_or(1) != 1 {
+                return Err(UtmError::Config(format!("layer {i}: Concat only along channels (dimension 1)")));
+            }
+            if from.iter().any(|s| ctx.stride(*s) != s_in) {
+                return Err(UtmError::Config(format!("layer {i}: Concat inputs have different strides")));
+            }
+            (Module::Concat, from.iter().map(|s| ctx.channels(*s)).sum(), s_in)
+        }
+        "Detect" => {
+            let c_in: Vec<usize> = from.iter().map(|s| ctx.channels(*s)).collect();
+            let strides: Vec<f32> = from.iter().map(|s| ctx.stride(*s) as f32).collect();
+            let head = Detect::load(vars, &c_in, cfg.nc, strides)?;
+            let no = head.no();
+            (Module::Detect(head), no, 0)
+        }
+        other => return Err(UtmError::Config(format!("layer {i}: module `{other}` is not supported"))),
+    };
+    Ok(Layer { index: i, from, n, kind: spec.module.clone(), module, c2, stride })
+}
+
+/// Run `layers` in order; `outputs[j]` holds layer j's output (None where it is not kept).
+pub fn run_layers<B: Backend>(
+    b: &mut B,
+    layers: &[Layer],
+    input: &B::Tensor,
+    outputs: &mut Vec<Option<B::Tensor>>,
+    dropout: &dyn Fn(usize) -> Option<LayerDropout>,
+) -> Result<()> {
+    for layer in layers {
+        let ys = {
+            let mut xs = Vec::with_capacity(layer.from.len());
+            for s in &layer.from {
+                xs.push(match *s {
+                    Src::Input => input,
+                    Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| {
+                        UtmError::Config(format!("layer {}: input layer {j} is not available here", layer.index))
+                    })?,
+                });
+            }
+            layer.forward(b, &xs, dropout(layer.index).as_ref())?
+        };
+        if outputs.len() <= layer.index {
+            outputs.resize_with(layer.index + 1, || None);
+        }
+        outputs[layer.index] = Some(ys);
+    }
+    Ok(())
+}

@@ -1,0 +1,305 @@
+//! The model: a plain YOLOv5 detector or UTM (two Bayesian feature extractors, fusion, the shared
+//! neck and head), built from a checkpoint and run over any [`Backend`].
+//!
+//! UTM forward (MODEL.md section 3): the main branch reads input channel 2 (thermal), the auxiliary
+//! branch channel 0 (radar), each through its own layers `0..split`. With Monte-Carlo dropout on, the
+//! dropout layers run as a batch of T passes; everything before the first dropout convolution runs
+//! once. Each branch is reduced to a mean and an unbiased variance, the fusion rule combines them into
+//! F, and F replaces layer `split - 1`'s output for the rest of the graph.
+
+pub mod blocks;
+pub mod detect;
+pub mod fusion;
+pub mod graph;
+
+pub use blocks::{ConvBlock, LayerDropout, BN_EPS};
+pub use detect::Detect;
+pub use fusion::Fusion;
+pub use graph::{Layer, Module, Src};
+
+use crate::backend::Backend;
+use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
+use crate::error::{Result, UtmError};
+use crate::tensor::Tensor;
+use fusion::BranchStats;
+use graph::{build_layer, run_layers, BuildCtx};
+
+/// The input channel each UTM branch reads: thermal for the main branch, radar for the auxiliary one.
+pub const MAIN_CHANNEL: usize = 2;
+pub const AUX_CHANNEL: usize = 0;
+
+/// The two-branch part of a UTM model.
+#[derive(Clone, Debug)]
+pub struct Utm {
+    /// `aux_encoder.0..split`: the radar feature extractor (layer 0 reads one channel).
+    pub aux: Vec<Layer>,
+    /// Number of feature-extractor layers per branch (5 for the paper's model).
+    pub split: usize,
+    pub fusion: Fusion,
+    /// The checkpoint's `fusion_method`.
+    pub fusion_method: String,
+    pub dropout_rate: f32,
+    pub dropout_layers: Vec<usize>,
+    /// The checkpoint's number of passes T.
+    pub dropout_t: usize,
+}
+
+/// A loaded model.
+#[derive(Clone, Debug)]
+pub struct Model {
+    pub config: ModelConfig,
+    /// `model.*`; for UTM, `layers[..split]` is the main (thermal) branch with a one-channel layer 0.
+    pub layers: Vec<Layer>,
+    pub utm: Option<Utm>,
+    pub names: Vec<String>,
+    /// Checkpoint keys no module used.
+    pub unused_keys: Vec<String>,
+}
+
+/// Monte-Carlo dropout at test time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McOptions {
+    /// Number of passes T (at least 1).
+    pub samples: usize,
+    pub seed: u32,
+}
+
+/// What a forward should do beyond the deterministic default.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ForwardOptions {
+    /// `Some`: dropout on in the checkpoint's dropout layers; `None`: dropout off, one pass.
+    pub mc: Option<McOptions>,
+}
+
+/// The maps a UTM forward produces besides the detections, each (1, C, h, w).
+#[derive(Clone, Debug)]
+pub struct UtmMaps<T> {
+    pub main_mean: T,
+    pub main_var: T,
+    pub aux_mean: T,
+    pub aux_var: T,
+    pub fused: T,
+}
+
+/// The result of a forward.
+pub struct ForwardOutput<T> {
+    /// Decoded Detect output (1, rows, 5 + nc) in input pixels.
+    pub raw: T,
+    /// `layers[i]`: output of layer i (for UTM: main-branch outputs below the split, F at `split - 1`).
+    pub layers: Vec<Option<T>>,
+    pub maps: Option<UtmMaps<T>>,
+}
+
+impl Model {
+    /// Build the model a checkpoint describes, validating every tensor it needs.
+    pub fn load(ckpt: &Checkpoint) -> Result<Self> {
+        let meta = ckpt.metadata()?;
+        let cfg = meta.config.clone();
+        let split = aux_split(ckpt)?;
+        let root = ckpt.vars();
+        let (layers, strides) = build_graph(&cfg, &root.pp("model"), split.is_some())?;
+        check_strides(&meta, &layers)?;
+        let utm = match split {
+            None => None,
+            Some(split) => Some(build_utm(&cfg, &meta, &root, &layers, split)?),
+        };
+        let names = class_names(&meta, cfg.nc)?;
+        let _ = strides;
+        Ok(Model { config: cfg, layers, utm, names, unused_keys: ckpt.unused_keys() })
+    }
+
+    /// The Detect head (the last layer).
+    pub fn head(&self) -> &Detect {
+        match self.layers.last().map(|l| &l.module) {
+            Some(Module::Detect(h)) => h,
+            _ => unreachable!("build_graph ends every model with Detect"),
+        }
+    }
+
+    /// The largest stride: input sizes must be multiples of it.
+    pub fn max_stride(&self) -> usize {
+        self.head().strides.iter().fold(1.0f32, |a, b| a.max(*b)) as usize
+    }
+
+    /// Parameters as the engine holds them (BatchNorm folded).
+    pub fn param_count(&self) -> usize {
+        let aux: usize = self.utm.iter().flat_map(|u| u.aux.iter()).map(Layer::params).sum();
+        let fusion: usize = self.utm.iter().flat_map(|u| u.fusion.convs()).map(|c| c.weight.len() + c.bias.len()).sum();
+        self.layers.iter().map(Layer::params).sum::<usize>() + aux + fusion
+    }
+
+    /// Check that `input` is (1, ch, H, W) with H and W positive multiples of the largest stride.
+    pub fn check_input(&self, shape: &[usize]) -> Result<()> {
+        let s = self.max_stride();
+        match *shape {
+            [1, c, h, w] if c == self.config.ch && h > 0 && w > 0 && h % s == 0 && w % s == 0 => Ok(()),
+            _ => Err(UtmError::Input(format!(
+                "model input must be (1, {}, H, W) with H and W positive multiples of {s}, got {shape:?}",
+                self.config.ch
+            ))),
+        }
+    }
+
+    /// The forward pass (MODEL.md sections 2-4).
+    pub fn forward<B: Backend>(&self, b: &mut B, input: &Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
+        self.check_input(input.shape())?;
+        if opts.mc.is_some_and(|m| m.samples == 0) {
+            return Err(UtmError::Input("MC dropout needs at least 1 sample".into()));
+        }
+        let xs = b.upload(input)?;
+        let mut outputs = Vec::with_capacity(self.layers.len());
+        let Some(utm) = &self.utm else {
+            run_layers(b, &self.layers, &xs, &mut outputs, &|_| None)?;
+            let raw = outputs.last().cloned().flatten().expect("Detect output");
+            return Ok(ForwardOutput { raw, layers: outputs, maps: None });
+        };
+        let main_in = b.take_channel(&xs, MAIN_CHANNEL)?;
+        let aux_in = b.take_channel(&xs, AUX_CHANNEL)?;
+        let drop = |branch: u32| {
+            move |layer: usize| {
+                let mc = opts.mc?;
+                utm.dropout_layers.contains(&layer).then_some(LayerDropout {
+                    seed: mc.seed,
+                    branch,
+                    layer,
+                    p: utm.dropout_rate,
+                    passes: mc.samples,
+                })
+            }
+        };
+        run_layers(b, &self.layers[..utm.split], &main_in, &mut outputs, &drop(0))?;
+        let mut aux_outputs = Vec::with_capacity(utm.split);
+        run_layers(b, &utm.aux, &aux_in, &mut aux_outputs, &drop(1))?;
+        let last = utm.split - 1;
+        let (main_mean, main_var) = b.mean_var(outputs[last].as_ref().expect("branch output"))?;
+        let (aux_mean, aux_var) = b.mean_var(aux_outputs[last].as_ref().expect("branch output"))?;
+        let stats = BranchStats { main_mean: &main_mean, main_var: &main_var, aux_mean: &aux_mean, aux_var: &aux_var };
+        let fused = utm.fusion.apply(b, &stats)?;
+        outputs[last] = Some(fused.clone());
+        run_layers(b, &self.layers[utm.split..], &xs, &mut outputs, &|_| None)?;
+        let raw = outputs.last().cloned().flatten().expect("Detect output");
+        let maps = UtmMaps { main_mean, main_var, aux_mean, aux_var, fused };
+        Ok(ForwardOutput { raw, layers: outputs, maps: Some(maps) })
+    }
+}
+
+/// `Some(split)` for a UTM checkpoint: one more than the largest `aux_encoder.{i}` index.
+fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
+    let mut split = None;
+    for key in ckpt.keys() {
+        if let Some(rest) = key.strip_prefix("aux_encoder.") {
+            let i: usize = rest
+                .split('.')
+                .next()
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| UtmError::Config(format!("key `{key}` has no layer index")))?;
+            split = Some(split.unwrap_or(0).max(i + 1));
+        }
+    }
+    Ok(split)
+}
+
+/// Build `model.*` from the config; checks it ends with Detect.
+fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<(Vec<Layer>, Vec<usize>)> {
+    let mut layers: Vec<Layer> = Vec::with_capacity(cfg.layers.len());
+    let (mut ch, mut strides) = (Vec::new(), Vec::new());
+    for (i, spec) in cfg.layers.iter().enumerate() {
+        let ctx = BuildCtx { cfg, ch: &ch, strides: &strides, in_ch: cfg.ch };
+        let mut layer = build_layer(&ctx, i, spec, &vars.pp(i))?;
+        if utm && i == 0 {
+            layer = one_channel(layer)?;
+        }
+        ch.push(layer.c2);
+        strides.push(layer.stride);
+        layers.push(layer);
+    }
+    match layers.last().map(|l| &l.module) {
+        Some(Module::Detect(_)) => {}
+        _ => return Err(UtmError::Config("the last layer must be Detect".into())),
+    }
+    if layers[..layers.len() - 1].iter().any(|l| matches!(l.module, Module::Detect(_))) {
+        return Err(UtmError::Config("Detect must be the last layer only".into()));
+    }
+    Ok((layers, strides))
+}
+
+/// A branch's layer 0 reads one channel repeated three times: sum its weights over the inputs.
+fn one_channel(mut layer: Layer) -> Result<Layer> {
+    match &mut layer.module {
+        Module::Conv(c) => {
+            *c = c.summed_over_inputs();
+            Ok(layer)
+        }
+        _ => Err(UtmError::Config(format!("UTM branches must start with Conv, layer 0 is {}", layer.kind))),
+    }
+}
+
+/// The auxiliary branch, fusion and dropout settings; validates that the branches are chains.
+fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], split: usize) -> Result<Utm> {
+    let um = meta.utm.clone().ok_or_else(|| UtmError::Metadata {
+        key: "fusion_method".into(),
+        reason: "missing in a UTM checkpoint (it has aux_encoder.* keys)".into(),
+    })?;
+    if split >= layers.len() {
+        return Err(UtmError::Config(format!("aux_encoder has {split} layers, the model only {}", layers.len())));
+    }
+    let chain = |l: &Layer| l.from.len() == 1 && (l.index == 0 || l.from[0] == Src::Layer(l.index - 1));
+    if let Some(l) = layers[..split].iter().find(|l| !chain(l)) {
+        return Err(UtmError::Config(format!("feature-extractor layer {} does not take the previous layer", l.index)));
+    }
+    for l in &layers[split..] {
+        if l.from.iter().any(|s| matches!(s, Src::Layer(j) if *j + 1 < split) || *s == Src::Input) {
+            return Err(UtmError::Config(format!("layer {} reads inside the feature extractor", l.index)));
+        }
+    }
+    if let Some(bad) = um.dropout_on_layer.iter().find(|l| **l >= split) {
+        return Err(UtmError::Metadata {
+            key: "dropout_on_layer".into(),
+            reason: format!("layer {bad} is outside the feature extractor (layers 0..{})", split - 1),
+        });
+    }
+    let (mut ch, mut strides) = (Vec::new(), Vec::new());
+    let mut aux = Vec::with_capacity(split);
+    for (i, spec) in cfg.layers[..split].iter().enumerate() {
+        let ctx = BuildCtx { cfg, ch: &ch, strides: &strides, in_ch: cfg.ch };
+        let mut layer = build_layer(&ctx, i, spec, &root.pp("aux_encoder").pp(i))?;
+        if i == 0 {
+            layer = one_channel(layer)?;
+        }
+        ch.push(layer.c2);
+        strides.push(layer.stride);
+        aux.push(layer);
+    }
+    let fusion = Fusion::load(&um.fusion_method, root, layers[split - 1].c2)?;
+    Ok(Utm {
+        aux,
+        split,
+        fusion,
+        fusion_method: um.fusion_method,
+        dropout_rate: um.dropout_rate,
+        dropout_layers: um.dropout_on_layer,
+        dropout_t: um.dropout_t,
+    })
+}
+
+/// A stored `stride` must agree with the graph's.
+fn check_strides(meta: &Metadata, layers: &[Layer]) -> Result<()> {
+    let Some(Module::Detect(h)) = layers.last().map(|l| &l.module) else { return Ok(()) };
+    if let Some(s) = &meta.stride
+        && s != &h.strides
+    {
+        return Err(UtmError::Metadata {
+            key: "stride".into(),
+            reason: format!("{s:?} disagrees with the graph's {:?}", h.strides),
+        });
+    }
+    Ok(())
+}
+
+fn class_names(meta: &Metadata, nc: usize) -> Result<Vec<String>> {
+    match &meta.names {
+        None => Ok((0..nc).map(|i| format!("class{i}")).collect()),
+        Some(n) if n.len() == nc => Ok(n.clone()),
+        Some(n) => Err(UtmError::Metadata { key: "names".into(), reason: format!("{} names for {nc} classes", n.len()) }),
+    }
+}

@@ -1,0 +1,82 @@
+//! Shared test helpers: the fixtures folder, reading golden tensors, and named tolerances checked as
+//! `|a - b| <= atol + rtol * scale` with a report of the worst element and the outlier count.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use safetensors::SafeTensors;
+use utm::Tensor;
+
+/// `../shared/fixtures` beside the project, or None (and a printed reason) when absent.
+pub fn fixtures() -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
+    if dir.join("README.md").exists() {
+        Some(dir)
+    } else {
+        eprintln!("skipping: fixtures folder ../shared/fixtures is absent");
+        None
+    }
+}
+
+/// Every F32 tensor of a golden file.
+pub fn read_golden(path: &std::path::Path) -> std::collections::HashMap<String, Tensor> {
+    let bytes = std::fs::read(path).expect("golden file");
+    let st = SafeTensors::deserialize(&bytes).expect("golden safetensors");
+    let mut out = std::collections::HashMap::new();
+    for (name, view) in st.iter() {
+        assert_eq!(view.dtype(), safetensors::Dtype::F32, "{name}");
+        let data = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        out.insert(name.to_string(), Tensor::new(view.shape().to_vec(), data).unwrap());
+    }
+    out
+}
+
+/// A named tolerance: `|a - b| <= atol + rtol * scale`, where `scale` is the reference tensor's
+/// largest magnitude when `relative_to_max`, else `|b|`.
+#[derive(Clone, Copy, Debug)]
+pub struct Tol {
+    pub name: &'static str,
+    pub atol: f32,
+    pub rtol: f32,
+    pub relative_to_max: bool,
+}
+
+/// Feature maps in float32 against an independent float32 implementation (fixtures README: about
+/// 1e-4 relative to the tensor's largest magnitude).
+pub const FEATURE: Tol = Tol { name: "FEATURE", atol: 0.0, rtol: 1e-4, relative_to_max: true };
+/// Decoded boxes in pixels (fixtures README: 1e-3 absolute, on values up to ~600).
+pub const DECODED: Tol = Tol { name: "DECODED", atol: 1e-3, rtol: 0.0, relative_to_max: false };
+/// Kernel vs kernel on the same inputs (summation order only).
+pub const CLOSE: Tol = Tol { name: "CLOSE", atol: 1e-5, rtol: 1e-5, relative_to_max: false };
+
+/// Max absolute and relative (to the reference's largest magnitude) errors.
+pub fn errors(a: &Tensor, b: &Tensor) -> (f32, f32) {
+    let scale = b.data().iter().fold(0.0f32, |m, v| m.max(v.abs())).max(f32::MIN_POSITIVE);
+    let abs = a.data().iter().zip(b.data()).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    (abs, abs / scale)
+}
+
+/// Assert `a` matches the reference `b` within `tol`; prints the errors either way.
+pub fn assert_close(what: &str, a: &Tensor, b: &Tensor, tol: Tol) {
+    assert_eq!(a.shape(), b.shape(), "{what}: shapes");
+    let max = b.data().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let mut bad = 0usize;
+    let mut worst: Option<(usize, f32)> = None;
+    for (i, (x, y)) in a.data().iter().zip(b.data()).enumerate() {
+        let scale = if tol.relative_to_max { max } else { y.abs() };
+        let err = (x - y).abs();
+        let ok = err <= tol.atol + tol.rtol * scale;
+        if !ok || x.is_nan() != y.is_nan() {
+            bad += 1;
+        }
+        if worst.is_none_or(|(_, e)| err > e) {
+            worst = Some((i, err));
+        }
+    }
+    let (abs, rel) = errors(a, b);
+    eprintln!("{what}: max abs {abs:.3e}, max rel-to-max {rel:.3e} ({})", tol.name);
+    if bad > 0 {
+        let (i, e) = worst.unwrap();
+        panic!("{what}: {bad} of {} outside {}; worst at {i}: {} vs {} (err {e:.3e})", a.len(), tol.name, a.data()[i], b.data()[i]);
+    }
+}
