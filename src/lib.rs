@@ -13,6 +13,8 @@ pub mod backend;
 pub mod checkpoint;
 pub mod error;
 pub mod model;
+pub mod post;
+pub mod pre;
 pub mod rng;
 pub mod tensor;
 

@@ -1,0 +1,123 @@
+//! A frame to detect on: a picture (a photo for plain YOLOv5, a pseudo-RGB image for UTM with
+//! channel 0 radar and 1-2 thermal) or a ready network input tensor.
+
+use std::path::Path;
+
+use image::{DynamicImage, GrayImage, Rgb, RgbImage};
+
+use crate::error::{Result, UtmError};
+use crate::pre::calib::Calibration;
+use crate::pre::letterbox::{letterbox, Letterbox};
+use crate::pre::{jpeg, pointcloud, thermal};
+use crate::tensor::Tensor;
+
+/// The input of one detection.
+#[derive(Clone, Debug)]
+pub enum Frame {
+    /// An 8-bit RGB picture, letterboxed at detection time.
+    Picture(RgbImage),
+    /// A network input (1, 3, H, W) in [0, 1], used as is.
+    Tensor(Tensor),
+}
+
+impl Frame {
+    /// A frame from a decoded image (converted to 8-bit RGB).
+    pub fn from_image(img: &DynamicImage) -> Self {
+        Frame::Picture(img.to_rgb8())
+    }
+
+    /// A frame from an image file (PNG, JPEG, TIFF); JPEGs decode exactly as libjpeg-turbo does.
+    pub fn from_path(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
+        if jpeg::is_jpeg(&bytes) {
+            return Ok(Frame::Picture(jpeg::decode_jpeg(&bytes, &path.display().to_string())?));
+        }
+        Ok(Self::from_image(&thermal::open_image(path)?))
+    }
+
+    /// A frame from a ready tensor (1, 3, H, W) of finite values.
+    pub fn from_tensor(t: Tensor) -> Result<Self> {
+        match t.shape() {
+            [1, 3, h, w] if *h > 0 && *w > 0 => {}
+            s => return Err(UtmError::Input(format!("a frame tensor must be (1, 3, H, W), got {s:?}"))),
+        }
+        if t.data().iter().any(|v| !v.is_finite()) {
+            return Err(UtmError::Input("the frame tensor holds a non-finite value".into()));
+        }
+        Ok(Frame::Tensor(t))
+    }
+
+    /// The pseudo-RGB frame of the dataset from sensor data: R = the radar depth image projected
+    /// through `calib`, G = B = the 8-bit thermal frame.
+    pub fn from_sensors(thermal: &GrayImage, points: &[[f32; 3]], calib: &Calibration) -> Result<Self> {
+        if (thermal.width(), thermal.height()) != (calib.width, calib.height) {
+            return Err(UtmError::Input(format!(
+                "thermal frame is {}x{}, the calibration's image_size is {}x{}",
+                thermal.width(),
+                thermal.height(),
+                calib.width,
+                calib.height
+            )));
+        }
+        let depth = calib.depth_image(points);
+        let mut img = RgbImage::new(calib.width, calib.height);
+        for (i, (px, t)) in img.pixels_mut().zip(thermal.as_raw()).enumerate() {
+            let r = (depth[i] * 255.0).round().clamp(0.0, 255.0) as u8;
+            *px = Rgb([r, *t, *t]);
+        }
+        Ok(Frame::Picture(img))
+    }
+
+    /// [`Frame::from_sensors`] from files: a thermal PNG/TIFF, a CSV/PCD point cloud, a calibration JSON.
+    pub fn from_sensor_files(thermal_path: &Path, radar_path: &Path, calib_path: &Path) -> Result<Self> {
+        let calib = Calibration::from_file(calib_path)?;
+        let gray = thermal::read_thermal(thermal_path, calib.thermal_range)?;
+        let points = pointcloud::read_points(radar_path)?;
+        Self::from_sensors(&gray, &points, &calib)
+    }
+
+    /// The network input for a model of largest stride `stride` at nominal size `size`, with the
+    /// letterbox that maps its boxes back to this frame's pixels.
+    pub fn to_input(&self, size: u32, stride: u32) -> Result<(Tensor, Letterbox)> {
+        match self {
+            Frame::Tensor(t) => {
+                let (h, w) = (t.shape()[2] as u32, t.shape()[3] as u32);
+                Ok((t.clone(), Letterbox::identity(w, h)))
+            }
+            Frame::Picture(img) => {
+                let (boxed, lb) = letterbox(img, size, stride);
+                Ok((image_to_tensor(&boxed), lb))
+            }
+        }
+    }
+
+    /// The frame as a picture (a tensor frame is rendered back to 8 bits).
+    pub fn picture(&self) -> RgbImage {
+        match self {
+            Frame::Picture(img) => img.clone(),
+            Frame::Tensor(t) => tensor_to_image(t),
+        }
+    }
+}
+
+/// (1, 3, H, W) with `v / 255`, channels in R, G, B order.
+pub fn image_to_tensor(img: &RgbImage) -> Tensor {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let mut data = vec![0.0f32; 3 * w * h];
+    for (i, px) in img.pixels().enumerate() {
+        for c in 0..3 {
+            data[c * w * h + i] = f32::from(px.0[c]) / 255.0;
+        }
+    }
+    Tensor::new(vec![1, 3, h, w], data).expect("sized")
+}
+
+/// The inverse of [`image_to_tensor`], rounding and clamping to 8 bits.
+pub fn tensor_to_image(t: &Tensor) -> RgbImage {
+    let (h, w) = (t.shape()[2], t.shape()[3]);
+    let d = t.data();
+    RgbImage::from_fn(w as u32, h as u32, |x, y| {
+        let i = y as usize * w + x as usize;
+        Rgb([0, 1, 2].map(|c| (d[c * w * h + i] * 255.0).round().clamp(0.0, 255.0) as u8))
+    })
+}

@@ -1,0 +1,15 @@
+//! Preprocessing: frames from photos, pseudo-RGB images, sensor data or tensors; OpenCV-exact
+//! bilinear resize and YOLOv5's letterbox; thermal frames, radar point clouds, calibration and the
+//! radar-to-depth projection.
+
+pub mod calib;
+pub mod frame;
+pub mod jpeg;
+pub mod letterbox;
+pub mod pointcloud;
+pub mod resize;
+pub mod thermal;
+
+pub use calib::Calibration;
+pub use frame::Frame;
+pub use letterbox::{letterbox, Letterbox};

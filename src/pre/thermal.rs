@@ -1,0 +1,42 @@
+//! Thermal frames: 8-bit frames are used as stored; 16-bit frames (radiometric counts) are mapped
+//! to 8 bits linearly, from the calibration's `thermal_range` when given, else from the frame's own
+//! minimum and maximum (what the camera's automatic gain does for its 8-bit output).
+
+use std::path::Path;
+
+use image::{DynamicImage, GrayImage};
+
+use crate::error::{Result, UtmError};
+
+/// Decode an image file, naming the file in errors.
+pub fn open_image(path: &Path) -> Result<DynamicImage> {
+    let bad = |reason: String| UtmError::Image { path: path.display().to_string(), reason };
+    let reader = image::ImageReader::open(path).map_err(|e| UtmError::io(path, e))?;
+    let reader = reader.with_guessed_format().map_err(|e| bad(e.to_string()))?;
+    reader.decode().map_err(|e| bad(e.to_string()))
+}
+
+/// A thermal frame as 8-bit grey.
+pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>) -> GrayImage {
+    match img {
+        DynamicImage::ImageLuma8(g) => g.clone(),
+        DynamicImage::ImageRgb8(_) | DynamicImage::ImageRgba8(_) | DynamicImage::ImageLumaA8(_) => img.to_luma8(),
+        _ => scale16(&img.to_luma16(), range),
+    }
+}
+
+fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option<(f64, f64)>) -> GrayImage {
+    let (lo, hi) = range.unwrap_or_else(|| {
+        let lo = g.as_raw().iter().copied().min().unwrap_or(0);
+        let hi = g.as_raw().iter().copied().max().unwrap_or(0);
+        (f64::from(lo), f64::from(hi))
+    });
+    let span = (hi - lo).max(f64::MIN_POSITIVE);
+    let data = g.as_raw().iter().map(|v| ((f64::from(*v) - lo) / span * 255.0).round().clamp(0.0, 255.0) as u8).collect();
+    GrayImage::from_raw(g.width(), g.height(), data).expect("same size")
+}
+
+/// Read a thermal frame (8- or 16-bit PNG or TIFF) as 8-bit grey.
+pub fn read_thermal(path: &Path, range: Option<(f64, f64)>) -> Result<GrayImage> {
+    Ok(thermal_to_gray(&open_image(path)?, range))
+}
