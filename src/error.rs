@@ -7,8 +7,8 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum UtmError {
     /// Reading a file failed.
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 
     /// The checkpoint is not a readable safetensors file (bad header, truncated data, huge header, ...).
     #[error("checkpoint is not a valid safetensors file: {0}")]
@@ -72,6 +72,6 @@ pub type Result<T> = std::result::Result<T, UtmError>;
 
 impl UtmError {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        UtmError::Io { path: path.display().to_string(), source }
+        UtmError::Io { path: path.display().to_string(), error: source }
     }
 }

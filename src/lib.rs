@@ -20,3 +20,11 @@ pub mod tensor;
 
 pub use error::{Result, UtmError};
 pub use tensor::Tensor;
+pub mod detector;
+pub mod draw;
+pub mod dump;
+
+pub use detector::{DetectParams, Detection, Detections, Detector, Device, Uncertainty};
+pub use model::McOptions;
+pub use post::NmsParams;
+pub use pre::Frame;

@@ -2,6 +2,7 @@
 //! ([`cpu::Cpu`]) is the first backend and the oracle for every other one; a backend's tensors are
 //! opaque handles, so a GPU backend can record the same calls as a plan.
 
+pub mod cost;
 pub mod cpu;
 
 use crate::error::Result;

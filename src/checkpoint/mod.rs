@@ -32,10 +32,8 @@ pub struct Checkpoint {
 impl Checkpoint {
     /// Parse a safetensors file held in memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let (_, header) = SafeTensors::read_metadata(bytes)
-            .map_err(|e| UtmError::CheckpointFormat(format!("{e:?}")))?;
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| UtmError::CheckpointFormat(format!("{e:?}")))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(format_error)?;
+        let st = SafeTensors::deserialize(bytes).map_err(format_error)?;
         let mut entries = HashMap::new();
         for (name, view) in st.iter() {
             let entry = Entry { dtype: view.dtype(), shape: view.shape().to_vec(), bytes: view.data().to_vec() };
@@ -107,6 +105,10 @@ impl Checkpoint {
         self.used.borrow_mut().insert(name.to_string());
         Ok((entry.shape.clone(), values))
     }
+}
+
+fn format_error(e: safetensors::SafeTensorError) -> UtmError {
+    UtmError::CheckpointFormat(e.to_string())
 }
 
 /// Little-endian bytes of a float dtype to `f32`, element count checked against the shape.

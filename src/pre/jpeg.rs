@@ -26,7 +26,7 @@ pub fn decode_jpeg(bytes: &[u8], path: &str) -> Result<RgbImage> {
         d.dct_method(mozjpeg::DctMethod::IntegerSlow);
         d.do_fancy_upsampling(true);
         let mut started = d.rgb()?;
-        let data = started.read_scanlines_flat()?;
+        let data = started.read_scanlines::<u8>()?;
         started.finish()?;
         Ok(data)
     });

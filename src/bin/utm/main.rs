@@ -1,1 +1,40 @@
-fn main(){}
+//! The `utm` command line: `utm detect` runs a checkpoint on a picture or on sensor data,
+//! `utm info` describes a checkpoint. Errors print one line and exit non-zero.
+
+mod detect;
+mod info;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "utm", version, about = "UTM thermal + mmWave radar human detection (and plain YOLOv5) on CPU or GPU")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Detect people (or any class of the checkpoint) in one frame.
+    Detect(detect::DetectArgs),
+    /// Describe a checkpoint: architecture, parameters, GFLOPs, unused keys.
+    Info(info::InfoArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Detect(a) => detect::run(a),
+        Command::Info(a) => info::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("utm: error: {}", chain.join(": ").replace('\n', " "));
+            ExitCode::FAILURE
+        }
+    }
+}

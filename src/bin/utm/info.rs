@@ -1,0 +1,89 @@
+//! `utm info`: what a checkpoint holds and what a frame costs.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use utm::backend::cost::frame_cost;
+use utm::checkpoint::Checkpoint;
+use utm::model::{ForwardOptions, Layer, McOptions, Model};
+
+#[derive(Args)]
+pub struct InfoArgs {
+    /// Checkpoint (.safetensors).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Input size WxH (multiples of 32) at which to count GFLOPs.
+    #[arg(long, default_value = "640x512")]
+    size: String,
+    /// MC passes to count with dropout on (default: the checkpoint's dropout_T).
+    #[arg(long)]
+    samples: Option<usize>,
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize)> {
+    let (w, h) = s.split_once('x').unwrap_or((s, s));
+    let w: usize = w.trim().parse().with_context(|| format!("--size `{s}` is not WxH"))?;
+    let h: usize = h.trim().parse().with_context(|| format!("--size `{s}` is not WxH"))?;
+    Ok((w, h))
+}
+
+fn print_layers(title: &str, layers: &[Layer]) {
+    println!("{title}");
+    println!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", "idx", "from", "n", "params", "module", "c2");
+    for l in layers {
+        let from: Vec<String> = l
+            .from
+            .iter()
+            .map(|s| match s {
+                utm::model::Src::Input => "input".to_string(),
+                utm::model::Src::Layer(j) => j.to_string(),
+            })
+            .collect();
+        println!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", l.index, from.join(","), l.n, l.params(), l.kind, l.c2);
+    }
+}
+
+pub fn run(a: InfoArgs) -> Result<()> {
+    let ckpt = Checkpoint::from_file(&a.weights)?;
+    let model = Model::load(&ckpt)?;
+    let (w, h) = parse_size(&a.size)?;
+    let s = model.max_stride();
+    if w == 0 || h == 0 || w % s != 0 || h % s != 0 {
+        bail!("--size {w}x{h}: both sides must be positive multiples of {s}");
+    }
+    println!("checkpoint: {}", a.weights.display());
+    let cfg = &model.config;
+    println!("depth_multiple {}, width_multiple {}, {} classes ({}{})", cfg.depth_multiple, cfg.width_multiple, cfg.nc,
+        model.names.iter().take(5).cloned().collect::<Vec<_>>().join(", "), if cfg.nc > 5 { ", ..." } else { "" });
+    match &model.utm {
+        None => {
+            println!("model: plain YOLOv5 detector");
+            print_layers("layers:", &model.layers);
+        }
+        Some(u) => {
+            println!(
+                "model: UTM, fusion {} ({}), dropout p={} on layers {:?}, T={}",
+                u.fusion_method, u.fusion.label(), u.dropout_rate, u.dropout_layers, u.dropout_t
+            );
+            print_layers("thermal branch (model.0-4, reads input channel 2):", &model.layers[..u.split]);
+            print_layers("radar branch (aux_encoder.0-4, reads input channel 0):", &u.aux);
+            print_layers("neck and head (on the fused feature):", &model.layers[u.split..]);
+        }
+    }
+    println!("parameters: {} (BatchNorm folded)", model.param_count());
+    let det = frame_cost(&model, h, w, &ForwardOptions::default())?;
+    println!("GFLOPs at {w}x{h}: {:.2} deterministic (one pass)", det.conv_flops as f64 / 1e9);
+    if let Some(u) = &model.utm {
+        let t = a.samples.unwrap_or(u.dropout_t);
+        let mc = ForwardOptions { mc: Some(McOptions { samples: t, seed: 0 }) };
+        let c = frame_cost(&model, h, w, &mc)?;
+        println!(
+            "GFLOPs at {w}x{h}: {:.2} with MC dropout T={t} (layers before the first dropout once, the dropout layers batched)",
+            c.conv_flops as f64 / 1e9
+        );
+    }
+    let unused = ckpt.unused_keys();
+    println!("unused keys ({}): {}", unused.len(), if unused.is_empty() { "none".into() } else { unused.join(", ") });
+    Ok(())
+}

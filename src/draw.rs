@@ -1,0 +1,93 @@
+//! Pictures people look at: detections drawn on the frame (pseudo-RGB shown as the paper does:
+//! thermal in red and green, radar in blue) and uncertainty heatmaps of UTM's variance maps.
+
+use font8x8::{UnicodeFonts, BASIC_FONTS};
+use image::{Rgb, RgbImage};
+
+use crate::detector::Detection;
+use crate::tensor::Tensor;
+
+/// Box colours, one per class modulo the palette.
+const PALETTE: [[u8; 3]; 10] = [
+    [255, 56, 56], [255, 157, 151], [255, 112, 31], [255, 178, 29], [207, 210, 49],
+    [72, 249, 10], [146, 204, 23], [61, 219, 134], [26, 147, 52], [0, 212, 187],
+];
+
+/// A pseudo-RGB frame (R radar, G = B thermal) as the paper shows it: R = G = thermal, B = radar.
+pub fn pseudo_rgb_display(img: &RgbImage) -> RgbImage {
+    RgbImage::from_fn(img.width(), img.height(), |x, y| {
+        let [r, g, _] = img.get_pixel(x, y).0;
+        Rgb([g, g, r])
+    })
+}
+
+fn fill(img: &mut RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, c: Rgb<u8>) {
+    let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+    for y in y0.max(0)..y1.min(h) {
+        for x in x0.max(0)..x1.min(w) {
+            img.put_pixel(x as u32, y as u32, c);
+        }
+    }
+}
+
+/// Draw `text` with the 8x8 font scaled by `scale`, top-left at `(x, y)`.
+pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: i64, c: Rgb<u8>) {
+    for (i, ch) in text.chars().enumerate() {
+        let glyph = BASIC_FONTS.get(ch).unwrap_or([0; 8]);
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits & (1 << col) != 0 {
+                    let px = x + (i as i64 * 8 + col) * scale;
+                    let py = y + row as i64 * scale;
+                    fill(img, px, py, px + scale, py + scale, c);
+                }
+            }
+        }
+    }
+}
+
+/// Draw every detection: its box, and a label `name score` on a filled tab above it.
+pub fn annotate(img: &mut RgbImage, dets: &[Detection]) {
+    let t = i64::from((img.width().max(img.height()) / 320).max(2));
+    let scale = if img.width().max(img.height()) >= 640 { 2 } else { 1 };
+    for d in dets {
+        let c = Rgb(PALETTE[d.class % PALETTE.len()]);
+        let (x1, y1, x2, y2) = (d.x1.round() as i64, d.y1.round() as i64, d.x2.round() as i64, d.y2.round() as i64);
+        fill(img, x1, y1, x2, y1 + t, c);
+        fill(img, x1, y2 - t, x2, y2, c);
+        fill(img, x1, y1, x1 + t, y2, c);
+        fill(img, x2 - t, y1, x2, y2, c);
+        let label = format!("{} {:.2}", d.name, d.score);
+        let (lw, lh) = (label.len() as i64 * 8 * scale + 4, 8 * scale + 4);
+        let ly = if y1 - lh >= 0 { y1 - lh } else { y1 };
+        let lx = x1.min(i64::from(img.width()) - lw).max(0);
+        fill(img, lx, ly, lx + lw, ly + lh, c);
+        draw_text(img, lx + 2, ly + 2, &label, scale, Rgb([255, 255, 255]));
+    }
+}
+
+/// A colour map from black through red and yellow to white for `v` in [0, 1].
+fn heat(v: f32) -> Rgb<u8> {
+    let v = v.clamp(0.0, 1.0);
+    let r = (v * 3.0).min(1.0);
+    let g = (v * 3.0 - 1.0).clamp(0.0, 1.0);
+    let b = (v * 3.0 - 2.0).clamp(0.0, 1.0);
+    Rgb([(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8])
+}
+
+/// The channel mean of a (1, C, h, w) map, normalised by its maximum, scaled to `w x h` by nearest
+/// neighbour. An all-zero map (dropout off) is black.
+pub fn heatmap(map: &Tensor, width: u32, height: u32) -> RgbImage {
+    let (c, h, w) = (map.shape()[1], map.shape()[2], map.shape()[3]);
+    let mut mean = vec![0.0f32; h * w];
+    for plane in map.data().chunks(h * w) {
+        for (m, v) in mean.iter_mut().zip(plane) {
+            *m += v / c as f32;
+        }
+    }
+    let max = mean.iter().fold(0.0f32, |a, b| a.max(*b));
+    RgbImage::from_fn(width, height, |x, y| {
+        let (sx, sy) = (x as usize * w / width as usize, y as usize * h / height as usize);
+        heat(if max > 0.0 { mean[sy * w + sx] / max } else { 0.0 })
+    })
+}
