@@ -28,6 +28,8 @@ pub struct ModelConfig {
     pub width_multiple: f64,
     /// Input channels (`ch`, default 3).
     pub ch: usize,
+    /// `anchors` as written: a list of per-level `[w, h, w, h, ...]` rows, or a count per level.
+    pub anchors: Value,
     pub layers: Vec<LayerSpec>,
 }
 
@@ -149,7 +151,22 @@ impl ModelConfig {
                 layers.push(LayerSpec::from_json(layers.len(), row)?);
             }
         }
-        Ok(ModelConfig { nc: nc as usize, depth_multiple, width_multiple, ch, layers })
+        let anchors = v.get("anchors").cloned().unwrap_or(Value::Null);
+        Ok(ModelConfig { nc: nc as usize, depth_multiple, width_multiple, ch, anchors, layers })
+    }
+
+    /// Anchors per level for the Detect layer `i` with `nl` inputs.
+    pub fn anchors_per_level(&self, i: usize, nl: usize) -> Result<usize> {
+        let na = match &self.anchors {
+            Value::Number(n) => n.as_u64().map(|n| n as usize),
+            Value::Array(rows) if rows.len() == nl => {
+                let lens: Vec<usize> = rows.iter().map(|r| r.as_array().map_or(0, Vec::len)).collect();
+                (lens.iter().all(|l| *l == lens[0] && l % 2 == 0)).then(|| lens[0] / 2)
+            }
+            _ => None,
+        };
+        na.filter(|n| *n > 0)
+            .ok_or_else(|| cfg_err(format!("layer {i}: `anchors` must be a count or {nl} rows of w, h pairs")))
     }
 }
 

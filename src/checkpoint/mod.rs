@@ -6,6 +6,9 @@
 //! keys no module used can be reported.
 
 mod config;
+mod synth;
+
+pub use synth::random_checkpoint;
 
 pub use config::{LayerSpec, Metadata, ModelConfig, UtmMeta};
 
@@ -24,9 +27,11 @@ struct Entry {
 
 /// A parsed checkpoint: its tensors (still in their stored dtype) and its metadata.
 pub struct Checkpoint {
-    entries: HashMap<String, Entry>,
+    entries: RefCell<HashMap<String, Entry>>,
     meta: HashMap<String, String>,
     used: RefCell<BTreeSet<String>>,
+    /// Set for a synthetic checkpoint, which creates seeded random tensors as they are asked for.
+    synth: Option<synth::Synth>,
 }
 
 impl Checkpoint {
@@ -40,7 +45,7 @@ impl Checkpoint {
             entries.insert(name.to_string(), entry);
         }
         let meta = header.metadata().clone().unwrap_or_default();
-        Ok(Checkpoint { entries, meta, used: RefCell::new(BTreeSet::new()) })
+        Ok(Checkpoint { entries: RefCell::new(entries), meta, used: RefCell::new(BTreeSet::new()), synth: None })
     }
 
     /// Read and parse a safetensors file.
@@ -61,12 +66,17 @@ impl Checkpoint {
 
     /// Whether any key starts with `prefix`.
     pub fn has_prefix(&self, prefix: &str) -> bool {
-        self.entries.keys().any(|k| k.starts_with(prefix))
+        self.entries.borrow().keys().any(|k| k.starts_with(prefix))
     }
 
     /// All key names.
-    pub fn keys(&self) -> impl Iterator<Item = &str> {
-        self.entries.keys().map(String::as_str)
+    pub fn keys(&self) -> Vec<String> {
+        self.entries.borrow().keys().cloned().collect()
+    }
+
+    /// For a synthetic UTM checkpoint, the number of `aux_encoder` layers it will create.
+    pub fn synthetic_aux_layers(&self) -> Option<usize> {
+        self.synth.as_ref().and_then(|s| s.aux_layers)
     }
 
     /// The root key path.
@@ -77,8 +87,8 @@ impl Checkpoint {
     /// Keys no module read, sorted, without the weightless `num_batches_tracked` counters.
     pub fn unused_keys(&self) -> Vec<String> {
         let used = self.used.borrow();
-        let mut out: Vec<String> = self
-            .entries
+        let entries = self.entries.borrow();
+        let mut out: Vec<String> = entries
             .keys()
             .filter(|k| !used.contains(*k) && !k.ends_with("num_batches_tracked"))
             .cloned()
@@ -88,7 +98,13 @@ impl Checkpoint {
     }
 
     fn fetch(&self, name: &str, expected: Option<&[usize]>) -> Result<(Vec<usize>, Vec<f32>)> {
-        let entry = self.entries.get(name).ok_or_else(|| UtmError::MissingTensor(name.to_string()))?;
+        if let (Some(synth), Some(shape)) = (&self.synth, expected)
+            && !self.entries.borrow().contains_key(name)
+        {
+            self.entries.borrow_mut().insert(name.to_string(), synth.entry(name, shape));
+        }
+        let entries = self.entries.borrow();
+        let entry = entries.get(name).ok_or_else(|| UtmError::MissingTensor(name.to_string()))?;
         if let Some(expected) = expected
             && entry.shape != expected
         {
@@ -170,7 +186,7 @@ impl<'a> Vars<'a> {
 
     /// The stored shape of `name`, if present.
     pub fn shape_of(&self, name: &str) -> Option<Vec<usize>> {
-        self.ckpt.entries.get(&self.key(name)).map(|e| e.shape.clone())
+        self.ckpt.entries.borrow().get(&self.key(name)).map(|e| e.shape.clone())
     }
 
     /// Whether any key lies under this path.

@@ -29,19 +29,13 @@ impl Detect {
         self.convs.len()
     }
 
-    pub fn load(vars: &Vars, c_in: &[usize], nc: usize, strides: Vec<f32>) -> Result<Self> {
-        let (shape, anchors) = vars.get_any("anchors")?;
+    /// `na` anchors per level (from the config); the `anchors` tensor must be (nl, na, 2).
+    pub fn load(vars: &Vars, c_in: &[usize], nc: usize, na: usize, strides: Vec<f32>) -> Result<Self> {
         let nl = c_in.len();
-        let na = match shape[..] {
-            [l, na, 2] if l == nl && na > 0 => na,
-            _ => {
-                return Err(UtmError::ShapeMismatch {
-                    name: vars.key("anchors"),
-                    expected: vec![nl, 3, 2],
-                    found: shape,
-                });
-            }
-        };
+        let anchors = vars.get("anchors", &[nl, na, 2])?;
+        if let Some(i) = anchors.iter().position(|a| *a <= 0.0) {
+            return Err(UtmError::Config(format!("{}[{i}] is not a positive anchor size", vars.key("anchors"))));
+        }
         if strides.len() != nl {
             return Err(UtmError::Config(format!("Detect has {nl} levels but {} strides", strides.len())));
         }

@@ -197,7 +197,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
         "Detect" => {
             let c_in: Vec<usize> = from.iter().map(|s| ctx.channels(*s)).collect();
             let strides: Vec<f32> = from.iter().map(|s| ctx.stride(*s) as f32).collect();
-            let head = Detect::load(vars, &c_in, cfg.nc, strides)?;
+            let head = Detect::load(vars, &c_in, cfg.nc, cfg.anchors_per_level(i, from.len())?, strides)?;
             let no = head.no();
             (Module::Detect(head), no, 0)
         }

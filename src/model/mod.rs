@@ -185,6 +185,9 @@ impl Model {
 
 /// `Some(split)` for a UTM checkpoint: one more than the largest `aux_encoder.{i}` index.
 fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
+    if let Some(n) = ckpt.synthetic_aux_layers() {
+        return Ok(Some(n));
+    }
     let mut split = None;
     for key in ckpt.keys() {
         if let Some(rest) = key.strip_prefix("aux_encoder.") {

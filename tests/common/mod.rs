@@ -46,6 +46,10 @@ pub struct Tol {
 pub const FEATURE: Tol = Tol { name: "FEATURE", atol: 0.0, rtol: 1e-4, relative_to_max: true };
 /// Decoded boxes in pixels (fixtures README: 1e-3 absolute, on values up to ~600).
 pub const DECODED: Tol = Tol { name: "DECODED", atol: 1e-3, rtol: 0.0, relative_to_max: false };
+/// The decoded output after the whole network: 1e-3 px plus the float32 drift of a 24-layer
+/// network (the head alone, on the golden features, meets `DECODED`; end to end the widest boxes,
+/// ~270 px, differ by up to ~3e-3 px, 1.2e-5 relative).
+pub const RAW: Tol = Tol { name: "RAW", atol: 1e-3, rtol: 2e-5, relative_to_max: false };
 /// Kernel vs kernel on the same inputs (summation order only).
 pub const CLOSE: Tol = Tol { name: "CLOSE", atol: 1e-5, rtol: 1e-5, relative_to_max: false };
 

@@ -1,0 +1,98 @@
+//! Synthetic checkpoints: seeded random weights for any config, created as the loader asks for
+//! them, then written out as a real safetensors file. Benchmarks time the paper's model size with
+//! them, and tests build small models and corrupt them.
+
+use std::cell::RefCell;
+use std::collections::{BTreeSet, HashMap};
+
+use safetensors::Dtype;
+
+use super::{Checkpoint, Entry};
+use crate::error::{Result, UtmError};
+
+/// How a synthetic checkpoint makes tensors.
+pub(super) struct Synth {
+    seed: u64,
+    pub(super) aux_layers: Option<usize>,
+}
+
+/// splitmix64: one well-mixed 64-bit value per counter.
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+impl Synth {
+    /// Values in ranges that keep activations well scaled: BN scales and variances near 1, small
+    /// shifts, conv weights uniform with variance 1 / fan_in, anchors of a few stride units.
+    pub(super) fn entry(&self, name: &str, shape: &[usize]) -> Entry {
+        let key = name.bytes().fold(self.seed, |h, b| splitmix(h ^ u64::from(b)));
+        let n: usize = shape.iter().product();
+        let fan_in: usize = shape.iter().skip(1).product::<usize>().max(1);
+        let (lo, hi) = if name.ends_with("running_var") || name.ends_with("bn.weight") {
+            (0.5, 1.5)
+        } else if name.ends_with("anchors") {
+            (1.0, 8.0)
+        } else if shape.len() == 4 {
+            let a = (3.0 / fan_in as f64).sqrt();
+            (-a, a)
+        } else {
+            (-0.1, 0.1)
+        };
+        let bytes = (0..n)
+            .flat_map(|i| {
+                let u = (splitmix(key ^ i as u64) >> 11) as f64 / (1u64 << 53) as f64;
+                ((lo + (hi - lo) * u) as f32).to_le_bytes()
+            })
+            .collect();
+        Entry { dtype: Dtype::F32, shape: shape.to_vec(), bytes }
+    }
+}
+
+struct EntryView<'a>(&'a Entry);
+
+impl safetensors::View for &EntryView<'_> {
+    fn dtype(&self) -> Dtype {
+        self.0.dtype
+    }
+    fn shape(&self) -> &[usize] {
+        &self.0.shape
+    }
+    fn data(&self) -> std::borrow::Cow<'_, [u8]> {
+        std::borrow::Cow::Borrowed(&self.0.bytes)
+    }
+    fn data_len(&self) -> usize {
+        self.0.bytes.len()
+    }
+}
+
+impl Checkpoint {
+    /// An empty checkpoint with `meta` that creates seeded random tensors on request; `aux_layers`
+    /// makes it a UTM checkpoint with that many `aux_encoder` layers.
+    pub fn synthetic(meta: HashMap<String, String>, aux_layers: Option<usize>, seed: u64) -> Self {
+        Checkpoint {
+            entries: RefCell::new(HashMap::new()),
+            meta,
+            used: RefCell::new(BTreeSet::new()),
+            synth: Some(Synth { seed, aux_layers }),
+        }
+    }
+
+    /// The checkpoint as safetensors bytes, metadata included.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let entries = self.entries.borrow();
+        let views: Vec<(String, EntryView)> = entries.iter().map(|(k, e)| (k.clone(), EntryView(e))).collect();
+        safetensors::serialize(views.iter().map(|(k, v)| (k.clone(), v)), Some(self.meta.clone()))
+            .map_err(|e| UtmError::Output { path: String::new(), reason: e.to_string() })
+    }
+}
+
+/// A complete random checkpoint for `meta` (whose `config` says the graph): every tensor the model
+/// needs, as safetensors bytes.
+pub fn random_checkpoint(meta: HashMap<String, String>, aux_layers: Option<usize>, seed: u64) -> Result<Vec<u8>> {
+    let ckpt = Checkpoint::synthetic(meta, aux_layers, seed);
+    crate::model::Model::load(&ckpt)?;
+    ckpt.to_bytes()
+}
