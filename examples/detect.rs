@@ -1,0 +1,28 @@
+//! Embedding utm: load a checkpoint, detect on a frame, read the uncertainty maps.
+//!
+//! `cargo run --release --example detect -- CHECKPOINT IMAGE`
+
+use utm::{DetectParams, Detector, Device, Frame};
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [weights, image] = &args[..] else {
+        anyhow::bail!("usage: detect CHECKPOINT IMAGE");
+    };
+    let mut detector = Detector::from_file(weights.as_ref(), Device::Auto)?;
+    let frame = Frame::from_path(image.as_ref())?;
+    let mut params = DetectParams::default();
+    if detector.is_utm() {
+        // Test-time MC dropout with the checkpoint's T, so the variance maps are informative.
+        params.mc = Some(detector.mc_options(None, 0)?);
+    }
+    let out = detector.detect(&frame, &params)?;
+    for d in &out.detections {
+        println!("{:<10} {:.3} [{:.0}, {:.0}, {:.0}, {:.0}]", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
+    }
+    if let Some(u) = &out.uncertainty {
+        let mean = |t: &utm::Tensor| t.data().iter().sum::<f32>() / t.len() as f32;
+        println!("mean variance: thermal {:.3e}, radar {:.3e}", mean(&u.main_var), mean(&u.aux_var));
+    }
+    Ok(())
+}
