@@ -126,3 +126,20 @@ fn cli_detect_on_sensor_files() {
     assert_eq!(image::open(&save).unwrap().width(), 640);
     assert_eq!(image::open(&heat).unwrap().width(), 1280);
 }
+
+#[test]
+fn thermal_frames_from_png_and_tiff_files() {
+    let dir = std::env::temp_dir().join(format!("utm-thermal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let raw: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_fn(4, 2, |x, y| Luma([(x * 1000 + y * 100) as u16]));
+    for ext in ["png", "tiff"] {
+        let path = dir.join(format!("t16.{ext}"));
+        raw.save(&path).unwrap();
+        let g = utm::pre::thermal::read_thermal(&path, None).unwrap();
+        assert_eq!((g.width(), g.height()), (4, 2));
+        assert_eq!((g.as_raw()[0], g.as_raw()[7]), (0, 255), "{ext}: min-max scaled");
+        let path8 = dir.join(format!("t8.{ext}"));
+        GrayImage::from_fn(4, 2, |x, _| Luma([x as u8 * 10])).save(&path8).unwrap();
+        assert_eq!(utm::pre::thermal::read_thermal(&path8, None).unwrap().as_raw()[..4], [0, 10, 20, 30], "{ext}: 8-bit as stored");
+    }
+}
