@@ -58,6 +58,10 @@ pub enum UtmError {
     #[error("backend unavailable: {0}")]
     Backend(String),
 
+    /// The GPU reported an error (validation, out of memory, device lost) or a limit was exceeded.
+    #[error("GPU: {0}")]
+    Gpu(String),
+
     /// Writing an output (dump, picture) failed.
     #[error("output `{path}`: {reason}")]
     Output { path: String, reason: String },

@@ -12,6 +12,7 @@
 pub mod backend;
 pub mod checkpoint;
 pub mod error;
+pub mod gpu;
 pub mod model;
 pub mod post;
 pub mod pre;

@@ -8,7 +8,7 @@
 mod config;
 mod synth;
 
-pub use synth::random_checkpoint;
+pub use synth::{random_checkpoint, yolov5_meta};
 
 pub use config::{LayerSpec, Metadata, ModelConfig, UtmMeta};
 

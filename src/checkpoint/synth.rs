@@ -96,3 +96,34 @@ pub fn random_checkpoint(meta: HashMap<String, String>, aux_layers: Option<usize
     crate::model::Model::load(&ckpt)?;
     ckpt.to_bytes()
 }
+
+/// The YOLOv5 v6.0 graph (`yolov5{n,s,m,l,x}.yaml` with the given multiples) as checkpoint metadata,
+/// with `nc` classes; `fusion` makes it UTM with the paper's dropout settings (p 0.2 on layers 3 and
+/// 4, T 5). With [`random_checkpoint`] it gives models of any published size for tests and benchmarks.
+pub fn yolov5_meta(depth_multiple: f64, width_multiple: f64, nc: usize, fusion: Option<&str>) -> HashMap<String, String> {
+    let config = format!(
+        r#"{{"nc": {nc}, "depth_multiple": {depth_multiple}, "width_multiple": {width_multiple},
+        "anchors": [[10, 13, 16, 30, 33, 23], [30, 61, 62, 45, 59, 119], [116, 90, 156, 198, 373, 326]],
+        "backbone": [[-1, 1, "Conv", [64, 6, 2, 2]], [-1, 1, "Conv", [128, 3, 2]], [-1, 3, "C3", [128]],
+          [-1, 1, "Conv", [256, 3, 2]], [-1, 6, "C3", [256]], [-1, 1, "Conv", [512, 3, 2]], [-1, 9, "C3", [512]],
+          [-1, 1, "Conv", [1024, 3, 2]], [-1, 3, "C3", [1024]], [-1, 1, "SPPF", [1024, 5]]],
+        "head": [[-1, 1, "Conv", [512, 1, 1]], [-1, 1, "nn.Upsample", ["None", 2, "nearest"]], [[-1, 6], 1, "Concat", [1]],
+          [-1, 3, "C3", [512, false]], [-1, 1, "Conv", [256, 1, 1]], [-1, 1, "nn.Upsample", ["None", 2, "nearest"]],
+          [[-1, 4], 1, "Concat", [1]], [-1, 3, "C3", [256, false]], [-1, 1, "Conv", [256, 3, 2]], [[-1, 14], 1, "Concat", [1]],
+          [-1, 3, "C3", [512, false]], [-1, 1, "Conv", [512, 3, 2]], [[-1, 10], 1, "Concat", [1]], [-1, 3, "C3", [1024, false]],
+          [[17, 20, 23], 1, "Detect", ["nc", "anchors"]]]}}"#
+    );
+    let names: Vec<String> = (0..nc).map(|i| if i == 0 { "\"person\"".to_string() } else { format!("\"class{i}\"") }).collect();
+    let mut meta = HashMap::from([
+        ("config".to_string(), config),
+        ("stride".to_string(), "[8, 16, 32]".to_string()),
+        ("names".to_string(), format!("[{}]", names.join(", "))),
+    ]);
+    if let Some(f) = fusion {
+        meta.insert("fusion_method".into(), f.into());
+        meta.insert("dropout_rate".into(), "0.2".into());
+        meta.insert("dropout_on_layer".into(), "[3, 4]".into());
+        meta.insert("dropout_T".into(), "5".into());
+    }
+    meta
+}

@@ -6,37 +6,18 @@ use std::collections::HashMap;
 
 use safetensors::{Dtype, SafeTensors};
 
-/// The YOLOv5 v6 graph at a tiny width (channels 8..128) with `nc` classes.
-pub fn tiny_config(nc: usize) -> String {
-    format!(
-        r#"{{"nc": {nc}, "depth_multiple": 0.33, "width_multiple": 0.125,
-        "anchors": [[10, 13, 16, 30, 33, 23], [30, 61, 62, 45, 59, 119], [116, 90, 156, 198, 373, 326]],
-        "backbone": [[-1, 1, "Conv", [64, 6, 2, 2]], [-1, 1, "Conv", [128, 3, 2]], [-1, 3, "C3", [128]],
-          [-1, 1, "Conv", [256, 3, 2]], [-1, 6, "C3", [256]], [-1, 1, "Conv", [512, 3, 2]], [-1, 9, "C3", [512]],
-          [-1, 1, "Conv", [1024, 3, 2]], [-1, 3, "C3", [1024]], [-1, 1, "SPPF", [1024, 5]]],
-        "head": [[-1, 1, "Conv", [512, 1, 1]], [-1, 1, "nn.Upsample", ["None", 2, "nearest"]], [[-1, 6], 1, "Concat", [1]],
-          [-1, 3, "C3", [512, false]], [-1, 1, "Conv", [256, 1, 1]], [-1, 1, "nn.Upsample", ["None", 2, "nearest"]],
-          [[-1, 4], 1, "Concat", [1]], [-1, 3, "C3", [256, false]], [-1, 1, "Conv", [256, 3, 2]], [[-1, 14], 1, "Concat", [1]],
-          [-1, 3, "C3", [512, false]], [-1, 1, "Conv", [512, 3, 2]], [[-1, 10], 1, "Concat", [1]], [-1, 3, "C3", [1024, false]],
-          [[17, 20, 23], 1, "Detect", ["nc", "anchors"]]]}}"#
-    )
-}
-
+/// The YOLOv5 v6 graph at a tiny width (channels 8..128) with `nc` classes (class names c0, c1, ...).
 pub fn plain_meta(nc: usize) -> HashMap<String, String> {
+    let mut m = utm::checkpoint::yolov5_meta(0.33, 0.125, nc, None);
     let names: Vec<String> = (0..nc).map(|i| format!("\"c{i}\"")).collect();
-    HashMap::from([
-        ("config".to_string(), tiny_config(nc)),
-        ("stride".to_string(), "[8, 16, 32]".to_string()),
-        ("names".to_string(), format!("[{}]", names.join(", "))),
-    ])
+    m.insert("names".into(), format!("[{}]", names.join(", ")));
+    m
 }
 
 pub fn utm_meta(nc: usize, fusion: &str) -> HashMap<String, String> {
-    let mut m = plain_meta(nc);
-    m.insert("fusion_method".into(), fusion.into());
-    m.insert("dropout_rate".into(), "0.2".into());
-    m.insert("dropout_on_layer".into(), "[3, 4]".into());
-    m.insert("dropout_T".into(), "5".into());
+    let mut m = utm::checkpoint::yolov5_meta(0.33, 0.125, nc, Some(fusion));
+    let names: Vec<String> = (0..nc).map(|i| format!("\"c{i}\"")).collect();
+    m.insert("names".into(), format!("[{}]", names.join(", ")));
     m
 }
 

@@ -1,0 +1,139 @@
+// conv2d.wgsl: convolution as an implicit GEMM, out[b, m, n] = sum_k W[m, k] * X[b, k, n], with
+// m an output channel, n = oy * ow + ox an output pixel and k = (ci * K + ky) * K + kx. One workgroup
+// computes a 64 x 64 tile of (m, n) for one input batch item; each of its 16 x 16 invocations
+// accumulates 4 x 4 outputs (rows ty + 16 i, columns tx + 16 j), staging 16-deep slices of W and of the
+// on-the-fly im2col of X in workgroup memory. The epilogue, per output pass: inverted dropout from the
+// counter hash (before the bias), the folded bias, SiLU, the residual.
+
+struct Params {
+    c1: u32, h: u32, w: u32, c2: u32,
+    oh: u32, ow: u32, k: u32, s: u32,
+    p: u32, n_in: u32, passes: u32, act: u32,
+    residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
+    scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<uniform> frame: Frame;
+@group(0) @binding(2) var<storage, read> xs: array<f32>;
+@group(0) @binding(3) var<storage, read> weight: array<f32>;
+@group(0) @binding(4) var<storage, read> bias: array<f32>;
+@group(0) @binding(5) var<storage, read> res: array<f32>;
+@group(0) @binding(6) var<storage, read_write> ys: array<f32>;
+
+const TM: u32 = 64u;
+const TN: u32 = 64u;
+const TK: u32 = 16u;
+
+var<workgroup> a_tile: array<f32, 1024>; // [TK][TM]
+var<workgroup> b_tile: array<f32, 1024>; // [TK][TN]
+
+fn load_x(b: u32, kk: u32, n: u32) -> f32 {
+    let kk2 = params.k * params.k;
+    let ci = kk / kk2;
+    let r = kk % kk2;
+    let ky = r / params.k;
+    let kx = r % params.k;
+    let oy = n / params.ow;
+    let ox = n % params.ow;
+    let iy = i32(oy * params.s + ky) - i32(params.p);
+    let ix = i32(ox * params.s + kx) - i32(params.p);
+    if (iy < 0 || ix < 0 || iy >= i32(params.h) || ix >= i32(params.w)) {
+        return 0.0;
+    }
+    return xs[((b * params.c1 + ci) * params.h + u32(iy)) * params.w + u32(ix)];
+}
+
+@compute @workgroup_size(16, 16, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_id) lid: vec3<u32>) {
+    let g = group_index(wid, nwg);
+    if (g >= params.total) {
+        return;
+    }
+    let tn = g % params.tiles_n;
+    let tm = (g / params.tiles_n) % params.tiles_m;
+    let b = g / (params.tiles_n * params.tiles_m);
+    let kdim = params.c1 * params.k * params.k;
+    let npix = params.oh * params.ow;
+    let t = lid.y * 16u + lid.x;
+    var acc: array<f32, 16>;
+    for (var i = 0u; i < 16u; i++) {
+        acc[i] = 0.0;
+    }
+    for (var k0 = 0u; k0 < kdim; k0 += TK) {
+        // 1024 values of each tile, 4 per invocation.
+        for (var e = 0u; e < 4u; e++) {
+            let idx = t + e * 256u;
+            let kk = idx / TM;
+            let mm = idx % TM;
+            let m = tm * TM + mm;
+            let kg = k0 + kk;
+            var av = 0.0;
+            if (m < params.c2 && kg < kdim) {
+                av = weight[m * kdim + kg];
+            }
+            a_tile[kk * TM + mm] = av;
+            let nn = idx % TN;
+            let n = tn * TN + nn;
+            var bv = 0.0;
+            if (n < npix && kg < kdim) {
+                bv = load_x(b, kg, n);
+            }
+            b_tile[kk * TN + nn] = bv;
+        }
+        workgroupBarrier();
+        for (var kk = 0u; kk < TK; kk++) {
+            var av: array<f32, 4>;
+            var bv: array<f32, 4>;
+            for (var i = 0u; i < 4u; i++) {
+                av[i] = a_tile[kk * TM + lid.y + 16u * i];
+                bv[i] = b_tile[kk * TN + lid.x + 16u * i];
+            }
+            for (var i = 0u; i < 4u; i++) {
+                for (var j = 0u; j < 4u; j++) {
+                    acc[i * 4u + j] += av[i] * bv[j];
+                }
+            }
+        }
+        workgroupBarrier();
+    }
+    // A shared (batch-1) input feeds every pass; otherwise batch item b is pass b.
+    var first = b;
+    var last = b + 1u;
+    if (params.n_in == 1u) {
+        first = 0u;
+        last = params.passes;
+    }
+    for (var pass_i = first; pass_i < last; pass_i++) {
+        let key = stream_key(frame.seed, pass_i, params.branch_conv);
+        for (var i = 0u; i < 4u; i++) {
+            let m = tm * TM + lid.y + 16u * i;
+            if (m >= params.c2) {
+                continue;
+            }
+            for (var j = 0u; j < 4u; j++) {
+                let n = tn * TN + lid.x + 16u * j;
+                if (n >= npix) {
+                    continue;
+                }
+                let e = m * npix + n;
+                var v = acc[i * 4u + j];
+                if (params.dropout != 0u) {
+                    v = select(0.0, v * params.scale, keep(key, e, params.threshold));
+                }
+                v += bias[m];
+                if (params.act != 0u) {
+                    v = silu(v);
+                }
+                let per = params.c2 * npix;
+                if (params.residual == 1u) {
+                    v += res[e];
+                } else if (params.residual == 2u) {
+                    v += res[pass_i * per + e];
+                }
+                ys[pass_i * per + e] = v;
+            }
+        }
+    }
+}

@@ -1,0 +1,32 @@
+// copy_channels.wgsl: one invocation per output element copies channels [c0, c0 + c) of a source
+// (batch 1 broadcast over the passes, or one item per pass) into channels [off, off + c) of the
+// destination: channel take, and Concat into its slice of the output.
+
+struct Params {
+    len: u32,       // n * c * plane: the elements written
+    plane: u32,
+    c: u32,         // channels copied
+    c_src: u32,     // channels of the source
+    c0: u32,        // first source channel
+    c_dst: u32,     // channels of the destination
+    off: u32,       // first destination channel
+    src_batch: u32, // 1: broadcast, else per pass
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> src: array<f32>;
+@group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = group_index(wid, nwg) * 64u + li;
+    if (i >= params.len) {
+        return;
+    }
+    let e = i % params.plane;
+    let c = (i / params.plane) % params.c;
+    let n = i / (params.plane * params.c);
+    let ns = select(n, 0u, params.src_batch == 1u);
+    dst[((n * params.c_dst) + params.off + c) * params.plane + e] = src[((ns * params.c_src) + params.c0 + c) * params.plane + e];
+}

@@ -1,0 +1,30 @@
+// eltwise.wgsl: one invocation per element: op 0 sigmoid(a), 1 a + b, 2 a * b.
+
+struct Params {
+    len: u32,
+    op: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> a: array<f32>;
+@group(0) @binding(2) var<storage, read> b: array<f32>;
+@group(0) @binding(3) var<storage, read_write> out: array<f32>;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = group_index(wid, nwg) * 64u + li;
+    if (i >= params.len) {
+        return;
+    }
+    let x = a[i];
+    if (params.op == 0u) {
+        out[i] = sigmoid(x);
+    } else if (params.op == 1u) {
+        out[i] = x + b[i];
+    } else {
+        out[i] = x * b[i];
+    }
+}

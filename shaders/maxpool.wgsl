@@ -1,0 +1,36 @@
+// maxpool.wgsl: one invocation per output element: the max over a k x k window, stride 1,
+// padding k / 2 that never wins (SPPF's pools).
+
+struct Params {
+    len: u32,
+    h: u32,
+    w: u32,
+    r: u32, // k / 2
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> xs: array<f32>;
+@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = group_index(wid, nwg) * 64u + li;
+    if (i >= params.len) {
+        return;
+    }
+    let x = i % params.w;
+    let y = (i / params.w) % params.h;
+    let base = i - y * params.w - x;
+    let y0 = u32(max(i32(y) - i32(params.r), 0));
+    let y1 = min(y + params.r + 1u, params.h);
+    let x0 = u32(max(i32(x) - i32(params.r), 0));
+    let x1 = min(x + params.r + 1u, params.w);
+    var m = xs[base + y0 * params.w + x0];
+    for (var yy = y0; yy < y1; yy++) {
+        for (var xx = x0; xx < x1; xx++) {
+            m = max(m, xs[base + yy * params.w + xx]);
+        }
+    }
+    ys[i] = m;
+}

@@ -1,0 +1,35 @@
+// mean_var.wgsl: one invocation per element of one pass: the mean over the T passes and the
+// unbiased variance (divide by T - 1; exactly 0 when T = 1), two-pass as the CPU reference.
+
+struct Params {
+    len: u32, // elements per pass
+    t: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> xs: array<f32>;
+@group(0) @binding(2) var<storage, read_write> mean: array<f32>;
+@group(0) @binding(3) var<storage, read_write> var_out: array<f32>;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = group_index(wid, nwg) * 64u + li;
+    if (i >= params.len) {
+        return;
+    }
+    var s = 0.0;
+    for (var p = 0u; p < params.t; p++) {
+        s += xs[p * params.len + i];
+    }
+    let m = s / f32(params.t);
+    var q = 0.0;
+    for (var p = 0u; p < params.t; p++) {
+        let d = xs[p * params.len + i] - m;
+        q += d * d;
+    }
+    mean[i] = m;
+    var_out[i] = select(0.0, q / f32(max(params.t, 2u) - 1u), params.t > 1u);
+}

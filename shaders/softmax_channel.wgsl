@@ -1,0 +1,34 @@
+// softmax_channel.wgsl: one invocation per (n, position): softmax over the channels there.
+
+struct Params {
+    len: u32, // n * plane
+    c: u32,
+    plane: u32,
+    pad0: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> xs: array<f32>;
+@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let i = group_index(wid, nwg) * 64u + li;
+    if (i >= params.len) {
+        return;
+    }
+    let e = i % params.plane;
+    let base = (i / params.plane) * params.c * params.plane + e;
+    var m = -3.4028235e38;
+    for (var c = 0u; c < params.c; c++) {
+        m = max(m, xs[base + c * params.plane]);
+    }
+    var s = 0.0;
+    for (var c = 0u; c < params.c; c++) {
+        s += exp(xs[base + c * params.plane] - m);
+    }
+    for (var c = 0u; c < params.c; c++) {
+        ys[base + c * params.plane] = exp(xs[base + c * params.plane] - m) / s;
+    }
+}

@@ -1,0 +1,91 @@
+//! Launcher of `shaders/conv2d.wgsl`: the convolution with its epilogue (dropout mask from the
+//! counter hash, folded bias, SiLU, residual).
+
+use crate::backend::Epilogue;
+use crate::error::{Result, UtmError};
+use crate::gpu::kernels::Kernel;
+use crate::gpu::plan::{GpuTensor, Recorder};
+use crate::model::ConvBlock;
+use crate::rng;
+
+/// Output tile of one workgroup: 64 output channels by 64 output pixels.
+pub const TILE: usize = 64;
+
+/// Mirrors `Params` of conv2d.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ConvParams {
+    pub c1: u32,
+    pub h: u32,
+    pub w: u32,
+    pub c2: u32,
+    pub oh: u32,
+    pub ow: u32,
+    pub k: u32,
+    pub s: u32,
+    pub p: u32,
+    pub n_in: u32,
+    pub passes: u32,
+    pub act: u32,
+    pub residual: u32,
+    pub dropout: u32,
+    pub branch_conv: u32,
+    pub threshold: u32,
+    pub scale: f32,
+    pub tiles_n: u32,
+    pub tiles_m: u32,
+    pub total: u32,
+}
+
+pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
+    let (n, c1, h, w) = xs.dims4()?;
+    if c1 != c.c1 {
+        return Err(UtmError::Input(format!("{}: input has {c1} channels, expected {}", c.name, c.c1)));
+    }
+    let (oh, ow) = c.out_hw(h, w)?;
+    let passes = match epi.dropout {
+        Some(d) if n != 1 && n != d.passes => {
+            return Err(UtmError::Input(format!("{}: batch {n} does not match {} passes", c.name, d.passes)));
+        }
+        Some(d) => d.passes,
+        None => n,
+    };
+    let residual = match epi.residual {
+        None => 0,
+        Some(r) if r.shape == [1, c.c2, oh, ow] && passes >= 1 => 1,
+        Some(r) if r.shape == [passes, c.c2, oh, ow] => 2,
+        Some(r) => return Err(UtmError::Input(format!("{}: residual {:?} does not fit the output", c.name, r.shape))),
+    };
+    let out = rec.tensor(&c.name, vec![passes, c.c2, oh, ow])?;
+    let weight = rec.ctx.weights(&format!("{}.weight", c.name), &c.weight)?;
+    let bias = rec.ctx.weights(&format!("{}.bias", c.name), &c.bias)?;
+    let (tiles_n, tiles_m) = ((oh * ow).div_ceil(TILE), c.c2.div_ceil(TILE));
+    let total = tiles_n * tiles_m * n;
+    let d = epi.dropout;
+    let params = ConvParams {
+        c1: c1 as u32,
+        h: h as u32,
+        w: w as u32,
+        c2: c.c2 as u32,
+        oh: oh as u32,
+        ow: ow as u32,
+        k: c.k as u32,
+        s: c.s as u32,
+        p: c.p as u32,
+        n_in: n as u32,
+        passes: passes as u32,
+        act: u32::from(c.act),
+        residual,
+        dropout: u32::from(d.is_some()),
+        branch_conv: d.map_or(0, |d| (d.branch << 16) | (d.conv & 0xffff)),
+        threshold: d.map_or(0, |d| rng::threshold(d.p)),
+        scale: d.map_or(1.0, |d| 1.0f32 / (1.0f32 - d.p)),
+        tiles_n: tiles_n as u32,
+        tiles_m: tiles_m as u32,
+        total: total as u32,
+    };
+    let res = epi.residual.map_or(&rec.dummy, |r| &r.buf).clone();
+    let frame = rec.frame.clone();
+    rec.step(Kernel::Conv2d, c.name.clone(), &params, &[&frame, &xs.buf, &weight, &bias, &res, &out.buf], total as u32)?;
+    Ok(out)
+}

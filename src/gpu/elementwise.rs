@@ -1,0 +1,125 @@
+//! Launchers of the one-invocation-per-element kernels: `eltwise.wgsl` (sigmoid, add, mul),
+//! `copy_channels.wgsl` (channel take and Concat), `maxpool.wgsl` and `upsample.wgsl`.
+
+use crate::error::{Result, UtmError};
+use crate::gpu::kernels::Kernel;
+use crate::gpu::plan::{GpuTensor, Recorder};
+
+/// Invocations per workgroup of these kernels.
+pub const WG: usize = 64;
+
+/// The elementwise operations of `eltwise.wgsl`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    Sigmoid = 0,
+    Add = 1,
+    Mul = 2,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct EltParams {
+    len: u32,
+    op: u32,
+    pad: [u32; 2],
+}
+
+fn groups(len: usize) -> u32 {
+    len.div_ceil(WG) as u32
+}
+
+pub fn binary(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, op: Op) -> Result<GpuTensor> {
+    if a.shape != b.shape {
+        return Err(UtmError::Input(format!("elementwise op on shapes {:?} and {:?}", a.shape, b.shape)));
+    }
+    let out = rec.tensor("eltwise", a.shape.clone())?;
+    let params = EltParams { len: a.len() as u32, op: op as u32, pad: [0; 2] };
+    rec.step(Kernel::Eltwise, format!("{op:?}"), &params, &[&a.buf, &b.buf, &out.buf], groups(a.len()))?;
+    Ok(out)
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct CopyParams {
+    len: u32,
+    plane: u32,
+    c: u32,
+    c_src: u32,
+    c0: u32,
+    c_dst: u32,
+    off: u32,
+    src_batch: u32,
+}
+
+fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: &GpuTensor, off: usize, label: &str) -> Result<()> {
+    let (ns, cs, h, w) = src.dims4()?;
+    let (nd, cd, _, _) = dst.dims4()?;
+    let len = nd * c * h * w;
+    let params = CopyParams {
+        len: len as u32,
+        plane: (h * w) as u32,
+        c: c as u32,
+        c_src: cs as u32,
+        c0: c0 as u32,
+        c_dst: cd as u32,
+        off: off as u32,
+        src_batch: ns as u32,
+    };
+    rec.step(Kernel::CopyChannels, label.to_string(), &params, &[&src.buf, &dst.buf], groups(len))
+}
+
+pub fn take_channel(rec: &mut Recorder, xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
+    let (n, cs, h, w) = xs.dims4()?;
+    if c >= cs {
+        return Err(UtmError::Input(format!("channel {c} of a {cs}-channel tensor")));
+    }
+    let out = rec.tensor("channel", vec![n, 1, h, w])?;
+    copy_channels(rec, xs, c, 1, &out, 0, "take channel")?;
+    Ok(out)
+}
+
+pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
+    let first = xs.first().ok_or_else(|| UtmError::Input("concat of nothing".into()))?;
+    let (_, _, h, w) = first.dims4()?;
+    let n = xs.iter().map(|x| x.shape[0]).max().unwrap_or(1);
+    let mut c_total = 0;
+    for x in xs {
+        let (xn, xc, xh, xw) = x.dims4()?;
+        if (xh, xw) != (h, w) || (xn != 1 && xn != n) {
+            return Err(UtmError::Input(format!("concat of {:?} with {:?}", first.shape, x.shape)));
+        }
+        c_total += xc;
+    }
+    let out = rec.tensor("concat", vec![n, c_total, h, w])?;
+    let mut off = 0;
+    for x in xs {
+        copy_channels(rec, x, 0, x.shape[1], &out, off, "concat")?;
+        off += x.shape[1];
+    }
+    Ok(out)
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct SpatialParams {
+    len: u32,
+    h: u32,
+    w: u32,
+    r: u32,
+}
+
+pub fn max_pool(rec: &mut Recorder, xs: &GpuTensor, k: usize) -> Result<GpuTensor> {
+    let (n, c, h, w) = xs.dims4()?;
+    let out = rec.tensor("maxpool", vec![n, c, h, w])?;
+    let params = SpatialParams { len: xs.len() as u32, h: h as u32, w: w as u32, r: (k / 2) as u32 };
+    rec.step(Kernel::MaxPool, "maxpool".into(), &params, &[&xs.buf, &out.buf], groups(xs.len()))?;
+    Ok(out)
+}
+
+pub fn upsample2(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
+    let (n, c, h, w) = xs.dims4()?;
+    let out = rec.tensor("upsample", vec![n, c, 2 * h, 2 * w])?;
+    let params = SpatialParams { len: out.len() as u32, h: h as u32, w: w as u32, r: 0 };
+    rec.step(Kernel::Upsample, "upsample".into(), &params, &[&xs.buf, &out.buf], groups(out.len()))?;
+    Ok(out)
+}
