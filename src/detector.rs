@@ -13,8 +13,11 @@
 
 use std::path::Path;
 
+use std::collections::HashMap;
+
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
+use crate::gpu::{GpuContext, Plan, PlanRequest};
 use crate::checkpoint::Checkpoint;
 use crate::error::{Result, UtmError};
 use crate::model::{ForwardOptions, McOptions, Model};
@@ -53,11 +56,13 @@ pub struct DetectParams {
     pub size: u32,
     /// Test-time MC dropout (UTM only); `None` runs the deterministic single pass.
     pub mc: Option<McOptions>,
+    /// Also return the whole decoded output (on the GPU only the candidates are read back otherwise).
+    pub keep_raw: bool,
 }
 
 impl Default for DetectParams {
     fn default() -> Self {
-        DetectParams { nms: NmsParams::DETECT, size: 640, mc: None }
+        DetectParams { nms: NmsParams::DETECT, size: 640, mc: None, keep_raw: false }
     }
 }
 
@@ -94,16 +99,31 @@ pub struct Detections {
     pub input_boxes: Vec<crate::post::Box2>,
     /// The network input (1, 3, H, W).
     pub input: Tensor,
-    /// The decoded Detect output (1, rows, 5 + nc) in input pixels.
-    pub raw: Tensor,
+    /// The decoded Detect output (1, rows, 5 + nc) in input pixels, when `keep_raw` asked for it.
+    pub raw: Option<Tensor>,
     pub letterbox: Letterbox,
     pub uncertainty: Option<Uncertainty>,
+}
+
+/// Where a detector runs.
+enum Engine {
+    Cpu(Cpu),
+    Gpu { ctx: Box<GpuContext>, plans: HashMap<PlanKey, Plan> },
+}
+
+/// One plan per input size, dropout setting and readback request.
+#[derive(Clone, PartialEq, Eq, Hash)]
+struct PlanKey {
+    h: usize,
+    w: usize,
+    samples: Option<usize>,
+    req: PlanRequest,
 }
 
 /// A loaded model bound to a backend.
 pub struct Detector {
     model: Model,
-    cpu: Cpu,
+    engine: Engine,
     notice: Option<String>,
 }
 
@@ -119,12 +139,17 @@ impl Detector {
     }
 
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
-        let notice = match device {
-            Device::Cpu => None,
-            Device::Gpu => return Err(UtmError::Backend("this build has no GPU backend yet; use the CPU (--device cpu)".into())),
-            Device::Auto => Some("no GPU backend in this build; running on the CPU reference".to_string()),
+        let model = Model::load(ckpt)?;
+        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), plans: HashMap::new() };
+        let (engine, notice) = match device {
+            Device::Cpu => (Engine::Cpu(Cpu::default()), None),
+            Device::Gpu => (gpu(GpuContext::new()?), None),
+            Device::Auto => match GpuContext::new() {
+                Ok(ctx) => (gpu(ctx), None),
+                Err(e) => (Engine::Cpu(Cpu::default()), Some(format!("{e}; running on the CPU reference"))),
+            },
         };
-        Ok(Detector { model: Model::load(ckpt)?, cpu: Cpu::default(), notice })
+        Ok(Detector { model, engine, notice })
     }
 
     pub fn model(&self) -> &Model {
@@ -136,9 +161,20 @@ impl Detector {
         self.model.utm.is_some()
     }
 
-    /// The backend's device name.
+    /// The backend's device name (for the GPU: adapter, backend and device type).
     pub fn backend_name(&self) -> String {
-        self.cpu.name()
+        match &self.engine {
+            Engine::Cpu(c) => c.name(),
+            Engine::Gpu { ctx, .. } => ctx.describe(),
+        }
+    }
+
+    /// The GPU context, when running on one.
+    pub fn gpu(&self) -> Option<&GpuContext> {
+        match &self.engine {
+            Engine::Gpu { ctx, .. } => Some(ctx),
+            Engine::Cpu(_) => None,
+        }
     }
 
     /// A one-line note about the device choice (e.g. an `auto` fallback), if any.
@@ -165,10 +201,11 @@ impl Detector {
             return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
         }
         let (input, letterbox) = frame.to_input(params.size, self.model.max_stride() as u32)?;
-        let out = self.model.forward(&mut self.cpu, &input, &ForwardOptions { mc: params.mc })?;
-        let raw = self.cpu.download(&out.raw)?;
         let no = self.model.head().no();
-        let input_boxes = nms(raw.data(), no, &params.nms);
+        let (input_boxes, raw, uncertainty) = match &mut self.engine {
+            Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
+            Engine::Gpu { ctx, plans } => run_gpu(&self.model, ctx, plans, &input, params, no)?,
+        };
         let detections = input_boxes
             .iter()
             .map(|b| {
@@ -176,16 +213,37 @@ impl Detector {
                 Detection { x1: m.x1, y1: m.y1, x2: m.x2, y2: m.y2, score: m.score, class: m.class, name: self.model.names[m.class].clone() }
             })
             .collect();
-        let uncertainty = match out.maps {
-            None => None,
-            Some(m) => Some(Uncertainty {
-                main_mean: self.cpu.download(&m.main_mean)?,
-                main_var: self.cpu.download(&m.main_var)?,
-                aux_mean: self.cpu.download(&m.aux_mean)?,
-                aux_var: self.cpu.download(&m.aux_var)?,
-                fused: self.cpu.download(&m.fused)?,
-            }),
-        };
         Ok(Detections { detections, input_boxes, input, raw, letterbox, uncertainty })
     }
+}
+
+type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
+
+fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) -> Result<RunResult> {
+    let out = model.forward(cpu, input, &ForwardOptions { mc: params.mc })?;
+    let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
+    let uncertainty = out.maps.map(|m| Uncertainty {
+        main_mean: m.main_mean,
+        main_var: m.main_var,
+        aux_mean: m.aux_mean,
+        aux_var: m.aux_var,
+        fused: m.fused,
+    });
+    Ok((boxes, params.keep_raw.then_some(out.raw), uncertainty))
+}
+
+fn run_gpu(model: &Model, ctx: &GpuContext, plans: &mut HashMap<PlanKey, Plan>, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
+    model.check_input(input.shape())?;
+    let (h, w) = (input.shape()[2], input.shape()[3]);
+    let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![] };
+    let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
+    if !plans.contains_key(&key) {
+        let plan = Plan::build(ctx, model, h, w, &ForwardOptions { mc: params.mc }, &req)?;
+        plans.insert(key.clone(), plan);
+    }
+    let seed = params.mc.map_or(0, |m| m.seed);
+    let out = plans[&key].run(ctx, input, seed, params.nms.conf)?;
+    let boxes = nms(&out.candidates, no, &params.nms);
+    let uncertainty = out.maps.map(|[main_mean, main_var, aux_mean, aux_var, fused]| Uncertainty { main_mean, main_var, aux_mean, aux_var, fused });
+    Ok((boxes, out.raw, uncertainty))
 }

@@ -211,16 +211,16 @@ fn cli_errors_are_one_line_and_nonzero() {
     let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(args).output().unwrap();
     let p = |p: &std::path::Path| p.display().to_string();
     for args in [
-        vec!["detect", "--weights", &p(&bad_ckpt), "--image", "x.png"],
-        vec!["detect", "--weights", &p(&good), "--image", "no/such.png"],
-        vec!["detect", "--weights", &p(&good), "--thermal", "t.png", "--radar", "r.csv", "--calib", &p(&calib)],
+        vec!["detect", "--weights", &p(&bad_ckpt), "--image", "x.png", "--device", "cpu"],
+        vec!["detect", "--weights", &p(&good), "--image", "no/such.png", "--device", "cpu"],
+        vec!["detect", "--weights", &p(&good), "--thermal", "t.png", "--radar", "r.csv", "--calib", &p(&calib), "--device", "cpu"],
         vec!["detect", "--weights", &p(&good), "--image", "x.png", "--device", "tpu"],
         vec!["info", "--weights", &p(&good), "--size", "100x64"],
     ] {
         let out = run(&args);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?}");
-        let lines: Vec<&str> = err.lines().filter(|l| !l.starts_with("utm: no GPU")).collect();
+        let lines: Vec<&str> = err.lines().collect();
         assert_eq!(lines.len(), 1, "{args:?}: {err}");
         assert!(lines[0].starts_with("utm: error: "), "{err}");
     }

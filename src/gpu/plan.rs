@@ -95,6 +95,34 @@ impl<'a> Recorder<'a> {
         Ok(GpuTensor { buf: Arc::new(buf), shape })
     }
 
+    /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).
+    pub fn constant(&self, label: &str, data: &Tensor) -> Result<GpuTensor> {
+        let t = self.tensor(label, data.shape().to_vec())?;
+        self.ctx.queue.write_buffer(&t.buf, 0, bytemuck::cast_slice(data.data()));
+        Ok(t)
+    }
+
+    /// Run the recorded steps once (with `seed` and `conf` in the frame uniform) and read `outputs`
+    /// back: one command buffer, one submit. For kernel tests and benchmarks; frames use [`Plan`].
+    pub fn execute(&self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+        let ctx = self.ctx;
+        ctx.scoped("executing recorded steps", || {
+            ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+            encode_steps(&mut enc, &self.steps);
+            let mut stagings = Vec::with_capacity(outputs.len());
+            for t in outputs {
+                let s = staging(ctx, "readback", 4 * t.len() as u64)?;
+                enc.copy_buffer_to_buffer(&t.buf, 0, &s, 0, 4 * t.len() as u64);
+                stagings.push(s);
+            }
+            ctx.queue.submit([enc.finish()]);
+            let bufs: Vec<(&wgpu::Buffer, u64)> = stagings.iter().zip(outputs).map(|(s, t)| (s, 4 * t.len() as u64)).collect();
+            let data = map_all(ctx, &bufs)?;
+            data.iter().zip(outputs).map(|(d, t)| Tensor::new(t.shape.clone(), floats(d))).collect()
+        })
+    }
+
     /// Record one dispatch of `kernel`: binding 0 is `params`, bindings 1.. are `buffers` in order.
     pub fn step<P: bytemuck::Pod>(&mut self, kernel: Kernel, label: String, params: &P, buffers: &[&wgpu::Buffer], groups: u32) -> Result<()> {
         let pipeline = self.ctx.pipeline(kernel)?;
@@ -225,6 +253,16 @@ pub struct Plan {
     cand_staging: std::cell::RefCell<wgpu::Buffer>,
 }
 
+/// Every step in one compute pass (WebGPU orders the dispatches' storage accesses).
+fn encode_steps(enc: &mut wgpu::CommandEncoder, steps: &[Step]) {
+    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("utm forward"), timestamp_writes: None });
+    for s in steps {
+        pass.set_pipeline(&s.pipeline);
+        pass.set_bind_group(0, &s.bind_group, &[]);
+        pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
+    }
+}
+
 fn staging(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu::Buffer> {
     ctx.buffer(label, bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)
 }
@@ -317,14 +355,7 @@ impl Plan {
     fn encode(&self, ctx: &GpuContext) -> wgpu::CommandBuffer {
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("utm frame") });
         enc.clear_buffer(&self.count.buf, 0, None);
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("utm forward"), timestamp_writes: None });
-            for s in &self.steps {
-                pass.set_pipeline(&s.pipeline);
-                pass.set_bind_group(0, &s.bind_group, &[]);
-                pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
-            }
-        }
+        encode_steps(&mut enc, &self.steps);
         enc.copy_buffer_to_buffer(&self.count.buf, 0, &self.count_staging, 0, 4);
         let cap_bytes = (4 * self.cap.get() * (self.no + 1)) as u64;
         enc.copy_buffer_to_buffer(&self.candidates.buf, 0, &self.cand_staging.borrow(), 0, cap_bytes);

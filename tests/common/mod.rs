@@ -2,6 +2,7 @@
 //! `|a - b| <= atol + rtol * scale` with a report of the worst element and the outlier count.
 #![allow(dead_code)]
 
+pub mod gpu;
 pub mod synth;
 
 use std::path::PathBuf;

@@ -83,7 +83,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
     }
     let frame = frame(&a)?;
     let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
-    let params = DetectParams { nms: NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det }, size: a.size, mc };
+    let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
+    let params = DetectParams { nms, size: a.size, mc, keep_raw: a.dump.is_some() };
     let t1 = Instant::now();
     let out = det.detect(&frame, &params)?;
     if a.verbose {
@@ -112,7 +113,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
         pic.save(path).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.dump {
-        let mut tensors = vec![("input", &out.input), ("raw", &out.raw)];
+        let raw = out.raw.as_ref().context("the decoded output was not kept")?;
+        let mut tensors = vec![("input", &out.input), ("raw", raw)];
         if let Some(u) = &out.uncertainty {
             tensors.extend([
                 ("main_mean", &u.main_mean),

@@ -1,0 +1,155 @@
+//! Every WGSL kernel against the CPU reference on odd shapes (channel counts and sizes that are
+//! not multiples of the workgroup or tile, 1x1 / 3x3 / 6x6, stride 2, tail workgroups), plus the
+//! shader validation that needs no GPU.
+
+mod common;
+
+use common::gpu::gpu;
+use common::*;
+use utm::backend::cpu::{self, Cpu};
+use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
+use utm::gpu::kernels::Kernel;
+use utm::gpu::Recorder;
+use utm::model::{ConvBlock, Detect};
+use utm::{rng, Tensor};
+
+/// GPU vs CPU: same formula, other summation hardware and `exp`.
+const GPU: Tol = Tol { name: "GPU", atol: 2e-5, rtol: 2e-5, relative_to_max: false };
+
+fn values(shape: &[usize], seed: u32) -> Tensor {
+    let n: usize = shape.iter().product();
+    let data = (0..n as u32).map(|i| (rng::mix(i ^ rng::mix(seed)) >> 8) as f32 / (1u32 << 23) as f32 - 1.0).collect();
+    Tensor::new(shape.to_vec(), data).unwrap()
+}
+
+fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> ConvBlock {
+    ConvBlock {
+        name: format!("conv{seed}"),
+        c1,
+        c2,
+        k,
+        s,
+        p,
+        act: seed % 2 == 0,
+        weight: values(&[c2 * c1 * k * k], seed).into_data(),
+        bias: values(&[c2], seed + 1).into_data(),
+    }
+}
+
+#[test]
+fn every_composed_shader_validates_with_naga() {
+    for k in Kernel::ALL {
+        let module = naga::front::wgsl::parse_str(&k.source()).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&k.source())));
+        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
+        v.validate(&module).unwrap_or_else(|e| panic!("{}: {e:?}", k.name()));
+    }
+}
+
+#[test]
+fn conv_matches_cpu_on_odd_shapes() {
+    let Some(ctx) = gpu() else { return };
+    // (n, c1, c2, h, w, k, s, p): 1x1, 3x3 s1 / s2, 6x6 s2 p2, > 64 channels, > 64 pixels per row.
+    let cases = [(1, 3, 5, 7, 9, 1, 1, 0), (2, 5, 3, 11, 6, 3, 1, 1), (1, 4, 70, 9, 13, 3, 2, 1), (1, 3, 17, 13, 10, 6, 2, 2), (2, 67, 9, 5, 69, 1, 1, 0)];
+    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+        let xs = values(&[n, c1, h, w], j as u32);
+        let c = conv(c1, c2, k, s, p, 10 + j as u32);
+        let mut rec = Recorder::new(&ctx).unwrap();
+        let gx = rec.constant("x", &xs).unwrap();
+        let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
+        let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);
+        let want = cpu::conv2d(&xs, &c, &Epilogue::default(), 2).unwrap();
+        assert_close(&format!("gpu conv case {j}"), &got, &want, GPU);
+    }
+}
+
+#[test]
+fn conv_dropout_masks_and_residuals_match_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let c = conv(6, 5, 3, 1, 1, 4);
+    for (n_in, res_n) in [(1, 1), (1, 3), (3, 3)] {
+        let xs = values(&[n_in, 6, 7, 9], 1);
+        let r = values(&[res_n, 5, 7, 9], 2);
+        let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
+        let mut rec = Recorder::new(&ctx).unwrap();
+        let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
+        let gy = rec.conv(&gx, &c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
+        let got = rec.execute(1234, 0.0, &[&gy]).unwrap().remove(0);
+        let want = Cpu::default().conv(&xs, &c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
+        assert_close(&format!("gpu dropout conv n_in {n_in} residual {res_n}"), &got, &want, GPU);
+    }
+}
+
+fn run1(ctx: &utm::gpu::GpuContext, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::plan::GpuTensor]) -> Vec<utm::gpu::plan::GpuTensor>) -> Vec<Tensor> {
+    let mut rec = Recorder::new(ctx).unwrap();
+    let gs: Vec<_> = inputs.iter().map(|t| rec.constant("in", t).unwrap()).collect();
+    let outs = f(&mut rec, &gs);
+    let refs: Vec<_> = outs.iter().collect();
+    rec.execute(0, 0.0, &refs).unwrap()
+}
+
+#[test]
+fn elementwise_channel_and_spatial_kernels_match_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let a = values(&[3, 5, 7, 9], 1);
+    let b = values(&[3, 5, 7, 9], 2);
+    let one = values(&[1, 2, 7, 9], 3);
+    let got = run1(&ctx, &[&a, &b, &one], |r, g| {
+        vec![
+            r.sigmoid(&g[0]).unwrap(),
+            r.add(&g[0], &g[1]).unwrap(),
+            r.mul(&g[0], &g[1]).unwrap(),
+            r.concat(&[&g[0], &g[2], &g[1]]).unwrap(),
+            r.take_channel(&g[0], 3).unwrap(),
+            r.max_pool(&g[0], 5).unwrap(),
+            r.upsample2(&g[0]).unwrap(),
+        ]
+    });
+    let mut c = Cpu::default();
+    let want = [
+        c.sigmoid(&a).unwrap(),
+        c.add(&a, &b).unwrap(),
+        c.mul(&a, &b).unwrap(),
+        cpu::concat(&[&a, &one, &b]).unwrap(),
+        cpu::take_channel(&a, 3).unwrap(),
+        cpu::max_pool(&a, 5).unwrap(),
+        cpu::upsample2(&a).unwrap(),
+    ];
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_close(&format!("gpu elementwise op {i}"), g, w, GPU);
+    }
+}
+
+#[test]
+fn reductions_match_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let passes = values(&[5, 3, 11, 13], 4);
+    let single = values(&[1, 3, 11, 13], 5);
+    // A plane larger than the 256-wide workgroup and one smaller, channel counts not multiples of 4.
+    let big = values(&[1, 3, 19, 23], 6);
+    let got = run1(&ctx, &[&passes, &single, &big], |r, g| {
+        let (m, v) = r.mean_var(&g[0]).unwrap();
+        let (m1, v1) = r.mean_var(&g[1]).unwrap();
+        vec![m, v, m1, v1, r.softmax(&g[2], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[1], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[2], SoftmaxAxis::Channel).unwrap()]
+    });
+    let (m, v) = cpu::mean_var(&passes).unwrap();
+    let (m1, v1) = cpu::mean_var(&single).unwrap();
+    let want = [m, v, m1, v1.clone(), cpu::softmax(&big, SoftmaxAxis::Spatial).unwrap(), cpu::softmax(&single, SoftmaxAxis::Spatial).unwrap(), cpu::softmax(&big, SoftmaxAxis::Channel).unwrap()];
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_close(&format!("gpu reduction {i}"), g, w, GPU);
+    }
+    assert!(got[3].data().iter().all(|x| *x == 0.0), "T = 1: variance exactly 0");
+}
+
+#[test]
+fn decode_and_candidates_match_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let head = Detect { convs: vec![], anchors: values(&[3 * 3 * 2], 9).data().iter().map(|v| 2.0 + v).collect(), strides: vec![8.0, 16.0, 32.0], na: 3, nc: 2 };
+    let levels = [values(&[1, 21, 9, 11], 1), values(&[1, 21, 5, 6], 2), values(&[1, 21, 3, 3], 3)];
+    let scaled: Vec<Tensor> = levels.iter().map(|t| Tensor::new(t.shape().to_vec(), t.data().iter().map(|v| 4.0 * v).collect()).unwrap()).collect();
+    let mut rec = Recorder::new(&ctx).unwrap();
+    let g: Vec<_> = scaled.iter().map(|t| rec.constant("level", t).unwrap()).collect();
+    let raw = rec.decode(&[&g[0], &g[1], &g[2]], &head).unwrap();
+    let got = rec.execute(0, 0.0, &[&raw]).unwrap().remove(0);
+    let want = cpu::decode(&[&scaled[0], &scaled[1], &scaled[2]], &head).unwrap();
+    assert_close("gpu decode", &got, &want, GPU);
+}
