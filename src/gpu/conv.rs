@@ -4,7 +4,7 @@
 use crate::backend::Epilogue;
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{GpuTensor, Recorder};
+use crate::gpu::plan::{Bind, GpuTensor, Recorder};
 use crate::model::ConvBlock;
 use crate::rng;
 
@@ -84,8 +84,8 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<
         tiles_m: tiles_m as u32,
         total: total as u32,
     };
-    let res = epi.residual.map_or(&rec.dummy, |r| &r.buf).clone();
-    let frame = rec.frame.clone();
-    rec.step(Kernel::Conv2d, c.name.clone(), &params, &[&frame, &xs.buf, &weight, &bias, &res, &out.buf], total as u32)?;
+    let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
+    let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
+    rec.step(Kernel::Conv2d, c.name.clone(), &params, &binds, total as u32)?;
     Ok(out)
 }

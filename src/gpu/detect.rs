@@ -4,7 +4,7 @@
 use crate::error::{Result, UtmError};
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{GpuTensor, Recorder};
+use crate::gpu::plan::{Bind, GpuTensor, Recorder};
 use crate::model::Detect;
 
 #[repr(C)]
@@ -46,7 +46,7 @@ pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &Detect) -> Result<Gp
             anchor_offset: (l * na * 2) as u32,
             stride: head.strides[l],
         };
-        rec.step(Kernel::Decode, format!("decode level {l}"), &params, &[&x.buf, &anchors, &out.buf], len.div_ceil(WG) as u32)?;
+        rec.step(Kernel::Decode, format!("decode level {l}"), &params, &[x.bind(), Bind::Fixed(anchors.clone()), out.bind()], len.div_ceil(WG) as u32)?;
         offset += len;
     }
     Ok(out)
@@ -63,6 +63,6 @@ struct CompactParams {
 pub fn compact(rec: &mut Recorder, raw: &GpuTensor, count: &GpuTensor, cands: &GpuTensor) -> Result<()> {
     let (rows, no) = (raw.shape[1], raw.shape[2]);
     let params = CompactParams { rows: rows as u32, no: no as u32, pad: [0; 2] };
-    let frame = rec.frame.clone();
-    rec.step(Kernel::Compact, "compact candidates".into(), &params, &[&frame, &raw.buf, &count.buf, &cands.buf], rows.div_ceil(WG) as u32)
+    let binds = [rec.frame_bind(), raw.bind(), count.bind(), cands.bind()];
+    rec.step(Kernel::Compact, "compact candidates".into(), &params, &binds, rows.div_ceil(WG) as u32)
 }

@@ -34,7 +34,7 @@ pub fn binary(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, op: Op) -> Resul
     }
     let out = rec.tensor("eltwise", a.shape.clone())?;
     let params = EltParams { len: a.len() as u32, op: op as u32, pad: [0; 2] };
-    rec.step(Kernel::Eltwise, format!("{op:?}"), &params, &[&a.buf, &b.buf, &out.buf], groups(a.len()))?;
+    rec.step(Kernel::Eltwise, format!("{op:?}"), &params, &[a.bind(), b.bind(), out.bind()], groups(a.len()))?;
     Ok(out)
 }
 
@@ -65,7 +65,7 @@ fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: 
         off: off as u32,
         src_batch: ns as u32,
     };
-    rec.step(Kernel::CopyChannels, label.to_string(), &params, &[&src.buf, &dst.buf], groups(len))
+    rec.step(Kernel::CopyChannels, label.to_string(), &params, &[src.bind(), dst.bind()], groups(len))
 }
 
 pub fn take_channel(rec: &mut Recorder, xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
@@ -112,7 +112,7 @@ pub fn max_pool(rec: &mut Recorder, xs: &GpuTensor, k: usize) -> Result<GpuTenso
     let (n, c, h, w) = xs.dims4()?;
     let out = rec.tensor("maxpool", vec![n, c, h, w])?;
     let params = SpatialParams { len: xs.len() as u32, h: h as u32, w: w as u32, r: (k / 2) as u32 };
-    rec.step(Kernel::MaxPool, "maxpool".into(), &params, &[&xs.buf, &out.buf], groups(xs.len()))?;
+    rec.step(Kernel::MaxPool, "maxpool".into(), &params, &[xs.bind(), out.bind()], groups(xs.len()))?;
     Ok(out)
 }
 
@@ -120,6 +120,6 @@ pub fn upsample2(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
     let (n, c, h, w) = xs.dims4()?;
     let out = rec.tensor("upsample", vec![n, c, 2 * h, 2 * w])?;
     let params = SpatialParams { len: out.len() as u32, h: h as u32, w: w as u32, r: 0 };
-    rec.step(Kernel::Upsample, "upsample".into(), &params, &[&xs.buf, &out.buf], groups(out.len()))?;
+    rec.step(Kernel::Upsample, "upsample".into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
     Ok(out)
 }

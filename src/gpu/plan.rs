@@ -3,6 +3,7 @@
 //! labelled step. A [`Plan`] then runs a frame with one input upload, one seed/confidence write, one
 //! command buffer, one submit and one readback.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use crate::backend::{Backend, Epilogue, SoftmaxAxis};
@@ -13,14 +14,28 @@ use crate::gpu::{conv, detect, elementwise, reduce};
 use crate::model::{ConvBlock, Detect};
 use crate::tensor::Tensor;
 
-/// A tensor on the GPU: a whole storage buffer holding (N, C, H, W) or (1, rows, no).
+/// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
+/// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
 #[derive(Clone, Debug)]
 pub struct GpuTensor {
-    pub buf: Arc<wgpu::Buffer>,
+    pub id: usize,
     pub shape: Vec<usize>,
 }
 
+/// What a binding of a step refers to.
+#[derive(Clone, Debug)]
+pub enum Bind {
+    /// A recorded tensor (its buffer is assigned at the end of recording).
+    Tensor(usize),
+    /// A buffer that exists already (weights, uniforms).
+    Fixed(Arc<wgpu::Buffer>),
+}
+
 impl GpuTensor {
+    pub fn bind(&self) -> Bind {
+        Bind::Tensor(self.id)
+    }
+
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
@@ -37,12 +52,22 @@ impl GpuTensor {
     }
 }
 
-/// One recorded dispatch.
+/// One dispatch, ready to encode.
 pub struct Step {
     pub label: String,
     pub kernel: Kernel,
     pipeline: Arc<wgpu::ComputePipeline>,
     bind_group: wgpu::BindGroup,
+    groups: (u32, u32),
+}
+
+/// One recorded dispatch whose tensor buffers are not assigned yet.
+struct Pending {
+    label: String,
+    kernel: Kernel,
+    pipeline: Arc<wgpu::ComputePipeline>,
+    uniform: Arc<wgpu::Buffer>,
+    binds: Vec<Bind>,
     groups: (u32, u32),
 }
 
@@ -58,7 +83,11 @@ struct FrameUniform {
 /// Records a frame's steps while the model runs over it.
 pub struct Recorder<'a> {
     pub ctx: &'a GpuContext,
-    pub steps: Vec<Step>,
+    pending: Vec<Pending>,
+    /// Byte size of every tensor id.
+    sizes: Vec<u64>,
+    /// Tensors that already have a buffer (constants), by id.
+    fixed: HashMap<usize, Arc<wgpu::Buffer>>,
     /// The per-frame uniform (seed, confidence), bound by dropout convolutions and compaction.
     pub frame: Arc<wgpu::Buffer>,
     /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
@@ -84,36 +113,44 @@ impl<'a> Recorder<'a> {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
-        Ok(Recorder { ctx, steps: Vec::new(), frame, dummy, input: None })
+        Ok(Recorder { ctx, pending: Vec::new(), sizes: Vec::new(), fixed: HashMap::new(), frame, dummy, input: None })
     }
 
-    /// A new activation buffer of `shape`.
-    pub fn tensor(&self, label: &str, shape: Vec<usize>) -> Result<GpuTensor> {
+    /// A new activation tensor of `shape` (its buffer comes at the end of recording).
+    pub fn tensor(&mut self, _label: &str, shape: Vec<usize>) -> Result<GpuTensor> {
         let n: usize = shape.iter().product();
-        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-        let buf = self.ctx.buffer(label, 4 * n as u64, usage)?;
-        Ok(GpuTensor { buf: Arc::new(buf), shape })
+        let bytes = (4 * n as u64).max(4);
+        let storage_max = u64::from(self.ctx.limits.max_storage_buffer_binding_size);
+        if bytes > storage_max.min(self.ctx.limits.max_buffer_size) {
+            return Err(UtmError::Gpu(format!("a tensor of shape {shape:?} needs {bytes} bytes, over the device's {storage_max}-byte storage buffer limit")));
+        }
+        self.sizes.push(bytes);
+        Ok(GpuTensor { id: self.sizes.len() - 1, shape })
     }
 
     /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).
-    pub fn constant(&self, label: &str, data: &Tensor) -> Result<GpuTensor> {
+    pub fn constant(&mut self, label: &str, data: &Tensor) -> Result<GpuTensor> {
         let t = self.tensor(label, data.shape().to_vec())?;
-        self.ctx.queue.write_buffer(&t.buf, 0, bytemuck::cast_slice(data.data()));
+        let buf = Arc::new(self.ctx.upload_f32(label, data.data())?);
+        self.fixed.insert(t.id, buf);
         Ok(t)
     }
 
     /// Run the recorded steps once (with `seed` and `conf` in the frame uniform) and read `outputs`
     /// back: one command buffer, one submit. For kernel tests and benchmarks; frames use [`Plan`].
-    pub fn execute(&self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+    pub fn execute(self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
         let ctx = self.ctx;
+        let frame = self.frame.clone();
+        let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
+        let (steps, bufs) = self.finish(&ids)?;
         ctx.scoped("executing recorded steps", || {
-            ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
+            ctx.queue.write_buffer(&frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
-            encode_steps(&mut enc, &self.steps);
+            encode_steps(&mut enc, &steps);
             let mut stagings = Vec::with_capacity(outputs.len());
             for t in outputs {
                 let s = staging(ctx, "readback", 4 * t.len() as u64)?;
-                enc.copy_buffer_to_buffer(&t.buf, 0, &s, 0, 4 * t.len() as u64);
+                enc.copy_buffer_to_buffer(&bufs[t.id], 0, &s, 0, 4 * t.len() as u64);
                 stagings.push(s);
             }
             ctx.queue.submit([enc.finish()]);
@@ -123,24 +160,116 @@ impl<'a> Recorder<'a> {
         })
     }
 
-    /// Record one dispatch of `kernel`: binding 0 is `params`, bindings 1.. are `buffers` in order.
-    pub fn step<P: bytemuck::Pod>(&mut self, kernel: Kernel, label: String, params: &P, buffers: &[&wgpu::Buffer], groups: u32) -> Result<()> {
+    /// Record one dispatch of `kernel`: binding 0 is `params`, bindings 1.. are `binds` in order.
+    pub fn step<P: bytemuck::Pod>(&mut self, kernel: Kernel, label: String, params: &P, binds: &[Bind], groups: u32) -> Result<()> {
         let pipeline = self.ctx.pipeline(kernel)?;
         let groups = fold(self.ctx, groups, &label)?;
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
-        let uniform = self.ctx.buffer(&label, std::mem::size_of::<P>() as u64, usage)?;
+        let uniform = Arc::new(self.ctx.buffer(&label, std::mem::size_of::<P>() as u64, usage)?);
         self.ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(params));
-        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
-        for (i, b) in buffers.iter().enumerate() {
-            entries.push(wgpu::BindGroupEntry { binding: i as u32 + 1, resource: b.as_entire_binding() });
-        }
-        let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(&label),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &entries,
-        });
-        self.steps.push(Step { label, kernel, pipeline, bind_group, groups });
+        self.pending.push(Pending { label, kernel, pipeline, uniform, binds: binds.to_vec(), groups });
         Ok(())
+    }
+
+    /// The frame uniform as a binding.
+    pub fn frame_bind(&self) -> Bind {
+        Bind::Fixed(self.frame.clone())
+    }
+
+    /// The placeholder for an absent optional input.
+    pub fn dummy_bind(&self) -> Bind {
+        Bind::Fixed(self.dummy.clone())
+    }
+
+    /// Assign buffers and build the bind groups. Steps run in order, so a tensor's buffer returns
+    /// to the pool after the last step that reads it; a step's outputs are assigned before its
+    /// inputs are released, so no dispatch reads and writes one buffer. `keep` (read back after
+    /// the frame) and the input keep their own buffers.
+    pub fn finish(self, keep: &[usize]) -> Result<(Vec<Step>, Vec<Arc<wgpu::Buffer>>)> {
+        let n = self.sizes.len();
+        let mut last = vec![usize::MAX; n];
+        for (i, p) in self.pending.iter().enumerate() {
+            for b in &p.binds {
+                if let Bind::Tensor(id) = b {
+                    last[*id] = i;
+                }
+            }
+        }
+        let mut pinned = vec![false; n];
+        for id in keep.iter().copied().chain(self.input.as_ref().map(|t| t.id)) {
+            pinned[id] = true;
+        }
+        let mut pool = BufferPool::new(self.ctx);
+        let mut bufs: Vec<Option<Arc<wgpu::Buffer>>> = (0..n).map(|id| self.fixed.get(&id).cloned()).collect();
+        let mut steps = Vec::with_capacity(self.pending.len());
+        for (i, p) in self.pending.into_iter().enumerate() {
+            let mut entries = vec![p.uniform.clone()];
+            for b in &p.binds {
+                entries.push(match b {
+                    Bind::Fixed(f) => f.clone(),
+                    Bind::Tensor(id) => match &bufs[*id] {
+                        Some(buf) => buf.clone(),
+                        None => {
+                            let buf = pool.take(self.sizes[*id])?;
+                            bufs[*id] = Some(buf.clone());
+                            buf
+                        }
+                    },
+                });
+            }
+            let group: Vec<wgpu::BindGroupEntry> =
+                entries.iter().enumerate().map(|(j, b)| wgpu::BindGroupEntry { binding: j as u32, resource: b.as_entire_binding() }).collect();
+            let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(&p.label),
+                layout: &p.pipeline.get_bind_group_layout(0),
+                entries: &group,
+            });
+            for b in &p.binds {
+                if let Bind::Tensor(id) = b
+                    && last[*id] == i
+                    && !pinned[*id]
+                    && !self.fixed.contains_key(id)
+                    && let Some(buf) = &bufs[*id]
+                {
+                    pool.give(self.sizes[*id], buf.clone());
+                }
+            }
+            steps.push(Step { label: p.label, kernel: p.kernel, pipeline: p.pipeline, bind_group, groups: p.groups });
+        }
+        let mut out = Vec::with_capacity(n);
+        for (id, b) in bufs.into_iter().enumerate() {
+            out.push(match b {
+                Some(b) => b,
+                None => pool.take(self.sizes[id])?,
+            });
+        }
+        Ok((steps, out))
+    }
+}
+
+/// Free activation buffers by size: a request takes the smallest free buffer that fits and is at
+/// most twice its size, else a new one.
+struct BufferPool<'a> {
+    ctx: &'a GpuContext,
+    free: Vec<(u64, Arc<wgpu::Buffer>)>,
+}
+
+impl<'a> BufferPool<'a> {
+    fn new(ctx: &'a GpuContext) -> Self {
+        BufferPool { ctx, free: Vec::new() }
+    }
+
+    fn take(&mut self, bytes: u64) -> Result<Arc<wgpu::Buffer>> {
+        let best = (0..self.free.len()).filter(|&i| self.free[i].0 >= bytes && self.free[i].0 <= 2 * bytes).min_by_key(|&i| self.free[i].0);
+        if let Some(i) = best {
+            return Ok(self.free.swap_remove(i).1);
+        }
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+        Ok(Arc::new(self.ctx.buffer("activation", bytes, usage)?))
+    }
+
+    fn give(&mut self, bytes: u64, buf: Arc<wgpu::Buffer>) {
+        self.free.push((bytes, buf));
     }
 }
 
@@ -234,17 +363,25 @@ pub struct PlanOutputs {
 }
 
 struct Readback {
-    src: GpuTensor,
+    shape: Vec<usize>,
+    src: Arc<wgpu::Buffer>,
     staging: wgpu::Buffer,
+}
+
+impl Readback {
+    fn bytes(&self) -> u64 {
+        4 * self.shape.iter().product::<usize>() as u64
+    }
 }
 
 /// Every step of a frame for one input size and dropout setting.
 pub struct Plan {
     pub steps: Vec<Step>,
-    input: GpuTensor,
+    input_shape: Vec<usize>,
+    input: Arc<wgpu::Buffer>,
     frame: Arc<wgpu::Buffer>,
-    count: GpuTensor,
-    candidates: GpuTensor,
+    count: Arc<wgpu::Buffer>,
+    candidates: Arc<wgpu::Buffer>,
     /// Candidate rows copied back with the first readback; more take a second copy.
     cap: std::cell::Cell<usize>,
     no: usize,
@@ -308,36 +445,41 @@ impl Plan {
             let count = rec.tensor("candidate count", vec![1])?;
             let candidates = rec.tensor("candidates", vec![rows, no + 1])?;
             detect::compact(&mut rec, &out.raw, &count, &candidates)?;
-            let mut reads = Vec::new();
-            let mut read = |name: String, t: &GpuTensor| -> Result<()> {
-                let staging = staging(ctx, &name, 4 * t.len() as u64)?;
-                reads.push((name, Readback { src: t.clone(), staging }));
-                Ok(())
-            };
+            let mut wanted: Vec<(String, GpuTensor)> = Vec::new();
             if req.raw {
-                read("raw".into(), &out.raw)?;
+                wanted.push(("raw".into(), out.raw.clone()));
             }
             if req.maps
                 && let Some(m) = &out.maps
             {
                 for (n, t) in [("main_mean", &m.main_mean), ("main_var", &m.main_var), ("aux_mean", &m.aux_mean), ("aux_var", &m.aux_var), ("fused", &m.fused)] {
-                    read(n.into(), t)?;
+                    wanted.push((n.into(), t.clone()));
                 }
             }
             for &l in &req.layers {
                 let t = out.layers.get(l).and_then(Option::as_ref).ok_or_else(|| UtmError::Input(format!("layer {l} has no output")))?;
-                read(format!("layer{l}"), t)?;
+                wanted.push((format!("layer{l}"), t.clone()));
+            }
+            let input = rec.input.clone().ok_or_else(|| UtmError::Gpu("the model uploaded no input".into()))?;
+            let frame = rec.frame.clone();
+            let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
+            keep.extend([count.id, candidates.id, input.id]);
+            let (steps, bufs) = rec.finish(&keep)?;
+            let mut reads = Vec::with_capacity(wanted.len());
+            for (name, t) in wanted {
+                let staging = staging(ctx, &name, 4 * t.len() as u64)?;
+                reads.push((name, Readback { shape: t.shape.clone(), src: bufs[t.id].clone(), staging }));
             }
             let cap = rows.min(4096);
             let count_staging = staging(ctx, "count readback", 4)?;
             let cand_staging = staging(ctx, "candidate readback", (4 * cap * (no + 1)) as u64)?;
-            let input = rec.input.clone().ok_or_else(|| UtmError::Gpu("the model uploaded no input".into()))?;
             Ok(Plan {
-                steps: rec.steps,
-                input,
-                frame: rec.frame,
-                count,
-                candidates,
+                steps,
+                input_shape: input.shape.clone(),
+                input: bufs[input.id].clone(),
+                frame,
+                count: bufs[count.id].clone(),
+                candidates: bufs[candidates.id].clone(),
                 cap: std::cell::Cell::new(cap),
                 no,
                 reads,
@@ -354,24 +496,24 @@ impl Plan {
 
     fn encode(&self, ctx: &GpuContext) -> wgpu::CommandBuffer {
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("utm frame") });
-        enc.clear_buffer(&self.count.buf, 0, None);
+        enc.clear_buffer(&self.count, 0, None);
         encode_steps(&mut enc, &self.steps);
-        enc.copy_buffer_to_buffer(&self.count.buf, 0, &self.count_staging, 0, 4);
+        enc.copy_buffer_to_buffer(&self.count, 0, &self.count_staging, 0, 4);
         let cap_bytes = (4 * self.cap.get() * (self.no + 1)) as u64;
-        enc.copy_buffer_to_buffer(&self.candidates.buf, 0, &self.cand_staging.borrow(), 0, cap_bytes);
+        enc.copy_buffer_to_buffer(&self.candidates, 0, &self.cand_staging.borrow(), 0, cap_bytes);
         for (_, r) in &self.reads {
-            enc.copy_buffer_to_buffer(&r.src.buf, 0, &r.staging, 0, 4 * r.src.len() as u64);
+            enc.copy_buffer_to_buffer(&r.src, 0, &r.staging, 0, r.bytes());
         }
         enc.finish()
     }
 
     /// Run one frame: `input` must have the planned shape.
     pub fn run(&self, ctx: &GpuContext, input: &Tensor, seed: u32, conf: f32) -> Result<PlanOutputs> {
-        if input.shape() != self.input.shape {
-            return Err(UtmError::Input(format!("plan for input {:?} got {:?}", self.input.shape, input.shape())));
+        if input.shape() != self.input_shape {
+            return Err(UtmError::Input(format!("plan for input {:?} got {:?}", self.input_shape, input.shape())));
         }
         ctx.scoped("running a GPU frame", || {
-            ctx.queue.write_buffer(&self.input.buf, 0, bytemuck::cast_slice(input.data()));
+            ctx.queue.write_buffer(&self.input, 0, bytemuck::cast_slice(input.data()));
             ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
             ctx.queue.submit([self.encode(ctx)]);
             let row = self.no + 1;
@@ -379,7 +521,7 @@ impl Plan {
             let cand = self.cand_staging.borrow();
             bufs.push((&cand, (4 * self.cap.get() * row) as u64));
             for (_, r) in &self.reads {
-                bufs.push((&r.staging, 4 * r.src.len() as u64));
+                bufs.push((&r.staging, r.bytes()));
             }
             let mut data = map_all(ctx, &bufs)?;
             drop(cand);
@@ -392,7 +534,7 @@ impl Plan {
             let mut out = PlanOutputs { candidates: sort_candidates(cands, row), ..Default::default() };
             let mut maps = Vec::new();
             for ((name, r), bytes) in self.reads.iter().zip(data.drain(2..)) {
-                let t = Tensor::new(r.src.shape.clone(), floats(&bytes))?;
+                let t = Tensor::new(r.shape.clone(), floats(&bytes))?;
                 match name.as_str() {
                     "raw" => out.raw = Some(t),
                     n if n.starts_with("layer") => out.layers.push((n[5..].parse().unwrap_or(0), t)),
@@ -412,7 +554,7 @@ impl Plan {
         let bytes = (4 * count * row) as u64;
         let big = staging(ctx, "candidate readback", bytes)?;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candidates") });
-        enc.copy_buffer_to_buffer(&self.candidates.buf, 0, &big, 0, bytes);
+        enc.copy_buffer_to_buffer(&self.candidates, 0, &big, 0, bytes);
         ctx.queue.submit([enc.finish()]);
         let data = map_all(ctx, &[(&big, bytes)])?;
         self.cap.set(count);

@@ -22,7 +22,7 @@ pub fn mean_var(rec: &mut Recorder, xs: &GpuTensor) -> Result<(GpuTensor, GpuTen
     let var = rec.tensor("variance", vec![1, c, h, w])?;
     let per = c * h * w;
     let params = Params4 { a: per as u32, b: t as u32, c: 0, d: 0 };
-    rec.step(Kernel::MeanVar, "mean_var".into(), &params, &[&xs.buf, &mean.buf, &var.buf], per.div_ceil(WG) as u32)?;
+    rec.step(Kernel::MeanVar, "mean_var".into(), &params, &[xs.bind(), mean.bind(), var.bind()], per.div_ceil(WG) as u32)?;
     Ok((mean, var))
 }
 
@@ -33,12 +33,12 @@ pub fn softmax(rec: &mut Recorder, xs: &GpuTensor, axis: SoftmaxAxis) -> Result<
     match axis {
         SoftmaxAxis::Spatial => {
             let params = Params4 { a: plane as u32, b: (n * c) as u32, c: 0, d: 0 };
-            rec.step(Kernel::SoftmaxSpatial, "softmax_hw".into(), &params, &[&xs.buf, &out.buf], (n * c) as u32)?;
+            rec.step(Kernel::SoftmaxSpatial, "softmax_hw".into(), &params, &[xs.bind(), out.bind()], (n * c) as u32)?;
         }
         SoftmaxAxis::Channel => {
             let len = n * plane;
             let params = Params4 { a: len as u32, b: c as u32, c: plane as u32, d: 0 };
-            rec.step(Kernel::SoftmaxChannel, "softmax_c".into(), &params, &[&xs.buf, &out.buf], len.div_ceil(WG) as u32)?;
+            rec.step(Kernel::SoftmaxChannel, "softmax_c".into(), &params, &[xs.bind(), out.bind()], len.div_ceil(WG) as u32)?;
         }
     }
     Ok(out)
