@@ -153,3 +153,22 @@ fn decode_and_candidates_match_cpu() {
     let want = cpu::decode(&[&scaled[0], &scaled[1], &scaled[2]], &head).unwrap();
     assert_close("gpu decode", &got, &want, GPU);
 }
+
+#[test]
+fn matmul_yardstick_matches_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let (m, k, n) = (67, 45, 131);
+    let a = values(&[m, k], 1);
+    let b = values(&[k, n], 2);
+    let mut rec = Recorder::new(&ctx).unwrap();
+    let (ga, gb) = (rec.constant("a", &a).unwrap(), rec.constant("b", &b).unwrap());
+    let gc = utm::gpu::matmul::record(&mut rec, &ga, &gb).unwrap();
+    let got = rec.execute(0, 0.0, &[&gc]).unwrap().remove(0);
+    let mut want = vec![0.0f32; m * n];
+    for i in 0..m {
+        for j in 0..n {
+            want[i * n + j] = (0..k).map(|t| a.data()[i * k + t] * b.data()[t * n + j]).sum();
+        }
+    }
+    assert_close("gpu matmul", &got, &Tensor::new(vec![m, n], want).unwrap(), GPU);
+}

@@ -14,12 +14,14 @@ pub enum Kernel {
     SoftmaxChannel,
     Decode,
     Compact,
+    /// Plain matrix multiply: the yardstick of the convolution's benchmark.
+    Matmul,
 }
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 10] = [
+    pub const ALL: [Kernel; 11] = [
         Kernel::Conv2d,
         Kernel::Eltwise,
         Kernel::CopyChannels,
@@ -30,6 +32,7 @@ impl Kernel {
         Kernel::SoftmaxChannel,
         Kernel::Decode,
         Kernel::Compact,
+        Kernel::Matmul,
     ];
 
     pub fn name(self) -> &'static str {
@@ -44,6 +47,7 @@ impl Kernel {
             Kernel::SoftmaxChannel => "softmax_channel",
             Kernel::Decode => "decode",
             Kernel::Compact => "compact",
+            Kernel::Matmul => "matmul",
         }
     }
 
@@ -59,6 +63,7 @@ impl Kernel {
             Kernel::SoftmaxChannel => include_str!("../../shaders/softmax_channel.wgsl"),
             Kernel::Decode => include_str!("../../shaders/decode.wgsl"),
             Kernel::Compact => include_str!("../../shaders/compact.wgsl"),
+            Kernel::Matmul => include_str!("../../shaders/matmul.wgsl"),
         }
     }
 

@@ -14,8 +14,9 @@ pub mod conv;
 pub mod detect;
 pub mod elementwise;
 pub mod kernels;
+pub mod matmul;
 pub mod plan;
 pub mod reduce;
 
 pub use context::GpuContext;
-pub use plan::{Plan, PlanOutputs, PlanRequest, Recorder};
+pub use plan::{Plan, PlanOutputs, PlanRequest, Recorder, Steps};

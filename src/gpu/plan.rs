@@ -247,6 +247,33 @@ impl<'a> Recorder<'a> {
     }
 }
 
+/// Finished steps that can be submitted again and again (kernel benchmarks).
+pub struct Steps {
+    pub steps: Vec<Step>,
+    pub buffers: Vec<Arc<wgpu::Buffer>>,
+}
+
+impl Steps {
+    /// Record everything `rec` holds into reusable steps.
+    pub fn from_recorder(rec: Recorder, keep: &[usize]) -> Result<Self> {
+        let (steps, buffers) = rec.finish(keep)?;
+        Ok(Steps { steps, buffers })
+    }
+
+    /// Encode every step, submit once and wait for the GPU to finish.
+    pub fn submit_and_wait(&self, ctx: &GpuContext) -> Result<()> {
+        ctx.scoped("running steps", || {
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+            encode_steps(&mut enc, &self.steps);
+            ctx.queue.submit([enc.finish()]);
+            ctx.device
+                .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
+                .map_err(|e| UtmError::Gpu(format!("waiting for the GPU: {e}")))?;
+            Ok(())
+        })
+    }
+}
+
 /// Free activation buffers by size: a request takes the smallest free buffer that fits and is at
 /// most twice its size, else a new one.
 struct BufferPool<'a> {

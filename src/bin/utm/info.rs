@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use utm::backend::cost::frame_cost;
 use utm::checkpoint::Checkpoint;
+use utm::gpu::{GpuContext, Plan, PlanRequest};
 use utm::model::{ForwardOptions, Layer, McOptions, Model};
 
 #[derive(Args)]
@@ -19,6 +20,9 @@ pub struct InfoArgs {
     /// MC passes to count with dropout on (default: the checkpoint's dropout_T).
     #[arg(long)]
     samples: Option<usize>,
+    /// Where to plan the GPU buffers: gpu, auto (when an adapter exists) or cpu (skip).
+    #[arg(long, default_value = "auto")]
+    device: String,
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize)> {
@@ -83,7 +87,42 @@ pub fn run(a: InfoArgs) -> Result<()> {
             c.conv_flops as f64 / 1e9
         );
     }
+    gpu_report(&a.device, &model, h, w, a.samples)?;
     let unused = ckpt.unused_keys();
     println!("unused keys ({}): {}", unused.len(), if unused.is_empty() { "none".into() } else { unused.join(", ") });
+    Ok(())
+}
+
+/// The adapter and the GPU buffers a frame's plan allocates (weights, activations, uniforms,
+/// readbacks), counted by the engine as it creates them.
+fn gpu_report(device: &str, model: &Model, h: usize, w: usize, samples: Option<usize>) -> Result<()> {
+    let device: utm::Device = device.parse()?;
+    if device == utm::Device::Cpu {
+        return Ok(());
+    }
+    let ctx = match GpuContext::new() {
+        Ok(c) => c,
+        Err(e) if device == utm::Device::Auto => {
+            println!("GPU: none ({e})");
+            return Ok(());
+        }
+        Err(e) => return Err(e.into()),
+    };
+    println!("GPU: {}", ctx.describe());
+    let req = PlanRequest { raw: false, maps: model.utm.is_some(), layers: vec![] };
+    let mut opts = vec![("deterministic".to_string(), ForwardOptions::default())];
+    if let Some(u) = &model.utm {
+        let t = samples.unwrap_or(u.dropout_t);
+        opts.push((format!("MC dropout T={t}"), ForwardOptions { mc: Some(McOptions { samples: t, seed: 0 }) }));
+    }
+    for (name, o) in opts {
+        let fresh = GpuContext::new()?;
+        let plan = Plan::build(&fresh, model, h, w, &o, &req)?;
+        println!(
+            "GPU buffers at {w}x{h}, {name}: {:.1} MB ({} dispatches per frame)",
+            fresh.allocated_bytes() as f64 / 1e6,
+            plan.dispatches()
+        );
+    }
     Ok(())
 }
