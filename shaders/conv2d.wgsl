@@ -3,7 +3,8 @@
 // computes a 64 x 64 tile of (m, n) for one input batch item; each of its 16 x 16 invocations
 // accumulates 4 x 4 outputs (rows ty + 16 i, columns tx + 16 j), staging 16-deep slices of W and of the
 // on-the-fly im2col of X in workgroup memory. The epilogue, per output pass: inverted dropout from the
-// counter hash (before the bias), the folded bias, SiLU, the residual.
+// counter hash (before the bias), the folded bias, SiLU, the residual. The output may be a channel
+// slice [c_off, c_off + c2) of a tensor with c_out channels (a Concat written in place).
 
 struct Params {
     c1: u32, h: u32, w: u32, c2: u32,
@@ -11,6 +12,7 @@ struct Params {
     p: u32, n_in: u32, passes: u32, act: u32,
     residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
     scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
+    c_out: u32, c_off: u32, pad0: u32, pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -132,7 +134,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                 } else if (params.residual == 2u) {
                     v += res[pass_i * per + e];
                 }
-                ys[pass_i * per + e] = v;
+                ys[(pass_i * params.c_out + params.c_off + m) * npix + n] = v;
             }
         }
     }

@@ -142,7 +142,6 @@ fn bad_frames_and_options() {
     let mut plain = Detector::from_bytes(&tiny_plain(1), Device::Cpu).unwrap();
     let mc = DetectParams { mc: Some(McOptions { samples: 3, seed: 0 }), ..Default::default() };
     assert!(matches!(plain.detect(&ok, &mc), Err(UtmError::Input(_))));
-    assert!(matches!(Detector::from_bytes(&tiny_plain(1), Device::Gpu), Err(UtmError::Backend(_))));
     assert!(matches!(Frame::from_path("no/such/frame.png".as_ref()), Err(UtmError::Io { .. })));
     let dir = std::env::temp_dir().join(format!("utm-err-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -196,6 +195,33 @@ fn bad_calibrations() {
     bad(&GOOD_CALIB.replace("[[400, 0, 320]", "[[-400, 0, 320]"), "focal");
     bad(&GOOD_CALIB.replace(", \"max_range\": 10", ""), "max_range");
     bad(&GOOD_CALIB.replace("}", ", \"extra\": 1}"), "extra");
+}
+
+#[test]
+fn gpu_request_without_a_matching_adapter() {
+    let dir = std::env::temp_dir().join(format!("utm-noadapter-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let w = dir.join("tiny.safetensors");
+    std::fs::write(&w, tiny_plain(4)).unwrap();
+    let img = dir.join("frame.png");
+    image::RgbImage::from_pixel(64, 64, image::Rgb([90, 90, 90])).save(&img).unwrap();
+    let run = |device: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
+            .args(["detect", "--weights", &w.display().to_string(), "--image", &img.display().to_string(), "--device", device])
+            .env("WGPU_ADAPTER_NAME", "no adapter is called this")
+            .output()
+            .unwrap()
+    };
+    // --device gpu: a typed error, one line, non-zero exit.
+    let gpu = run("gpu");
+    let err = String::from_utf8_lossy(&gpu.stderr);
+    assert!(!gpu.status.success());
+    assert!(err.lines().any(|l| l.starts_with("utm: error: backend unavailable")), "{err}");
+    // --device auto: the CPU reference, with a one-line notice.
+    let auto = run("auto");
+    let err = String::from_utf8_lossy(&auto.stderr);
+    assert!(auto.status.success(), "{err}");
+    assert!(err.lines().any(|l| l.contains("running on the CPU reference")), "{err}");
 }
 
 #[test]

@@ -149,6 +149,19 @@ fn oversized_buffer_and_grid_are_typed_errors() {
 }
 
 #[test]
+fn a_frame_too_large_for_the_device_is_rejected_before_allocating() {
+    let Some(ctx) = gpu() else { return };
+    let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(3)).unwrap()).unwrap();
+    // Layer 0 outputs 8 channels at half resolution: 8 * (s/2)^2 * 4 = 8 s^2 bytes, over the limit.
+    let limit = u64::from(ctx.limits.max_storage_buffer_binding_size).min(ctx.limits.max_buffer_size);
+    let side = ((limit as f64 / 8.0).sqrt() as usize / 64 + 2) * 64;
+    let before = ctx.allocated_bytes();
+    let r = Plan::build(&ctx, &model, side, side, &ForwardOptions::default(), &PlanRequest::default());
+    assert!(matches!(r, Err(UtmError::Gpu(ref m)) if m.contains("limit")), "{:?}", r.err());
+    assert_eq!(ctx.allocated_bytes(), before, "nothing allocated");
+}
+
+#[test]
 fn lost_device_gives_an_error_and_no_result() {
     let Some(ctx) = gpu() else { return };
     let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(3)).unwrap()).unwrap();

@@ -14,6 +14,8 @@ pub struct Cost {
     pub conv_flops: u64,
     /// Bytes of every tensor the ops produce, as f32.
     pub activation_bytes: u64,
+    /// Bytes of the largest single tensor (what one storage binding must hold).
+    pub max_tensor_bytes: u64,
 }
 
 /// The counting backend.
@@ -26,7 +28,9 @@ type Shape = Vec<usize>;
 
 impl CostCounter {
     fn out(&mut self, shape: Shape) -> Shape {
-        self.cost.activation_bytes += 4 * shape.iter().product::<usize>() as u64;
+        let bytes = 4 * shape.iter().product::<usize>() as u64;
+        self.cost.activation_bytes += bytes;
+        self.cost.max_tensor_bytes = self.cost.max_tensor_bytes.max(bytes);
         shape
     }
 }

@@ -35,7 +35,14 @@ pub struct ConvParams {
     pub tiles_n: u32,
     pub tiles_m: u32,
     pub total: u32,
+    /// Channels of the tensor written and the first channel of this convolution's slice of it.
+    pub c_out: u32,
+    pub c_off: u32,
+    pub pad: [u32; 2],
 }
+
+/// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).
+pub const OUT_BINDING: usize = 5;
 
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
     let (n, c1, h, w) = xs.dims4()?;
@@ -83,6 +90,9 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<
         tiles_n: tiles_n as u32,
         tiles_m: tiles_m as u32,
         total: total as u32,
+        c_out: c.c2 as u32,
+        c_off: 0,
+        pad: [0; 2],
     };
     let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];

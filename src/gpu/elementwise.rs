@@ -94,6 +94,7 @@ pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
     let mut off = 0;
     for x in xs {
         copy_channels(rec, x, 0, x.shape[1], &out, off, "concat")?;
+        rec.mark_concat(x.id, out.id, off, x.shape[0] == n);
         off += x.shape[1];
     }
     Ok(out)

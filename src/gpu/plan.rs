@@ -66,9 +66,11 @@ struct Pending {
     label: String,
     kernel: Kernel,
     pipeline: Arc<wgpu::ComputePipeline>,
-    uniform: Arc<wgpu::Buffer>,
+    params: Vec<u8>,
     binds: Vec<Bind>,
     groups: (u32, u32),
+    /// For a Concat's copy: (source, destination, channel offset, same batch).
+    concat: Option<(usize, usize, usize, bool)>,
 }
 
 /// The per-frame uniform of `common.wgsl`.
@@ -84,8 +86,9 @@ struct FrameUniform {
 pub struct Recorder<'a> {
     pub ctx: &'a GpuContext,
     pending: Vec<Pending>,
-    /// Byte size of every tensor id.
+    /// Byte size and shape of every tensor id.
     sizes: Vec<u64>,
+    shapes: Vec<Vec<usize>>,
     /// Tensors that already have a buffer (constants), by id.
     fixed: HashMap<usize, Arc<wgpu::Buffer>>,
     /// The per-frame uniform (seed, confidence), bound by dropout convolutions and compaction.
@@ -113,7 +116,7 @@ impl<'a> Recorder<'a> {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
-        Ok(Recorder { ctx, pending: Vec::new(), sizes: Vec::new(), fixed: HashMap::new(), frame, dummy, input: None })
+        Ok(Recorder { ctx, pending: Vec::new(), sizes: Vec::new(), shapes: Vec::new(), fixed: HashMap::new(), frame, dummy, input: None })
     }
 
     /// A new activation tensor of `shape` (its buffer comes at the end of recording).
@@ -125,6 +128,7 @@ impl<'a> Recorder<'a> {
             return Err(UtmError::Gpu(format!("a tensor of shape {shape:?} needs {bytes} bytes, over the device's {storage_max}-byte storage buffer limit")));
         }
         self.sizes.push(bytes);
+        self.shapes.push(shape.clone());
         Ok(GpuTensor { id: self.sizes.len() - 1, shape })
     }
 
@@ -164,11 +168,54 @@ impl<'a> Recorder<'a> {
     pub fn step<P: bytemuck::Pod>(&mut self, kernel: Kernel, label: String, params: &P, binds: &[Bind], groups: u32) -> Result<()> {
         let pipeline = self.ctx.pipeline(kernel)?;
         let groups = fold(self.ctx, groups, &label)?;
-        let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
-        let uniform = Arc::new(self.ctx.buffer(&label, std::mem::size_of::<P>() as u64, usage)?);
-        self.ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(params));
-        self.pending.push(Pending { label, kernel, pipeline, uniform, binds: binds.to_vec(), groups });
+        let params = bytemuck::bytes_of(params).to_vec();
+        self.pending.push(Pending { label, kernel, pipeline, params, binds: binds.to_vec(), groups, concat: None });
         Ok(())
+    }
+
+    /// Mark the step just recorded as a Concat's copy of `src` into `dst` at channel `off`.
+    pub fn mark_concat(&mut self, src: usize, dst: usize, off: usize, same_batch: bool) {
+        if let Some(p) = self.pending.last_mut() {
+            p.concat = Some((src, dst, off, same_batch));
+        }
+    }
+
+    /// Concat without copies: where a Concat input is written by one convolution and read by
+    /// nothing but the Concat, that convolution writes its channel slice of the Concat's output
+    /// directly and the copy is dropped.
+    fn fuse_concats(&mut self, pinned: &[bool]) {
+        let mut refs = vec![0usize; self.sizes.len()];
+        for p in &self.pending {
+            for b in &p.binds {
+                if let Bind::Tensor(id) = b {
+                    refs[*id] += 1;
+                }
+            }
+        }
+        let mut drop = vec![false; self.pending.len()];
+        for i in 0..self.pending.len() {
+            let Some((src, dst, off, true)) = self.pending[i].concat else { continue };
+            if refs[src] != 2 || pinned[src] {
+                continue;
+            }
+            let producer = self.pending[..i].iter().position(|p| {
+                p.kernel == Kernel::Conv2d && matches!(p.binds.get(conv::OUT_BINDING), Some(Bind::Tensor(id)) if *id == src)
+            });
+            let Some(j) = producer else { continue };
+            let c_dst = self.shapes[dst][1];
+            let p = &mut self.pending[j];
+            let mut params: conv::ConvParams = bytemuck::pod_read_unaligned(&p.params);
+            params.c_out = c_dst as u32;
+            params.c_off = off as u32;
+            p.params = bytemuck::bytes_of(&params).to_vec();
+            p.binds[conv::OUT_BINDING] = Bind::Tensor(dst);
+            drop[i] = true;
+        }
+        let mut k = 0;
+        self.pending.retain(|_| {
+            k += 1;
+            !drop[k - 1]
+        });
     }
 
     /// The frame uniform as a binding.
@@ -185,8 +232,13 @@ impl<'a> Recorder<'a> {
     /// to the pool after the last step that reads it; a step's outputs are assigned before its
     /// inputs are released, so no dispatch reads and writes one buffer. `keep` (read back after
     /// the frame) and the input keep their own buffers.
-    pub fn finish(self, keep: &[usize]) -> Result<(Vec<Step>, Vec<Arc<wgpu::Buffer>>)> {
+    pub fn finish(mut self, keep: &[usize]) -> Result<(Vec<Step>, Vec<Arc<wgpu::Buffer>>)> {
         let n = self.sizes.len();
+        let mut pinned = vec![false; n];
+        for id in keep.iter().copied().chain(self.input.as_ref().map(|t| t.id)) {
+            pinned[id] = true;
+        }
+        self.fuse_concats(&pinned);
         let mut last = vec![usize::MAX; n];
         for (i, p) in self.pending.iter().enumerate() {
             for b in &p.binds {
@@ -195,15 +247,14 @@ impl<'a> Recorder<'a> {
                 }
             }
         }
-        let mut pinned = vec![false; n];
-        for id in keep.iter().copied().chain(self.input.as_ref().map(|t| t.id)) {
-            pinned[id] = true;
-        }
         let mut pool = BufferPool::new(self.ctx);
         let mut bufs: Vec<Option<Arc<wgpu::Buffer>>> = (0..n).map(|id| self.fixed.get(&id).cloned()).collect();
         let mut steps = Vec::with_capacity(self.pending.len());
         for (i, p) in self.pending.into_iter().enumerate() {
-            let mut entries = vec![p.uniform.clone()];
+            let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+            let uniform = Arc::new(self.ctx.buffer(&p.label, p.params.len() as u64, usage)?);
+            self.ctx.queue.write_buffer(&uniform, 0, &p.params);
+            let mut entries = vec![uniform];
             for b in &p.binds {
                 entries.push(match b {
                     Bind::Fixed(f) => f.clone(),
@@ -236,11 +287,13 @@ impl<'a> Recorder<'a> {
             }
             steps.push(Step { label: p.label, kernel: p.kernel, pipeline: p.pipeline, bind_group, groups: p.groups });
         }
+        // Tensors no step touches (fused Concat inputs) get no buffer of their own.
         let mut out = Vec::with_capacity(n);
         for (id, b) in bufs.into_iter().enumerate() {
             out.push(match b {
                 Some(b) => b,
-                None => pool.take(self.sizes[id])?,
+                None if pinned[id] => pool.take(self.sizes[id])?,
+                None => self.dummy.clone(),
             });
         }
         Ok((steps, out))
@@ -464,6 +517,15 @@ fn floats(bytes: &[u8]) -> Vec<f32> {
 impl Plan {
     /// Record the whole frame of `model` for an input of `h x w` with `opts`.
     pub fn build(ctx: &GpuContext, model: &crate::model::Model, h: usize, w: usize, opts: &crate::model::ForwardOptions, req: &PlanRequest) -> Result<Plan> {
+        // Shapes first: a tensor no storage binding can hold is rejected before anything is allocated.
+        let cost = crate::backend::cost::frame_cost(model, h, w, opts)?;
+        let limit = u64::from(ctx.limits.max_storage_buffer_binding_size).min(ctx.limits.max_buffer_size);
+        if cost.max_tensor_bytes > limit {
+            return Err(UtmError::Gpu(format!(
+                "a {w}x{h} frame needs a {}-byte tensor, over the device's {limit}-byte storage buffer limit",
+                cost.max_tensor_bytes
+            )));
+        }
         ctx.scoped("planning the GPU frame", || {
             let mut rec = Recorder::new(ctx)?;
             let input = Tensor::zeros(vec![1, model.config.ch, h, w]);
