@@ -69,7 +69,7 @@ fn bench(c: &mut Criterion) {
     }
     let shape = [5, 128, 64, 80];
     let bytes = 4 * shape.iter().product::<usize>() as u64;
-    type Op = fn(&mut Recorder, &utm::gpu::plan::GpuTensor);
+    type Op = fn(&mut Recorder, &utm::gpu::GpuTensor);
     let memory: [(&str, u64, Op); 4] = [
         ("maxpool 5x5 (1,256,16,20)", 2 * bytes / 20, |r, x| {
             let _ = r.max_pool(x, 5);

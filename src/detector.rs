@@ -32,7 +32,8 @@ pub enum Device {
     Cpu,
     /// A GPU through wgpu (an error where none is available).
     Gpu,
-    /// A GPU when one is available, else the CPU reference.
+    /// A hardware GPU when one is available, else the CPU reference (a software adapter such as
+    /// lavapipe is slower than the CPU reference, so `auto` does not pick it).
     Auto,
 }
 
@@ -144,7 +145,12 @@ impl Detector {
         let (engine, notice) = match device {
             Device::Cpu => (Engine::Cpu(Cpu::default()), None),
             Device::Gpu => (gpu(GpuContext::new()?), None),
+            // A software adapter (lavapipe, WARP) is slower than the CPU reference: auto skips it.
             Device::Auto => match GpuContext::new() {
+                Ok(ctx) if ctx.info.device_type == wgpu::DeviceType::Cpu => {
+                    let note = format!("only a software GPU adapter ({}) was found; running on the CPU reference (--device gpu forces it)", ctx.info.name);
+                    (Engine::Cpu(Cpu::default()), Some(note))
+                }
                 Ok(ctx) => (gpu(ctx), None),
                 Err(e) => (Engine::Cpu(Cpu::default()), Some(format!("{e}; running on the CPU reference"))),
             },

@@ -79,7 +79,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
     }
 }
 
-fn run1(ctx: &utm::gpu::GpuContext, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::plan::GpuTensor]) -> Vec<utm::gpu::plan::GpuTensor>) -> Vec<Tensor> {
+fn run1(ctx: &utm::gpu::GpuContext, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>) -> Vec<Tensor> {
     let mut rec = Recorder::new(ctx).unwrap();
     let gs: Vec<_> = inputs.iter().map(|t| rec.constant("in", t).unwrap()).collect();
     let outs = f(&mut rec, &gs);

@@ -144,8 +144,8 @@ fn oversized_buffer_and_grid_are_typed_errors() {
     assert!(matches!(e, UtmError::Gpu(ref m) if m.contains("limit")), "{e}");
     assert_eq!(ctx.allocated_bytes(), before, "nothing was allocated");
     let max = ctx.limits.max_compute_workgroups_per_dimension;
-    assert_eq!(utm::gpu::plan::fold(&ctx, max + 1, "t").unwrap(), (max, 2), "large grids fold onto y");
-    assert!(matches!(utm::gpu::plan::fold(&ctx, u32::MAX, "t"), Err(UtmError::Gpu(_))));
+    assert_eq!(utm::gpu::recorder::fold(&ctx, max + 1, "t").unwrap(), (max, 2), "large grids fold onto y");
+    assert!(matches!(utm::gpu::recorder::fold(&ctx, u32::MAX, "t"), Err(UtmError::Gpu(_))));
 }
 
 #[test]
@@ -159,6 +159,22 @@ fn a_frame_too_large_for_the_device_is_rejected_before_allocating() {
     let r = Plan::build(&ctx, &model, side, side, &ForwardOptions::default(), &PlanRequest::default());
     assert!(matches!(r, Err(UtmError::Gpu(ref m)) if m.contains("limit")), "{:?}", r.err());
     assert_eq!(ctx.allocated_bytes(), before, "nothing allocated");
+}
+
+#[test]
+fn more_candidates_than_the_first_readback_holds() {
+    let Some(ctx) = gpu() else { return };
+    let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(6)).unwrap()).unwrap();
+    // 320x320: 3 * (40^2 + 20^2 + 10^2) = 6300 rows, over the 4096 read back at first; conf 0 keeps all.
+    let req = PlanRequest { raw: true, maps: false, layers: vec![] };
+    let plan = Plan::build(&ctx, &model, 320, 320, &ForwardOptions::default(), &req).unwrap();
+    let x = Tensor::new(vec![1, 3, 320, 320], (0..3 * 320 * 320).map(|i| (i % 97) as f32 / 97.0).collect()).unwrap();
+    for _ in 0..2 {
+        let out = plan.run(&ctx, &x, 0, 0.0).unwrap();
+        let raw = out.raw.unwrap();
+        assert_eq!(raw.shape(), [1, 6300, 7]);
+        assert_eq!(out.candidates, raw.data(), "every row, in row order");
+    }
 }
 
 #[test]

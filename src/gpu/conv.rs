@@ -4,7 +4,7 @@
 use crate::backend::Epilogue;
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{Bind, GpuTensor, Recorder};
+use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
 use crate::model::ConvBlock;
 use crate::rng;
 

@@ -4,7 +4,7 @@
 use crate::error::{Result, UtmError};
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{Bind, GpuTensor, Recorder};
+use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
 use crate::model::Detect;
 
 #[repr(C)]

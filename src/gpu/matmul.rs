@@ -3,7 +3,7 @@
 
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{GpuTensor, Recorder};
+use crate::gpu::recorder::{GpuTensor, Recorder};
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]

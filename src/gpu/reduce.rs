@@ -5,7 +5,7 @@ use crate::backend::SoftmaxAxis;
 use crate::error::Result;
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::plan::{GpuTensor, Recorder};
+use crate::gpu::recorder::{GpuTensor, Recorder};
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]

@@ -97,14 +97,13 @@ impl Model {
         let cfg = meta.config.clone();
         let split = aux_split(ckpt)?;
         let root = ckpt.vars();
-        let (layers, strides) = build_graph(&cfg, &root.pp("model"), split.is_some())?;
+        let layers = build_graph(&cfg, &root.pp("model"), split.is_some())?;
         check_strides(&meta, &layers)?;
         let utm = match split {
             None => None,
             Some(split) => Some(build_utm(&cfg, &meta, &root, &layers, split)?),
         };
         let names = class_names(&meta, cfg.nc)?;
-        let _ = strides;
         Ok(Model { config: cfg, layers, utm, names, unused_keys: ckpt.unused_keys() })
     }
 
@@ -202,20 +201,27 @@ fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
     Ok(split)
 }
 
-/// Build `model.*` from the config; checks it ends with Detect.
-fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<(Vec<Layer>, Vec<usize>)> {
-    let mut layers: Vec<Layer> = Vec::with_capacity(cfg.layers.len());
+/// Layers `0..count` of the config under `vars` (`model` or `aux_encoder`); with `one_channel_input`
+/// layer 0 reads one channel (a UTM branch).
+fn build_layers(cfg: &ModelConfig, count: usize, vars: &Vars, one_channel_input: bool) -> Result<Vec<Layer>> {
+    let mut layers: Vec<Layer> = Vec::with_capacity(count);
     let (mut ch, mut strides) = (Vec::new(), Vec::new());
-    for (i, spec) in cfg.layers.iter().enumerate() {
+    for (i, spec) in cfg.layers[..count].iter().enumerate() {
         let ctx = BuildCtx { cfg, ch: &ch, strides: &strides, in_ch: cfg.ch };
         let mut layer = build_layer(&ctx, i, spec, &vars.pp(i))?;
-        if utm && i == 0 {
+        if one_channel_input && i == 0 {
             layer = one_channel(layer)?;
         }
         ch.push(layer.c2);
         strides.push(layer.stride);
         layers.push(layer);
     }
+    Ok(layers)
+}
+
+/// Build `model.*` from the config; checks it ends with Detect.
+fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<Vec<Layer>> {
+    let layers = build_layers(cfg, cfg.layers.len(), vars, utm)?;
     match layers.last().map(|l| &l.module) {
         Some(Module::Detect(_)) => {}
         _ => return Err(UtmError::Config("the last layer must be Detect".into())),
@@ -223,7 +229,7 @@ fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<(Vec<Layer>,
     if layers[..layers.len() - 1].iter().any(|l| matches!(l.module, Module::Detect(_))) {
         return Err(UtmError::Config("Detect must be the last layer only".into()));
     }
-    Ok((layers, strides))
+    Ok(layers)
 }
 
 /// A branch's layer 0 reads one channel repeated three times: sum its weights over the inputs.
@@ -261,18 +267,7 @@ fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], 
             reason: format!("layer {bad} is outside the feature extractor (layers 0..{})", split - 1),
         });
     }
-    let (mut ch, mut strides) = (Vec::new(), Vec::new());
-    let mut aux = Vec::with_capacity(split);
-    for (i, spec) in cfg.layers[..split].iter().enumerate() {
-        let ctx = BuildCtx { cfg, ch: &ch, strides: &strides, in_ch: cfg.ch };
-        let mut layer = build_layer(&ctx, i, spec, &root.pp("aux_encoder").pp(i))?;
-        if i == 0 {
-            layer = one_channel(layer)?;
-        }
-        ch.push(layer.c2);
-        strides.push(layer.stride);
-        aux.push(layer);
-    }
+    let aux = build_layers(cfg, split, &root.pp("aux_encoder"), true)?;
     let fusion = Fusion::load(&um.fusion_method, root, layers[split - 1].c2)?;
     Ok(Utm {
         aux,
