@@ -7,8 +7,10 @@
 
 mod config;
 mod synth;
+mod write;
 
 pub use synth::{random_checkpoint, yolov5_meta};
+pub use write::{serialize, RawTensor};
 
 pub use config::{LayerSpec, Metadata, ModelConfig, UtmMeta};
 

@@ -7,8 +7,9 @@ use std::collections::{BTreeSet, HashMap};
 
 use safetensors::Dtype;
 
+use super::write::{serialize, RawTensor};
 use super::{Checkpoint, Entry};
-use crate::error::{Result, UtmError};
+use crate::error::Result;
 
 /// How a synthetic checkpoint makes tensors.
 pub(super) struct Synth {
@@ -51,23 +52,6 @@ impl Synth {
     }
 }
 
-struct EntryView<'a>(&'a Entry);
-
-impl safetensors::View for &EntryView<'_> {
-    fn dtype(&self) -> Dtype {
-        self.0.dtype
-    }
-    fn shape(&self) -> &[usize] {
-        &self.0.shape
-    }
-    fn data(&self) -> std::borrow::Cow<'_, [u8]> {
-        std::borrow::Cow::Borrowed(&self.0.bytes)
-    }
-    fn data_len(&self) -> usize {
-        self.0.bytes.len()
-    }
-}
-
 impl Checkpoint {
     /// An empty checkpoint with `meta` that creates seeded random tensors on request; `aux_layers`
     /// makes it a UTM checkpoint with that many `aux_encoder` layers.
@@ -82,10 +66,13 @@ impl Checkpoint {
 
     /// The checkpoint as safetensors bytes, metadata included.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let entries = self.entries.borrow();
-        let views: Vec<(String, EntryView)> = entries.iter().map(|(k, e)| (k.clone(), EntryView(e))).collect();
-        safetensors::serialize(views.iter().map(|(k, v)| (k.clone(), v)), Some(self.meta.clone()))
-            .map_err(|e| UtmError::Output { path: String::new(), reason: e.to_string() })
+        let tensors: Vec<RawTensor> = self
+            .entries
+            .borrow()
+            .iter()
+            .map(|(k, e)| RawTensor { name: k.clone(), dtype: e.dtype, shape: e.shape.clone(), bytes: e.bytes.clone() })
+            .collect();
+        serialize(&tensors, Some(self.meta.clone()))
     }
 }
 
