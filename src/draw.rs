@@ -75,9 +75,8 @@ fn heat(v: f32) -> Rgb<u8> {
     Rgb([(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8])
 }
 
-/// The channel mean of a (1, C, h, w) map, normalised by its maximum, scaled to `w x h` by nearest
-/// neighbour. An all-zero map (dropout off) is black.
-pub fn heatmap(map: &Tensor, width: u32, height: u32) -> RgbImage {
+/// The channel mean of a (1, C, h, w) map.
+fn channel_mean(map: &Tensor) -> Vec<f32> {
     let (c, h, w) = (map.shape()[1], map.shape()[2], map.shape()[3]);
     let mut mean = vec![0.0f32; h * w];
     for plane in map.data().chunks(h * w) {
@@ -85,9 +84,25 @@ pub fn heatmap(map: &Tensor, width: u32, height: u32) -> RgbImage {
             *m += v / c as f32;
         }
     }
-    let max = mean.iter().fold(0.0f32, |a, b| a.max(*b));
-    RgbImage::from_fn(width, height, |x, y| {
-        let (sx, sy) = (x as usize * w / width as usize, y as usize * h / height as usize);
-        heat(if max > 0.0 { mean[sy * w + sx] / max } else { 0.0 })
-    })
+    mean
+}
+
+/// Heatmaps of the channel means of (1, C, h, w) maps side by side, each scaled to `width x height`
+/// by nearest neighbour, on one colour scale (the largest mean of all maps is white) so the maps can
+/// be compared. All-zero maps (dropout off) are black.
+pub fn heatmaps(maps: &[&Tensor], width: u32, height: u32) -> RgbImage {
+    let means: Vec<Vec<f32>> = maps.iter().map(|m| channel_mean(m)).collect();
+    let max = means.iter().flatten().fold(0.0f32, |a, b| a.max(*b));
+    let mut out = RgbImage::new(width * maps.len() as u32, height);
+    for (k, (map, mean)) in maps.iter().zip(&means).enumerate() {
+        let (h, w) = (map.shape()[2], map.shape()[3]);
+        for y in 0..height {
+            for x in 0..width {
+                let (sx, sy) = (x as usize * w / width as usize, y as usize * h / height as usize);
+                let v = if max > 0.0 { mean[sy * w + sx] / max } else { 0.0 };
+                out.put_pixel(k as u32 * width + x, y, heat(v));
+            }
+        }
+    }
+    out
 }

@@ -55,7 +55,7 @@ pub struct DetectArgs {
     /// Write the frame with boxes, labels and scores drawn (PNG).
     #[arg(long)]
     save: Option<PathBuf>,
-    /// Write UTM's variance maps as heatmaps (PNG: thermal branch left, radar right).
+    /// Write UTM's variance maps as heatmaps on one scale (PNG: thermal branch left, radar right).
     #[arg(long)]
     save_uncertainty: Option<PathBuf>,
     /// Write input, raw and (UTM) main_mean, main_var, aux_mean, aux_var, fused as safetensors.
@@ -107,9 +107,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(path) = &a.save_uncertainty {
         let u = out.uncertainty.as_ref().context("--save-uncertainty needs a UTM checkpoint")?;
         let (w, h) = (out.input.shape()[3] as u32, out.input.shape()[2] as u32);
-        let mut pic = image::RgbImage::new(2 * w, h);
-        image::imageops::replace(&mut pic, &draw::heatmap(&u.main_var, w, h), 0, 0);
-        image::imageops::replace(&mut pic, &draw::heatmap(&u.aux_var, w, h), i64::from(w), 0);
+        let pic = draw::heatmaps(&[&u.main_var, &u.aux_var], w, h);
         pic.save(path).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.dump {
