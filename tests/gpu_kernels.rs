@@ -30,7 +30,7 @@ fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> ConvBl
         k,
         s,
         p,
-        act: seed % 2 == 0,
+        act: seed.is_multiple_of(2),
         weight: values(&[c2 * c1 * k * k], seed).into_data(),
         bias: values(&[c2], seed + 1).into_data(),
     }

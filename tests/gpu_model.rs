@@ -139,7 +139,7 @@ fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
 fn oversized_buffer_and_grid_are_typed_errors() {
     let Some(ctx) = gpu() else { return };
     let before = ctx.allocated_bytes();
-    let huge = u64::from(ctx.limits.max_storage_buffer_binding_size) + 4;
+    let huge = ctx.limits.max_storage_buffer_binding_size + 4;
     let e = ctx.buffer("too big", huge, wgpu::BufferUsages::STORAGE).unwrap_err();
     assert!(matches!(e, UtmError::Gpu(ref m) if m.contains("limit")), "{e}");
     assert_eq!(ctx.allocated_bytes(), before, "nothing was allocated");
@@ -153,7 +153,7 @@ fn a_frame_too_large_for_the_device_is_rejected_before_allocating() {
     let Some(ctx) = gpu() else { return };
     let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(3)).unwrap()).unwrap();
     // Layer 0 outputs 8 channels at half resolution: 8 * (s/2)^2 * 4 = 8 s^2 bytes, over the limit.
-    let limit = u64::from(ctx.limits.max_storage_buffer_binding_size).min(ctx.limits.max_buffer_size);
+    let limit = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
     let side = ((limit as f64 / 8.0).sqrt() as usize / 64 + 2) * 64;
     let before = ctx.allocated_bytes();
     let r = Plan::build(&ctx, &model, side, side, &ForwardOptions::default(), &PlanRequest::default());

@@ -78,7 +78,7 @@ fn shared_layers_run_once_in_the_flop_count() {
 fn stats(seed: u32) -> [Tensor; 4] {
     [0, 1, 2, 3].map(|k| {
         let n = 3 * 2 * 5;
-        let data = (0..n).map(|i| (utm::rng::mix((i + 97 * k + seed) as u32) % 1000) as f32 / 250.0 - 2.0).collect();
+        let data = (0..n).map(|i| (utm::rng::mix(i + 97 * k + seed) % 1000) as f32 / 250.0 - 2.0).collect();
         Tensor::new(vec![1, 3, 2, 5], data).unwrap()
     })
 }
@@ -124,7 +124,7 @@ fn every_fusion_rule_loads_and_runs() {
     for name in Fusion::NAMES {
         let m = model(name);
         let out = m.forward(&mut Cpu::default(), &input(32, 64), &mc(2, 1)).unwrap();
-        assert_eq!(out.raw.shape(), [1, 3 * (4 * 8 + 2 * 4 + 1 * 2), 7], "{name}");
+        assert_eq!(out.raw.shape(), [1, 3 * (4 * 8 + 2 * 4 + 2), 7], "{name}");
         assert!(out.raw.data().iter().all(|v| v.is_finite()), "{name}");
     }
     let am = model("attention_2");

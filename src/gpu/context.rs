@@ -123,7 +123,7 @@ impl GpuContext {
     /// A buffer of `size` bytes, checked against the device limits before it is created.
     pub fn buffer(&self, label: &str, size: u64, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
         let size = size.max(4).next_multiple_of(4);
-        let storage_max = u64::from(self.limits.max_storage_buffer_binding_size);
+        let storage_max = self.limits.max_storage_buffer_binding_size;
         if size > self.limits.max_buffer_size || (usage.contains(wgpu::BufferUsages::STORAGE) && size > storage_max) {
             return Err(UtmError::Gpu(format!(
                 "{label}: {size} bytes exceed the device's storage buffer limit of {storage_max} bytes"

@@ -67,7 +67,7 @@ impl Plan {
     pub fn build(ctx: &GpuContext, model: &crate::model::Model, h: usize, w: usize, opts: &crate::model::ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         // Shapes first: a tensor no storage binding can hold is rejected before anything is allocated.
         let cost = crate::backend::cost::frame_cost(model, h, w, opts)?;
-        let limit = u64::from(ctx.limits.max_storage_buffer_binding_size).min(ctx.limits.max_buffer_size);
+        let limit = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
         if cost.max_tensor_bytes > limit {
             return Err(UtmError::Gpu(format!(
                 "a {w}x{h} frame needs a {}-byte tensor, over the device's {limit}-byte storage buffer limit",

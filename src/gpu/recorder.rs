@@ -123,7 +123,7 @@ impl<'a> Recorder<'a> {
     pub fn tensor(&mut self, _label: &str, shape: Vec<usize>) -> Result<GpuTensor> {
         let n: usize = shape.iter().product();
         let bytes = (4 * n as u64).max(4);
-        let storage_max = u64::from(self.ctx.limits.max_storage_buffer_binding_size);
+        let storage_max = self.ctx.limits.max_storage_buffer_binding_size;
         if bytes > storage_max.min(self.ctx.limits.max_buffer_size) {
             return Err(UtmError::Gpu(format!("a tensor of shape {shape:?} needs {bytes} bytes, over the device's {storage_max}-byte storage buffer limit")));
         }
@@ -192,16 +192,20 @@ impl<'a> Recorder<'a> {
                 }
             }
         }
-        let mut drop = vec![false; self.pending.len()];
-        for i in 0..self.pending.len() {
-            let Some((src, dst, off, true)) = self.pending[i].concat else { continue };
+        let mut fused = Vec::new();
+        for (i, step) in self.pending.iter().enumerate() {
+            let Some((src, dst, off, true)) = step.concat else { continue };
             if refs[src] != 2 || pinned[src] {
                 continue;
             }
             let producer = self.pending[..i].iter().position(|p| {
                 p.kernel == Kernel::Conv2d && matches!(p.binds.get(conv::OUT_BINDING), Some(Bind::Tensor(id)) if *id == src)
             });
-            let Some(j) = producer else { continue };
+            if let Some(j) = producer {
+                fused.push((i, j, dst, off));
+            }
+        }
+        for &(_, j, dst, off) in &fused {
             let c_dst = self.shapes[dst][1];
             let p = &mut self.pending[j];
             let mut params: conv::ConvParams = bytemuck::pod_read_unaligned(&p.params);
@@ -209,12 +213,12 @@ impl<'a> Recorder<'a> {
             params.c_off = off as u32;
             p.params = bytemuck::bytes_of(&params).to_vec();
             p.binds[conv::OUT_BINDING] = Bind::Tensor(dst);
-            drop[i] = true;
         }
+        let dropped: std::collections::HashSet<usize> = fused.iter().map(|f| f.0).collect();
         let mut k = 0;
         self.pending.retain(|_| {
             k += 1;
-            !drop[k - 1]
+            !dropped.contains(&(k - 1))
         });
     }
 

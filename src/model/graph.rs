@@ -180,7 +180,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             single("Upsample")?;
             let scale = a.get(1).and_then(Value::as_f64);
             let mode = a.get(2).and_then(Value::as_str).unwrap_or("nearest");
-            if scale != Some(2.0) || mode != "nearest" || s_in % 2 != 0 {
+            if scale != Some(2.0) || mode != "nearest" || !s_in.is_multiple_of(2) {
                 return Err(UtmError::Config(format!("layer {i}: only nearest x2 upsampling is supported, got {a:?}")));
             }
             (Module::Upsample, c1, s_in / 2)
