@@ -30,20 +30,19 @@ const TK: u32 = 16u;
 var<workgroup> a_tile: array<f32, 1024>; // [TK][TM]
 var<workgroup> b_tile: array<f32, 1024>; // [TK][TN]
 
-fn load_x(b: u32, kk: u32, n: u32) -> f32 {
+// Input value of im2col row `kk` for an output pixel whose window starts at (iy0, ix0).
+fn load_x(base: u32, kk: u32, iy0: i32, ix0: i32) -> f32 {
     let kk2 = params.k * params.k;
     let ci = kk / kk2;
-    let r = kk % kk2;
+    let r = kk - ci * kk2;
     let ky = r / params.k;
-    let kx = r % params.k;
-    let oy = n / params.ow;
-    let ox = n % params.ow;
-    let iy = i32(oy * params.s + ky) - i32(params.p);
-    let ix = i32(ox * params.s + kx) - i32(params.p);
+    let kx = r - ky * params.k;
+    let iy = iy0 + i32(ky);
+    let ix = ix0 + i32(kx);
     if (iy < 0 || ix < 0 || iy >= i32(params.h) || ix >= i32(params.w)) {
         return 0.0;
     }
-    return xs[((b * params.c1 + ci) * params.h + u32(iy)) * params.w + u32(ix)];
+    return xs[base + (ci * params.h + u32(iy)) * params.w + u32(ix)];
 }
 
 @compute @workgroup_size(16, 16, 1)
@@ -59,6 +58,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let kdim = params.c1 * params.k * params.k;
     let npix = params.oh * params.ow;
     let t = lid.y * 16u + lid.x;
+    // Every tile load of this invocation is for the same output pixel (256 is a multiple of TN):
+    // its window origin is computed once.
+    let n_load = tn * TN + t % TN;
+    let oy = n_load / params.ow;
+    let ox = n_load - oy * params.ow;
+    let iy0 = i32(oy * params.s) - i32(params.p);
+    let ix0 = i32(ox * params.s) - i32(params.p);
+    let x_base = b * params.c1 * params.h * params.w;
     var acc: array<f32, 16>;
     for (var i = 0u; i < 16u; i++) {
         acc[i] = 0.0;
@@ -77,10 +84,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
             a_tile[kk * TM + mm] = av;
             let nn = idx % TN;
-            let n = tn * TN + nn;
             var bv = 0.0;
-            if (n < npix && kg < kdim) {
-                bv = load_x(b, kg, n);
+            if (n_load < npix && kg < kdim) {
+                bv = load_x(x_base, kg, iy0, ix0);
             }
             b_tile[kk * TN + nn] = bv;
         }
