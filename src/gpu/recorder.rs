@@ -146,7 +146,7 @@ impl<'a> Recorder<'a> {
         let ctx = self.ctx;
         let frame = self.frame.clone();
         let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
-        let (steps, bufs) = self.finish(&ids)?;
+        let (steps, bufs) = ctx.scoped("finishing recorded steps", || self.finish(&ids))?;
         ctx.scoped("executing recorded steps", || {
             ctx.queue.write_buffer(&frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
@@ -313,7 +313,8 @@ pub struct Steps {
 impl Steps {
     /// Record everything `rec` holds into reusable steps.
     pub fn from_recorder(rec: Recorder, keep: &[usize]) -> Result<Self> {
-        let (steps, buffers) = rec.finish(keep)?;
+        let ctx = rec.ctx;
+        let (steps, buffers) = ctx.scoped("finishing recorded steps", || rec.finish(keep))?;
         Ok(Steps { steps, buffers })
     }
 
