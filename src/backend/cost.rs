@@ -2,7 +2,7 @@
 //! model over it gives the FLOPs and activation bytes of a frame exactly as the engine computes it
 //! (shared layers once, MC passes batched, one-channel branch inputs).
 
-use crate::backend::{Backend, Epilogue, SoftmaxAxis};
+use crate::backend::{shapes, Backend, Epilogue, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::model::{ConvBlock, Detect};
 use crate::tensor::Tensor;
@@ -62,12 +62,10 @@ impl Backend for CostCounter {
     }
 
     fn conv(&mut self, xs: &Shape, conv: &ConvBlock, epi: Epilogue<'_, Shape>) -> Result<Shape> {
-        let (n, _, h, w) = dims(xs)?;
-        let (oh, ow) = conv.out_hw(h, w)?;
+        let s = shapes::conv(conv, xs, epi.dropout, epi.residual.map(Vec::as_slice))?;
         // A shared input is accumulated once, whatever the number of passes.
-        self.cost.conv_flops += 2 * n as u64 * conv.macs(oh, ow);
-        let passes = epi.dropout.map_or(n, |d| d.passes);
-        Ok(self.out(vec![passes, conv.c2, oh, ow]))
+        self.cost.conv_flops += 2 * s.n as u64 * conv.macs(s.oh, s.ow);
+        Ok(self.out(vec![s.passes, conv.c2, s.oh, s.ow]))
     }
 
     fn take_channel(&mut self, xs: &Shape, _c: usize) -> Result<Shape> {
@@ -76,10 +74,8 @@ impl Backend for CostCounter {
     }
 
     fn concat(&mut self, xs: &[&Shape]) -> Result<Shape> {
-        let (_, _, h, w) = dims(xs[0])?;
-        let n = xs.iter().map(|s| s[0]).max().unwrap_or(1);
-        let c = xs.iter().map(|s| s[1]).sum();
-        Ok(self.out(vec![n, c, h, w]))
+        let shapes: Vec<&[usize]> = xs.iter().map(|s| s.as_slice()).collect();
+        Ok(self.out(shapes::concat(&shapes)?.to_vec()))
     }
 
     fn max_pool(&mut self, xs: &Shape, _k: usize) -> Result<Shape> {

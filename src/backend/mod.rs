@@ -4,6 +4,7 @@
 
 pub mod cost;
 pub mod cpu;
+pub mod shapes;
 
 use crate::error::Result;
 use crate::model::{ConvBlock, Detect};

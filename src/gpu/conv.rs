@@ -1,8 +1,8 @@
 //! Launcher of `shaders/conv2d.wgsl`: the convolution with its epilogue (dropout mask from the
 //! counter hash, folded bias, SiLU, residual).
 
-use crate::backend::Epilogue;
-use crate::error::{Result, UtmError};
+use crate::backend::{shapes, Epilogue};
+use crate::error::Result;
 use crate::gpu::kernels::Kernel;
 use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
 use crate::model::ConvBlock;
@@ -45,23 +45,12 @@ pub struct ConvParams {
 pub const OUT_BINDING: usize = 5;
 
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
-    let (n, c1, h, w) = xs.dims4()?;
-    if c1 != c.c1 {
-        return Err(UtmError::Input(format!("{}: input has {c1} channels, expected {}", c.name, c.c1)));
-    }
-    let (oh, ow) = c.out_hw(h, w)?;
-    let passes = match epi.dropout {
-        Some(d) if n != 1 && n != d.passes => {
-            return Err(UtmError::Input(format!("{}: batch {n} does not match {} passes", c.name, d.passes)));
-        }
-        Some(d) => d.passes,
-        None => n,
-    };
-    let residual = match epi.residual {
+    let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
+    let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
+    let residual = match s.residual_shared {
         None => 0,
-        Some(r) if r.shape == [1, c.c2, oh, ow] && passes >= 1 => 1,
-        Some(r) if r.shape == [passes, c.c2, oh, ow] => 2,
-        Some(r) => return Err(UtmError::Input(format!("{}: residual {:?} does not fit the output", c.name, r.shape))),
+        Some(true) => 1,
+        Some(false) => 2,
     };
     let out = rec.tensor(&c.name, vec![passes, c.c2, oh, ow])?;
     let weight = rec.ctx.weights(&format!("{}.weight", c.name), &c.weight)?;

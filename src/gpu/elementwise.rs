@@ -1,6 +1,7 @@
 //! Launchers of the one-invocation-per-element kernels: `eltwise.wgsl` (sigmoid, add, mul),
 //! `copy_channels.wgsl` (channel take and Concat), `maxpool.wgsl` and `upsample.wgsl`.
 
+use crate::backend::shapes;
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::Kernel;
 use crate::gpu::recorder::{GpuTensor, Recorder};
@@ -79,17 +80,8 @@ pub fn take_channel(rec: &mut Recorder, xs: &GpuTensor, c: usize) -> Result<GpuT
 }
 
 pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
-    let first = xs.first().ok_or_else(|| UtmError::Input("concat of nothing".into()))?;
-    let (_, _, h, w) = first.dims4()?;
-    let n = xs.iter().map(|x| x.shape[0]).max().unwrap_or(1);
-    let mut c_total = 0;
-    for x in xs {
-        let (xn, xc, xh, xw) = x.dims4()?;
-        if (xh, xw) != (h, w) || (xn != 1 && xn != n) {
-            return Err(UtmError::Input(format!("concat of {:?} with {:?}", first.shape, x.shape)));
-        }
-        c_total += xc;
-    }
+    let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
+    let [n, c_total, h, w] = shapes::concat(&shapes)?;
     let out = rec.tensor("concat", vec![n, c_total, h, w])?;
     let mut off = 0;
     for x in xs {

@@ -1,8 +1,8 @@
 //! The reference convolution: direct loops, one output channel at a time, with the epilogue of
 //! [`Epilogue`] (dropout mask and scale, folded bias, SiLU, residual).
 
-use crate::backend::{Dropout, Epilogue};
-use crate::error::{Result, UtmError};
+use crate::backend::{shapes, Dropout, Epilogue};
+use crate::error::Result;
 use crate::model::ConvBlock;
 use crate::rng;
 use crate::tensor::Tensor;
@@ -23,19 +23,9 @@ struct Geom {
 
 /// `conv(xs)` with the epilogue; the output batch is the dropout's pass count, else the input's.
 pub fn conv2d(xs: &Tensor, cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, threads: usize) -> Result<Tensor> {
-    let (n, c1, h, w) = xs.dims4()?;
-    if c1 != cb.c1 {
-        return Err(UtmError::Input(format!("{}: input has {c1} channels, expected {}", cb.name, cb.c1)));
-    }
-    let (oh, ow) = cb.out_hw(h, w)?;
+    let s = shapes::conv(cb, xs.shape(), epi.dropout, epi.residual.map(Tensor::shape))?;
+    let (n, c1, h, w, oh, ow, passes) = (s.n, cb.c1, s.h, s.w, s.oh, s.ow, s.passes);
     let g = Geom { h, w, oh, ow };
-    let passes = match epi.dropout {
-        Some(d) if n != 1 && n != d.passes => {
-            return Err(UtmError::Input(format!("{}: batch {n} does not match {} passes", cb.name, d.passes)));
-        }
-        Some(d) => d.passes,
-        None => n,
-    };
     let per_out = cb.c2 * oh * ow;
     let mut out = vec![0.0f32; passes * per_out];
     for i in 0..n {
@@ -45,12 +35,6 @@ pub fn conv2d(xs: &Tensor, cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, threads: 
     // A shared (batch-1) input: every pass starts from the same accumulation.
     for p in n..passes {
         out.copy_within(0..per_out, p * per_out);
-    }
-    if let Some(r) = epi.residual {
-        let (rn, rc, rh, rw) = r.dims4()?;
-        if rc != cb.c2 || rh != oh || rw != ow || (rn != 1 && rn != passes) {
-            return Err(UtmError::Input(format!("{}: residual shape {:?} does not fit the output", cb.name, r.shape())));
-        }
     }
     for p in 0..passes {
         epilogue(&mut out[p * per_out..(p + 1) * per_out], cb, epi, p, oh * ow);

@@ -2,7 +2,7 @@
 //! the MC mean / unbiased variance, sigmoid, softmax over positions or channels, elementwise ops and
 //! the Detect decode.
 
-use crate::backend::SoftmaxAxis;
+use crate::backend::{shapes, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::model::Detect;
 use crate::tensor::Tensor;
@@ -40,17 +40,8 @@ pub fn take_channel(xs: &Tensor, c: usize) -> Result<Tensor> {
 
 /// Concatenation along channels; inputs of batch 1 broadcast to the largest batch.
 pub fn concat(xs: &[&Tensor]) -> Result<Tensor> {
-    let first = xs.first().ok_or_else(|| UtmError::Input("concat of nothing".into()))?;
-    let (_, _, h, w) = first.dims4()?;
-    let n = xs.iter().map(|x| x.shape()[0]).max().unwrap_or(1);
-    let mut c_total = 0;
-    for x in xs {
-        let (xn, xc, xh, xw) = x.dims4()?;
-        if (xh, xw) != (h, w) || (xn != 1 && xn != n) {
-            return Err(UtmError::Input(format!("concat of {:?} with {:?}", first.shape(), x.shape())));
-        }
-        c_total += xc;
-    }
+    let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape()).collect();
+    let [n, c_total, h, w] = shapes::concat(&shapes)?;
     let mut out = Vec::with_capacity(n * c_total * h * w);
     for i in 0..n {
         for x in xs {
