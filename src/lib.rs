@@ -17,6 +17,7 @@ pub mod model;
 pub mod post;
 pub mod pre;
 pub mod rng;
+pub mod sim;
 pub mod tensor;
 
 pub use error::{Result, UtmError};

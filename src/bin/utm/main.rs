@@ -1,8 +1,9 @@
 //! The `utm` command line: `utm detect` runs a checkpoint on a picture or on sensor data,
-//! `utm info` describes a checkpoint. Errors print one line and exit non-zero.
+//! `utm info` describes a checkpoint, `utm simulate` writes a synthetic dataset. Errors print one line and exit non-zero.
 
 mod detect;
 mod info;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -21,6 +22,8 @@ enum Command {
     Detect(detect::DetectArgs),
     /// Describe a checkpoint: architecture, parameters, GFLOPs, unused keys.
     Info(info::InfoArgs),
+    /// Write a synthetic thermal + radar dataset with ground truth.
+    Simulate(simulate::SimulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -28,6 +31,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Detect(a) => detect::run(a),
         Command::Info(a) => info::run(a),
+        Command::Simulate(a) => simulate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,189 @@
+//! People as a handful of capsules (head, torso, arms, legs) in four poses, each part with its own
+//! surface temperature: bare skin warmest, clothing between skin and room temperature.
+
+use super::geom::{Capsule, V3};
+use super::rand::Rng;
+
+/// What a simulated person is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pose {
+    Standing,
+    Walking,
+    Sitting,
+    Lying,
+}
+
+impl Pose {
+    pub fn name(self) -> &'static str {
+        match self {
+            Pose::Standing => "standing",
+            Pose::Walking => "walking",
+            Pose::Sitting => "sitting",
+            Pose::Lying => "lying",
+        }
+    }
+}
+
+/// One body part: its shape and surface temperature (degrees C).
+#[derive(Clone, Debug)]
+pub struct Part {
+    pub shape: Capsule,
+    pub temp: f64,
+}
+
+/// A person placed in the world.
+#[derive(Clone, Debug)]
+pub struct Person {
+    pub pose: Pose,
+    /// Floor position (X, Z) and facing angle (radians about the vertical, 0 = facing away from the camera).
+    pub x: f64,
+    pub z: f64,
+    pub facing: f64,
+    pub height: f64,
+    pub parts: Vec<Part>,
+}
+
+/// Temperatures of one person's surfaces.
+struct Clothing {
+    skin: f64,
+    hair: f64,
+    torso: f64,
+    legs: f64,
+    arms: f64,
+}
+
+fn clothing(rng: &mut Rng, ambient: f64) -> Clothing {
+    let skin = rng.range(32.5, 35.5);
+    let cover = |rng: &mut Rng, lo: f64, hi: f64| ambient + (skin - ambient) * rng.range(lo, hi);
+    let bare_arms = rng.chance(0.3);
+    Clothing {
+        skin,
+        hair: skin - rng.range(1.0, 4.0),
+        torso: cover(rng, 0.35, 0.8),
+        legs: cover(rng, 0.3, 0.75),
+        arms: if bare_arms { skin - rng.range(0.5, 1.5) } else { cover(rng, 0.35, 0.8) },
+    }
+}
+
+/// Joint positions in the person's own frame (x right, y up, z towards where they face), metres.
+struct Skeleton {
+    head: V3,
+    neck: V3,
+    pelvis: V3,
+    shoulders: [V3; 2],
+    hands: [V3; 2],
+    hips: [V3; 2],
+    knees: [V3; 2],
+    feet: [V3; 2],
+}
+
+fn skeleton(pose: Pose, h: f64, rng: &mut Rng) -> Skeleton {
+    let v = V3::new;
+    let sw = 0.115 * h; // half shoulder width
+    let hw = 0.055 * h; // half hip width
+    match pose {
+        Pose::Standing | Pose::Walking => {
+            let stride = if pose == Pose::Walking { rng.range(0.15, 0.35) * h / 1.75 } else { rng.range(0.0, 0.05) };
+            let swing = if pose == Pose::Walking { stride * 0.8 } else { rng.range(0.0, 0.08) };
+            let hip_y = 0.52 * h;
+            Skeleton {
+                head: v(0.0, 0.93 * h, 0.0),
+                neck: v(0.0, 0.82 * h, 0.0),
+                pelvis: v(0.0, hip_y + 0.04 * h, 0.0),
+                shoulders: [v(-sw, 0.80 * h, 0.0), v(sw, 0.80 * h, 0.0)],
+                hands: [v(-sw - 0.03, 0.44 * h, -swing), v(sw + 0.03, 0.44 * h, swing)],
+                hips: [v(-hw, hip_y, 0.0), v(hw, hip_y, 0.0)],
+                knees: [v(-hw, 0.28 * h, stride * 0.5), v(hw, 0.28 * h, -stride * 0.5)],
+                feet: [v(-hw, 0.05, stride), v(hw, 0.05, -stride)],
+            }
+        }
+        Pose::Sitting => {
+            let seat = rng.range(0.42, 0.5);
+            let lean = rng.range(-0.05, 0.1);
+            let torso = 0.30 * h;
+            Skeleton {
+                head: v(0.0, seat + torso + 0.12 * h, -lean),
+                neck: v(0.0, seat + torso + 0.02 * h, -lean * 0.8),
+                pelvis: v(0.0, seat + 0.06, -0.05),
+                shoulders: [v(-sw, seat + torso, -lean * 0.7), v(sw, seat + torso, -lean * 0.7)],
+                hands: [v(-sw, seat + 0.12, 0.28), v(sw, seat + 0.12, 0.28)],
+                hips: [v(-hw, seat + 0.05, 0.0), v(hw, seat + 0.05, 0.0)],
+                knees: [v(-hw - 0.02, seat + 0.04, 0.25 * h), v(hw + 0.02, seat + 0.04, 0.25 * h)],
+                feet: [v(-hw - 0.03, 0.05, 0.27 * h), v(hw + 0.03, 0.05, 0.27 * h)],
+            }
+        }
+        Pose::Lying => {
+            // Lying along the local z axis, feet at z = 0, on the floor.
+            let y = 0.11;
+            let side = rng.range(-0.1, 0.1);
+            Skeleton {
+                head: v(side, y, 0.93 * h),
+                neck: v(side * 0.7, y, 0.82 * h),
+                pelvis: v(0.0, y, 0.55 * h),
+                shoulders: [v(-sw, y, 0.80 * h), v(sw, y, 0.80 * h)],
+                hands: [v(-sw - 0.08, y, 0.45 * h), v(sw + 0.08, y, 0.50 * h)],
+                hips: [v(-hw, y, 0.52 * h), v(hw, y, 0.52 * h)],
+                knees: [v(-hw, y, 0.28 * h), v(hw + 0.04, y, 0.28 * h)],
+                feet: [v(-hw, y, 0.03), v(hw + 0.08, y, 0.05)],
+            }
+        }
+    }
+}
+
+impl Person {
+    /// A person of `pose` standing (or sitting, lying) at floor position (x, z).
+    pub fn new(pose: Pose, x: f64, z: f64, rng: &mut Rng, ambient: f64) -> Self {
+        let height = rng.range(1.5, 1.95);
+        let facing = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+        let s = skeleton(pose, height, rng);
+        let c = clothing(rng, ambient);
+        let girth = rng.range(0.9, 1.2);
+        let (sin, cos) = facing.sin_cos();
+        let place = |p: V3| V3::new(x + p.x * cos + p.z * sin, p.y, z - p.x * sin + p.z * cos);
+        let part = |a: V3, b: V3, radius: f64, temp: f64| Part { shape: Capsule { a: place(a), b: place(b), radius }, temp };
+        let mut parts = vec![
+            part(s.head, s.head, 0.095 * height / 1.75, c.skin),
+            part(s.head + V3::new(0.0, 0.04, 0.0), s.head + V3::new(0.0, 0.05, -0.02), 0.08, c.hair),
+            part(s.neck, s.neck, 0.06, c.skin - 0.5),
+        ];
+        // The torso: two capsules side by side, wider than deep.
+        for side in [-1.0, 1.0] {
+            let off = V3::new(side * 0.06 * girth, 0.0, 0.0);
+            parts.push(part(s.pelvis + off, s.neck + off - V3::new(0.0, 0.07, 0.0), 0.11 * girth, c.torso));
+        }
+        for i in 0..2 {
+            let elbow = (s.shoulders[i] + s.hands[i]) / 2.0 + V3::new(0.0, 0.0, -0.03);
+            parts.push(part(s.shoulders[i], elbow, 0.045 * girth, c.arms));
+            parts.push(part(elbow, s.hands[i], 0.038 * girth, c.arms));
+            parts.push(part(s.hands[i], s.hands[i], 0.045, c.skin - 1.0));
+            parts.push(part(s.hips[i], s.knees[i], 0.075 * girth, c.legs));
+            parts.push(part(s.knees[i], s.feet[i], 0.055 * girth, c.legs - 0.5));
+        }
+        Person { pose, x, z, facing, height, parts }
+    }
+
+    /// Nearest hit of the unit ray on this body: distance, part index and normal.
+    pub fn hit(&self, o: &V3, d: &V3) -> Option<(f64, usize, V3)> {
+        let mut best: Option<(f64, usize, V3)> = None;
+        for (i, p) in self.parts.iter().enumerate() {
+            if let Some((t, n)) = p.shape.hit(o, d) {
+                if best.as_ref().is_none_or(|b| t < b.0) {
+                    best = Some((t, i, n));
+                }
+            }
+        }
+        best
+    }
+
+    /// A bounding sphere of the whole body (centre, radius).
+    pub fn bounds(&self) -> (V3, f64) {
+        let pts: Vec<V3> = self.parts.iter().flat_map(|p| [p.shape.a, p.shape.b]).collect();
+        let c = pts.iter().sum::<V3>() / pts.len() as f64;
+        let r = self
+            .parts
+            .iter()
+            .map(|p| (p.shape.a - c).norm().max((p.shape.b - c).norm()) + p.shape.radius)
+            .fold(0.0, f64::max);
+        (c, r)
+    }
+}

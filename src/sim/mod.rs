@@ -1,0 +1,127 @@
+//! The scene simulator behind `utm simulate`: paired thermal frames and radar point clouds with
+//! ground-truth person boxes, deterministic for a seed.
+//!
+//! - [`scene`]: rooms, furniture, heat sources, and where the people are;
+//! - [`body`]: people as capsules in four poses with skin and clothing temperatures;
+//! - [`render`]: the thermal camera (ray casting, optics, noise, 16-bit counts) and the boxes;
+//! - [`radar`]: the radar rig, its calibration and its point cloud;
+//! - [`dataset`]: the files a dataset is made of.
+
+pub mod body;
+pub mod dataset;
+pub mod geom;
+pub mod radar;
+pub mod rand;
+pub mod render;
+pub mod scene;
+
+use image::{DynamicImage, GrayImage, ImageBuffer, Luma, RgbImage};
+
+use crate::pre::{thermal::thermal_to_gray, Frame};
+use body::Pose;
+use geom::{HEIGHT, WIDTH};
+use radar::Rig;
+use rand::Rng;
+use render::Hit;
+use scene::Scene;
+
+/// Share of frames without anyone in them.
+pub const EMPTY_SHARE: f64 = 0.08;
+/// People smaller than this (box height in pixels) or more hidden than this are not placed.
+pub const MIN_BOX_HEIGHT: f64 = 14.0;
+pub const MIN_VISIBLE: f64 = 0.3;
+
+/// One person's ground truth.
+#[derive(Clone, Debug)]
+pub struct Label {
+    /// Class index (0, person).
+    pub class: usize,
+    /// The box (x1, y1, x2, y2) in thermal pixels, pixel `u` spanning [u, u + 1).
+    pub bbox: [f64; 4],
+    pub pose: Pose,
+    /// Floor distance from the camera, metres.
+    pub distance: f64,
+    /// Share of the body's pixels not hidden by something nearer.
+    pub visible: f64,
+    /// Radar points returned by this body (in the radar's field of view, ghosts excluded).
+    pub radar_points: usize,
+}
+
+/// One simulated frame: both sensors, the pseudo-RGB image of the dataset, and the labels.
+pub struct SimFrame {
+    pub scene: Scene,
+    pub thermal16: ImageBuffer<Luma<u16>, Vec<u16>>,
+    pub thermal8: GrayImage,
+    pub points: Vec<[f32; 3]>,
+    pub pseudo_rgb: RgbImage,
+    pub labels: Vec<Label>,
+}
+
+fn people_count(rng: &mut Rng) -> usize {
+    rng.weighted(&[EMPTY_SHARE, 0.32, 0.28, 0.2, 0.12])
+}
+
+/// Drop the people who are too small or too hidden to label; returns the render of what is left
+/// and the boxes and visible shares of the people kept.
+fn settle(scene: &mut Scene) -> (render::Render, Vec<([f64; 4], f64)>) {
+    loop {
+        let boxes: Vec<Option<([f64; 4], usize)>> = (0..scene.people.len()).map(|i| render::person_box(scene, i)).collect();
+        let small = boxes.iter().position(|b| b.is_none_or(|(b, _)| b[3] - b[1] < MIN_BOX_HEIGHT));
+        if let Some(i) = small {
+            scene.people.remove(i);
+            continue;
+        }
+        let plain: Vec<Option<[f64; 4]>> = boxes.iter().map(|b| b.map(|(b, _)| b)).collect();
+        let frame = render::render(scene, &plain);
+        let visible: Vec<f64> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let seen = frame.hits.iter().filter(|h| **h == Hit::Person(i)).count();
+                seen as f64 / b.expect("kept").1 as f64
+            })
+            .collect();
+        if let Some(i) = visible.iter().position(|v| *v < MIN_VISIBLE) {
+            scene.people.remove(i);
+            continue;
+        }
+        let kept = boxes.into_iter().zip(visible).map(|(b, v)| (b.expect("kept").0, v)).collect();
+        return (frame, kept);
+    }
+}
+
+/// Frame `index` of the dataset with seed `seed`, seen through `rig`.
+pub fn simulate_frame(seed: u64, index: u64, rig: &Rig) -> SimFrame {
+    let mut rng = Rng::for_frame(seed, index);
+    let mut scene_rng = rng.fork(1);
+    let mut noise_rng = rng.fork(2);
+    let mut radar_rng = rng.fork(3);
+    let mut scene = Scene::random(&mut scene_rng);
+    let n = people_count(&mut scene_rng);
+    scene.populate(&mut scene_rng, n);
+    let (frame, boxes) = settle(&mut scene);
+    let counts = render::sensor(&frame.temp, &mut noise_rng);
+    let thermal16 = ImageBuffer::from_raw(WIDTH, HEIGHT, counts).expect("sized");
+    let thermal8 = thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None);
+    let cloud = radar::point_cloud(&scene, rig, &mut radar_rng);
+    let calib = rig.calibration();
+    let pseudo_rgb = match Frame::from_sensors(&thermal8, &cloud.points, &calib) {
+        Ok(Frame::Picture(img)) => img,
+        _ => unreachable!("the simulated thermal frame matches the simulated calibration"),
+    };
+    let labels = scene
+        .people
+        .iter()
+        .zip(&boxes)
+        .zip(&cloud.body_points)
+        .map(|((p, (bbox, visible)), pts)| Label {
+            class: 0,
+            bbox: *bbox,
+            pose: p.pose,
+            distance: p.x.hypot(p.z),
+            visible: *visible,
+            radar_points: *pts,
+        })
+        .collect();
+    SimFrame { scene, thermal16, thermal8, points: cloud.points, pseudo_rgb, labels }
+}

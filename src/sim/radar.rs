@@ -1,0 +1,179 @@
+//! The radar: a single-chip 60-69 GHz sensor beside the camera. Its point cloud holds returns from
+//! the people's bodies (more for moving people, fewer with distance), static clutter on walls and
+//! furniture, multipath ghosts of the bodies mirrored through walls and the floor, and a little
+//! uniform noise; every point carries range and (coarser in elevation) angle noise.
+//!
+//! Radar frame: x right, y forward (boresight), z up, metres.
+
+use nalgebra::{Matrix3, Matrix3x4, Rotation3};
+
+use super::body::Pose;
+use super::geom::{intrinsics, HEIGHT, V3, WIDTH};
+use super::rand::Rng;
+use super::scene::Scene;
+use crate::pre::calib::Calibration;
+
+/// Largest range the radar reports, metres; also the calibration's `max_range`.
+pub const MAX_RANGE: f64 = 12.0;
+const MIN_RANGE: f64 = 0.3;
+const AZIMUTH_FOV: f64 = 60.0;
+const ELEVATION_FOV: f64 = 25.0;
+
+/// The radar's mounting relative to the thermal camera: `p_cam = r * p_radar + t`.
+#[derive(Clone, Debug)]
+pub struct Rig {
+    pub r: Matrix3<f64>,
+    pub t: V3,
+}
+
+impl Rig {
+    /// A rig: the radar a few centimetres below the camera, aligned within a degree or two.
+    pub fn random(rng: &mut Rng) -> Self {
+        // Radar axes in camera coordinates: x -> x, y (forward) -> z, z (up) -> -y.
+        let axes = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+        let deg = |rng: &mut Rng| rng.range(-1.5, 1.5f64).to_radians();
+        let small = Rotation3::from_euler_angles(deg(rng), deg(rng), deg(rng));
+        let t = V3::new(rng.range(-0.04, 0.04), rng.range(0.03, 0.08), rng.range(-0.02, 0.02));
+        Rig { r: small.matrix() * axes, t }
+    }
+
+    /// The calibration file's content for this rig.
+    pub fn calibration(&self) -> Calibration {
+        let mut t = Matrix3x4::zeros();
+        t.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.r);
+        t.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.t);
+        Calibration { k: intrinsics(), t, width: WIDTH, height: HEIGHT, max_range: MAX_RANGE, thermal_range: None }
+    }
+
+    fn to_radar(&self, scene: &Scene, world: &V3) -> V3 {
+        self.r.transpose() * (scene.camera.to_camera(world) - self.t)
+    }
+
+    fn origin(&self, scene: &Scene) -> V3 {
+        scene.camera.to_world(&self.t)
+    }
+}
+
+/// One frame's point cloud and, per person, how many of its points came from that body (ghosts
+/// excluded).
+pub struct Cloud {
+    pub points: Vec<[f32; 3]>,
+    pub body_points: Vec<usize>,
+}
+
+/// Spherical (range, azimuth, elevation) noise, and the field-of-view test.
+fn observe(p: &V3, rng: &mut Rng) -> Option<[f32; 3]> {
+    let r = p.norm();
+    let az = p.x.atan2(p.y);
+    let el = (p.z / r).asin();
+    let r = r + 0.04 * rng.normal();
+    let az = az + 1.2f64.to_radians() * rng.normal();
+    let el = el + 3.0f64.to_radians() * rng.normal();
+    if !(MIN_RANGE..MAX_RANGE).contains(&r) || az.abs() > AZIMUTH_FOV.to_radians() || el.abs() > ELEVATION_FOV.to_radians() {
+        return None;
+    }
+    let ground = r * el.cos();
+    Some([(ground * az.sin()) as f32, (ground * az.cos()) as f32, (r * el.sin()) as f32])
+}
+
+/// A random point on the side of person `i`'s body that faces the radar.
+fn body_point(scene: &Scene, i: usize, radar: &V3, rng: &mut Rng) -> Option<V3> {
+    let parts = &scene.people[i].parts;
+    let areas: Vec<f64> = parts.iter().map(|p| p.shape.area()).collect();
+    for _ in 0..20 {
+        let c = &parts[rng.weighted(&areas)].shape;
+        let n = V3::from(rng.unit());
+        let p = c.a + (c.b - c.a) * rng.f64() + n * c.radius;
+        if n.dot(&(radar - p)) > 0.0 {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// A random point on a wall, the floor or a piece of furniture (world coordinates).
+fn clutter_point(scene: &Scene, rng: &mut Rng) -> V3 {
+    let far = scene.depth.min(MAX_RANGE);
+    let (side, back) = (far * scene.ceiling.min(3.0), (scene.right - scene.left) * scene.ceiling.min(3.0));
+    let mut weights = vec![side, side, if scene.depth < MAX_RANGE { back } else { 0.0 }, 0.3 * side];
+    for o in &scene.objects {
+        let e = o.shape.hi - o.shape.lo;
+        weights.push((e.x * e.y + e.z * e.y + e.x * e.z) * if o.metal { 8.0 } else { 3.0 });
+    }
+    let y = rng.range(0.0, scene.ceiling.min(3.0));
+    match rng.weighted(&weights) {
+        0 => V3::new(scene.left, y, rng.range(0.5, far)),
+        1 => V3::new(scene.right, y, rng.range(0.5, far)),
+        2 => V3::new(rng.range(scene.left, scene.right), y, scene.depth),
+        3 => V3::new(rng.range(scene.left, scene.right), 0.0, rng.range(0.5, far)),
+        k => {
+            let s = &scene.objects[k - 4].shape;
+            let mut p = V3::new(rng.range(s.lo.x, s.hi.x), rng.range(s.lo.y, s.hi.y), rng.range(s.lo.z, s.hi.z));
+            let axis = rng.int(0, 2);
+            p[axis] = if rng.chance(0.5) { s.lo[axis] } else { s.hi[axis] };
+            p
+        }
+    }
+}
+
+/// Mirror a world point through the left, right or back wall or the floor (a multipath ghost).
+fn mirror(scene: &Scene, p: &V3, which: usize) -> V3 {
+    match which {
+        0 => V3::new(2.0 * scene.left - p.x, p.y, p.z),
+        1 => V3::new(2.0 * scene.right - p.x, p.y, p.z),
+        2 => V3::new(p.x, p.y, 2.0 * scene.depth - p.z),
+        _ => V3::new(p.x, -p.y, p.z),
+    }
+}
+
+/// The radar point cloud of a scene.
+pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
+    let radar = rig.origin(scene);
+    let mut points = Vec::new();
+    let mut body_points = Vec::new();
+    let sensitivity = rng.range(60.0, 220.0);
+    for (i, person) in scene.people.iter().enumerate() {
+        let dist = (V3::new(person.x, 1.0, person.z) - radar).norm();
+        let motion = match person.pose {
+            Pose::Walking => 1.6,
+            Pose::Standing => 1.0,
+            Pose::Sitting => 0.7,
+            Pose::Lying => 0.5,
+        };
+        let n = rng.poisson(sensitivity * motion * (4.0 / dist).clamp(0.4, 2.5));
+        let mut kept = 0;
+        let mut body = Vec::new();
+        for _ in 0..n {
+            let Some(p) = body_point(scene, i, &radar, rng) else { continue };
+            body.push(p);
+            if let Some(q) = observe(&rig.to_radar(scene, &p), rng) {
+                points.push(q);
+                kept += 1;
+            }
+        }
+        body_points.push(kept);
+        if rng.chance(0.5) && !body.is_empty() {
+            let which = rng.int(0, 3);
+            let share = rng.range(0.1, 0.35);
+            for p in body.iter().filter(|_| rng.chance(share)).copied().collect::<Vec<_>>() {
+                if let Some(q) = observe(&rig.to_radar(scene, &mirror(scene, &p, which)), rng) {
+                    points.push(q);
+                }
+            }
+        }
+    }
+    for _ in 0..rng.int(80, 1200) {
+        let p = clutter_point(scene, rng);
+        if let Some(q) = observe(&rig.to_radar(scene, &p), rng) {
+            points.push(q);
+        }
+    }
+    for _ in 0..rng.int(10, 80) {
+        let r = rng.range(MIN_RANGE, MAX_RANGE);
+        let p = V3::new(r * rng.range(-0.8, 0.8), r, r * rng.range(-0.4, 0.4));
+        if let Some(q) = observe(&p, rng) {
+            points.push(q);
+        }
+    }
+    Cloud { points, body_points }
+}

@@ -1,0 +1,298 @@
+//! Scenes: a room (office, corridor, atrium, kitchen) with walls, furniture and hot or cold things
+//! in it (radiators, monitors, ovens, windows, a heated spotlight, ceiling lights), the camera's
+//! height and pitch, and 0-4 people who stand, walk, sit or lie, sometimes overlapping.
+
+use super::body::{Person, Pose};
+use super::geom::{Camera, Cuboid, V3};
+use super::rand::Rng;
+
+/// The kinds of room the simulator builds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RoomKind {
+    Office,
+    Corridor,
+    Atrium,
+    Kitchen,
+}
+
+impl RoomKind {
+    pub const ALL: [RoomKind; 4] = [RoomKind::Office, RoomKind::Corridor, RoomKind::Atrium, RoomKind::Kitchen];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            RoomKind::Office => "office",
+            RoomKind::Corridor => "corridor",
+            RoomKind::Atrium => "atrium",
+            RoomKind::Kitchen => "kitchen",
+        }
+    }
+}
+
+/// A piece of furniture or an appliance: a box with a surface temperature, optionally a hotter
+/// front face (a monitor's screen, an oven's door).
+#[derive(Clone, Debug)]
+pub struct Object {
+    pub shape: Cuboid,
+    pub temp: f64,
+    pub front_temp: Option<f64>,
+    /// Strong radar reflector (metal): more clutter points.
+    pub metal: bool,
+}
+
+/// A rectangle on a wall plane (a radiator, a window, a door), in that wall's (along, Y) coordinates.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    pub wall: Wall,
+    pub along: (f64, f64),
+    pub y: (f64, f64),
+    pub temp: f64,
+    /// Radiator fins: a periodic pattern along the wall.
+    pub fins: bool,
+}
+
+/// The room's planes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wall {
+    Left,
+    Right,
+    Back,
+    Floor,
+    Ceiling,
+}
+
+/// A heated area (a spotlight's warm footprint): Gaussian in distance from `centre`.
+#[derive(Clone, Debug)]
+pub struct Hotspot {
+    pub centre: V3,
+    pub radius: f64,
+    pub rise: f64,
+}
+
+/// A small hot source seen directly (a lamp), a sphere.
+#[derive(Clone, Debug)]
+pub struct Lamp {
+    pub centre: V3,
+    pub radius: f64,
+    pub temp: f64,
+}
+
+/// Everything one frame shows.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub kind: RoomKind,
+    pub camera: Camera,
+    /// Room extent: X from `left` to `right`, Z up to `depth`, Y up to `ceiling`.
+    pub left: f64,
+    pub right: f64,
+    pub depth: f64,
+    pub ceiling: f64,
+    pub ambient: f64,
+    /// Base temperature of each plane (left, right, back, floor, ceiling).
+    pub wall_temp: [f64; 5],
+    /// Smooth texture of the walls: (amplitude, spatial frequencies, phases).
+    pub texture: Vec<(f64, f64, f64, f64)>,
+    pub objects: Vec<Object>,
+    pub patches: Vec<Patch>,
+    pub hotspots: Vec<Hotspot>,
+    pub lamps: Vec<Lamp>,
+    pub people: Vec<Person>,
+}
+
+impl Scene {
+    /// A random scene.
+    pub fn random(rng: &mut Rng) -> Self {
+        let kind = RoomKind::ALL[rng.int(0, 3)];
+        let (width, depth, ceiling) = match kind {
+            RoomKind::Office => (rng.range(5.0, 9.0), rng.range(5.0, 10.0), rng.range(2.6, 3.2)),
+            RoomKind::Corridor => (rng.range(2.0, 3.2), rng.range(10.0, 20.0), rng.range(2.5, 3.0)),
+            RoomKind::Atrium => (rng.range(12.0, 22.0), rng.range(12.0, 25.0), rng.range(6.0, 12.0)),
+            RoomKind::Kitchen => (rng.range(3.0, 5.5), rng.range(4.0, 7.0), rng.range(2.5, 3.0)),
+        };
+        let offset = rng.range(-0.3, 0.3) * width;
+        let (left, right) = (offset - width / 2.0, offset + width / 2.0);
+        let height = rng.range(1.2, if kind == RoomKind::Atrium { 3.5 } else { 2.5 }).min(ceiling - 0.2);
+        let pitch = rng.range(0.0, 20.0f64).to_radians();
+        let ambient = rng.range(16.0, 27.0);
+        let warm_walls = rng.chance(0.15);
+        let wall = |rng: &mut Rng| if warm_walls { rng.range(27.0, 31.5) } else { ambient + rng.range(-1.5, 1.5) };
+        let wall_temp = [wall(rng), wall(rng), wall(rng), ambient + rng.range(-2.0, 0.5), ambient + rng.range(0.0, 2.0)];
+        let texture = (0..4).map(|_| (rng.range(0.1, 0.6), rng.range(0.2, 2.0), rng.range(0.2, 2.0), rng.range(0.0, 6.3))).collect();
+        let mut scene = Scene {
+            kind,
+            camera: Camera::new(height, pitch),
+            left,
+            right,
+            depth,
+            ceiling,
+            ambient,
+            wall_temp,
+            texture,
+            objects: Vec::new(),
+            patches: Vec::new(),
+            hotspots: Vec::new(),
+            lamps: Vec::new(),
+            people: Vec::new(),
+        };
+        scene.furnish(rng);
+        scene.heat_sources(rng);
+        scene
+    }
+
+    /// Wall-plane hit: the wall's (along, Y) coordinates of a world point.
+    pub fn wall_coords(wall: Wall, p: &V3) -> (f64, f64) {
+        match wall {
+            Wall::Left | Wall::Right => (p.z, p.y),
+            Wall::Back => (p.x, p.y),
+            Wall::Floor | Wall::Ceiling => (p.x, p.z),
+        }
+    }
+
+    fn add_box(&mut self, lo: V3, hi: V3, temp: f64, front_temp: Option<f64>, metal: bool) {
+        self.objects.push(Object { shape: Cuboid { lo, hi }, temp, front_temp, metal });
+    }
+
+    /// Furniture along the walls, leaving the middle of the room free for people.
+    fn furnish(&mut self, rng: &mut Rng) {
+        let a = self.ambient;
+        let v = V3::new;
+        match self.kind {
+            RoomKind::Office => {
+                for _ in 0..rng.int(1, 4) {
+                    let (x0, z0) = self.along_wall(rng, 1.4, 0.75);
+                    self.add_box(v(x0, 0.0, z0), v(x0 + 1.4, 0.74, z0 + 0.75), a + rng.range(-0.5, 0.5), None, false);
+                    if rng.chance(0.8) {
+                        let (mx, mz) = (x0 + rng.range(0.2, 0.8), z0 + 0.3);
+                        let screen = rng.range(30.0, 42.0);
+                        self.add_box(v(mx, 0.78, mz), v(mx + 0.55, 1.12, mz + 0.05), a + 3.0, Some(screen), true);
+                    }
+                }
+                if rng.chance(0.5) {
+                    let (x0, z0) = self.along_wall(rng, 0.8, 0.5);
+                    self.add_box(v(x0, 0.0, z0), v(x0 + 0.8, 1.9, z0 + 0.5), a + rng.range(-1.0, 0.3), None, true);
+                }
+            }
+            RoomKind::Kitchen => {
+                let z0 = rng.range(1.5, (self.depth - 2.5).max(1.6));
+                let (x0, x1) = if rng.chance(0.5) { (self.left, self.left + 0.6) } else { (self.right - 0.6, self.right) };
+                self.add_box(v(x0, 0.0, z0), v(x1, 0.9, z0 + 2.4), a + rng.range(-0.5, 0.5), None, false);
+                let oven = rng.range(35.0, 80.0);
+                self.add_box(v(x0, 0.1, z0 + 0.6), v(x1 + 0.01, 0.8, z0 + 1.2), a + 4.0, Some(oven), true);
+                if rng.chance(0.6) {
+                    self.add_box(v(self.right - 0.7, 0.0, self.depth - 0.8), v(self.right - 0.05, 1.85, self.depth - 0.1), a - rng.range(0.5, 2.0), None, true);
+                }
+                if rng.chance(0.5) {
+                    self.add_box(v(x0, 0.92, z0 + 1.6), v(x0 + 0.2, 1.15, z0 + 1.8), rng.range(45.0, 90.0), None, true);
+                }
+            }
+            RoomKind::Corridor => {
+                for _ in 0..rng.int(0, 3) {
+                    let z = rng.range(2.0, self.depth - 1.0);
+                    let wall = if rng.chance(0.5) { Wall::Left } else { Wall::Right };
+                    let temp = a + rng.range(-1.5, 1.0);
+                    self.patches.push(Patch { wall, along: (z, z + 0.9), y: (0.0, 2.05), temp, fins: false });
+                }
+            }
+            RoomKind::Atrium => {
+                for _ in 0..rng.int(0, 3) {
+                    let (x0, z0) = (rng.range(self.left + 1.0, self.right - 3.0), rng.range(self.depth * 0.5, self.depth - 1.0));
+                    self.add_box(v(x0, 0.0, z0), v(x0 + rng.range(0.6, 2.5), rng.range(0.4, 1.2), z0 + 0.6), a + rng.range(-1.0, 1.0), None, false);
+                }
+                let wall = [Wall::Left, Wall::Right, Wall::Back][rng.int(0, 2)];
+                let span = self.wall_span(wall);
+                let x0 = rng.range(span.0, span.1 - 4.0);
+                let cold = self.ambient - rng.range(3.0, 10.0);
+                self.patches.push(Patch { wall, along: (x0, x0 + rng.range(2.0, 4.0)), y: (0.8, self.ceiling - 0.5), temp: cold, fins: false });
+            }
+        }
+    }
+
+    /// A free spot for an object of footprint `w` x `d` against a side wall.
+    fn along_wall(&self, rng: &mut Rng, w: f64, d: f64) -> (f64, f64) {
+        let z0 = rng.range(1.0, (self.depth - d - 0.2).max(1.1));
+        let x0 = if rng.chance(0.5) { self.left + 0.02 } else { self.right - w - 0.02 };
+        let _ = d;
+        (x0, z0)
+    }
+
+    /// Range of the `along` coordinate of a wall.
+    fn wall_span(&self, wall: Wall) -> (f64, f64) {
+        match wall {
+            Wall::Left | Wall::Right => (0.5, self.depth),
+            _ => (self.left, self.right),
+        }
+    }
+
+    /// Radiators, windows, a heated spotlight, ceiling lights.
+    fn heat_sources(&mut self, rng: &mut Rng) {
+        if self.kind != RoomKind::Atrium && rng.chance(0.45) {
+            for _ in 0..rng.int(1, 2) {
+                let wall = [Wall::Left, Wall::Right, Wall::Back][rng.int(0, 2)];
+                let span = self.wall_span(wall);
+                let len = rng.range(0.6, 1.6);
+                let a0 = rng.range(span.0 + 0.2, (span.1 - len - 0.2).max(span.0 + 0.3));
+                self.patches.push(Patch { wall, along: (a0, a0 + len), y: (0.15, 0.75), temp: rng.range(38.0, 65.0), fins: true });
+            }
+        }
+        if rng.chance(0.2) {
+            let span = self.wall_span(Wall::Back);
+            let a0 = rng.range(span.0, span.1 - 1.5);
+            let temp = self.ambient - rng.range(2.0, 8.0);
+            self.patches.push(Patch { wall: Wall::Back, along: (a0, a0 + 1.2), y: (1.0, 2.2), temp, fins: false });
+        }
+        if rng.chance(0.2) {
+            // A heated spotlight: a hot lamp and its warm footprint, which compresses the frame's contrast.
+            let target = V3::new(rng.range(self.left + 1.0, self.right - 1.0), 0.0, rng.range(2.0, self.depth.min(10.0)));
+            let rise = rng.range(5.0, 12.0);
+            self.hotspots.push(Hotspot { centre: target, radius: rng.range(0.8, 2.0), rise });
+            let lamp = V3::new(target.x + rng.range(-0.5, 0.5), self.ceiling - 0.15, target.z + rng.range(-0.5, 0.5));
+            self.lamps.push(Lamp { centre: lamp, radius: 0.12, temp: rng.range(70.0, 120.0) });
+        }
+        if matches!(self.kind, RoomKind::Corridor | RoomKind::Office) && rng.chance(0.5) {
+            let mut z = rng.range(1.5, 3.0);
+            while z < self.depth {
+                let x = (self.left + self.right) / 2.0;
+                self.lamps.push(Lamp { centre: V3::new(x, self.ceiling - 0.05, z), radius: 0.1, temp: rng.range(32.0, 45.0) });
+                z += rng.range(2.5, 4.0);
+            }
+        }
+    }
+
+    /// Place `n` people at random free floor positions the camera sees; a sitting person gets a chair.
+    pub fn populate(&mut self, rng: &mut Rng, n: usize) {
+        let mut tries = 0;
+        while self.people.len() < n && tries < 200 {
+            tries += 1;
+            let pose = [Pose::Standing, Pose::Walking, Pose::Sitting, Pose::Lying][rng.weighted(&[0.35, 0.3, 0.2, 0.15])];
+            let max_z = (self.depth - 0.6).min(11.0);
+            let z = rng.range(1.6, max_z.max(1.7));
+            let half = z * 0.9; // about the half-width the 95 degree lens sees at depth z
+            let (lo, hi) = ((self.left + 0.4).max(-half), (self.right - 0.4).min(half));
+            if hi <= lo {
+                continue;
+            }
+            let x = rng.range(lo, hi);
+            let clear = 0.6;
+            if self.objects.iter().any(|o| o.shape.near_footprint(x, z, clear)) {
+                continue;
+            }
+            let near_overlap = rng.chance(0.35); // allow people to stand close (overlapping in view)
+            let spacing = if near_overlap { 0.45 } else { 0.9 };
+            if self.people.iter().any(|p| (p.x - x).hypot(p.z - z) < spacing) {
+                continue;
+            }
+            let person = Person::new(pose, x, z, rng, self.ambient);
+            let (c, r) = person.bounds();
+            if c.x - r < self.left || c.x + r > self.right || c.z + r > self.depth || c.z - r < 0.8 {
+                continue;
+            }
+            self.people.push(person);
+        }
+        let chairs: Vec<(f64, f64, f64)> = self.people.iter().filter(|p| p.pose == Pose::Sitting).map(|p| (p.x, p.z, p.facing)).collect();
+        for (x, z, facing) in chairs {
+            let (s, c) = facing.sin_cos();
+            let (cx, cz) = (x + 0.1 * s, z + 0.1 * c);
+            let temp = self.ambient + rng.range(-0.5, 1.0);
+            self.add_box(V3::new(cx - 0.22, 0.0, cz - 0.22), V3::new(cx + 0.22, 0.42, cz + 0.22), temp, None, true);
+        }
+    }
+}
