@@ -53,8 +53,9 @@ impl std::str::FromStr for Device {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DetectParams {
     pub nms: NmsParams,
-    /// Nominal letterbox size for pictures (YOLOv5's `--img`), rounded up to the stride.
-    pub size: u32,
+    /// Nominal letterbox size for pictures (YOLOv5's `--img`), rounded up to the stride; `None`
+    /// uses the checkpoint's training size (`imgsz` metadata), else 640.
+    pub size: Option<u32>,
     /// Test-time MC dropout (UTM only); `None` runs the deterministic single pass.
     pub mc: Option<McOptions>,
     /// Also return the whole decoded output (on the GPU only the candidates are read back otherwise).
@@ -63,7 +64,7 @@ pub struct DetectParams {
 
 impl Default for DetectParams {
     fn default() -> Self {
-        DetectParams { nms: NmsParams::DETECT, size: 640, mc: None, keep_raw: false }
+        DetectParams { nms: NmsParams::DETECT, size: None, mc: None, keep_raw: false }
     }
 }
 
@@ -188,6 +189,11 @@ impl Detector {
         self.notice.as_deref()
     }
 
+    /// The letterbox size used when [`DetectParams::size`] is `None`: the checkpoint's `imgsz`, else 640.
+    pub fn default_size(&self) -> u32 {
+        self.model.imgsz.unwrap_or(640)
+    }
+
     /// MC options with the checkpoint's T when `samples` is None; an error for a plain model.
     pub fn mc_options(&self, samples: Option<usize>, seed: u32) -> Result<McOptions> {
         let utm = self.model.utm.as_ref().ok_or_else(|| {
@@ -206,7 +212,12 @@ impl Detector {
         if params.mc.is_some() && self.model.utm.is_none() {
             return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
         }
-        let (input, letterbox) = frame.to_input(params.size, self.model.max_stride() as u32)?;
+        let size = params.size.unwrap_or_else(|| self.default_size());
+        let (input, letterbox) = frame.to_input(size, self.model.max_stride() as u32)?;
+        let input = match self.model.input_channels {
+            Some(map) => remap_channels(&input, map),
+            None => input,
+        };
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
             Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
@@ -221,6 +232,14 @@ impl Detector {
             .collect();
         Ok(Detections { detections, input_boxes, input, raw, letterbox, uncertainty })
     }
+}
+
+/// The input with its channels taken from `map` (a thermal-only detector reads `[2, 2, 2]`).
+fn remap_channels(input: &Tensor, map: [usize; 3]) -> Tensor {
+    let plane = input.shape()[2] * input.shape()[3];
+    let d = input.data();
+    let data = map.iter().flat_map(|&c| d[c * plane..(c + 1) * plane].iter().copied()).collect();
+    Tensor::new(input.shape().to_vec(), data).expect("same shape")
 }
 
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);

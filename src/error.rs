@@ -62,6 +62,10 @@ pub enum UtmError {
     #[error("GPU: {0}")]
     Gpu(String),
 
+    /// A dataset file (YOLO labels or predictions) or folder is malformed (`line` 0: not tied to a line).
+    #[error("dataset `{path}`{}: {reason}", line_suffix(*line))]
+    Dataset { path: String, line: usize, reason: String },
+
     /// Writing an output (dump, picture) failed.
     #[error("output `{path}`: {reason}")]
     Output { path: String, reason: String },

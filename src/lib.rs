@@ -7,11 +7,13 @@
 //! - [`backend`]: the tensor operations, with the CPU reference as the oracle;
 //! - [`pre`]: images, letterbox, thermal frames, radar point clouds, calibration and projection;
 //! - [`post`]: non-maximum suppression;
-//! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]).
+//! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]);
+//! - [`eval`]: the paper's metrics over a dataset; [`sim`]: the thermal + radar scene simulator.
 
 pub mod backend;
 pub mod checkpoint;
 pub mod error;
+pub mod eval;
 pub mod gpu;
 pub mod model;
 pub mod post;

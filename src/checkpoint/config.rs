@@ -50,6 +50,12 @@ pub struct Metadata {
     pub names: Option<Vec<String>>,
     /// Present when the metadata carries `fusion_method`.
     pub utm: Option<UtmMeta>,
+    /// `imgsz` (a utm extension): the letterbox size the model was trained at, the default size
+    /// to detect at. UGF's softmax over positions makes a model's features depend on the input size.
+    pub imgsz: Option<u32>,
+    /// `input_channels` (a utm extension, plain detectors only): which channels of the pseudo-RGB
+    /// frame feed the network's three inputs, e.g. `[2, 2, 2]` for a thermal-only detector (TOD).
+    pub input_channels: Option<[usize; 3]>,
 }
 
 fn bad(key: &str, reason: impl Into<String>) -> UtmError {
@@ -83,7 +89,24 @@ impl Metadata {
             None => None,
             Some(f) => Some(UtmMeta::parse(f, meta)?),
         };
-        Ok(Metadata { config, stride, names, utm })
+        let imgsz = match meta.get("imgsz") {
+            None => None,
+            Some(v) => match v.trim().parse::<u32>() {
+                Ok(n) if (32..=8192).contains(&n) => Some(n),
+                _ => return Err(bad("imgsz", format!("`{v}` is not a size in pixels between 32 and 8192"))),
+            },
+        };
+        let input_channels = match json(meta, "input_channels")? {
+            None => None,
+            Some(v) => match serde_json::from_value::<[usize; 3]>(v) {
+                Ok(c) if c.iter().all(|&i| i < 3) => Some(c),
+                _ => return Err(bad("input_channels", "must be a list of three channel indices, each 0, 1 or 2")),
+            },
+        };
+        if input_channels.is_some() && utm.is_some() {
+            return Err(bad("input_channels", "applies to plain detectors only; UTM reads channels 0 and 2 itself"));
+        }
+        Ok(Metadata { config, stride, names, utm, imgsz, input_channels })
     }
 }
 

@@ -52,6 +52,10 @@ pub struct Model {
     pub layers: Vec<Layer>,
     pub utm: Option<Utm>,
     pub names: Vec<String>,
+    /// The training letterbox size from the `imgsz` metadata, if any.
+    pub imgsz: Option<u32>,
+    /// The pseudo-RGB channels feeding a plain detector's inputs (`input_channels` metadata).
+    pub input_channels: Option<[usize; 3]>,
     /// Checkpoint keys no module used.
     pub unused_keys: Vec<String>,
 }
@@ -104,7 +108,8 @@ impl Model {
             Some(split) => Some(build_utm(&cfg, &meta, &root, &layers, split)?),
         };
         let names = class_names(&meta, cfg.nc)?;
-        Ok(Model { config: cfg, layers, utm, names, unused_keys: ckpt.unused_keys() })
+        let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
+        Ok(Model { config: cfg, layers, utm, names, imgsz, input_channels, unused_keys: ckpt.unused_keys() })
     }
 
     /// The Detect head (the last layer).

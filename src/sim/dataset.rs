@@ -5,7 +5,7 @@
 //! DIR/labels/NAME.txt    YOLO: `class cx cy w h`, normalised to the image size
 //! DIR/thermal/NAME.png   16-bit thermal counts (centikelvin, Boson TLinear)
 //! DIR/thermal8/NAME.png  8-bit thermal (the frame's own min-max, as `utm detect` maps 16-bit frames)
-//! DIR/radar/NAME.csv     radar points `x,y,z` (metres, radar frame)
+//! DIR/radar/NAME.csv     radar points `x,y,z` (metres, radar frame; f32 values written exactly)
 //! DIR/meta/NAME.json     the scene: room, people, poses, distances, visibility, radar points
 //! DIR/calib.json         the rig's calibration (one rig per dataset)
 //! ```
@@ -47,7 +47,7 @@ pub fn label_text(frame: &SimFrame) -> String {
 pub fn points_csv(points: &[[f32; 3]]) -> String {
     let mut s = String::from("x,y,z\n");
     for p in points {
-        let _ = writeln!(s, "{:.4},{:.4},{:.4}", p[0], p[1], p[2]);
+        let _ = writeln!(s, "{},{},{}", p[0], p[1], p[2]);
     }
     s
 }

@@ -6,13 +6,18 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use utm::{draw, dump, DetectParams, Detector, Device, Frame, NmsParams};
+use std::io::Write;
+
+use utm::eval::{files, PredBox};
+use utm::{draw, dump, DetectParams, Device, Frame, NmsParams};
+
+use crate::weights;
 
 #[derive(Args)]
 pub struct DetectArgs {
-    /// Checkpoint (.safetensors state_dict with metadata).
+    /// Checkpoint (.safetensors state_dict with metadata; default: the shipped UTM checkpoint).
     #[arg(long)]
-    weights: PathBuf,
+    weights: Option<PathBuf>,
     /// A picture: pseudo-RGB (R radar, G = B thermal) for UTM, any photo for plain YOLOv5.
     #[arg(long, conflicts_with_all = ["thermal", "radar", "calib"])]
     image: Option<PathBuf>,
@@ -34,9 +39,10 @@ pub struct DetectArgs {
     /// Maximum detections kept.
     #[arg(long, default_value_t = NmsParams::DETECT.max_det)]
     max_det: usize,
-    /// Letterbox size for pictures (rounded up to a multiple of the stride).
-    #[arg(long, default_value_t = 640)]
-    size: u32,
+    /// Letterbox size for pictures, rounded up to a multiple of the stride (default: the
+    /// checkpoint's training size, else 640).
+    #[arg(long)]
+    size: Option<u32>,
     /// Test-time Monte-Carlo dropout (UTM).
     #[arg(long)]
     mc: bool,
@@ -58,6 +64,9 @@ pub struct DetectArgs {
     /// Write UTM's variance maps as heatmaps on one scale (PNG: thermal branch left, radar right).
     #[arg(long)]
     save_uncertainty: Option<PathBuf>,
+    /// Write the detections as YOLO txt (`class cx cy w h conf`, normalised), for `utm eval --predictions`.
+    #[arg(long)]
+    save_txt: Option<PathBuf>,
     /// Write input, raw and (UTM) main_mean, main_var, aux_mean, aux_var, fused as safetensors.
     #[arg(long)]
     dump: Option<PathBuf>,
@@ -77,7 +86,7 @@ fn frame(a: &DetectArgs) -> Result<Frame> {
 pub fn run(a: DetectArgs) -> Result<()> {
     let device: Device = a.device.parse()?;
     let t0 = Instant::now();
-    let mut det = Detector::from_file(&a.weights, device)?;
+    let mut det = weights::detector(a.weights.as_deref(), device)?;
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }
@@ -98,6 +107,15 @@ pub fn run(a: DetectArgs) -> Result<()> {
         );
     }
     print_detections(&out.detections, a.json)?;
+    if let Some(path) = &a.save_txt {
+        let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
+        let preds: Vec<PredBox> = out
+            .detections
+            .iter()
+            .map(|d| PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) })
+            .collect();
+        std::fs::write(path, files::prediction_text(&preds, w, h)).with_context(|| format!("writing {}", path.display()))?;
+    }
     if let Some(path) = &a.save {
         let pic = frame.picture();
         let mut pic = if det.is_utm() { draw::pseudo_rgb_display(&pic) } else { pic };
@@ -138,12 +156,19 @@ fn print_detections(dets: &[utm::Detection], json: bool) -> Result<()> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&rows)?);
-        return Ok(());
+        return emit(&format!("{}\n", serde_json::to_string_pretty(&rows)?));
     }
-    println!("{} detection{}", dets.len(), if dets.len() == 1 { "" } else { "s" });
+    let mut text = format!("{} detection{}\n", dets.len(), if dets.len() == 1 { "" } else { "s" });
     for d in dets {
-        println!("{:<14} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
+        text += &format!("{:<14} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]\n", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
     }
-    Ok(())
+    emit(&text)
+}
+
+/// Write to stdout; a closed pipe (`utm detect ... | head`) is not an error.
+pub fn emit(text: &str) -> Result<()> {
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }

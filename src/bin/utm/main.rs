@@ -1,9 +1,12 @@
 //! The `utm` command line: `utm detect` runs a checkpoint on a picture or on sensor data,
-//! `utm info` describes a checkpoint, `utm simulate` writes a synthetic dataset. Errors print one line and exit non-zero.
+//! `utm info` describes a checkpoint, `utm simulate` writes a synthetic dataset,
+//! `utm eval` computes the paper's metrics. Errors print one line and exit non-zero.
 
 mod detect;
+mod eval;
 mod info;
 mod simulate;
+mod weights;
 
 use std::process::ExitCode;
 
@@ -22,6 +25,8 @@ enum Command {
     Detect(detect::DetectArgs),
     /// Describe a checkpoint: architecture, parameters, GFLOPs, unused keys.
     Info(info::InfoArgs),
+    /// Evaluate a checkpoint on a dataset, or saved predictions, with the paper's metrics.
+    Eval(eval::EvalArgs),
     /// Write a synthetic thermal + radar dataset with ground truth.
     Simulate(simulate::SimulateArgs),
 }
@@ -32,6 +37,7 @@ fn main() -> ExitCode {
         Command::Detect(a) => detect::run(a),
         Command::Info(a) => info::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Eval(a) => eval::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

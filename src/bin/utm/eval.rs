@@ -1,0 +1,158 @@
+//! `utm eval`: the paper's table for a checkpoint over a dataset folder (`--data`), or for saved
+//! predictions against labels (`--labels` + `--predictions`); optionally the precision-recall plot.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
+use utm::{DetectParams, Device, Frame, NmsParams};
+
+use crate::simulate::progress;
+use crate::weights;
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Dataset folder with images/ and labels/ (as `utm simulate` writes it).
+    #[arg(long, conflicts_with_all = ["labels", "predictions"], required_unless_present = "labels")]
+    data: Option<PathBuf>,
+    /// Label folder (YOLO txt) to evaluate saved predictions against.
+    #[arg(long, requires = "predictions")]
+    labels: Option<PathBuf>,
+    /// Prediction folder (YOLO txt with a confidence column, as `utm detect --save-txt` writes).
+    #[arg(long, requires = "labels")]
+    predictions: Option<PathBuf>,
+    /// Checkpoint (default: the shipped UTM checkpoint).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Test-time MC dropout (UTM).
+    #[arg(long)]
+    mc: bool,
+    /// MC passes T (default: the checkpoint's dropout_T).
+    #[arg(long, requires = "mc")]
+    samples: Option<usize>,
+    /// Seed of the dropout masks.
+    #[arg(long, default_value_t = 0)]
+    seed: u32,
+    /// NMS confidence threshold.
+    #[arg(long, default_value_t = NmsParams::EVAL.conf)]
+    conf: f32,
+    /// NMS IoU threshold.
+    #[arg(long, default_value_t = NmsParams::EVAL.iou)]
+    iou: f32,
+    /// Maximum detections per image.
+    #[arg(long, default_value_t = NmsParams::EVAL.max_det)]
+    max_det: usize,
+    /// Letterbox size (default: the checkpoint's training size, else 640).
+    #[arg(long)]
+    size: Option<u32>,
+    /// cpu, gpu or auto.
+    #[arg(long, default_value = "auto")]
+    device: String,
+    /// AP integration: coco (101-point, the default) or yolov5 (YOLOv5's trapezoid variant).
+    #[arg(long, default_value = "coco")]
+    ap_method: String,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Write the precision-recall curve (PNG).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Also write each image's predictions (YOLO txt with confidence) into this folder.
+    #[arg(long, requires = "data")]
+    save_txt: Option<PathBuf>,
+}
+
+fn ap_method(s: &str) -> Result<ApMethod> {
+    match s {
+        "coco" => Ok(ApMethod::Coco101),
+        "yolov5" => Ok(ApMethod::Yolov5),
+        other => bail!("--ap-method `{other}` is not coco or yolov5"),
+    }
+}
+
+/// Run the detector over a dataset folder.
+fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<(Vec<ImageResult>, String)> {
+    let device: Device = a.device.parse()?;
+    let mut det = weights::detector(a.weights.as_deref(), device)?;
+    if let Some(n) = det.notice() {
+        eprintln!("utm: {n}");
+    }
+    let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
+    let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
+    let params = DetectParams { nms, size: a.size, mc, keep_raw: false };
+    let list = files::dataset_images(dir)?;
+    if let Some(out) = &a.save_txt {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let bar = progress(list.len() as u64, "evaluating");
+    let mut results = Vec::with_capacity(list.len());
+    for (image, label) in &list {
+        let frame = Frame::from_path(image)?;
+        let out = det.detect(&frame, &params)?;
+        let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
+        let pixels: Vec<PredBox> = out
+            .detections
+            .iter()
+            .map(|d| PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) })
+            .collect();
+        if let Some(dir) = &a.save_txt {
+            let stem = image.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
+            let path = dir.join(format!("{stem}.txt"));
+            std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
+        }
+        let preds = pixels.iter().map(|p| PredBox { bbox: [p.bbox[0] / w, p.bbox[1] / h, p.bbox[2] / w, p.bbox[3] / h], ..*p }).collect();
+        results.push(ImageResult { labels: files::read_labels(label)?, preds });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let what = match &a.weights {
+        Some(p) => p.display().to_string(),
+        None => weights::DEFAULT_NAME.to_string(),
+    };
+    let mode = match mc {
+        Some(m) => format!("MC dropout T={} seed {}", m.samples, m.seed),
+        None => "dropout off".to_string(),
+    };
+    Ok((results, format!("{what} on {} ({mode}, {})", dir.display(), det.backend_name())))
+}
+
+fn run_saved(labels: &std::path::Path, predictions: &std::path::Path) -> Result<(Vec<ImageResult>, String)> {
+    let pairs = files::paired_files(labels, predictions)?;
+    let mut results = Vec::with_capacity(pairs.len());
+    for (_, l, p) in &pairs {
+        results.push(ImageResult { labels: files::read_labels(l)?, preds: files::read_predictions(p)? });
+    }
+    Ok((results, format!("{} against {}", predictions.display(), labels.display())))
+}
+
+/// The paper's table: P, R, AP50, AP65, AP75, AP95, mAP50:95, mF1 at those IoUs, mmF1.
+pub fn table(r: &Report) -> String {
+    let head = ["P", "R", "AP50", "AP65", "AP75", "AP95", "mAP50:95", "mF1_50", "mF1_65", "mF1_75", "mF1_95", "mmF1"];
+    let vals = [r.precision, r.recall, r.ap[0], r.ap[3], r.ap[5], r.ap[9], r.map50_95, r.f1[0], r.f1[3], r.f1[5], r.f1[9], r.mmf1];
+    let h: Vec<String> = head.iter().map(|s| format!("{s:>9}")).collect();
+    let v: Vec<String> = vals.iter().map(|x| format!("{x:>9.3}")).collect();
+    format!("{}\n{}", h.join(""), v.join(""))
+}
+
+pub fn run(a: EvalArgs) -> Result<()> {
+    let method = ap_method(&a.ap_method)?;
+    let (results, what) = match (&a.data, &a.labels, &a.predictions) {
+        (Some(d), _, _) => run_dataset(&a, d)?,
+        (None, Some(l), Some(p)) => run_saved(l, p)?,
+        _ => bail!("give --data DIR, or --labels DIR with --predictions DIR"),
+    };
+    let report = eval::evaluate(&results, method);
+    if let Some(path) = &a.plot {
+        let title = format!("precision-recall, {} images, {} labels", report.images, report.labels);
+        eval::plot::pr_curve(&results, method, &title).save(path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if a.json {
+        let v = serde_json::json!({ "evaluated": what, "ap_method": a.ap_method, "iou_thresholds": eval::IOU_THRESHOLDS, "report": report });
+        crate::detect::emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
+    } else {
+        let counts = format!("{} images, {} labels, {} predictions", report.images, report.labels, report.predictions);
+        crate::detect::emit(&format!("{what}\n{counts}\n{}\n", table(&report)))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,12 @@
+//! Evaluation the way the paper reports it (`utm eval`): the metrics of MODEL.md section 6, the
+//! YOLO-format label and prediction files they are computed from, and the precision-recall plot.
+//!
+//! - [`metrics`]: matching, AP, F1, the table;
+//! - [`files`]: YOLO `class cx cy w h [conf]` text files and dataset folders;
+//! - [`plot`]: the precision-recall curve as a PNG.
+
+pub mod files;
+pub mod metrics;
+pub mod plot;
+
+pub use metrics::{evaluate, ApMethod, GtBox, ImageResult, PredBox, Report, IOU_THRESHOLDS};

@@ -1,0 +1,156 @@
+//! The paper's metrics (MODEL.md section 6) on hand-made cases with known answers, and on a random
+//! case against tests/data/metrics_random.json, which tests/data/metrics_reference.py computed
+//! independently (numpy, following YOLOv5 val's and pycocotools' own algorithms).
+
+use utm::eval::metrics::{match_image, ClassCurve};
+use utm::eval::{evaluate, files, ApMethod, GtBox, ImageResult, PredBox};
+
+/// Metric values are exact up to float summation order.
+const METRIC_TOL: f64 = 1e-9;
+
+fn gt(bbox: [f64; 4]) -> GtBox {
+    GtBox { class: 0, bbox }
+}
+
+fn pred(bbox: [f64; 4], conf: f64) -> PredBox {
+    PredBox { class: 0, bbox, conf }
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!((a - b).abs() <= METRIC_TOL, "{what}: {a} vs {b}");
+}
+
+#[test]
+fn perfect_predictions_score_one() {
+    let images: Vec<ImageResult> = (0..5)
+        .map(|i| {
+            let b = [10.0 * i as f64, 5.0, 10.0 * i as f64 + 40.0, 90.0];
+            ImageResult { labels: vec![gt(b)], preds: vec![pred(b, 0.5 + 0.1 * i as f64)] }
+        })
+        .collect();
+    let r = evaluate(&images, ApMethod::Coco101);
+    for v in r.ap.iter().chain(&r.f1).chain([&r.precision, &r.recall, &r.map50_95, &r.mmf1]) {
+        close(*v, 1.0, "perfect");
+    }
+    // YOLOv5's trapezoid closes the curve at (1, 0): its best is 0.995.
+    let y = evaluate(&images, ApMethod::Yolov5);
+    close(y.map50_95, 0.995, "yolov5 perfect");
+}
+
+#[test]
+fn a_missed_label_halves_recall() {
+    let images = vec![ImageResult { labels: vec![gt([0.0, 0.0, 50.0, 50.0]), gt([100.0, 100.0, 150.0, 180.0])], preds: vec![pred([0.0, 0.0, 50.0, 50.0], 0.9)] }];
+    let r = evaluate(&images, ApMethod::Coco101);
+    close(r.recall, 0.5, "recall");
+    close(r.precision, 1.0, "precision");
+    // Recall points 0, 0.01, ..., 0.50 have precision 1; the other 50 none.
+    close(r.ap[0], 51.0 / 101.0, "AP50");
+    close(r.f1[0], 2.0 / 3.0, "F1");
+}
+
+#[test]
+fn a_duplicate_is_a_false_positive() {
+    let b = [10.0, 10.0, 60.0, 110.0];
+    let preds = vec![pred(b, 0.9), pred(b, 0.8)];
+    assert_eq!(match_image(&[gt(b)], &preds), vec![[true; 10], [false; 10]]);
+    let r = evaluate(&[ImageResult { labels: vec![gt(b)], preds }], ApMethod::Coco101);
+    close(r.ap[0], 1.0, "AP50 (the duplicate ranks after full recall)");
+    close(r.precision, 1.0, "P at best F1");
+}
+
+#[test]
+fn iou_thresholds_are_inclusive_and_sharp() {
+    let label = [0.0, 0.0, 100.0, 100.0];
+    // pred [0, 0, 100, h] has IoU h / 100 with the label.
+    for (h, passes) in [(50.01, 1), (49.99, 0), (75.01, 6), (74.99, 5), (95.0, 10), (94.99, 9)] {
+        let c = match_image(&[gt(label)], &[pred([0.0, 0.0, 100.0, h], 0.5)]);
+        let n = c[0].iter().filter(|x| **x).count();
+        assert_eq!(n, passes, "IoU {}: true at {n} thresholds, expected {passes}", h / 100.0);
+        assert!(c[0][..passes].iter().all(|x| *x), "the passing thresholds are the lowest ones");
+    }
+}
+
+#[test]
+fn a_label_taken_twice_goes_to_the_most_confident_without_fallback() {
+    // Both predictions prefer label A; A goes to the more confident one, and the other does NOT
+    // fall back to B (a greedy matcher would give it B: IoU 0.695 >= 0.5).
+    let a = [0.0, 0.0, 100.0, 100.0];
+    let b = [20.0, 0.0, 120.0, 100.0];
+    let p1 = pred([5.0, 0.0, 105.0, 100.0], 0.9); // IoU A 0.905, B 0.739
+    let p2 = pred([2.0, 0.0, 102.0, 100.0], 0.8); // IoU A 0.961, B 0.695
+    let c = match_image(&[gt(a), gt(b)], &[p1, p2]);
+    assert!(c[0][0] && !c[1][0], "{c:?}");
+    // Other classes never match.
+    let other = PredBox { class: 1, ..p2 };
+    assert_eq!(match_image(&[gt(a)], &[other]), vec![[false; 10]]);
+}
+
+#[test]
+fn confidence_ties_keep_dataset_order() {
+    let b = [0.0, 0.0, 10.0, 10.0];
+    let miss = ImageResult { labels: vec![], preds: vec![pred([50.0, 50.0, 60.0, 60.0], 0.7)] };
+    let hit = ImageResult { labels: vec![gt(b)], preds: vec![pred(b, 0.7)] };
+    // Ranked [false positive, true positive]: precision 0 then 0.5, recall reaches 1 at 0.5.
+    close(evaluate(&[miss.clone(), hit.clone()], ApMethod::Coco101).ap[0], 0.5, "FP first");
+    close(evaluate(&[hit, miss], ApMethod::Coco101).ap[0], 1.0, "TP first");
+}
+
+#[test]
+fn nothing_predicted_scores_zero_and_unlabelled_classes_are_ignored() {
+    let images = vec![ImageResult { labels: vec![gt([0.0, 0.0, 5.0, 5.0])], preds: vec![PredBox { class: 3, bbox: [0.0, 0.0, 5.0, 5.0], conf: 0.9 }] }];
+    let r = evaluate(&images, ApMethod::Coco101);
+    assert_eq!((r.map50_95, r.precision, r.recall, r.mmf1), (0.0, 0.0, 0.0, 0.0));
+    let curve = ClassCurve { class: 0, labels: 1, conf: vec![], tp: vec![] };
+    assert_eq!(curve.best_f1(0).0, 0.0);
+}
+
+#[test]
+fn random_case_matches_the_independent_reference() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/metrics_random.json");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let rows = |x: &serde_json::Value| -> Vec<Vec<f64>> { serde_json::from_value(x.clone()).unwrap() };
+    let images: Vec<ImageResult> = v["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|img| ImageResult {
+            labels: rows(&img["labels"]).iter().map(|l| GtBox { class: l[0] as usize, bbox: [l[1], l[2], l[3], l[4]] }).collect(),
+            preds: rows(&img["preds"]).iter().map(|p| PredBox { class: p[5] as usize, bbox: [p[0], p[1], p[2], p[3]], conf: p[4] }).collect(),
+        })
+        .collect();
+    let e = &v["expected"];
+    let list = |k: &str| -> Vec<f64> { serde_json::from_value(e[k].clone()).unwrap() };
+    let coco = evaluate(&images, ApMethod::Coco101);
+    let yolo = evaluate(&images, ApMethod::Yolov5);
+    assert!(coco.labels > 100 && coco.predictions > 150, "a case of some size: {} labels, {} predictions", coco.labels, coco.predictions);
+    for t in 0..10 {
+        close(coco.ap[t], list("coco")[t], &format!("COCO AP at threshold {t}"));
+        close(yolo.ap[t], list("yolov5")[t], &format!("YOLOv5 AP at threshold {t}"));
+        close(coco.f1[t], list("f1")[t], &format!("F1 at threshold {t}"));
+    }
+    close(coco.precision, e["p"].as_f64().unwrap(), "P");
+    close(coco.recall, e["r"].as_f64().unwrap(), "R");
+}
+
+#[test]
+fn prediction_files_round_trip_and_bad_lines_name_themselves() {
+    let dir = std::env::temp_dir().join(format!("utm-eval-files-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = pred([64.0, 51.2, 192.0, 256.0], 0.875);
+    let path = dir.join("a.txt");
+    std::fs::write(&path, files::prediction_text(&[p], 640.0, 512.0)).unwrap();
+    let back = files::read_predictions(&path).unwrap();
+    assert_eq!(back.len(), 1);
+    let expect = [0.1, 0.1, 0.3, 0.5];
+    for k in 0..4 {
+        assert!((back[0].bbox[k] - expect[k]).abs() < 1e-6, "{:?}", back[0].bbox);
+    }
+    std::fs::write(&path, "0 0.5 0.5 0.1 0.1 0.9\n0 0.5 zero 0.1 0.1 0.9\n").unwrap();
+    let e = files::read_predictions(&path).unwrap_err().to_string();
+    assert!(e.contains("line 2") && e.contains("`zero` is not a number"), "{e}");
+    std::fs::write(&path, "0 0.5 0.5 0.1 0.1\n").unwrap();
+    let e = files::read_predictions(&path).unwrap_err().to_string();
+    assert!(e.contains("5 fields, expected 6"), "{e}");
+    assert!(files::read_labels(&dir.join("missing.txt")).unwrap().is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

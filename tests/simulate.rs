@@ -1,0 +1,168 @@
+//! The simulator: same seed, same bytes; boxes where the placed bodies are; radar returns of a body
+//! inside its box; the dataset's pseudo-RGB image is exactly what `utm detect` builds from the raw
+//! sensor files it wrote.
+
+use std::path::{Path, PathBuf};
+
+use utm::sim::body::{Person, Pose};
+use utm::sim::geom::{Camera, HEIGHT, V3, WIDTH};
+use utm::sim::rand::Rng;
+use utm::sim::scene::Scene;
+use utm::sim::{dataset, render, simulate_frame};
+use utm::Frame;
+
+/// A box edge may sit this many pixels from the analytic silhouette (pixel sampling of the edge).
+const BOX_EDGE_PX: f64 = 1.5;
+/// Share of a body's radar returns that must project inside its box (angle noise moves some out).
+const BODY_POINTS_IN_BOX: f64 = 0.75;
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("utm-sim-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for sub in std::fs::read_dir(dir).unwrap() {
+        let p = sub.unwrap().path();
+        if p.is_dir() {
+            out.extend(files_under(&p));
+        } else {
+            out.push((p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn same_seed_same_bytes_whatever_the_thread_count() {
+    let (a, b, c) = (temp_dir("a"), temp_dir("b"), temp_dir("c"));
+    dataset::write_dataset(&a, 4, 11, 2, &|| ()).unwrap();
+    dataset::write_dataset(&b, 4, 11, 1, &|| ()).unwrap();
+    dataset::write_dataset(&c, 4, 12, 2, &|| ()).unwrap();
+    let (fa, fb, fc) = (files_under(&a), files_under(&b), files_under(&c));
+    assert_eq!(fa.len(), 1 + 4 * 6, "calib.json and six files per frame");
+    assert!(fa == fb, "same seed, different bytes");
+    assert!(fa.iter().zip(&fc).any(|(x, y)| x.1 != y.1), "another seed gave the same dataset");
+    for d in [a, b, c] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// An empty room with one person standing `z` metres ahead of a level camera.
+fn one_person_scene(z: f64, x: f64) -> Scene {
+    let mut rng = Rng::for_frame(5, 0);
+    let mut s = Scene::random(&mut rng);
+    (s.left, s.right, s.depth, s.ceiling) = (-8.0, 8.0, 15.0, 3.0);
+    s.objects.clear();
+    s.patches.clear();
+    s.hotspots.clear();
+    s.lamps.clear();
+    s.camera = Camera::new(1.6, 0.0);
+    s.people = vec![Person::new(Pose::Standing, x, z, &mut rng, s.ambient)];
+    s
+}
+
+#[test]
+fn boxes_fit_the_bodies_placed() {
+    for (z, x) in [(3.0, 0.0), (5.5, -1.2), (8.0, 2.0)] {
+        let s = one_person_scene(z, x);
+        let person = &s.people[0];
+        let (bbox, pixels) = render::person_box(&s, 0).expect("the person is in view");
+        // The silhouette's analytic extent: every capsule's points projected, sampled densely.
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        for part in &person.parts {
+            let c = &part.shape;
+            for k in 0..=20 {
+                let axis = c.a + (c.b - c.a) * (f64::from(k) / 20.0);
+                for j in 0..64 {
+                    let a = f64::from(j) / 64.0 * std::f64::consts::TAU;
+                    for e in [-1.0, -0.5, 0.0, 0.5, 1.0f64] {
+                        let dir = V3::new(a.cos() * (1.0 - e * e).sqrt(), e, a.sin() * (1.0 - e * e).sqrt());
+                        let (u, v, _) = s.camera.project(&(axis + dir * c.radius)).unwrap();
+                        lo = [lo[0].min(u), lo[1].min(v)];
+                        hi = [hi[0].max(u), hi[1].max(v)];
+                    }
+                }
+            }
+        }
+        // Pixel u spans [u - 0.5, u + 0.5] in projection coordinates, [u, u + 1) in box coordinates.
+        let expect = [lo[0] + 0.5, lo[1] + 0.5, hi[0] + 0.5, hi[1] + 0.5];
+        for k in 0..4 {
+            assert!((bbox[k] - expect[k]).abs() <= BOX_EDGE_PX, "z {z}: box {bbox:?} vs silhouette {expect:?}");
+        }
+        // A standing person's box is about height * f / z tall.
+        let f = s.camera.k[(0, 0)];
+        let tall = bbox[3] - bbox[1];
+        assert!((tall / (person.height * f / z) - 1.0).abs() < 0.1, "z {z}: {tall} px for {} m", person.height);
+        assert!(pixels > 50);
+        // The body is warmer than the room around it in the rendered frame.
+        let frame = render::render(&s, &[Some(bbox)]);
+        let (w, inside) = (WIDTH as usize, |u: usize, v: usize| frame.hits[v * WIDTH as usize + u] == render::Hit::Person(0));
+        let body: Vec<f64> = (0..HEIGHT as usize).flat_map(|v| (0..w).map(move |u| (u, v))).filter(|&(u, v)| inside(u, v)).map(|(u, v)| frame.temp[v * w + u]).collect();
+        let mean = body.iter().sum::<f64>() / body.len() as f64;
+        assert!(mean > s.ambient + 2.0, "body {mean:.1} C in a {:.1} C room", s.ambient);
+    }
+}
+
+#[test]
+fn body_returns_project_into_their_box() {
+    let rig = dataset::rig(21);
+    let calib = rig.calibration();
+    let (mut returns, mut inside, mut people, mut empty) = (0usize, 0usize, 0usize, 0usize);
+    for i in 0..40 {
+        let f = simulate_frame(21, i, &rig);
+        empty += usize::from(f.labels.is_empty());
+        for l in &f.labels {
+            people += 1;
+            returns += l.radar_points;
+            let [x1, y1, x2, y2] = l.bbox;
+            inside += f
+                .points
+                .iter()
+                .filter_map(|p| calib.project(*p))
+                .filter(|(u, v, _)| (u + 0.5) >= x1 && (u + 0.5) < x2 && (v + 0.5) >= y1 && (v + 0.5) < y2)
+                .count();
+        }
+        assert!(f.points.len() >= 50 && f.points.len() <= 5000, "frame {i}: {} points", f.points.len());
+        for l in &f.labels {
+            assert!(l.bbox[3] - l.bbox[1] >= utm::sim::MIN_BOX_HEIGHT && l.visible >= utm::sim::MIN_VISIBLE, "{l:?}");
+            assert!(l.bbox[0] >= 0.0 && l.bbox[2] <= f64::from(WIDTH) && l.bbox[1] >= 0.0 && l.bbox[3] <= f64::from(HEIGHT));
+        }
+    }
+    assert!(people >= 40, "{people} people in 40 frames");
+    assert!(empty < 10, "{empty} empty frames of 40");
+    // Points inside boxes include clutter behind the person, so `inside` bounds the body's share from above;
+    // the body returns alone are checked through the scene's own count.
+    let share = inside as f64 / returns as f64;
+    assert!(share >= BODY_POINTS_IN_BOX, "{inside} points inside boxes for {returns} body returns ({share:.2})");
+}
+
+#[test]
+fn dataset_image_is_what_detect_builds_from_the_raw_files() {
+    let dir = temp_dir("raw");
+    dataset::write_dataset(&dir, 2, 3, 2, &|| ()).unwrap();
+    for i in 0..2 {
+        let name = dataset::frame_name(3, i);
+        let built = Frame::from_sensor_files(
+            &dir.join("thermal").join(format!("{name}.png")),
+            &dir.join("radar").join(format!("{name}.csv")),
+            &dir.join("calib.json"),
+        )
+        .unwrap()
+        .picture();
+        let stored = Frame::from_path(&dir.join("images").join(format!("{name}.png"))).unwrap().picture();
+        assert!(built == stored, "frame {name}: the pseudo-RGB image differs from the sensor files' projection");
+        let eight = Frame::from_sensor_files(
+            &dir.join("thermal8").join(format!("{name}.png")),
+            &dir.join("radar").join(format!("{name}.csv")),
+            &dir.join("calib.json"),
+        )
+        .unwrap()
+        .picture();
+        assert!(eight == stored, "frame {name}: the 8-bit thermal frame differs from the 16-bit one's mapping");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
