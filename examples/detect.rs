@@ -1,13 +1,18 @@
 //! Embedding utm: load a checkpoint, detect on a frame, read the uncertainty maps.
 //!
-//! `cargo run --release --example detect -- CHECKPOINT IMAGE`
+//! `cargo run --release --example detect -- [CHECKPOINT] IMAGE` (default: the shipped checkpoint)
+//!
+//! `cargo run --release --example detect -- weights/example/images/example.png`
 
 use utm::{DetectParams, Detector, Device, Frame};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let [weights, image] = &args[..] else {
-        anyhow::bail!("usage: detect CHECKPOINT IMAGE");
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/weights/utm-ugf.safetensors").to_string();
+    let (weights, image) = match &args[..] {
+        [image] => (&shipped, image),
+        [weights, image] => (weights, image),
+        _ => anyhow::bail!("usage: detect [CHECKPOINT] IMAGE"),
     };
     let mut detector = Detector::from_file(weights.as_ref(), Device::Auto)?;
     let frame = Frame::from_path(image.as_ref())?;

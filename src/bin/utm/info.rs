@@ -11,9 +11,9 @@ use utm::model::{ForwardOptions, Layer, McOptions, Model};
 
 #[derive(Args)]
 pub struct InfoArgs {
-    /// Checkpoint (.safetensors).
+    /// Checkpoint (.safetensors; default: the shipped UTM checkpoint).
     #[arg(long)]
-    weights: PathBuf,
+    weights: Option<PathBuf>,
     /// Input size WxH (multiples of 32) at which to count GFLOPs.
     #[arg(long, default_value = "640x512")]
     size: String,
@@ -49,14 +49,26 @@ fn print_layers(title: &str, layers: &[Layer]) {
 }
 
 pub fn run(a: InfoArgs) -> Result<()> {
-    let ckpt = Checkpoint::from_file(&a.weights)?;
+    let ckpt = match &a.weights {
+        Some(p) => Checkpoint::from_file(p)?,
+        None => Checkpoint::from_bytes(crate::weights::DEFAULT)?,
+    };
     let model = Model::load(&ckpt)?;
     let (w, h) = parse_size(&a.size)?;
     let s = model.max_stride();
     if w == 0 || h == 0 || w % s != 0 || h % s != 0 {
         bail!("--size {w}x{h}: both sides must be positive multiples of {s}");
     }
-    println!("checkpoint: {}", a.weights.display());
+    match &a.weights {
+        Some(p) => println!("checkpoint: {}", p.display()),
+        None => println!("checkpoint: {}", crate::weights::DEFAULT_NAME),
+    }
+    if let Some(size) = model.imgsz {
+        println!("trained at letterbox size {size} (the default --size of detect and eval)");
+    }
+    if let Some(c) = model.input_channels {
+        println!("input channels {c:?} of the pseudo-RGB frame");
+    }
     let cfg = &model.config;
     println!("depth_multiple {}, width_multiple {}, {} classes ({}{})", cfg.depth_multiple, cfg.width_multiple, cfg.nc,
         model.names.iter().take(5).cloned().collect::<Vec<_>>().join(", "), if cfg.nc > 5 { ", ..." } else { "" });

@@ -10,7 +10,8 @@ use utm::{Detector, Device};
 /// What `--weights` defaults to, as shown in messages.
 pub const DEFAULT_NAME: &str = "the shipped weights/utm-ugf.safetensors";
 
-static DEFAULT: &[u8] = include_bytes!("../../../weights/utm-ugf.safetensors");
+/// The shipped checkpoint's bytes.
+pub static DEFAULT: &[u8] = include_bytes!("../../../weights/utm-ugf.safetensors");
 
 /// A detector from `path`, or from the shipped checkpoint when `path` is None.
 pub fn detector(path: Option<&Path>, device: Device) -> Result<Detector> {

@@ -1,0 +1,71 @@
+//! The utm metadata extensions: `imgsz` sets the default letterbox size, `input_channels` feeds a
+//! plain detector chosen channels of the pseudo-RGB frame (the thermal-only TOD baseline); bad
+//! values are typed errors naming the key.
+
+mod common;
+
+use common::synth::{plain_meta, utm_meta};
+use utm::checkpoint::random_checkpoint;
+use utm::{DetectParams, Detector, Device, Frame, NmsParams, Tensor};
+
+fn frame(h: usize, w: usize) -> Tensor {
+    let data = (0..3 * h * w).map(|i| ((i * 7919) % 251) as f32 / 250.0).collect();
+    Tensor::new(vec![1, 3, h, w], data).unwrap()
+}
+
+fn picture(w: u32, h: u32) -> Frame {
+    Frame::from_image(&image::DynamicImage::ImageRgb8(image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 255) as u8, (y % 255) as u8, ((x + y) % 255) as u8]))))
+}
+
+#[test]
+fn imgsz_is_the_default_size() {
+    let mut meta = plain_meta(1);
+    meta.insert("imgsz".into(), "160".into());
+    let mut det = Detector::from_bytes(&random_checkpoint(meta, None, 1).unwrap(), Device::Cpu).unwrap();
+    assert_eq!(det.default_size(), 160);
+    let out = det.detect(&picture(640, 512), &DetectParams::default()).unwrap();
+    assert_eq!(out.input.shape(), &[1, 3, 128, 160]);
+    let explicit = DetectParams { size: Some(320), ..Default::default() };
+    assert_eq!(det.detect(&picture(640, 512), &explicit).unwrap().input.shape(), &[1, 3, 256, 320]);
+    let plain = Detector::from_bytes(&random_checkpoint(plain_meta(1), None, 1).unwrap(), Device::Cpu).unwrap();
+    assert_eq!(plain.default_size(), 640);
+}
+
+#[test]
+fn input_channels_feed_the_chosen_channels() {
+    let mut meta = plain_meta(1);
+    meta.insert("input_channels".into(), "[2, 2, 2]".into());
+    let bytes = random_checkpoint(meta, None, 3).unwrap();
+    let plain_bytes = random_checkpoint(plain_meta(1), None, 3).unwrap();
+    let params = DetectParams { nms: NmsParams::EVAL, keep_raw: true, ..Default::default() };
+    let x = frame(64, 96);
+    let mut thermal_only = x.data()[2 * 64 * 96..].to_vec().repeat(3);
+    thermal_only.truncate(3 * 64 * 96);
+    let x2 = Tensor::new(vec![1, 3, 64, 96], thermal_only).unwrap();
+    let mut tod = Detector::from_bytes(&bytes, Device::Cpu).unwrap();
+    let mut base = Detector::from_bytes(&plain_bytes, Device::Cpu).unwrap();
+    let a = tod.detect(&Frame::from_tensor(x).unwrap(), &params).unwrap();
+    let b = base.detect(&Frame::from_tensor(x2).unwrap(), &params).unwrap();
+    assert_eq!(a.raw.unwrap().data(), b.raw.unwrap().data(), "channel 2 repeated is what the network sees");
+    assert_eq!(a.input.data()[..64 * 96], a.input.data()[2 * 64 * 96..]);
+}
+
+#[test]
+fn bad_extension_values_are_named() {
+    let cases = [
+        ("imgsz", "big", "imgsz"),
+        ("imgsz", "8", "imgsz"),
+        ("input_channels", "[0, 1]", "input_channels"),
+        ("input_channels", "[0, 1, 3]", "input_channels"),
+    ];
+    for (key, value, named) in cases {
+        let mut meta = plain_meta(1);
+        meta.insert(key.into(), value.into());
+        let e = random_checkpoint(meta, None, 1).err().expect("rejected").to_string();
+        assert!(e.contains(named), "{key}={value}: {e}");
+    }
+    let mut meta = utm_meta(1, "vanilla_addition");
+    meta.insert("input_channels".into(), "[2, 2, 2]".into());
+    let e = random_checkpoint(meta, Some(5), 1).err().expect("rejected for UTM").to_string();
+    assert!(e.contains("plain detectors only"), "{e}");
+}

@@ -1,0 +1,79 @@
+//! The shipped checkpoints in weights/: the UTM default finds the people in simulated frames it
+//! never saw (a split seed used nowhere else) and in the README's example frame; the baselines load
+//! and detect too.
+
+use std::path::{Path, PathBuf};
+
+use utm::eval::metrics::iou;
+use utm::sim::{dataset, simulate_frame};
+use utm::{DetectParams, Detector, Device, Frame};
+
+/// A label counts as found by a detection (at the detect default conf 0.25) with at least this IoU.
+const FOUND_IOU: f64 = 0.5;
+/// Share of the labelled people the shipped UTM checkpoint must find.
+const MIN_RECALL: f64 = 0.8;
+/// Detections matching no person, per frame, at most.
+const MAX_FALSE_PER_FRAME: f64 = 0.5;
+/// Split seed of this test's frames (training used 1000, validation 2000, testing 3000).
+const SEED: u64 = 4242;
+
+fn weights(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("weights").join(name)
+}
+
+/// (found labels, labels, unmatched detections) over frames of the `SEED` split.
+fn score(det: &mut Detector, frames: u64) -> (usize, usize, usize) {
+    let rig = dataset::rig(SEED);
+    let (mut found, mut labels, mut spurious) = (0, 0, 0);
+    for i in 0..frames {
+        let f = simulate_frame(SEED, i, &rig);
+        let out = det.detect(&Frame::Picture(f.pseudo_rgb.clone()), &DetectParams::default()).unwrap();
+        let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(f64::from)).collect();
+        labels += f.labels.len();
+        found += f.labels.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
+        spurious += boxes.iter().filter(|b| f.labels.iter().all(|l| iou(b, &l.bbox) < FOUND_IOU)).count();
+    }
+    (found, labels, spurious)
+}
+
+#[test]
+fn shipped_utm_finds_people_in_unseen_frames() {
+    let mut det = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
+    assert!(det.is_utm());
+    let frames = 12;
+    let (found, labels, spurious) = score(&mut det, frames);
+    println!("shipped UTM: found {found} of {labels} people in {frames} frames, {spurious} unmatched detections");
+    assert!(labels >= 12, "{labels} people in the test frames");
+    assert!(found as f64 >= MIN_RECALL * labels as f64, "found {found} of {labels}");
+    assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
+}
+
+fn read_labels(path: &Path, w: f64, h: f64) -> Vec<[f64; 4]> {
+    utm::eval::files::read_labels(path).unwrap().iter().map(|g| [g.bbox[0] * w, g.bbox[1] * h, g.bbox[2] * w, g.bbox[3] * h]).collect()
+}
+
+#[test]
+fn readme_example_frame_is_detected_from_either_input() {
+    let ex = weights("example");
+    let labels = read_labels(&ex.join("labels/example.txt"), 640.0, 512.0);
+    let mut det = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
+    let picture = Frame::from_path(&ex.join("images/example.png")).unwrap();
+    let sensors = Frame::from_sensor_files(&ex.join("thermal/example.png"), &ex.join("radar/example.csv"), &ex.join("calib.json")).unwrap();
+    for frame in [picture, sensors] {
+        let out = det.detect(&frame, &DetectParams::default()).unwrap();
+        for l in &labels {
+            let best = out.detections.iter().map(|d| iou(&[d.x1, d.y1, d.x2, d.y2].map(f64::from), l)).fold(0.0, f64::max);
+            assert!(best >= FOUND_IOU, "person at {l:?} not found (best IoU {best:.2}) among {:?}", out.detections);
+        }
+    }
+}
+
+#[test]
+fn shipped_baselines_load_and_detect() {
+    for name in ["utm-va.safetensors", "tod.safetensors"] {
+        let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
+        let (found, labels, _) = score(&mut det, 4);
+        println!("{name}: found {found} of {labels}");
+        assert!(found * 2 >= labels, "{name} found {found} of {labels}");
+    }
+}
