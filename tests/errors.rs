@@ -236,7 +236,17 @@ fn cli_errors_are_one_line_and_nonzero() {
     std::fs::write(&calib, GOOD_CALIB.replace("[1, 0, 0, 0]", "[3, 0, 0, 0]")).unwrap();
     let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(args).output().unwrap();
     let p = |p: &std::path::Path| p.display().to_string();
+    let (labels, preds) = (dir.join("labels"), dir.join("preds"));
+    std::fs::create_dir_all(&labels).unwrap();
+    std::fs::create_dir_all(&preds).unwrap();
+    std::fs::write(labels.join("a.txt"), "0 0.5 0.5 0.2 0.2\n").unwrap();
+    std::fs::write(preds.join("a.txt"), "0 0.5 0.5 0.2 0.2 high\n").unwrap();
     for args in [
+        vec!["eval", "--labels", &p(&labels), "--predictions", &p(&preds)],
+        vec!["eval", "--labels", &p(&labels), "--predictions", &p(&dir.join("nothing"))],
+        vec!["eval", "--data", &p(&dir), "--weights", &p(&good), "--device", "cpu"],
+        vec!["eval", "--labels", &p(&labels), "--predictions", &p(&labels), "--ap-method", "voc"],
+        vec!["simulate", "--out", &p(&dir.join("sim")), "--count", "0"],
         vec!["detect", "--weights", &p(&bad_ckpt), "--image", "x.png", "--device", "cpu"],
         vec!["detect", "--weights", &p(&good), "--image", "no/such.png", "--device", "cpu"],
         vec!["detect", "--weights", &p(&good), "--thermal", "t.png", "--radar", "r.csv", "--calib", &p(&calib), "--device", "cpu"],

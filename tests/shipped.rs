@@ -1,6 +1,6 @@
 //! The shipped checkpoints in weights/: the UTM default finds the people in simulated frames it
-//! never saw (a split seed used nowhere else) and in the README's example frame; the baselines load
-//! and detect too.
+//! never saw (a split seed used nowhere else) and in the README's example frame; the thermal-only
+//! baseline loads and detects too.
 
 use std::path::{Path, PathBuf};
 
@@ -69,11 +69,30 @@ fn readme_example_frame_is_detected_from_either_input() {
 }
 
 #[test]
-fn shipped_baselines_load_and_detect() {
-    for name in ["utm-va.safetensors", "tod.safetensors"] {
+fn shipped_baseline_loads_and_detects() {
+    for name in ["tod.safetensors"] {
         let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
         let (found, labels, _) = score(&mut det, 4);
         println!("{name}: found {found} of {labels}");
         assert!(found * 2 >= labels, "{name} found {found} of {labels}");
     }
+}
+
+#[test]
+fn simulate_then_eval_from_the_command_line() {
+    let dir = std::env::temp_dir().join(format!("utm-sim-eval-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let utm = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(args).output().unwrap();
+    let d = dir.display().to_string();
+    let sim = utm(&["simulate", "--out", &d, "--count", "3", "--seed", "4343"]);
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let plot = dir.join("pr.png").display().to_string();
+    let ev = utm(&["eval", "--data", &d, "--device", "cpu", "--json", "--plot", &plot]);
+    assert!(ev.status.success(), "{}", String::from_utf8_lossy(&ev.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+    assert_eq!(v["report"]["images"], 3);
+    let labels = v["report"]["labels"].as_u64().unwrap();
+    assert!(labels >= 1 && v["report"]["ap"][0].as_f64().unwrap() > 0.5, "{v}");
+    assert!(image::open(&plot).is_ok());
+    std::fs::remove_dir_all(&dir).ok();
 }

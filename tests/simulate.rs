@@ -144,25 +144,15 @@ fn body_returns_project_into_their_box() {
 fn dataset_image_is_what_detect_builds_from_the_raw_files() {
     let dir = temp_dir("raw");
     dataset::write_dataset(&dir, 2, 3, 2, &|| ()).unwrap();
+    let from_files = |thermal: &str, name: &str| {
+        let t = dir.join(thermal).join(format!("{name}.png"));
+        Frame::from_sensor_files(&t, &dir.join("radar").join(format!("{name}.csv")), &dir.join("calib.json")).unwrap().picture()
+    };
     for i in 0..2 {
         let name = dataset::frame_name(3, i);
-        let built = Frame::from_sensor_files(
-            &dir.join("thermal").join(format!("{name}.png")),
-            &dir.join("radar").join(format!("{name}.csv")),
-            &dir.join("calib.json"),
-        )
-        .unwrap()
-        .picture();
         let stored = Frame::from_path(&dir.join("images").join(format!("{name}.png"))).unwrap().picture();
-        assert!(built == stored, "frame {name}: the pseudo-RGB image differs from the sensor files' projection");
-        let eight = Frame::from_sensor_files(
-            &dir.join("thermal8").join(format!("{name}.png")),
-            &dir.join("radar").join(format!("{name}.csv")),
-            &dir.join("calib.json"),
-        )
-        .unwrap()
-        .picture();
-        assert!(eight == stored, "frame {name}: the 8-bit thermal frame differs from the 16-bit one's mapping");
+        assert!(from_files("thermal", &name) == stored, "frame {name}: the pseudo-RGB image differs from the sensor files' projection");
+        assert!(from_files("thermal8", &name) == stored, "frame {name}: the 8-bit thermal frame differs from the 16-bit one's mapping");
     }
     std::fs::remove_dir_all(dir).ok();
 }

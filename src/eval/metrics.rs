@@ -20,6 +20,13 @@ pub struct PredBox {
     pub conf: f64,
 }
 
+impl From<&crate::detector::Detection> for PredBox {
+    /// A detection in the frame's pixels.
+    fn from(d: &crate::detector::Detection) -> Self {
+        PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) }
+    }
+}
+
 /// One image's labels and predictions (in one coordinate system: pixels, or normalised, since IoU
 /// does not change when x and y are scaled).
 #[derive(Clone, Debug, Default)]

@@ -206,11 +206,10 @@ impl Scene {
         }
     }
 
-    /// A free spot for an object of footprint `w` x `d` against a side wall.
+    /// The (x, z) corner of an object of footprint `w` x `d` standing against a side wall.
     fn along_wall(&self, rng: &mut Rng, w: f64, d: f64) -> (f64, f64) {
         let z0 = rng.range(1.0, (self.depth - d - 0.2).max(1.1));
         let x0 = if rng.chance(0.5) { self.left + 0.02 } else { self.right - w - 0.02 };
-        let _ = d;
         (x0, z0)
     }
 

@@ -1,7 +1,7 @@
 """Train UTM (or a baseline) on a dataset written by `utm simulate`, on the CPU, resumably, and
 export the checkpoint format of MODEL.md section 1.
 
-    python3 weights/train/train.py --data DATA/train --out runs/utm-ugf --model ugf --epochs 6
+    python3 weights/train/train.py --data DATA/train --out runs/utm-ugf --model ugf --epochs 8
     python3 weights/train/train.py --out runs/utm-ugf --export weights/utm-ugf.safetensors
 
 Models: `ugf` (UTM, the paper's uncertainty-guided fusion), `va` (UTM with vanilla addition),

@@ -109,11 +109,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
     print_detections(&out.detections, a.json)?;
     if let Some(path) = &a.save_txt {
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
-        let preds: Vec<PredBox> = out
-            .detections
-            .iter()
-            .map(|d| PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) })
-            .collect();
+        let preds: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
         std::fs::write(path, files::prediction_text(&preds, w, h)).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.save {

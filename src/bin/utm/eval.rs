@@ -91,11 +91,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<(Vec<ImageResult>,
         let frame = Frame::from_path(image)?;
         let out = det.detect(&frame, &params)?;
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
-        let pixels: Vec<PredBox> = out
-            .detections
-            .iter()
-            .map(|d| PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) })
-            .collect();
+        let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
         if let Some(dir) = &a.save_txt {
             let stem = image.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
             let path = dir.join(format!("{stem}.txt"));
