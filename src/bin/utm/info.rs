@@ -9,6 +9,21 @@ use utm::checkpoint::Checkpoint;
 use utm::gpu::{GpuContext, Plan, PlanRequest};
 use utm::model::{ForwardOptions, Layer, McOptions, Model};
 
+thread_local! {
+    /// The report, written to stdout in one go at the end (a closed pipe is then not an error).
+    static OUT: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
+}
+
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        OUT.with(|o| {
+            let mut o = o.borrow_mut();
+            o.push_str(&format!($($arg)*));
+            o.push('\n');
+        })
+    };
+}
+
 #[derive(Args)]
 pub struct InfoArgs {
     /// Checkpoint (.safetensors; default: the shipped UTM checkpoint).
@@ -33,8 +48,8 @@ fn parse_size(s: &str) -> Result<(usize, usize)> {
 }
 
 fn print_layers(title: &str, layers: &[Layer]) {
-    println!("{title}");
-    println!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", "idx", "from", "n", "params", "module", "c2");
+    outln!("{title}");
+    outln!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", "idx", "from", "n", "params", "module", "c2");
     for l in layers {
         let from: Vec<String> = l
             .from
@@ -44,11 +59,17 @@ fn print_layers(title: &str, layers: &[Layer]) {
                 utm::model::Src::Layer(j) => j.to_string(),
             })
             .collect();
-        println!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", l.index, from.join(","), l.n, l.params(), l.kind, l.c2);
+        outln!("  {:>3}  {:<12} {:>2}  {:>9}  {:<10} {:>5}", l.index, from.join(","), l.n, l.params(), l.kind, l.c2);
     }
 }
 
 pub fn run(a: InfoArgs) -> Result<()> {
+    let result = report(a);
+    crate::detect::emit(&OUT.with(|o| o.take()))?;
+    result
+}
+
+fn report(a: InfoArgs) -> Result<()> {
     let ckpt = match &a.weights {
         Some(p) => Checkpoint::from_file(p)?,
         None => Checkpoint::from_bytes(crate::weights::DEFAULT)?,
@@ -60,25 +81,25 @@ pub fn run(a: InfoArgs) -> Result<()> {
         bail!("--size {w}x{h}: both sides must be positive multiples of {s}");
     }
     match &a.weights {
-        Some(p) => println!("checkpoint: {}", p.display()),
-        None => println!("checkpoint: {}", crate::weights::DEFAULT_NAME),
+        Some(p) => outln!("checkpoint: {}", p.display()),
+        None => outln!("checkpoint: {}", crate::weights::DEFAULT_NAME),
     }
     if let Some(size) = model.imgsz {
-        println!("trained at letterbox size {size} (the default --size of detect and eval)");
+        outln!("trained at letterbox size {size} (the default --size of detect and eval)");
     }
     if let Some(c) = model.input_channels {
-        println!("input channels {c:?} of the pseudo-RGB frame");
+        outln!("input channels {c:?} of the pseudo-RGB frame");
     }
     let cfg = &model.config;
-    println!("depth_multiple {}, width_multiple {}, {} classes ({}{})", cfg.depth_multiple, cfg.width_multiple, cfg.nc,
+    outln!("depth_multiple {}, width_multiple {}, {} classes ({}{})", cfg.depth_multiple, cfg.width_multiple, cfg.nc,
         model.names.iter().take(5).cloned().collect::<Vec<_>>().join(", "), if cfg.nc > 5 { ", ..." } else { "" });
     match &model.utm {
         None => {
-            println!("model: plain YOLOv5 detector");
+            outln!("model: plain YOLOv5 detector");
             print_layers("layers:", &model.layers);
         }
         Some(u) => {
-            println!(
+            outln!(
                 "model: UTM, fusion {} ({}), dropout p={} on layers {:?}, T={}",
                 u.fusion_method, u.fusion.label(), u.dropout_rate, u.dropout_layers, u.dropout_t
             );
@@ -87,21 +108,21 @@ pub fn run(a: InfoArgs) -> Result<()> {
             print_layers("neck and head (on the fused feature):", &model.layers[u.split..]);
         }
     }
-    println!("parameters: {} (BatchNorm folded)", model.param_count());
+    outln!("parameters: {} (BatchNorm folded)", model.param_count());
     let det = frame_cost(&model, h, w, &ForwardOptions::default())?;
-    println!("GFLOPs at {w}x{h}: {:.2} deterministic (one pass)", det.conv_flops as f64 / 1e9);
+    outln!("GFLOPs at {w}x{h}: {:.2} deterministic (one pass)", det.conv_flops as f64 / 1e9);
     if let Some(u) = &model.utm {
         let t = a.samples.unwrap_or(u.dropout_t);
         let mc = ForwardOptions { mc: Some(McOptions { samples: t, seed: 0 }) };
         let c = frame_cost(&model, h, w, &mc)?;
-        println!(
+        outln!(
             "GFLOPs at {w}x{h}: {:.2} with MC dropout T={t} (layers before the first dropout once, the dropout layers batched)",
             c.conv_flops as f64 / 1e9
         );
     }
     gpu_report(&a.device, &model, h, w, a.samples)?;
     let unused = ckpt.unused_keys();
-    println!("unused keys ({}): {}", unused.len(), if unused.is_empty() { "none".into() } else { unused.join(", ") });
+    outln!("unused keys ({}): {}", unused.len(), if unused.is_empty() { "none".into() } else { unused.join(", ") });
     Ok(())
 }
 
@@ -115,12 +136,12 @@ fn gpu_report(device: &str, model: &Model, h: usize, w: usize, samples: Option<u
     let ctx = match GpuContext::new() {
         Ok(c) => c,
         Err(e) if device == utm::Device::Auto => {
-            println!("GPU: none ({e})");
+            outln!("GPU: none ({e})");
             return Ok(());
         }
         Err(e) => return Err(e.into()),
     };
-    println!("GPU: {}", ctx.describe());
+    outln!("GPU: {}", ctx.describe());
     let req = PlanRequest { raw: false, maps: model.utm.is_some(), layers: vec![] };
     let mut opts = vec![("deterministic".to_string(), ForwardOptions::default())];
     if let Some(u) = &model.utm {
@@ -130,7 +151,7 @@ fn gpu_report(device: &str, model: &Model, h: usize, w: usize, samples: Option<u
     for (name, o) in opts {
         let fresh = GpuContext::new()?;
         let plan = Plan::build(&fresh, model, h, w, &o, &req)?;
-        println!(
+        outln!(
             "GPU buffers at {w}x{h}, {name}: {:.1} MB ({} dispatches per frame)",
             fresh.allocated_bytes() as f64 / 1e6,
             plan.dispatches()
