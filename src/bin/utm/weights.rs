@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use utm::{Detector, Device};
 
 /// What `--weights` defaults to, as shown in messages.
@@ -16,7 +16,8 @@ pub static DEFAULT: &[u8] = include_bytes!("../../../weights/utm-ugf.safetensors
 /// A detector from `path`, or from the shipped checkpoint when `path` is None.
 pub fn detector(path: Option<&Path>, device: Device) -> Result<Detector> {
     match path {
-        Some(p) => Detector::from_file(p, device).with_context(|| format!("loading {}", p.display())),
-        None => Detector::from_bytes(DEFAULT, device).with_context(|| format!("loading {DEFAULT_NAME}")),
+        // Errors name the file themselves where it matters (I/O, format); a device error is about the device.
+        Some(p) => Ok(Detector::from_file(p, device)?),
+        None => Ok(Detector::from_bytes(DEFAULT, device)?),
     }
 }
