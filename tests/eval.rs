@@ -142,8 +142,8 @@ fn prediction_files_round_trip_and_bad_lines_name_themselves() {
     let back = files::read_predictions(&path).unwrap();
     assert_eq!(back.len(), 1);
     let expect = [0.1, 0.1, 0.3, 0.5];
-    for k in 0..4 {
-        assert!((back[0].bbox[k] - expect[k]).abs() < 1e-6, "{:?}", back[0].bbox);
+    for (got, want) in back[0].bbox.iter().zip(expect) {
+        assert!((got - want).abs() < 1e-6, "{:?}", back[0].bbox);
     }
     std::fs::write(&path, "0 0.5 0.5 0.1 0.1 0.9\n0 0.5 zero 0.1 0.1 0.9\n").unwrap();
     let e = files::read_predictions(&path).unwrap_err().to_string();

@@ -61,11 +61,11 @@ fn bad_extension_values_are_named() {
     for (key, value, named) in cases {
         let mut meta = plain_meta(1);
         meta.insert(key.into(), value.into());
-        let e = random_checkpoint(meta, None, 1).err().expect("rejected").to_string();
+        let e = random_checkpoint(meta, None, 1).expect_err("rejected").to_string();
         assert!(e.contains(named), "{key}={value}: {e}");
     }
     let mut meta = utm_meta(1, "vanilla_addition");
     meta.insert("input_channels".into(), "[2, 2, 2]".into());
-    let e = random_checkpoint(meta, Some(5), 1).err().expect("rejected for UTM").to_string();
+    let e = random_checkpoint(meta, Some(5), 1).expect_err("rejected for UTM").to_string();
     assert!(e.contains("plain detectors only"), "{e}");
 }

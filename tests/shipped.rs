@@ -70,12 +70,11 @@ fn readme_example_frame_is_detected_from_either_input() {
 
 #[test]
 fn shipped_baseline_loads_and_detects() {
-    for name in ["tod.safetensors"] {
-        let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
-        let (found, labels, _) = score(&mut det, 4);
-        println!("{name}: found {found} of {labels}");
-        assert!(found * 2 >= labels, "{name} found {found} of {labels}");
-    }
+    let name = "tod.safetensors";
+    let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
+    let (found, labels, _) = score(&mut det, 4);
+    println!("{name}: found {found} of {labels}");
+    assert!(found * 2 >= labels, "{name} found {found} of {labels}");
 }
 
 #[test]

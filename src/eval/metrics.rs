@@ -81,12 +81,11 @@ pub fn match_image(labels: &[GtBox], preds: &[PredBox]) -> Vec<[bool; 10]> {
         let mut label_taken = vec![false; labels.len()];
         for (pi, li) in best_label.iter().enumerate() {
             // Predictions are in confidence order, so the first to claim a label is the most confident.
-            if let Some(li) = *li {
-                if !label_taken[li] {
+            if let Some(li) = *li
+                && !label_taken[li] {
                     label_taken[li] = true;
                     correct[pi][ti] = true;
                 }
-            }
         }
     }
     correct

@@ -166,11 +166,10 @@ impl Person {
     pub fn hit(&self, o: &V3, d: &V3) -> Option<(f64, usize, V3)> {
         let mut best: Option<(f64, usize, V3)> = None;
         for (i, p) in self.parts.iter().enumerate() {
-            if let Some((t, n)) = p.shape.hit(o, d) {
-                if best.as_ref().is_none_or(|b| t < b.0) {
+            if let Some((t, n)) = p.shape.hit(o, d)
+                && best.as_ref().is_none_or(|b| t < b.0) {
                     best = Some((t, i, n));
                 }
-            }
         }
         best
     }
