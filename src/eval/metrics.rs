@@ -238,7 +238,11 @@ pub struct Report {
 
 /// Evaluate a dataset.
 pub fn evaluate(images: &[ImageResult], method: ApMethod) -> Report {
-    let curves = class_curves(images);
+    report(&class_curves(images), images, method)
+}
+
+/// The table from the dataset's [`class_curves`] (computed once, shared with the plot).
+pub fn report(curves: &[ClassCurve], images: &[ImageResult], method: ApMethod) -> Report {
     let mut r = Report {
         images: images.len(),
         labels: images.iter().map(|i| i.labels.len()).sum(),
@@ -249,15 +253,18 @@ pub fn evaluate(images: &[ImageResult], method: ApMethod) -> Report {
         return r;
     }
     let n = curves.len() as f64;
-    for c in &curves {
+    for c in curves {
         for t in 0..10 {
             r.ap[t] += c.ap(t, method) / n;
-            r.f1[t] += c.best_f1(t).0 / n;
+            let (f1, p, rec, conf) = c.best_f1(t);
+            r.f1[t] += f1 / n;
+            if t == 0 {
+                // P and R at the F1-best point of IoU 0.5.
+                r.precision += p / n;
+                r.recall += rec / n;
+                r.best_conf += conf / n;
+            }
         }
-        let (_, p, rec, conf) = c.best_f1(0);
-        r.precision += p / n;
-        r.recall += rec / n;
-        r.best_conf += conf / n;
     }
     r.map50_95 = r.ap.iter().sum::<f64>() / 10.0;
     r.mmf1 = r.f1.iter().sum::<f64>() / 10.0;

@@ -9,4 +9,4 @@ pub mod files;
 pub mod metrics;
 pub mod plot;
 
-pub use metrics::{evaluate, ApMethod, GtBox, ImageResult, PredBox, Report, IOU_THRESHOLDS};
+pub use metrics::{class_curves, evaluate, report, ApMethod, ClassCurve, GtBox, ImageResult, PredBox, Report, IOU_THRESHOLDS};

@@ -3,7 +3,7 @@
 
 use image::{Rgb, RgbImage};
 
-use super::metrics::{class_curves, interpolated_precision, ApMethod, ImageResult};
+use super::metrics::{interpolated_precision, ClassCurve, Report};
 use crate::draw::draw_text;
 
 const W: u32 = 720;
@@ -33,8 +33,8 @@ fn to_px(r: f64, p: f64) -> (i64, i64) {
     (LEFT + (r * SIZE_X as f64).round() as i64, TOP + SIZE_Y - (p * SIZE_Y as f64).round() as i64)
 }
 
-/// Draw the curves of `images` (AP by `method` in the legend); `title` goes on top.
-pub fn pr_curve(images: &[ImageResult], method: ApMethod, title: &str) -> RgbImage {
+/// Draw the dataset's class curves, with `report`'s APs in the legend; `title` goes on top.
+pub fn pr_curve(curves: &[ClassCurve], report: &Report, title: &str) -> RgbImage {
     let mut img = RgbImage::from_pixel(W, H, Rgb([255, 255, 255]));
     let grey = Rgb([220, 220, 220]);
     let black = Rgb([0, 0, 0]);
@@ -52,18 +52,16 @@ pub fn pr_curve(images: &[ImageResult], method: ApMethod, title: &str) -> RgbIma
     draw_text(&mut img, LEFT + SIZE_X / 2 - 24, TOP + SIZE_Y + 24, "recall", 1, black);
     draw_text(&mut img, 6, TOP - 24, "precision", 1, black);
     draw_text(&mut img, LEFT + 100, 10, title, 1, black);
-    let curves = class_curves(images);
     let series = [(0, "IoU 0.50", Rgb([31, 119, 180])), (5, "IoU 0.75", Rgb([255, 127, 14])), (9, "IoU 0.95", Rgb([44, 160, 44]))];
     for (n, (t, name, colour)) in series.into_iter().enumerate() {
         let mut mean = [0.0; 101];
-        let mut ap = 0.0;
-        for c in &curves {
+        for c in curves {
             let (r, p) = c.curve(t);
             for (m, q) in mean.iter_mut().zip(interpolated_precision(&r, &p)) {
                 *m += q / curves.len() as f64;
             }
-            ap += c.ap(t, method) / curves.len() as f64;
         }
+        let ap = report.ap[t];
         for k in 0..100 {
             line(&mut img, to_px(k as f64 / 100.0, mean[k]), to_px((k + 1) as f64 / 100.0, mean[k + 1]), colour, 2);
         }

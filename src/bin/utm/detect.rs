@@ -6,11 +6,10 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use std::io::Write;
-
 use utm::eval::{files, PredBox};
 use utm::{draw, dump, DetectParams, Device, Frame, NmsParams};
 
+use crate::output::emit;
 use crate::weights;
 
 #[derive(Args)]
@@ -159,12 +158,4 @@ fn print_detections(dets: &[utm::Detection], json: bool) -> Result<()> {
         text += &format!("{:<14} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]\n", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
     }
     emit(&text)
-}
-
-/// Write to stdout; a closed pipe (`utm detect ... | head`) is not an error.
-pub fn emit(text: &str) -> Result<()> {
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(()),
-    }
 }

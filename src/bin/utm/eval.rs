@@ -8,7 +8,7 @@ use clap::Args;
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
 use utm::{DetectParams, Device, Frame, NmsParams};
 
-use crate::simulate::progress;
+use crate::output::{emit, progress};
 use crate::weights;
 
 #[derive(Args)]
@@ -138,17 +138,18 @@ pub fn run(a: EvalArgs) -> Result<()> {
         (None, Some(l), Some(p)) => run_saved(l, p)?,
         _ => bail!("give --data DIR, or --labels DIR with --predictions DIR"),
     };
-    let report = eval::evaluate(&results, method);
+    let curves = eval::class_curves(&results);
+    let report = eval::report(&curves, &results, method);
     if let Some(path) = &a.plot {
         let title = format!("precision-recall, {} images, {} labels", report.images, report.labels);
-        eval::plot::pr_curve(&results, method, &title).save(path).with_context(|| format!("writing {}", path.display()))?;
+        eval::plot::pr_curve(&curves, &report, &title).save(path).with_context(|| format!("writing {}", path.display()))?;
     }
     if a.json {
         let v = serde_json::json!({ "evaluated": what, "ap_method": a.ap_method, "iou_thresholds": eval::IOU_THRESHOLDS, "report": report });
-        crate::detect::emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
+        emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
     } else {
         let counts = format!("{} images, {} labels, {} predictions", report.images, report.labels, report.predictions);
-        crate::detect::emit(&format!("{what}\n{counts}\n{}\n", table(&report)))?;
+        emit(&format!("{what}\n{counts}\n{}\n", table(&report)))?;
     }
     Ok(())
 }

@@ -65,7 +65,7 @@ fn print_layers(title: &str, layers: &[Layer]) {
 
 pub fn run(a: InfoArgs) -> Result<()> {
     let result = report(a);
-    crate::detect::emit(&OUT.with(|o| o.take()))?;
+    crate::output::emit(&OUT.with(|o| o.take()))?;
     result
 }
 

@@ -5,6 +5,7 @@
 mod detect;
 mod eval;
 mod info;
+mod output;
 mod simulate;
 mod weights;
 

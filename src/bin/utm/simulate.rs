@@ -5,8 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use utm::sim::dataset;
+
+use crate::output::progress;
 
 #[derive(Args)]
 pub struct SimulateArgs {
@@ -22,15 +23,6 @@ pub struct SimulateArgs {
     /// Worker threads (default: all cores); the output does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
-}
-
-/// A progress bar on stderr for `n` steps of `what`.
-pub fn progress(n: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::new(n);
-    let style = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})").expect("template");
-    bar.set_style(style.progress_chars("=> "));
-    bar.set_message(what.to_string());
-    bar
 }
 
 pub fn run(a: SimulateArgs) -> Result<()> {
