@@ -13,7 +13,6 @@
 
 use std::path::Path;
 
-use std::collections::HashMap;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
@@ -110,7 +109,7 @@ pub struct Detections {
 /// Where a detector runs.
 enum Engine {
     Cpu(Cpu),
-    Gpu { ctx: Box<GpuContext>, plans: HashMap<PlanKey, Plan> },
+    Gpu { ctx: Box<GpuContext>, plans: PlanCache },
 }
 
 /// One plan per input size, dropout setting and readback request.
@@ -120,6 +119,34 @@ struct PlanKey {
     w: usize,
     samples: Option<usize>,
     req: PlanRequest,
+}
+
+/// Plans kept at once: a stream of frames uses one; a detector fed frames of several sizes keeps
+/// the most recently used few and frees the GPU buffers of older ones.
+const MAX_PLANS: usize = 4;
+
+/// The detector's plans, most recently used first, at most [`MAX_PLANS`].
+struct PlanCache<P = Plan>(Vec<(PlanKey, P)>);
+
+impl<P> Default for PlanCache<P> {
+    fn default() -> Self {
+        PlanCache(Vec::new())
+    }
+}
+
+impl<P> PlanCache<P> {
+    /// The plan for `key`, built by `build` when it is not kept; it becomes the most recent.
+    fn get_or_build(&mut self, key: PlanKey, build: impl FnOnce() -> Result<P>) -> Result<&P> {
+        match self.0.iter().position(|(k, _)| *k == key) {
+            Some(i) => self.0[..=i].rotate_right(1),
+            None => {
+                let plan = build()?;
+                self.0.truncate(MAX_PLANS - 1);
+                self.0.insert(0, (key, plan));
+            }
+        }
+        Ok(&self.0[0].1)
+    }
 }
 
 /// A loaded model bound to a backend.
@@ -142,7 +169,7 @@ impl Detector {
 
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
         let model = Model::load(ckpt)?;
-        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), plans: HashMap::new() };
+        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), plans: PlanCache::default() };
         let (engine, notice) = match device {
             Device::Cpu => (Engine::Cpu(Cpu::default()), None),
             Device::Gpu => (gpu(GpuContext::new()?), None),
@@ -257,18 +284,47 @@ fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) 
     Ok((boxes, params.keep_raw.then_some(out.raw), uncertainty))
 }
 
-fn run_gpu(model: &Model, ctx: &GpuContext, plans: &mut HashMap<PlanKey, Plan>, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
+fn run_gpu(model: &Model, ctx: &GpuContext, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
     let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![] };
     let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
-    if !plans.contains_key(&key) {
-        let plan = Plan::build(ctx, model, h, w, &ForwardOptions { mc: params.mc }, &req)?;
-        plans.insert(key.clone(), plan);
-    }
+    let plan = plans.get_or_build(key, || Plan::build(ctx, model, h, w, &ForwardOptions { mc: params.mc }, &req))?;
     let seed = params.mc.map_or(0, |m| m.seed);
-    let out = plans[&key].run(ctx, input, seed, params.nms.conf)?;
+    let out = plan.run(ctx, input, seed, params.nms.conf)?;
     let boxes = nms(&out.candidates, no, &params.nms);
     let uncertainty = out.maps.map(|[main_mean, main_var, aux_mean, aux_var, fused]| Uncertainty { main_mean, main_var, aux_mean, aux_var, fused });
     Ok((boxes, out.raw, uncertainty))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(h: usize) -> PlanKey {
+        PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![] } }
+    }
+
+    #[test]
+    fn plan_cache_keeps_the_most_recent_plans() {
+        let mut cache: PlanCache<usize> = PlanCache::default();
+        let mut builds = 0;
+        let mut get = |cache: &mut PlanCache<usize>, h| {
+            *cache.get_or_build(key(h), || { builds += 1; Ok(h) }).unwrap()
+        };
+        for h in [256, 320, 256, 192, 128, 64] {
+            assert_eq!(get(&mut cache, h), h);
+        }
+        // 256 was used again before 320, so 320 is the one dropped when 64 arrived.
+        let kept: Vec<usize> = cache.0.iter().map(|(k, _)| k.h).collect();
+        assert_eq!(kept, [64, 128, 192, 256]);
+        assert_eq!(get(&mut cache, 192), 192);
+        assert_eq!(get(&mut cache, 320), 320);
+        assert_eq!(cache.0.iter().map(|(k, _)| k.h).collect::<Vec<_>>(), [320, 192, 64, 128]);
+        drop(get);
+        assert_eq!(builds, 6);
+        // A failed build keeps what was there.
+        assert!(cache.get_or_build(key(1), || Err(UtmError::Gpu("no".into()))).is_err());
+        assert_eq!(cache.0.len(), MAX_PLANS);
+    }
 }

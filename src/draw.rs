@@ -46,23 +46,49 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: i64, c: 
     }
 }
 
-/// Draw every detection: its box, and a label `name score` on a filled tab above it.
+/// A rectangle `[x0, y0, x1, y1)` in pixels.
+type Rect = [i64; 4];
+
+fn overlaps(a: &Rect, b: &Rect) -> bool {
+    a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3]
+}
+
+/// Where a `lw x lh` label tab of box `(x1, y1, x2, y2)` goes: above the box, else just inside its
+/// top, else below it, else just inside its bottom; the first place inside the image that covers no
+/// tab already placed, or the first place inside the image when all of them do.
+fn place_label(b: Rect, lw: i64, lh: i64, (w, h): (i64, i64), placed: &[Rect]) -> Rect {
+    let [x1, y1, _, y2] = b;
+    let lx = x1.min(w - lw).max(0);
+    let tab = |y: i64| [lx, y, lx + lw, y + lh];
+    let fits: Vec<Rect> = [y1 - lh, y1, y2, y2 - lh].into_iter().filter(|&y| y >= 0 && y + lh <= h).map(tab).collect();
+    let free = fits.iter().find(|r| placed.iter().all(|p| !overlaps(r, p)));
+    free.or(fits.first()).copied().unwrap_or_else(|| tab(y1.clamp(0, (h - lh).max(0))))
+}
+
+/// Draw every detection: its box, then (over all boxes) a label `name score` on a filled tab, placed
+/// so that tabs do not cover each other where the frame leaves room.
 pub fn annotate(img: &mut RgbImage, dets: &[Detection]) {
+    let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     let t = i64::from((img.width().max(img.height()) / 320).max(2));
     let scale = if img.width().max(img.height()) >= 640 { 2 } else { 1 };
-    for d in dets {
+    let boxes: Vec<Rect> =
+        dets.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(|v| v.round() as i64)).collect();
+    for (d, &[x1, y1, x2, y2]) in dets.iter().zip(&boxes) {
         let c = Rgb(PALETTE[d.class % PALETTE.len()]);
-        let (x1, y1, x2, y2) = (d.x1.round() as i64, d.y1.round() as i64, d.x2.round() as i64, d.y2.round() as i64);
         fill(img, x1, y1, x2, y1 + t, c);
         fill(img, x1, y2 - t, x2, y2, c);
         fill(img, x1, y1, x1 + t, y2, c);
         fill(img, x2 - t, y1, x2, y2, c);
+    }
+    let mut placed: Vec<Rect> = Vec::with_capacity(dets.len());
+    for (d, &b) in dets.iter().zip(&boxes) {
+        let c = Rgb(PALETTE[d.class % PALETTE.len()]);
         let label = format!("{} {:.2}", d.name, d.score);
         let (lw, lh) = (label.len() as i64 * 8 * scale + 4, 8 * scale + 4);
-        let ly = if y1 - lh >= 0 { y1 - lh } else { y1 };
-        let lx = x1.min(i64::from(img.width()) - lw).max(0);
-        fill(img, lx, ly, lx + lw, ly + lh, c);
-        draw_text(img, lx + 2, ly + 2, &label, scale, Rgb([255, 255, 255]));
+        let r = place_label(b, lw, lh, (w, h), &placed);
+        fill(img, r[0], r[1], r[2], r[3], c);
+        draw_text(img, r[0] + 2, r[1] + 2, &label, scale, Rgb([255, 255, 255]));
+        placed.push(r);
     }
 }
 
@@ -105,4 +131,33 @@ pub fn heatmaps(maps: &[&Tensor], width: u32, height: u32) -> RgbImage {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FRAME: (i64, i64) = (640, 512);
+
+    #[test]
+    fn label_goes_above_the_box_else_inside_its_top() {
+        assert_eq!(place_label([100, 50, 160, 200], 60, 20, FRAME, &[]), [100, 30, 160, 50]);
+        assert_eq!(place_label([100, 5, 160, 200], 60, 20, FRAME, &[]), [100, 5, 160, 25]);
+        // A box at the right edge keeps its tab inside the frame.
+        assert_eq!(place_label([620, 50, 640, 200], 60, 20, FRAME, &[]), [580, 30, 640, 50]);
+    }
+
+    #[test]
+    fn labels_of_boxes_side_by_side_do_not_cover_each_other() {
+        let first = place_label([100, 50, 160, 200], 60, 20, FRAME, &[]);
+        let second = place_label([110, 52, 170, 210], 60, 20, FRAME, &[first]);
+        assert!(!overlaps(&first, &second), "{first:?} and {second:?}");
+        assert_eq!(second, [110, 52, 170, 72]);
+        // With every place taken, the tab still lands inside the frame.
+        let all = [[0, 0, 640, 512]];
+        let r = place_label([110, 52, 170, 210], 60, 20, FRAME, &all);
+        assert!(r[0] >= 0 && r[1] >= 0 && r[2] <= 640 && r[3] <= 512, "{r:?}");
+        // A tab wider or taller than the frame starts at its corner.
+        assert_eq!(place_label([0, 0, 10, 10], 700, 600, FRAME, &[]), [0, 0, 700, 600]);
+    }
 }

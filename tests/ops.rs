@@ -15,7 +15,8 @@ fn t(shape: &[usize], data: Vec<f32>) -> Tensor {
     Tensor::new(shape.to_vec(), data).unwrap()
 }
 
-fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, weight: Vec<f32>, bias: Vec<f32>, act: bool) -> ConvBlock {
+/// A conv block from `[c1, c2, k, s, p]`, its weights, bias and whether SiLU follows.
+fn conv([c1, c2, k, s, p]: [usize; 5], weight: Vec<f32>, bias: Vec<f32>, act: bool) -> ConvBlock {
     ConvBlock { name: "test".into(), c1, c2, k, s, p, act, weight, bias }
 }
 
@@ -32,7 +33,7 @@ fn values(n: usize, seed: u32) -> Vec<f32> {
 fn conv_6x6_stride2_pad2_hand_values() {
     // 5x5 input 1..25, all-ones 6x6 kernel: each output sums the input inside its window.
     let xs = t(&[1, 1, 5, 5], (1..=25).map(|v| v as f32).collect());
-    let c = conv(1, 1, 6, 2, 2, vec![1.0; 36], vec![0.5], false);
+    let c = conv([1, 1, 6, 2, 2], vec![1.0; 36], vec![0.5], false);
     let ys = Cpu::default().conv(&xs, &c, Epilogue::default()).unwrap();
     assert_eq!(ys.shape(), [1, 1, 2, 2]);
     // Windows: rows 0-3 / cols 0-3 = 160, rows 0-3 / cols 0-4 = 210, rows 0-4 / cols 0-3 = 250, all = 325.
@@ -76,7 +77,7 @@ fn conv_matches_naive_formula_on_odd_shapes() {
     let cases = [(3, 5, 7, 9, 1, 1, 0), (5, 3, 11, 6, 3, 1, 1), (4, 7, 9, 13, 3, 2, 1), (3, 17, 13, 10, 6, 2, 2), (2, 3, 5, 5, 3, 2, 0)];
     for (j, &(c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
         let xs = t(&[2, c1, h, w], values(2 * c1 * h * w, j as u32));
-        let c = conv(c1, c2, k, s, p, values(c2 * c1 * k * k, 100 + j as u32), values(c2, 200 + j as u32), j % 2 == 0);
+        let c = conv([c1, c2, k, s, p], values(c2 * c1 * k * k, 100 + j as u32), values(c2, 200 + j as u32), j % 2 == 0);
         for threads in [1, 3] {
             let ys = cpu::conv2d(&xs, &c, &Epilogue::default(), threads).unwrap();
             assert_close(&format!("conv case {j} threads {threads}"), &ys, &naive_conv(&xs, &c), CLOSE);
@@ -89,7 +90,7 @@ fn conv_epilogue_dropout_and_residual_by_hand() {
     // 1x1 conv, weight 2, bias 0.1, SiLU, residual: y = silu(mask * 2x / (1 - p) + 0.1) + r.
     let xs = t(&[1, 1, 3, 5], values(15, 7));
     let r = t(&[1, 1, 3, 5], values(15, 8));
-    let c = conv(1, 1, 1, 1, 0, vec![2.0], vec![0.1], true);
+    let c = conv([1, 1, 1, 1, 0], vec![2.0], vec![0.1], true);
     let d = Dropout { seed: 42, branch: 1, conv: rng::conv_id(4, 3), p: 0.2, passes: 3 };
     let ys = Cpu::default().conv(&xs, &c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
     assert_eq!(ys.shape(), [3, 1, 3, 5]);
@@ -144,14 +145,14 @@ fn sppf_pool_padding_never_wins() {
 
 fn c3_by_hand(shortcut: bool) -> (C3, impl Fn(f32, f32) -> [f32; 2]) {
     // c1 = c2 = 2, c_ = 1, one bottleneck; every conv picks one channel with weight 1.
-    let pick = |c1: usize, c2: usize, w: Vec<f32>| conv(c1, c2, 1, 1, 0, w, vec![0.0; c2], true);
+    let pick = |c1: usize, c2: usize, w: Vec<f32>| conv([c1, c2, 1, 1, 0], w, vec![0.0; c2], true);
     let mut center = vec![0.0; 9];
     center[4] = 1.0;
     let c3 = C3 {
         cv1: pick(2, 1, vec![1.0, 0.0]),
         cv2: pick(2, 1, vec![0.0, 1.0]),
         cv3: pick(2, 2, vec![1.0, 0.0, 0.0, 1.0]),
-        m: vec![Bottleneck { cv1: pick(1, 1, vec![1.0]), cv2: conv(1, 1, 3, 1, 1, center, vec![0.0], true) }],
+        m: vec![Bottleneck { cv1: pick(1, 1, vec![1.0]), cv2: conv([1, 1, 3, 1, 1], center, vec![0.0], true) }],
         shortcut,
     };
     let f = move |a: f32, b: f32| {
