@@ -1,6 +1,6 @@
 //! The shipped checkpoints in weights/: the UTM default finds the people in simulated frames it
-//! never saw (a split seed used nowhere else) and in the README's example frame; the thermal-only
-//! baseline loads and detects too.
+//! never saw (a split seed used nowhere else) and in the README's example frame; the baselines
+//! (UTM with vanilla addition, thermal-only TOD) load and detect too.
 
 use std::path::{Path, PathBuf};
 
@@ -69,12 +69,13 @@ fn readme_example_frame_is_detected_from_either_input() {
 }
 
 #[test]
-fn shipped_baseline_loads_and_detects() {
-    let name = "tod.safetensors";
-    let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
-    let (found, labels, _) = score(&mut det, 4);
-    println!("{name}: found {found} of {labels}");
-    assert!(found * 2 >= labels, "{name} found {found} of {labels}");
+fn shipped_baselines_load_and_detect() {
+    for name in ["utm-va.safetensors", "tod.safetensors"] {
+        let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
+        let (found, labels, _) = score(&mut det, 4);
+        println!("{name}: found {found} of {labels}");
+        assert!(found * 2 >= labels, "{name} found {found} of {labels}");
+    }
 }
 
 #[test]
