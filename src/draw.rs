@@ -53,14 +53,16 @@ fn overlaps(a: &Rect, b: &Rect) -> bool {
     a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3]
 }
 
-/// Where a `lw x lh` label tab of box `(x1, y1, x2, y2)` goes: above the box, else just inside its
-/// top, else below it, else just inside its bottom; the first place inside the image that covers no
-/// tab already placed, or the first place inside the image when all of them do.
+/// Where a `lw x lh` label tab of box `(x1, y1, x2, y2)` goes: the first place inside the image
+/// that covers no tab already placed, trying outside the box first (above it, below it, then one
+/// and two tab heights further out) and then inside it (top, bottom); when every place is taken,
+/// the first one inside the image.
 fn place_label(b: Rect, lw: i64, lh: i64, (w, h): (i64, i64), placed: &[Rect]) -> Rect {
     let [x1, y1, _, y2] = b;
     let lx = x1.min(w - lw).max(0);
     let tab = |y: i64| [lx, y, lx + lw, y + lh];
-    let fits: Vec<Rect> = [y1 - lh, y1, y2, y2 - lh].into_iter().filter(|&y| y >= 0 && y + lh <= h).map(tab).collect();
+    let rows = [y1 - lh, y2, y1 - 2 * lh, y2 + lh, y1 - 3 * lh, y2 + 2 * lh, y1, y2 - lh];
+    let fits: Vec<Rect> = rows.into_iter().filter(|&y| y >= 0 && y + lh <= h).map(tab).collect();
     let free = fits.iter().find(|r| placed.iter().all(|p| !overlaps(r, p)));
     free.or(fits.first()).copied().unwrap_or_else(|| tab(y1.clamp(0, (h - lh).max(0))))
 }
@@ -140,9 +142,11 @@ mod tests {
     const FRAME: (i64, i64) = (640, 512);
 
     #[test]
-    fn label_goes_above_the_box_else_inside_its_top() {
+    fn label_goes_above_the_box_else_below_else_inside() {
         assert_eq!(place_label([100, 50, 160, 200], 60, 20, FRAME, &[]), [100, 30, 160, 50]);
-        assert_eq!(place_label([100, 5, 160, 200], 60, 20, FRAME, &[]), [100, 5, 160, 25]);
+        // No room above: below the box, or inside its top when the box fills the frame's height.
+        assert_eq!(place_label([100, 5, 160, 200], 60, 20, FRAME, &[]), [100, 200, 160, 220]);
+        assert_eq!(place_label([100, 5, 160, 500], 60, 20, FRAME, &[]), [100, 5, 160, 25]);
         // A box at the right edge keeps its tab inside the frame.
         assert_eq!(place_label([620, 50, 640, 200], 60, 20, FRAME, &[]), [580, 30, 640, 50]);
     }
@@ -152,7 +156,10 @@ mod tests {
         let first = place_label([100, 50, 160, 200], 60, 20, FRAME, &[]);
         let second = place_label([110, 52, 170, 210], 60, 20, FRAME, &[first]);
         assert!(!overlaps(&first, &second), "{first:?} and {second:?}");
-        assert_eq!(second, [110, 52, 170, 72]);
+        // Above the second box is taken by the first tab: it goes below its own box.
+        assert_eq!(second, [110, 210, 170, 230]);
+        let third = place_label([105, 51, 165, 210], 60, 20, FRAME, &[first, second]);
+        assert_eq!(third, [105, 230, 165, 250], "one tab height below its box");
         // With every place taken, the tab still lands inside the frame.
         let all = [[0, 0, 640, 512]];
         let r = place_label([110, 52, 170, 210], 60, 20, FRAME, &all);
