@@ -321,7 +321,6 @@ mod tests {
         assert_eq!(get(&mut cache, 192), 192);
         assert_eq!(get(&mut cache, 320), 320);
         assert_eq!(cache.0.iter().map(|(k, _)| k.h).collect::<Vec<_>>(), [320, 192, 64, 128]);
-        drop(get);
         assert_eq!(builds, 6);
         // A failed build keeps what was there.
         assert!(cache.get_or_build(key(1), || Err(UtmError::Gpu("no".into()))).is_err());
