@@ -13,7 +13,6 @@
 
 use std::path::Path;
 
-
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
 use crate::gpu::{GpuContext, Plan, PlanRequest};

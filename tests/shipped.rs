@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use utm::eval::metrics::iou;
+use utm::eval::PredBox;
 use utm::sim::{dataset, simulate_frame};
 use utm::{DetectParams, Detector, Device, Frame};
 
@@ -28,7 +29,7 @@ fn score(det: &mut Detector, frames: u64) -> (usize, usize, usize) {
     for i in 0..frames {
         let f = simulate_frame(SEED, i, &rig);
         let out = det.detect(&Frame::Picture(f.pseudo_rgb.clone()), &DetectParams::default()).unwrap();
-        let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(f64::from)).collect();
+        let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
         labels += f.labels.len();
         found += f.labels.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
         spurious += boxes.iter().filter(|b| f.labels.iter().all(|l| iou(b, &l.bbox) < FOUND_IOU)).count();
@@ -62,7 +63,7 @@ fn readme_example_frame_is_detected_from_either_input() {
     for frame in [picture, sensors] {
         let out = det.detect(&frame, &DetectParams::default()).unwrap();
         for l in &labels {
-            let best = out.detections.iter().map(|d| iou(&[d.x1, d.y1, d.x2, d.y2].map(f64::from), l)).fold(0.0, f64::max);
+            let best = out.detections.iter().map(|d| iou(&PredBox::from(d).bbox, l)).fold(0.0, f64::max);
             assert!(best >= FOUND_IOU, "person at {l:?} not found (best IoU {best:.2}) among {:?}", out.detections);
         }
     }

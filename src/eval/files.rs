@@ -79,9 +79,10 @@ fn stems(dir: &Path, exts: &[&str]) -> Result<BTreeSet<(String, PathBuf)>> {
         let p = e.map_err(|e| UtmError::io(dir, e))?.path();
         let ext = p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
         if let (Some(stem), Some(ext)) = (p.file_stem().and_then(|s| s.to_str()), ext)
-            && exts.contains(&ext.as_str()) {
-                out.insert((stem.to_string(), p.clone()));
-            }
+            && exts.contains(&ext.as_str())
+        {
+            out.insert((stem.to_string(), p.clone()));
+        }
     }
     Ok(out)
 }

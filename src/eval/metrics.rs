@@ -82,10 +82,11 @@ pub fn match_image(labels: &[GtBox], preds: &[PredBox]) -> Vec<[bool; 10]> {
         for (pi, li) in best_label.iter().enumerate() {
             // Predictions are in confidence order, so the first to claim a label is the most confident.
             if let Some(li) = *li
-                && !label_taken[li] {
-                    label_taken[li] = true;
-                    correct[pi][ti] = true;
-                }
+                && !label_taken[li]
+            {
+                label_taken[li] = true;
+                correct[pi][ti] = true;
+            }
         }
     }
     correct

@@ -167,9 +167,10 @@ impl Person {
         let mut best: Option<(f64, usize, V3)> = None;
         for (i, p) in self.parts.iter().enumerate() {
             if let Some((t, n)) = p.shape.hit(o, d)
-                && best.as_ref().is_none_or(|b| t < b.0) {
-                    best = Some((t, i, n));
-                }
+                && best.as_ref().is_none_or(|b| t < b.0)
+            {
+                best = Some((t, i, n));
+            }
         }
         best
     }

@@ -87,13 +87,14 @@ pub fn cast(s: &Scene, o: &V3, d: &V3, people: u64) -> (Hit, f64, f64) {
     let mut temp = None;
     for (i, obj) in s.objects.iter().enumerate() {
         if let Some((ti, axis)) = obj.shape.hit(o, d)
-            && ti < t {
-                t = ti;
-                hit = Hit::Object(i);
-                // The front face is the one facing the camera (-Z).
-                let front = axis == 2 && d.z > 0.0;
-                temp = Some(if front { obj.front_temp.unwrap_or(obj.temp) } else { obj.temp } + heat(s, &(o + d * ti)));
-            }
+            && ti < t
+        {
+            t = ti;
+            hit = Hit::Object(i);
+            // The front face is the one facing the camera (-Z).
+            let front = axis == 2 && d.z > 0.0;
+            temp = Some(if front { obj.front_temp.unwrap_or(obj.temp) } else { obj.temp } + heat(s, &(o + d * ti)));
+        }
     }
     for lamp in &s.lamps {
         let oc = o - lamp.centre;
@@ -113,14 +114,15 @@ pub fn cast(s: &Scene, o: &V3, d: &V3, people: u64) -> (Hit, f64, f64) {
             continue;
         }
         if let Some((ti, part, n)) = person.hit(o, d)
-            && ti < t {
-                t = ti;
-                hit = Hit::Person(i);
-                // Emissivity falls at grazing angles: edges look closer to the room's temperature.
-                let cos = (-n.dot(d)).clamp(0.0, 1.0);
-                let body = person.parts[part].temp;
-                temp = Some(s.ambient + (body - s.ambient) * (0.78 + 0.22 * cos));
-            }
+            && ti < t
+        {
+            t = ti;
+            hit = Hit::Person(i);
+            // Emissivity falls at grazing angles: edges look closer to the room's temperature.
+            let cos = (-n.dot(d)).clamp(0.0, 1.0);
+            let body = person.parts[part].temp;
+            temp = Some(s.ambient + (body - s.ambient) * (0.78 + 0.22 * cos));
+        }
     }
     let temp = temp.unwrap_or_else(|| surface_temp(s, wall, &(o + d * t)));
     (hit, t, temp)
@@ -139,9 +141,10 @@ pub fn render(s: &Scene, boxes: &[Option<[f64; 4]>]) -> Render {
             let mut people = 0u64;
             for (i, b) in boxes.iter().enumerate() {
                 if let Some(b) = b
-                    && x >= b[0] && x < b[2] && y >= b[1] && y < b[3] {
-                        people |= 1 << i;
-                    }
+                    && x >= b[0] && x < b[2] && y >= b[1] && y < b[3]
+                {
+                    people |= 1 << i;
+                }
             }
             let d = s.camera.ray(x, y);
             let (hit, _, t) = cast(s, &o, &d, people);
