@@ -10,8 +10,9 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion};
 use utm::backend::cpu::Cpu;
 use utm::backend::Backend;
-use utm::checkpoint::{random_checkpoint, yolov5_meta, Checkpoint};
-use utm::gpu::{GpuContext, Plan, PlanRequest};
+use utm::checkpoint::Checkpoint;
+use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
+use utm::synthetic::{random_checkpoint, yolov5_meta};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::post::{nms, NmsParams};
 use utm::Tensor;
@@ -41,7 +42,7 @@ fn bench(c: &mut Criterion) {
             g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
             for (name, m, opts) in &configs {
                 let req = PlanRequest { raw: false, maps: m.utm.is_some(), layers: vec![] };
-                let plan = Plan::build(ctx, m, h, w, opts, &req).unwrap();
+                let plan = Plan::build(ctx, m, &GpuWeights::for_model(m.uid), h, w, opts, &req).unwrap();
                 g.bench_function(*name, |b| {
                     b.iter(|| {
                         let out = plan.run(ctx, &x, 1, NmsParams::DETECT.conf).unwrap();

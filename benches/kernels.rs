@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use utm::backend::{Backend, Epilogue, SoftmaxAxis};
 use utm::gpu::{GpuContext, Recorder, Steps};
-use utm::model::ConvBlock;
+use utm::backend::{Conv2d, ConvId};
 use utm::Tensor;
 
 fn filled(shape: &[usize]) -> Tensor {
@@ -18,8 +18,8 @@ fn filled(shape: &[usize]) -> Tensor {
     Tensor::new(shape.to_vec(), (0..n).map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5).collect()).unwrap()
 }
 
-fn conv_block(c1: usize, c2: usize, k: usize, s: usize) -> ConvBlock {
-    ConvBlock { name: format!("bench {c1}->{c2} k{k} s{s}"), c1, c2, k, s, p: if k == 6 { 2 } else { k / 2 }, act: true, weight: filled(&[c2 * c1 * k * k]).into_data(), bias: vec![0.01; c2] }
+fn conv_block(c1: usize, c2: usize, k: usize, s: usize) -> Conv2d {
+    Conv2d { id: ConvId(0), name: format!("bench {c1}->{c2} k{k} s{s}"), c1, c2, k, s, p: if k == 6 { 2 } else { k / 2 }, act: true, weight: filled(&[c2 * c1 * k * k]).into_data(), bias: vec![0.01; c2] }
 }
 
 fn time(ctx: &GpuContext, steps: &Steps, iters: u64) -> Duration {

@@ -11,8 +11,8 @@ fn main() -> anyhow::Result<()> {
         [d, w, n, f, o] => (d, w, n, Some(f.as_str()), o),
         _ => anyhow::bail!("usage: random_checkpoint DEPTH WIDTH NC [FUSION] OUT.safetensors"),
     };
-    let meta = utm::checkpoint::yolov5_meta(depth.parse()?, width.parse()?, nc.parse()?, fusion);
-    let bytes = utm::checkpoint::random_checkpoint(meta, fusion.map(|_| 5), 1)?;
+    let meta = utm::synthetic::yolov5_meta(depth.parse()?, width.parse()?, nc.parse()?, fusion);
+    let bytes = utm::synthetic::random_checkpoint(meta, fusion.map(|_| 5), 1)?;
     std::fs::write(out, bytes)?;
     println!("wrote {out}");
     Ok(())

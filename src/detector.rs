@@ -15,10 +15,10 @@ use std::path::Path;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
-use crate::gpu::{GpuContext, Plan, PlanRequest};
+use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::Checkpoint;
 use crate::error::{Result, UtmError};
-use crate::model::{ForwardOptions, McOptions, Model};
+use crate::model::{ForwardOptions, McOptions, Model, UtmMaps};
 use crate::post::{nms, NmsParams};
 use crate::pre::{Frame, Letterbox};
 use crate::tensor::Tensor;
@@ -51,8 +51,9 @@ impl std::str::FromStr for Device {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DetectParams {
     pub nms: NmsParams,
-    /// Nominal letterbox size for pictures (YOLOv5's `--img`), rounded up to the stride; `None`
-    /// uses the checkpoint's training size (`imgsz` metadata), else 640.
+    /// Nominal letterbox size for pictures (YOLOv5's `--img`), from the model's largest stride to
+    /// [`MAX_SIZE`], rounded up to a multiple of the stride; `None` uses the checkpoint's training
+    /// size (`imgsz` metadata), else 640.
     pub size: Option<u32>,
     /// Test-time MC dropout (UTM only); `None` runs the deterministic single pass.
     pub mc: Option<McOptions>,
@@ -90,6 +91,12 @@ pub struct Uncertainty {
     pub fused: Tensor,
 }
 
+impl From<UtmMaps<Tensor>> for Uncertainty {
+    fn from(m: UtmMaps<Tensor>) -> Self {
+        Uncertainty { main_mean: m.main_mean, main_var: m.main_var, aux_mean: m.aux_mean, aux_var: m.aux_var, fused: m.fused }
+    }
+}
+
 /// Everything one detection call produced.
 #[derive(Clone, Debug)]
 pub struct Detections {
@@ -108,7 +115,8 @@ pub struct Detections {
 /// Where a detector runs.
 enum Engine {
     Cpu(Cpu),
-    Gpu { ctx: Box<GpuContext>, plans: PlanCache },
+    /// The model's weights are uploaded once and shared by its plans.
+    Gpu { ctx: Box<GpuContext>, weights: GpuWeights, plans: PlanCache },
 }
 
 /// One plan per input size, dropout setting and readback request.
@@ -148,11 +156,42 @@ impl<P> PlanCache<P> {
     }
 }
 
+/// The largest letterbox size accepted: far beyond any thermal camera (the paper's is 640x512), and
+/// small enough that the letterboxed picture of a frame fits in memory.
+pub const MAX_SIZE: u32 = 8192;
+
+/// The working memory a CPU frame may take unless told otherwise: `UTM_MEMORY_BUDGET` (bytes, or
+/// with a K, M or G suffix), else half the machine's memory where it can be read, else 8 GiB.
+pub fn default_memory_budget() -> Result<u64> {
+    if let Ok(v) = std::env::var("UTM_MEMORY_BUDGET") {
+        return parse_bytes(&v).ok_or_else(|| UtmError::Input(format!("UTM_MEMORY_BUDGET=`{v}` is not a size (e.g. 4G, 512M)")));
+    }
+    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        let line = m.lines().find(|l| l.starts_with("MemTotal:"))?;
+        line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kb| kb * 1024)
+    });
+    Ok(total.map_or(8 << 30, |t| t / 2))
+}
+
+/// `123`, `64K`, `512M`, `4G` (binary multiples) as bytes.
+fn parse_bytes(s: &str) -> Option<u64> {
+    let s = s.trim();
+    let (num, shift) = match s.chars().last()?.to_ascii_uppercase() {
+        'K' => (&s[..s.len() - 1], 10),
+        'M' => (&s[..s.len() - 1], 20),
+        'G' => (&s[..s.len() - 1], 30),
+        _ => (s, 0),
+    };
+    num.trim().parse::<u64>().ok()?.checked_mul(1 << shift)
+}
+
 /// A loaded model bound to a backend.
 pub struct Detector {
     model: Model,
     engine: Engine,
     notice: Option<String>,
+    /// Bytes of working memory a CPU frame may take (checked before anything is allocated).
+    memory_budget: u64,
 }
 
 impl Detector {
@@ -168,7 +207,7 @@ impl Detector {
 
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
         let model = Model::load(ckpt)?;
-        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), plans: PlanCache::default() };
+        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), weights: GpuWeights::for_model(model.uid), plans: PlanCache::default() };
         let (engine, notice) = match device {
             Device::Cpu => (Engine::Cpu(Cpu::default()), None),
             Device::Gpu => (gpu(GpuContext::new()?), None),
@@ -182,7 +221,7 @@ impl Detector {
                 Err(e) => (Engine::Cpu(Cpu::default()), Some(format!("{e}; running on the CPU reference"))),
             },
         };
-        Ok(Detector { model, engine, notice })
+        Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()? })
     }
 
     pub fn model(&self) -> &Model {
@@ -220,6 +259,57 @@ impl Detector {
         self.model.imgsz.unwrap_or(640)
     }
 
+    /// Bytes of working memory a CPU frame may take: frames that need more are refused with an error
+    /// before anything is allocated.
+    pub fn memory_budget(&self) -> u64 {
+        self.memory_budget
+    }
+
+    pub fn set_memory_budget(&mut self, bytes: u64) {
+        self.memory_budget = bytes;
+    }
+
+    /// A warning when `size` is not the size this checkpoint was trained at and its fusion rule
+    /// depends on the size (UGF's spatial softmax normalises over the positions), else None.
+    pub fn size_warning(&self, size: Option<u32>) -> Option<String> {
+        let utm = self.model.utm.as_ref().filter(|u| u.fusion.depends_on_size())?;
+        let trained = self.model.imgsz?;
+        let stride = self.model.max_stride() as u32;
+        let size = size.unwrap_or(trained);
+        if !(stride..=MAX_SIZE).contains(&size) {
+            return None; // refused by `detect` anyway
+        }
+        let size = size.div_ceil(stride) * stride;
+        (size != trained).then(|| {
+            format!(
+                "this {} checkpoint was trained at size {trained}; its softmax over positions makes features depend on the input size, so results at {size} may not hold",
+                utm.fusion.label()
+            )
+        })
+    }
+
+    /// Check a frame's size and working memory before anything is allocated for it.
+    fn check_request(&self, frame: &Frame, size: u32, params: &DetectParams) -> Result<()> {
+        let stride = self.model.max_stride() as u32;
+        if matches!(frame, Frame::Picture(_)) && !(stride..=MAX_SIZE).contains(&size) {
+            return Err(UtmError::Input(format!("size {size} is outside {stride}..={MAX_SIZE} (the model's stride to the largest size utm accepts)")));
+        }
+        if !matches!(self.engine, Engine::Cpu(_)) {
+            return Ok(()); // a GPU plan checks its tensors against the device's limits when it is built
+        }
+        let (h, w) = frame.input_hw(size, stride);
+        let cost = self.model.frame_cost(h, w, &ForwardOptions { mc: params.mc })?;
+        if cost.activation_bytes > self.memory_budget {
+            let passes = params.mc.map_or(String::new(), |m| format!(" with {} MC passes", m.samples));
+            return Err(UtmError::Input(format!(
+                "a {w}x{h} frame{passes} needs {:.1} GB of working memory on the CPU, over the budget of {:.1} GB (UTM_MEMORY_BUDGET)",
+                cost.activation_bytes as f64 / 1e9,
+                self.memory_budget as f64 / 1e9
+            )));
+        }
+        Ok(())
+    }
+
     /// MC options with the checkpoint's T when `samples` is None; an error for a plain model.
     pub fn mc_options(&self, samples: Option<usize>, seed: u32) -> Result<McOptions> {
         let utm = self.model.utm.as_ref().ok_or_else(|| {
@@ -239,6 +329,7 @@ impl Detector {
             return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
         }
         let size = params.size.unwrap_or_else(|| self.default_size());
+        self.check_request(frame, size, params)?;
         let (input, letterbox) = frame.to_input(size, self.model.max_stride() as u32)?;
         let input = match self.model.input_channels {
             Some(map) => remap_channels(&input, map),
@@ -247,7 +338,7 @@ impl Detector {
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
             Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
-            Engine::Gpu { ctx, plans } => run_gpu(&self.model, ctx, plans, &input, params, no)?,
+            Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &input, params, no)?,
         };
         let detections = input_boxes
             .iter()
@@ -273,32 +364,33 @@ type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) -> Result<RunResult> {
     let out = model.forward(cpu, input, &ForwardOptions { mc: params.mc })?;
     let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
-    let uncertainty = out.maps.map(|m| Uncertainty {
-        main_mean: m.main_mean,
-        main_var: m.main_var,
-        aux_mean: m.aux_mean,
-        aux_var: m.aux_var,
-        fused: m.fused,
-    });
-    Ok((boxes, params.keep_raw.then_some(out.raw), uncertainty))
+    Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
 }
 
-fn run_gpu(model: &Model, ctx: &GpuContext, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
+fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
     let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![] };
     let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
-    let plan = plans.get_or_build(key, || Plan::build(ctx, model, h, w, &ForwardOptions { mc: params.mc }, &req))?;
+    let plan = plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))?;
     let seed = params.mc.map_or(0, |m| m.seed);
     let out = plan.run(ctx, input, seed, params.nms.conf)?;
     let boxes = nms(&out.candidates, no, &params.nms);
-    let uncertainty = out.maps.map(|[main_mean, main_var, aux_mean, aux_var, fused]| Uncertainty { main_mean, main_var, aux_mean, aux_var, fused });
-    Ok((boxes, out.raw, uncertainty))
+    Ok((boxes, out.raw, out.maps.map(Uncertainty::from)))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn memory_sizes_parse() {
+        assert_eq!(parse_bytes("123"), Some(123));
+        assert_eq!(parse_bytes("4G"), Some(4 << 30));
+        assert_eq!(parse_bytes(" 512m "), Some(512 << 20));
+        assert_eq!(parse_bytes("lots"), None);
+        assert_eq!(parse_bytes("99999999999G"), None);
+    }
 
     fn key(h: usize) -> PlanKey {
         PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![] } }

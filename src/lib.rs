@@ -8,7 +8,8 @@
 //! - [`pre`]: images, letterbox, thermal frames, radar point clouds, calibration and projection;
 //! - [`post`]: non-maximum suppression;
 //! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]);
-//! - [`eval`]: the paper's metrics over a dataset; [`sim`]: the thermal + radar scene simulator.
+//! - [`eval`]: the paper's metrics over a dataset; [`sim`]: the thermal + radar scene simulator;
+//! - [`synthetic`]: seeded random checkpoints of any size (tests, benchmarks).
 
 pub mod backend;
 pub mod checkpoint;
@@ -20,6 +21,7 @@ pub mod post;
 pub mod pre;
 pub mod rng;
 pub mod sim;
+pub mod synthetic;
 pub mod tensor;
 
 pub use error::{Result, UtmError};

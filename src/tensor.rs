@@ -55,10 +55,7 @@ impl Tensor {
 
     /// `(n, c, h, w)` of a rank-4 tensor.
     pub fn dims4(&self) -> Result<(usize, usize, usize, usize)> {
-        match self.shape[..] {
-            [n, c, h, w] => Ok((n, c, h, w)),
-            _ => Err(UtmError::Input(format!("expected a rank-4 tensor, got shape {:?}", self.shape))),
-        }
+        crate::backend::shapes::dims4(&self.shape)
     }
 
     /// The same data under another shape with the same number of elements.

@@ -102,8 +102,9 @@ fn f16_and_bf16_weights_load() {
 fn with_meta(edit: impl Fn(&mut std::collections::HashMap<String, String>)) -> Result<Model, UtmError> {
     let mut meta = utm_meta(2, "vanilla_addition");
     edit(&mut meta);
-    let ckpt = Checkpoint::synthetic(meta, Some(5), 1);
-    Model::load(&ckpt)
+    let tensors = Checkpoint::from_bytes(&tiny_utm("vanilla_addition", 1)).unwrap().tensors();
+    let bytes = utm::checkpoint::serialize(&tensors, Some(meta)).unwrap();
+    Model::load(&Checkpoint::from_bytes(&bytes).unwrap())
 }
 
 #[test]
@@ -259,5 +260,67 @@ fn cli_errors_are_one_line_and_nonzero() {
         let lines: Vec<&str> = err.lines().collect();
         assert_eq!(lines.len(), 1, "{args:?}: {err}");
         assert!(lines[0].starts_with("utm: error: "), "{err}");
+    }
+}
+
+/// A damaged frame is an error, never an empty scene, and requests the CPU cannot hold are refused
+/// before anything is allocated: one line and a non-zero exit on the CPU and the GPU path alike.
+/// A plain GPU run on a headless machine prints nothing on stderr.
+#[test]
+fn damaged_frames_and_oversized_requests_fail_cleanly() {
+    let dir = std::env::temp_dir().join(format!("utm-damaged-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |p: &std::path::Path| p.display().to_string();
+    let ckpt = dir.join("tiny.safetensors");
+    let tensors = Checkpoint::from_bytes(&tiny_utm("spatial_variance_self_guidence", 3)).unwrap().tensors();
+    let mut meta = utm_meta(2, "spatial_variance_self_guidence");
+    meta.insert("imgsz".into(), "128".into());
+    std::fs::write(&ckpt, utm::checkpoint::serialize(&tensors, Some(meta)).unwrap()).unwrap();
+    let img = image::RgbImage::from_fn(160, 128, |x, y| image::Rgb([(x * 7 % 251) as u8, (y * 13 % 251) as u8, ((x + y) % 251) as u8]));
+    let (jpg, png) = (dir.join("frame.jpg"), dir.join("frame.png"));
+    img.save(&jpg).unwrap();
+    img.save(&png).unwrap();
+    let bytes = std::fs::read(&jpg).unwrap();
+    let truncated = dir.join("truncated.jpg");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    let mut flipped = std::fs::read(&png).unwrap();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x5a;
+    let flipped_png = dir.join("flipped.png");
+    std::fs::write(&flipped_png, flipped).unwrap();
+    let e = utm::Frame::from_path(&truncated).unwrap_err();
+    assert!(matches!(e, UtmError::Image { ref reason, .. } if reason.contains("truncated")), "{e}");
+    assert!(matches!(utm::Frame::from_path(&flipped_png), Err(UtmError::Image { .. })));
+    let run = |device: &str, extra: &[&str]| {
+        let mut args = vec!["detect", "--weights", &p(&ckpt), "--device", device].into_iter().map(String::from).collect::<Vec<_>>();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(&args).env_remove("XDG_RUNTIME_DIR").output().unwrap()
+    };
+    let mut devices = vec!["cpu"];
+    if common::gpu::gpu().is_some() {
+        devices.push("gpu");
+    }
+    for device in devices {
+        for extra in [
+            vec!["--image", &p(&truncated)],
+            vec!["--image", &p(&flipped_png)],
+            vec!["--image", &p(&png), "--size", "100000"],
+            vec!["--image", &p(&png), "--size", "0"],
+            vec!["--image", &p(&png), "--mc", "--samples", "100000"],
+        ] {
+            let out = run(device, &extra);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{device} {extra:?}");
+            assert_eq!(err.lines().count(), 1, "{device} {extra:?}: {err}");
+            assert!(err.starts_with("utm: error: "), "{device} {extra:?}: {err}");
+        }
+        // A frame at another size than the UGF checkpoint's training size warns in one line.
+        let out = run(device, &["--image", &p(&png), "--size", "64"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
+        assert!(err.lines().count() == 1 && err.starts_with("utm: warning: ") && err.contains("trained at size 128"), "{err}");
+        let out = run(device, &["--image", &p(&png)]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && err.is_empty(), "{device}: a plain run prints nothing on stderr: {err}");
     }
 }

@@ -10,7 +10,7 @@ use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
 use utm::gpu::kernels::Kernel;
 use utm::gpu::Recorder;
-use utm::model::{ConvBlock, Detect};
+use utm::backend::{Conv2d, ConvId, DecodeSpec};
 use utm::{rng, Tensor};
 
 /// GPU vs CPU: same formula, other summation hardware and `exp`.
@@ -22,8 +22,9 @@ fn values(shape: &[usize], seed: u32) -> Tensor {
     Tensor::new(shape.to_vec(), data).unwrap()
 }
 
-fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> ConvBlock {
-    ConvBlock {
+fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> Conv2d {
+    Conv2d {
+        id: ConvId(0),
         name: format!("conv{seed}"),
         c1,
         c2,
@@ -143,7 +144,7 @@ fn reductions_match_cpu() {
 #[test]
 fn decode_and_candidates_match_cpu() {
     let Some(ctx) = gpu() else { return };
-    let head = Detect { convs: vec![], anchors: values(&[3 * 3 * 2], 9).data().iter().map(|v| 2.0 + v).collect(), strides: vec![8.0, 16.0, 32.0], na: 3, nc: 2 };
+    let head = DecodeSpec { anchors: values(&[3 * 3 * 2], 9).data().iter().map(|v| 2.0 + v).collect(), strides: vec![8.0, 16.0, 32.0], na: 3, nc: 2 };
     let levels = [values(&[1, 21, 9, 11], 1), values(&[1, 21, 5, 6], 2), values(&[1, 21, 3, 3], 3)];
     let scaled: Vec<Tensor> = levels.iter().map(|t| Tensor::new(t.shape().to_vec(), t.data().iter().map(|v| 4.0 * v).collect()).unwrap()).collect();
     let mut rec = Recorder::new(&ctx).unwrap();

@@ -5,7 +5,7 @@
 mod common;
 
 use common::synth::{plain_meta, utm_meta};
-use utm::checkpoint::random_checkpoint;
+use utm::synthetic::random_checkpoint;
 use utm::{DetectParams, Detector, Device, Frame, NmsParams, Tensor};
 
 fn frame(h: usize, w: usize) -> Tensor {

@@ -7,7 +7,7 @@ use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
 use utm::model::blocks::{Bottleneck, C3};
-use utm::model::ConvBlock;
+use utm::backend::{Conv2d, ConvId, DecodeSpec};
 use utm::rng;
 use utm::Tensor;
 
@@ -16,8 +16,8 @@ fn t(shape: &[usize], data: Vec<f32>) -> Tensor {
 }
 
 /// A conv block from `[c1, c2, k, s, p]`, its weights, bias and whether SiLU follows.
-fn conv([c1, c2, k, s, p]: [usize; 5], weight: Vec<f32>, bias: Vec<f32>, act: bool) -> ConvBlock {
-    ConvBlock { name: "test".into(), c1, c2, k, s, p, act, weight, bias }
+fn conv([c1, c2, k, s, p]: [usize; 5], weight: Vec<f32>, bias: Vec<f32>, act: bool) -> Conv2d {
+    Conv2d { id: ConvId(0), name: "test".into(), c1, c2, k, s, p, act, weight, bias }
 }
 
 fn silu(x: f32) -> f32 {
@@ -41,7 +41,7 @@ fn conv_6x6_stride2_pad2_hand_values() {
 }
 
 /// `y[o, oy, ox] = b[o] + sum w[o, i, ky, kx] x[i, oy*s + ky - p, ox*s + kx - p]`, written plainly.
-fn naive_conv(xs: &Tensor, c: &ConvBlock) -> Tensor {
+fn naive_conv(xs: &Tensor, c: &Conv2d) -> Tensor {
     let (n, _, h, w) = xs.dims4().unwrap();
     let (oh, ow) = c.out_hw(h, w).unwrap();
     let mut out = vec![0.0f32; n * c.c2 * oh * ow];
@@ -215,7 +215,7 @@ fn upsample_and_concat_and_take_channel() {
 #[test]
 fn detect_decode_by_hand() {
     // One level, one anchor (2, 3) in stride units, stride 8, one class, grid 1x2, all logits 0.
-    let head = utm::model::Detect { convs: vec![], anchors: vec![2.0, 3.0], strides: vec![8.0], na: 1, nc: 1 };
+    let head = DecodeSpec { anchors: vec![2.0, 3.0], strides: vec![8.0], na: 1, nc: 1 };
     let raw = cpu::decode(&[&t(&[1, 6, 1, 2], vec![0.0; 12])], &head).unwrap();
     assert_eq!(raw.shape(), [1, 2, 6]);
     // cx = (2 * 0.5 + (gx - 0.5)) * 8, w = (2 * 0.5)^2 * 2 * 8, h = 3 * 8, scores sigmoid(0).

@@ -5,7 +5,6 @@
 mod common;
 
 use common::synth::*;
-use utm::backend::cost::frame_cost;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, SoftmaxAxis};
 use utm::checkpoint::Checkpoint;
@@ -66,9 +65,9 @@ fn mc_passes_are_batched_seeded_and_independent_of_t() {
 fn shared_layers_run_once_in_the_flop_count() {
     let m = model("vanilla_addition");
     let (h, w) = (64, 96);
-    let det = frame_cost(&m, h, w, &ForwardOptions::default()).unwrap().conv_flops;
+    let det = m.frame_cost(h, w, &ForwardOptions::default()).unwrap().conv_flops;
     let t = 5;
-    let with = frame_cost(&m, h, w, &mc(t, 0)).unwrap().conv_flops;
+    let with = m.frame_cost(h, w, &mc(t, 0)).unwrap().conv_flops;
     // Dropout on layers 3 and 4: layer 3's conv reads the shared layer-2 output and runs once;
     // layer 4 (C3) reads per-pass inputs and runs T times, in both branches.
     let layer4: u64 = m.layers[4].convs().iter().map(|c| 2 * c.macs(h / 8, w / 8)).sum();

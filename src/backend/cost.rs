@@ -2,9 +2,8 @@
 //! model over it gives the FLOPs and activation bytes of a frame exactly as the engine computes it
 //! (shared layers once, MC passes batched, one-channel branch inputs).
 
-use crate::backend::{shapes, Backend, Epilogue, SoftmaxAxis};
-use crate::error::{Result, UtmError};
-use crate::model::{ConvBlock, Detect};
+use crate::backend::{shapes, Backend, Conv2d, DecodeSpec, Epilogue, SoftmaxAxis};
+use crate::error::Result;
 use crate::tensor::Tensor;
 
 /// What a frame costs.
@@ -33,12 +32,10 @@ impl CostCounter {
         self.cost.max_tensor_bytes = self.cost.max_tensor_bytes.max(bytes);
         shape
     }
-}
 
-fn dims(s: &Shape) -> Result<(usize, usize, usize, usize)> {
-    match s[..] {
-        [n, c, h, w] => Ok((n, c, h, w)),
-        _ => Err(UtmError::Input(format!("expected a rank-4 shape, got {s:?}"))),
+    /// The network input of `shape`, counted like an upload (nothing is allocated).
+    pub fn input(&mut self, shape: Shape) -> Shape {
+        self.out(shape)
     }
 }
 
@@ -53,71 +50,62 @@ impl Backend for CostCounter {
         Ok(self.out(xs.shape().to_vec()))
     }
 
-    fn download(&mut self, xs: &Shape) -> Result<Tensor> {
-        Ok(Tensor::zeros(xs.clone()))
-    }
-
-    fn shape(&self, xs: &Shape) -> Vec<usize> {
-        xs.clone()
-    }
-
-    fn conv(&mut self, xs: &Shape, conv: &ConvBlock, epi: Epilogue<'_, Shape>) -> Result<Shape> {
+    fn conv(&mut self, xs: &Shape, conv: &Conv2d, epi: Epilogue<'_, Shape>) -> Result<Shape> {
         let s = shapes::conv(conv, xs, epi.dropout, epi.residual.map(Vec::as_slice))?;
         // A shared input is accumulated once, whatever the number of passes.
         self.cost.conv_flops += 2 * s.n as u64 * conv.macs(s.oh, s.ow);
-        Ok(self.out(vec![s.passes, conv.c2, s.oh, s.ow]))
+        Ok(self.out(shapes::conv_out(conv, &s)))
     }
 
-    fn take_channel(&mut self, xs: &Shape, _c: usize) -> Result<Shape> {
-        let (n, _, h, w) = dims(xs)?;
-        Ok(self.out(vec![n, 1, h, w]))
+    fn take_channel(&mut self, xs: &Shape, c: usize) -> Result<Shape> {
+        let s = shapes::take_channel(xs, c)?;
+        Ok(self.out(s))
     }
 
     fn concat(&mut self, xs: &[&Shape]) -> Result<Shape> {
         let shapes: Vec<&[usize]> = xs.iter().map(|s| s.as_slice()).collect();
-        Ok(self.out(shapes::concat(&shapes)?.to_vec()))
+        let s = shapes::concat(&shapes)?;
+        Ok(self.out(s))
     }
 
-    fn max_pool(&mut self, xs: &Shape, _k: usize) -> Result<Shape> {
-        Ok(self.out(xs.clone()))
+    fn max_pool(&mut self, xs: &Shape, k: usize) -> Result<Shape> {
+        let s = shapes::max_pool(xs, k)?;
+        Ok(self.out(s))
     }
 
     fn upsample2(&mut self, xs: &Shape) -> Result<Shape> {
-        let (n, c, h, w) = dims(xs)?;
-        Ok(self.out(vec![n, c, 2 * h, 2 * w]))
+        let s = shapes::upsample2(xs)?;
+        Ok(self.out(s))
     }
 
     fn mean_var(&mut self, xs: &Shape) -> Result<(Shape, Shape)> {
-        let (_, c, h, w) = dims(xs)?;
-        Ok((self.out(vec![1, c, h, w]), self.out(vec![1, c, h, w])))
+        let s = shapes::mean_var(xs)?;
+        Ok((self.out(s.clone()), self.out(s)))
     }
 
     fn sigmoid(&mut self, xs: &Shape) -> Result<Shape> {
-        Ok(self.out(xs.clone()))
+        let s = shapes::same4(xs)?;
+        Ok(self.out(s))
     }
 
     fn softmax(&mut self, xs: &Shape, _axis: SoftmaxAxis) -> Result<Shape> {
-        Ok(self.out(xs.clone()))
+        let s = shapes::same4(xs)?;
+        Ok(self.out(s))
     }
 
-    fn mul(&mut self, a: &Shape, _b: &Shape) -> Result<Shape> {
-        Ok(self.out(a.clone()))
+    fn mul(&mut self, a: &Shape, b: &Shape) -> Result<Shape> {
+        let s = shapes::binary(a, b)?;
+        Ok(self.out(s))
     }
 
-    fn add(&mut self, a: &Shape, _b: &Shape) -> Result<Shape> {
-        Ok(self.out(a.clone()))
+    fn add(&mut self, a: &Shape, b: &Shape) -> Result<Shape> {
+        let s = shapes::binary(a, b)?;
+        Ok(self.out(s))
     }
 
-    fn decode(&mut self, xs: &[&Shape], head: &Detect) -> Result<Shape> {
-        let rows: usize = xs.iter().map(|s| head.na * s[2] * s[3]).sum();
-        Ok(self.out(vec![1, rows, head.no()]))
+    fn decode(&mut self, xs: &[&Shape], spec: &DecodeSpec) -> Result<Shape> {
+        let shapes: Vec<&[usize]> = xs.iter().map(|s| s.as_slice()).collect();
+        let s = shapes::decode(&shapes, spec)?;
+        Ok(self.out(s))
     }
-}
-
-/// The cost of one frame of `h x w` through `model`, with MC dropout as `opts` says.
-pub fn frame_cost(model: &crate::model::Model, h: usize, w: usize, opts: &crate::model::ForwardOptions) -> Result<Cost> {
-    let mut counter = CostCounter::default();
-    let input = Tensor::zeros(vec![1, model.config.ch, h, w]);
-    model.forward(&mut counter, &input, opts)?;
-    Ok(counter.cost)
 }

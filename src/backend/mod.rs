@@ -4,49 +4,13 @@
 
 pub mod cost;
 pub mod cpu;
+pub mod ops;
 pub mod shapes;
 
+pub use ops::{Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
+
 use crate::error::Result;
-use crate::model::{ConvBlock, Detect};
 use crate::tensor::Tensor;
-
-/// Monte-Carlo dropout applied to one convolution's output (before its folded bias and SiLU).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Dropout {
-    pub seed: u32,
-    /// 0: main (thermal) branch, 1: auxiliary (radar) branch.
-    pub branch: u32,
-    /// [`crate::rng::conv_id`] of the convolution.
-    pub conv: u32,
-    /// Drop rate `p`; kept values are scaled by `1 / (1 - p)`.
-    pub p: f32,
-    /// Number of passes T: the output has batch T; the input has batch 1 (shared) or T.
-    pub passes: usize,
-}
-
-/// What a convolution does after its accumulation, in this order:
-/// `y = acc * mask / (1 - p)` (dropout), `y += bias`, `y = silu(y)` (when the block has an activation),
-/// `y += residual`.
-pub struct Epilogue<'a, T> {
-    pub dropout: Option<Dropout>,
-    /// Added after the activation; batch 1 broadcasts over the passes.
-    pub residual: Option<&'a T>,
-}
-
-impl<T> Default for Epilogue<'_, T> {
-    fn default() -> Self {
-        Epilogue { dropout: None, residual: None }
-    }
-}
-
-/// The axis a softmax normalises over.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SoftmaxAxis {
-    /// Over the h*w positions of each channel.
-    Spatial,
-    /// Over the channels at each position.
-    Channel,
-}
 
 /// The operations of the UTM forward. Tensors are rank 4 `(N, C, H, W)` except [`Backend::decode`]'s
 /// output `(1, rows, 5 + nc)`; N is 1 or the number of MC passes.
@@ -55,15 +19,11 @@ pub trait Backend {
 
     /// A human-readable name of the device this backend runs on.
     fn name(&self) -> String;
-    /// Host tensor to backend tensor.
+    /// Host tensor to backend tensor (the network input).
     fn upload(&mut self, xs: &Tensor) -> Result<Self::Tensor>;
-    /// Backend tensor to host tensor.
-    fn download(&mut self, xs: &Self::Tensor) -> Result<Tensor>;
-    /// The shape of a backend tensor.
-    fn shape(&self, xs: &Self::Tensor) -> Vec<usize>;
 
     /// Convolution with the folded weights and bias of `conv`, then the epilogue.
-    fn conv(&mut self, xs: &Self::Tensor, conv: &ConvBlock, epi: Epilogue<'_, Self::Tensor>) -> Result<Self::Tensor>;
+    fn conv(&mut self, xs: &Self::Tensor, conv: &Conv2d, epi: Epilogue<'_, Self::Tensor>) -> Result<Self::Tensor>;
     /// Channel `c` of `xs` as a one-channel tensor.
     fn take_channel(&mut self, xs: &Self::Tensor, c: usize) -> Result<Self::Tensor>;
     /// Concatenation along channels, in order; batch-1 inputs broadcast over the passes.
@@ -83,5 +43,5 @@ pub trait Backend {
     /// Elementwise sum (same shapes).
     fn add(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
     /// Detect decode (MODEL.md section 4) of the per-level head convolution outputs.
-    fn decode(&mut self, xs: &[&Self::Tensor], head: &Detect) -> Result<Self::Tensor>;
+    fn decode(&mut self, xs: &[&Self::Tensor], spec: &DecodeSpec) -> Result<Self::Tensor>;
 }

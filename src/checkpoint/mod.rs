@@ -6,19 +6,18 @@
 //! keys no module used can be reported.
 
 mod config;
-mod synth;
 mod write;
 
-pub use synth::{random_checkpoint, yolov5_meta};
 pub use write::{serialize, RawTensor};
 
 pub use config::{LayerSpec, Metadata, ModelConfig, UtmMeta};
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::collections::{BTreeSet, HashMap};
 
 use safetensors::{Dtype, SafeTensors};
 
+use crate::backend::ops::ConvId;
 use crate::error::{Result, UtmError};
 
 struct Entry {
@@ -27,13 +26,18 @@ struct Entry {
     bytes: Vec<u8>,
 }
 
+/// Makes a tensor the file lacks, given its key and the shape the loader expects.
+pub type TensorSource = Box<dyn Fn(&str, &[usize]) -> RawTensor>;
+
 /// A parsed checkpoint: its tensors (still in their stored dtype) and its metadata.
 pub struct Checkpoint {
     entries: RefCell<HashMap<String, Entry>>,
     meta: HashMap<String, String>,
     used: RefCell<BTreeSet<String>>,
-    /// Set for a synthetic checkpoint, which creates seeded random tensors as they are asked for.
-    synth: Option<synth::Synth>,
+    /// Convolutions loaded through [`Vars`] so far: the next one's [`ConvId`].
+    conv_count: Cell<u32>,
+    /// Where tensors missing from the file come from (generated checkpoints only).
+    source: Option<TensorSource>,
 }
 
 impl Checkpoint {
@@ -47,7 +51,29 @@ impl Checkpoint {
             entries.insert(name.to_string(), entry);
         }
         let meta = header.metadata().clone().unwrap_or_default();
-        Ok(Checkpoint { entries: RefCell::new(entries), meta, used: RefCell::new(BTreeSet::new()), synth: None })
+        Ok(Self::assemble(entries, meta, None))
+    }
+
+    fn assemble(entries: HashMap<String, Entry>, meta: HashMap<String, String>, source: Option<TensorSource>) -> Self {
+        Checkpoint { entries: RefCell::new(entries), meta, used: RefCell::new(BTreeSet::new()), conv_count: Cell::new(0), source }
+    }
+
+    /// A checkpoint of `tensors` and `meta` in which every tensor a loader asks for and the file
+    /// lacks is made by `source` and kept (how [`crate::synthetic`] builds complete random checkpoints).
+    pub fn with_source(tensors: Vec<RawTensor>, meta: HashMap<String, String>, source: TensorSource) -> Self {
+        let entries = tensors.into_iter().map(|t| (t.name, Entry { dtype: t.dtype, shape: t.shape, bytes: t.bytes })).collect();
+        Self::assemble(entries, meta, Some(source))
+    }
+
+    /// Every tensor held, sorted by key.
+    pub fn tensors(&self) -> Vec<RawTensor> {
+        let entries = self.entries.borrow();
+        let mut out: Vec<RawTensor> = entries
+            .iter()
+            .map(|(k, e)| RawTensor { name: k.clone(), dtype: e.dtype, shape: e.shape.clone(), bytes: e.bytes.clone() })
+            .collect();
+        out.sort_by(|a, b| a.name.cmp(&b.name));
+        out
     }
 
     /// Read and parse a safetensors file.
@@ -76,11 +102,6 @@ impl Checkpoint {
         self.entries.borrow().keys().cloned().collect()
     }
 
-    /// For a synthetic UTM checkpoint, the number of `aux_encoder` layers it will create.
-    pub fn synthetic_aux_layers(&self) -> Option<usize> {
-        self.synth.as_ref().and_then(|s| s.aux_layers)
-    }
-
     /// The root key path.
     pub fn vars(&self) -> Vars<'_> {
         Vars { ckpt: self, prefix: String::new() }
@@ -100,10 +121,11 @@ impl Checkpoint {
     }
 
     fn fetch(&self, name: &str, expected: Option<&[usize]>) -> Result<(Vec<usize>, Vec<f32>)> {
-        if let (Some(synth), Some(shape)) = (&self.synth, expected)
+        if let (Some(source), Some(shape)) = (&self.source, expected)
             && !self.entries.borrow().contains_key(name)
         {
-            self.entries.borrow_mut().insert(name.to_string(), synth.entry(name, shape));
+            let t = source(name, shape);
+            self.entries.borrow_mut().insert(name.to_string(), Entry { dtype: t.dtype, shape: t.shape, bytes: t.bytes });
         }
         let entries = self.entries.borrow();
         let entry = entries.get(name).ok_or_else(|| UtmError::MissingTensor(name.to_string()))?;
@@ -184,6 +206,13 @@ impl<'a> Vars<'a> {
     /// The tensor `name` with whatever shape it has.
     pub fn get_any(&self, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
         self.ckpt.fetch(&self.key(name), None)
+    }
+
+    /// The [`ConvId`] of the next convolution loaded (numbered in load order, unique per checkpoint).
+    pub fn next_conv_id(&self) -> ConvId {
+        let n = self.ckpt.conv_count.get();
+        self.ckpt.conv_count.set(n + 1);
+        ConvId(n)
     }
 
     /// The stored shape of `name`, if present.

@@ -1,7 +1,8 @@
 //! The GPU device layer: adapter selection (with the `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and
 //! `WGPU_POWER_PREF` overrides wgpu users know), the limits the engine needs requested explicitly,
 //! error scopes that turn validation, out-of-memory and device-lost errors into [`UtmError::Gpu`],
-//! the weight cache, and a count of every byte the engine allocates.
+//! the compiled pipelines, and a count of every byte the engine allocates. Weights are not here:
+//! each model's plans own theirs ([`crate::gpu::GpuWeights`]).
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -19,7 +20,6 @@ pub struct GpuContext {
     lost: Arc<AtomicBool>,
     allocated: AtomicU64,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
-    weights: Mutex<HashMap<String, Arc<wgpu::Buffer>>>,
 }
 
 fn gpu_err(what: &str, e: impl std::fmt::Display) -> UtmError {
@@ -83,7 +83,6 @@ impl GpuContext {
             lost,
             allocated: AtomicU64::new(0),
             pipelines: Mutex::new(HashMap::new()),
-            weights: Mutex::new(HashMap::new()),
         })
     }
 
@@ -142,17 +141,6 @@ impl GpuContext {
             self.queue.write_buffer(&buf, 0, bytemuck::cast_slice(data));
         }
         Ok(buf)
-    }
-
-    /// The weights of a convolution (`name.w`, `name.b`), uploaded once per context.
-    pub fn weights(&self, name: &str, data: &[f32]) -> Result<Arc<wgpu::Buffer>> {
-        let mut cache = self.weights.lock().map_err(|_| UtmError::Gpu("weight cache poisoned".into()))?;
-        if let Some(b) = cache.get(name) {
-            return Ok(b.clone());
-        }
-        let b = Arc::new(self.upload_f32(name, data)?);
-        cache.insert(name.to_string(), b.clone());
-        Ok(b)
     }
 
     /// The compute pipeline of `kernel`, compiled once per context.

@@ -1,11 +1,10 @@
 //! Launcher of `shaders/conv2d.wgsl`: the convolution with its epilogue (dropout mask from the
 //! counter hash, folded bias, SiLU, residual).
 
-use crate::backend::{shapes, Epilogue};
+use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::Result;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
-use crate::model::ConvBlock;
+use crate::gpu::recorder::{Bind, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
 /// Output tile of one workgroup: 64 output channels by 64 output pixels.
@@ -42,9 +41,10 @@ pub struct ConvParams {
 }
 
 /// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).
-pub const OUT_BINDING: usize = 5;
+const OUT_BINDING: usize = 5;
 
-pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
+/// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
+pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
     let residual = match s.residual_shared {
@@ -52,9 +52,8 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<
         Some(true) => 1,
         Some(false) => 2,
     };
-    let out = rec.tensor(&c.name, vec![passes, c.c2, oh, ow])?;
-    let weight = rec.ctx.weights(&format!("{}.weight", c.name), &c.weight)?;
-    let bias = rec.ctx.weights(&format!("{}.bias", c.name), &c.bias)?;
+    let out = rec.tensor(shapes::conv_out(c, &s))?;
+    let (weight, bias) = rec.weights.conv(rec.ctx, c)?;
     let (tiles_n, tiles_m) = ((oh * ow).div_ceil(TILE), c.c2.div_ceil(TILE));
     let total = tiles_n * tiles_m * n;
     let d = epi.dropout;
@@ -85,6 +84,8 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &ConvBlock, epi: &Epilogue<
     };
     let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
-    rec.step(Kernel::Conv2d, c.name.clone(), &params, &binds, total as u32)?;
+    let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
+    let sliceable = Sliceable { out_binding: OUT_BINDING, encode };
+    rec.step_sliceable(Kernel::Conv2d, c.name.clone(), bytemuck::bytes_of(&params).to_vec(), &binds, total as u32, sliceable)?;
     Ok(out)
 }

@@ -1,11 +1,11 @@
 //! Launchers of `decode.wgsl` (the Detect decode, one dispatch per level into one output) and
 //! `compact.wgsl` (the NMS candidates above the confidence, so only those are read back).
 
-use crate::error::{Result, UtmError};
+use crate::backend::{shapes, DecodeSpec};
+use crate::error::Result;
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
 use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
-use crate::model::Detect;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -20,18 +20,11 @@ struct DecodeParams {
     stride: f32,
 }
 
-pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &Detect) -> Result<GpuTensor> {
+pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Result<GpuTensor> {
+    let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
+    let out = rec.tensor(shapes::decode(&shapes, head)?)?;
     let (na, no) = (head.na, head.no());
-    let mut rows = 0;
-    for (l, x) in xs.iter().enumerate() {
-        let (n, c, ny, nx) = x.dims4()?;
-        if n != 1 || c != na * no {
-            return Err(UtmError::Input(format!("Detect level {l}: shape {:?}, expected (1, {}, h, w)", x.shape, na * no)));
-        }
-        rows += na * ny * nx;
-    }
-    let out = rec.tensor("decoded", vec![1, rows, no])?;
-    let anchors = rec.ctx.weights("detect.anchors", &head.anchors)?;
+    let anchors = rec.weights.anchors(rec.ctx, head)?;
     let mut offset = 0;
     for (l, x) in xs.iter().enumerate() {
         let (ny, nx) = (x.shape[2], x.shape[3]);

@@ -2,9 +2,9 @@
 //! `copy_channels.wgsl` (channel take and Concat), `maxpool.wgsl` and `upsample.wgsl`.
 
 use crate::backend::shapes;
-use crate::error::{Result, UtmError};
+use crate::error::Result;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::recorder::{GpuTensor, Recorder};
+use crate::gpu::recorder::{ConcatCopy, GpuTensor, Recorder};
 
 /// Invocations per workgroup of these kernels.
 pub const WG: usize = 64;
@@ -29,11 +29,15 @@ fn groups(len: usize) -> u32 {
     len.div_ceil(WG) as u32
 }
 
+/// `op(a)` elementwise (sigmoid).
+pub fn unary(rec: &mut Recorder, a: &GpuTensor, op: Op) -> Result<GpuTensor> {
+    shapes::same4(&a.shape)?;
+    binary(rec, a, a, op)
+}
+
+/// `op(a, b)` elementwise (add, mul; sigmoid ignores `b`).
 pub fn binary(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, op: Op) -> Result<GpuTensor> {
-    if a.shape != b.shape {
-        return Err(UtmError::Input(format!("elementwise op on shapes {:?} and {:?}", a.shape, b.shape)));
-    }
-    let out = rec.tensor("eltwise", a.shape.clone())?;
+    let out = rec.tensor(shapes::binary(&a.shape, &b.shape)?)?;
     let params = EltParams { len: a.len() as u32, op: op as u32, pad: [0; 2] };
     rec.step(Kernel::Eltwise, format!("{op:?}"), &params, &[a.bind(), b.bind(), out.bind()], groups(a.len()))?;
     Ok(out)
@@ -70,23 +74,19 @@ fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: 
 }
 
 pub fn take_channel(rec: &mut Recorder, xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
-    let (n, cs, h, w) = xs.dims4()?;
-    if c >= cs {
-        return Err(UtmError::Input(format!("channel {c} of a {cs}-channel tensor")));
-    }
-    let out = rec.tensor("channel", vec![n, 1, h, w])?;
+    let out = rec.tensor(shapes::take_channel(&xs.shape, c)?)?;
     copy_channels(rec, xs, c, 1, &out, 0, "take channel")?;
     Ok(out)
 }
 
 pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
     let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
-    let [n, c_total, h, w] = shapes::concat(&shapes)?;
-    let out = rec.tensor("concat", vec![n, c_total, h, w])?;
+    let out = rec.tensor(shapes::concat(&shapes)?)?;
+    let n = out.shape[0];
     let mut off = 0;
     for x in xs {
         copy_channels(rec, x, 0, x.shape[1], &out, off, "concat")?;
-        rec.mark_concat(x.id, out.id, off, x.shape[0] == n);
+        rec.mark_concat(ConcatCopy { src: x.id, dst: out.id, off, same_batch: x.shape[0] == n });
         off += x.shape[1];
     }
     Ok(out)
@@ -102,16 +102,16 @@ struct SpatialParams {
 }
 
 pub fn max_pool(rec: &mut Recorder, xs: &GpuTensor, k: usize) -> Result<GpuTensor> {
-    let (n, c, h, w) = xs.dims4()?;
-    let out = rec.tensor("maxpool", vec![n, c, h, w])?;
+    let out = rec.tensor(shapes::max_pool(&xs.shape, k)?)?;
+    let (_, _, h, w) = xs.dims4()?;
     let params = SpatialParams { len: xs.len() as u32, h: h as u32, w: w as u32, r: (k / 2) as u32 };
     rec.step(Kernel::MaxPool, "maxpool".into(), &params, &[xs.bind(), out.bind()], groups(xs.len()))?;
     Ok(out)
 }
 
 pub fn upsample2(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
-    let (n, c, h, w) = xs.dims4()?;
-    let out = rec.tensor("upsample", vec![n, c, 2 * h, 2 * w])?;
+    let out = rec.tensor(shapes::upsample2(&xs.shape)?)?;
+    let (_, _, h, w) = xs.dims4()?;
     let params = SpatialParams { len: out.len() as u32, h: h as u32, w: w as u32, r: 0 };
     rec.step(Kernel::Upsample, "upsample".into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
     Ok(out)

@@ -20,7 +20,7 @@ pub fn record(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTen
         ([m, k], [k2, n]) if k == k2 => (*m, *k, *n),
         _ => return Err(UtmError::Input(format!("matmul of {:?} and {:?}", a.shape, b.shape))),
     };
-    let c = rec.tensor("matmul", vec![m, n])?;
+    let c = rec.tensor(vec![m, n])?;
     let tiles_n = n.div_ceil(64);
     let params = Params { m: m as u32, n: n as u32, k: k as u32, tiles_n: tiles_n as u32 };
     rec.step(Kernel::Matmul, "matmul".into(), &params, &[a.bind(), b.bind(), c.bind()], (tiles_n * m.div_ceil(64)) as u32)?;

@@ -1,14 +1,16 @@
 //! The GPU path: hand-written WGSL kernels (`shaders/`) run the UTM forward through wgpu on any
 //! Vulkan, Metal or DX12 device.
 //!
-//! - [`context`]: adapter, device, limits, error scopes, weight and pipeline caches, memory count;
-//! - [`kernels`]: the registry of shader sources;
-//! - [`recorder`]: a [`Recorder`] is a [`crate::backend::Backend`] that, run once through the
-//!   model, records every dispatch of a frame, then assigns buffers by liveness;
+//! - [`context`]: adapter, device, limits, error scopes, compiled pipelines, memory count;
+//! - [`weights`]: one model's weight buffers, uploaded once and shared by that model's plans;
+//! - [`kernels`]: the registry of shader sources and the WGSL prelude generated from Rust;
+//! - [`recorder`]: a [`Recorder`] records every dispatch of a frame while the model runs over it
+//!   (its [`crate::backend::Backend`] impl is in `backend.rs`), then assigns buffers by liveness;
 //! - [`plan`]: a [`Plan`] uploads the input and seed, encodes all steps in one command buffer,
 //!   submits once and reads back once;
-//! - one launcher per kernel: [`conv`], [`elementwise`], [`reduce`], [`detect`].
+//! - one launcher per kernel: [`conv`], [`elementwise`], [`reduce`], [`detect`], [`matmul`].
 
+mod backend;
 pub mod context;
 pub mod conv;
 pub mod detect;
@@ -18,7 +20,9 @@ pub mod matmul;
 pub mod plan;
 pub mod recorder;
 pub mod reduce;
+pub mod weights;
 
 pub use context::GpuContext;
 pub use plan::{Plan, PlanOutputs, PlanRequest};
 pub use recorder::{GpuTensor, Recorder, Steps};
+pub use weights::GpuWeights;

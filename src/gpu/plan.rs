@@ -8,7 +8,10 @@ use std::sync::Arc;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::detect;
-use crate::gpu::recorder::{encode_steps, floats, map_all, staging, FrameUniform, GpuTensor, Recorder, Step};
+use crate::gpu::recorder::run::{encode_steps, floats, map_all, staging};
+use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, Step};
+use crate::gpu::weights::GpuWeights;
+use crate::model::{ForwardOptions, Model, UtmMaps};
 use crate::tensor::Tensor;
 
 /// What a plan reads back besides the NMS candidates.
@@ -29,12 +32,25 @@ pub struct PlanOutputs {
     /// confidence, in row order.
     pub candidates: Vec<f32>,
     pub raw: Option<Tensor>,
-    /// main_mean, main_var, aux_mean, aux_var, fused.
-    pub maps: Option<[Tensor; 5]>,
+    pub maps: Option<UtmMaps<Tensor>>,
+    /// The requested layer outputs, in request order.
     pub layers: Vec<(usize, Tensor)>,
 }
 
+/// What one readback holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ReadKind {
+    Raw,
+    MainMean,
+    MainVar,
+    AuxMean,
+    AuxVar,
+    Fused,
+    Layer(usize),
+}
+
 struct Readback {
+    kind: ReadKind,
     shape: Vec<usize>,
     src: Arc<wgpu::Buffer>,
     staging: wgpu::Buffer,
@@ -57,16 +73,20 @@ pub struct Plan {
     /// Candidate rows copied back with the first readback; more take a second copy.
     cap: std::cell::Cell<usize>,
     no: usize,
-    reads: Vec<(String, Readback)>,
+    reads: Vec<Readback>,
     count_staging: wgpu::Buffer,
     cand_staging: std::cell::RefCell<wgpu::Buffer>,
+    /// The model's weights the steps bind (kept alive with the plan).
+    _weights: GpuWeights,
 }
 
 impl Plan {
-    /// Record the whole frame of `model` for an input of `h x w` with `opts`.
-    pub fn build(ctx: &GpuContext, model: &crate::model::Model, h: usize, w: usize, opts: &crate::model::ForwardOptions, req: &PlanRequest) -> Result<Plan> {
+    /// Record the whole frame of `model` for an input of `h x w` with `opts`, its convolutions
+    /// reading the buffers of `weights` (which must be this model's: [`GpuWeights::for_model`]).
+    pub fn build(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
+        weights.check_owner(model.uid)?;
         // Shapes first: a tensor no storage binding can hold is rejected before anything is allocated.
-        let cost = crate::backend::cost::frame_cost(model, h, w, opts)?;
+        let cost = model.frame_cost(h, w, opts)?;
         let limit = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
         if cost.max_tensor_bytes > limit {
             return Err(UtmError::Gpu(format!(
@@ -74,55 +94,43 @@ impl Plan {
                 cost.max_tensor_bytes
             )));
         }
-        ctx.scoped("planning the GPU frame", || {
-            let mut rec = Recorder::new(ctx)?;
-            let input = Tensor::zeros(vec![1, model.config.ch, h, w]);
-            let out = model.forward(&mut rec, &input, opts)?;
-            let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
-            let count = rec.tensor("candidate count", vec![1])?;
-            let candidates = rec.tensor("candidates", vec![rows, no + 1])?;
-            detect::compact(&mut rec, &out.raw, &count, &candidates)?;
-            let mut wanted: Vec<(String, GpuTensor)> = Vec::new();
-            if req.raw {
-                wanted.push(("raw".into(), out.raw.clone()));
-            }
-            if req.maps
-                && let Some(m) = &out.maps
-            {
-                for (n, t) in [("main_mean", &m.main_mean), ("main_var", &m.main_var), ("aux_mean", &m.aux_mean), ("aux_var", &m.aux_var), ("fused", &m.fused)] {
-                    wanted.push((n.into(), t.clone()));
-                }
-            }
-            for &l in &req.layers {
-                let t = out.layers.get(l).and_then(Option::as_ref).ok_or_else(|| UtmError::Input(format!("layer {l} has no output")))?;
-                wanted.push((format!("layer{l}"), t.clone()));
-            }
-            let input = rec.input.clone().ok_or_else(|| UtmError::Gpu("the model uploaded no input".into()))?;
-            let frame = rec.frame.clone();
-            let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
-            keep.extend([count.id, candidates.id, input.id]);
-            let (steps, bufs) = rec.finish(&keep)?;
-            let mut reads = Vec::with_capacity(wanted.len());
-            for (name, t) in wanted {
-                let staging = staging(ctx, &name, 4 * t.len() as u64)?;
-                reads.push((name, Readback { shape: t.shape.clone(), src: bufs[t.id].clone(), staging }));
-            }
-            let cap = rows.min(4096);
-            let count_staging = staging(ctx, "count readback", 4)?;
-            let cand_staging = staging(ctx, "candidate readback", (4 * cap * (no + 1)) as u64)?;
-            Ok(Plan {
-                steps,
-                input_shape: input.shape.clone(),
-                input: bufs[input.id].clone(),
-                frame,
-                count: bufs[count.id].clone(),
-                candidates: bufs[candidates.id].clone(),
-                cap: std::cell::Cell::new(cap),
-                no,
-                reads,
-                count_staging,
-                cand_staging: std::cell::RefCell::new(cand_staging),
-            })
+        ctx.scoped("planning the GPU frame", || Self::record(ctx, model, weights, h, w, opts, req))
+    }
+
+    fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
+        let mut rec = Recorder::with_weights(ctx, weights.clone())?;
+        let input = rec.tensor(vec![1, model.config.ch, h, w])?;
+        rec.input = Some(input.clone());
+        let out = model.forward_from(&mut rec, input.clone(), opts)?;
+        let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
+        let count = rec.tensor(vec![1])?;
+        let candidates = rec.tensor(vec![rows, no + 1])?;
+        detect::compact(&mut rec, &out.raw, &count, &candidates)?;
+        let wanted = wanted(req, &out)?;
+        let frame = rec.frame.clone();
+        let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
+        keep.extend([count.id, candidates.id, input.id]);
+        let done = rec.finish(&keep)?;
+        let bufs = &done.buffers;
+        let mut reads = Vec::with_capacity(wanted.len());
+        for (kind, t) in wanted {
+            let staging = staging(ctx, &format!("{kind:?} readback"), 4 * t.len() as u64)?;
+            reads.push(Readback { kind, shape: t.shape.clone(), src: bufs[t.id].clone(), staging });
+        }
+        let cap = rows.min(4096);
+        Ok(Plan {
+            input_shape: input.shape.clone(),
+            input: bufs[input.id].clone(),
+            frame,
+            count: bufs[count.id].clone(),
+            candidates: bufs[candidates.id].clone(),
+            cap: std::cell::Cell::new(cap),
+            no,
+            reads,
+            count_staging: staging(ctx, "count readback", 4)?,
+            cand_staging: std::cell::RefCell::new(staging(ctx, "candidate readback", (4 * cap * (no + 1)) as u64)?),
+            steps: done.steps,
+            _weights: weights.clone(),
         })
     }
 
@@ -138,7 +146,7 @@ impl Plan {
         enc.copy_buffer_to_buffer(&self.count, 0, &self.count_staging, 0, 4);
         let cap_bytes = (4 * self.cap.get() * (self.no + 1)) as u64;
         enc.copy_buffer_to_buffer(&self.candidates, 0, &self.cand_staging.borrow(), 0, cap_bytes);
-        for (_, r) in &self.reads {
+        for r in &self.reads {
             enc.copy_buffer_to_buffer(&r.src, 0, &r.staging, 0, r.bytes());
         }
         enc.finish()
@@ -157,7 +165,7 @@ impl Plan {
             let mut bufs: Vec<(&wgpu::Buffer, u64)> = vec![(&self.count_staging, 4)];
             let cand = self.cand_staging.borrow();
             bufs.push((&cand, (4 * self.cap.get() * row) as u64));
-            for (_, r) in &self.reads {
+            for r in &self.reads {
                 bufs.push((&r.staging, r.bytes()));
             }
             let mut data = map_all(ctx, &bufs)?;
@@ -168,20 +176,9 @@ impl Plan {
             if count > self.cap.get() {
                 cands = self.read_all_candidates(ctx, count)?;
             }
-            let mut out = PlanOutputs { candidates: sort_candidates(cands, row), ..Default::default() };
-            let mut maps = Vec::new();
-            for ((name, r), bytes) in self.reads.iter().zip(data.drain(2..)) {
-                let t = Tensor::new(r.shape.clone(), floats(&bytes))?;
-                match name.as_str() {
-                    "raw" => out.raw = Some(t),
-                    n if n.starts_with("layer") => out.layers.push((n[5..].parse().unwrap_or(0), t)),
-                    _ => maps.push(t),
-                }
-            }
-            if let Ok(m) = <[Tensor; 5]>::try_from(maps) {
-                out.maps = Some(m);
-            }
-            Ok(out)
+            let read: Vec<(ReadKind, Tensor)> =
+                self.reads.iter().zip(data.drain(2..)).map(|(r, bytes)| Ok((r.kind, Tensor::new(r.shape.clone(), floats(&bytes))?))).collect::<Result<_>>()?;
+            Ok(outputs(sort_candidates(cands, row), read))
         })
     }
 
@@ -205,4 +202,46 @@ fn sort_candidates(flat: Vec<f32>, row: usize) -> Vec<f32> {
     let mut recs: Vec<&[f32]> = flat.chunks_exact(row).collect();
     recs.sort_by(|a, b| a[0].total_cmp(&b[0]));
     recs.iter().flat_map(|r| r[1..].iter().copied()).collect()
+}
+
+/// The tensors `req` asks for, with what each is.
+fn wanted(req: &PlanRequest, out: &crate::model::ForwardOutput<GpuTensor>) -> Result<Vec<(ReadKind, GpuTensor)>> {
+    let mut wanted = Vec::new();
+    if req.raw {
+        wanted.push((ReadKind::Raw, out.raw.clone()));
+    }
+    if req.maps
+        && let Some(m) = &out.maps
+    {
+        use ReadKind::*;
+        for (k, t) in [(MainMean, &m.main_mean), (MainVar, &m.main_var), (AuxMean, &m.aux_mean), (AuxVar, &m.aux_var), (Fused, &m.fused)] {
+            wanted.push((k, t.clone()));
+        }
+    }
+    for &l in &req.layers {
+        let t = out.layers.get(l).and_then(Option::as_ref).ok_or_else(|| UtmError::Input(format!("layer {l} has no output")))?;
+        wanted.push((ReadKind::Layer(l), t.clone()));
+    }
+    Ok(wanted)
+}
+
+/// Sort what came back into the outputs it belongs to.
+fn outputs(candidates: Vec<f32>, read: Vec<(ReadKind, Tensor)>) -> PlanOutputs {
+    let mut out = PlanOutputs { candidates, ..Default::default() };
+    let mut maps: [Option<Tensor>; 5] = Default::default();
+    for (kind, t) in read {
+        match kind {
+            ReadKind::Raw => out.raw = Some(t),
+            ReadKind::Layer(l) => out.layers.push((l, t)),
+            ReadKind::MainMean => maps[0] = Some(t),
+            ReadKind::MainVar => maps[1] = Some(t),
+            ReadKind::AuxMean => maps[2] = Some(t),
+            ReadKind::AuxVar => maps[3] = Some(t),
+            ReadKind::Fused => maps[4] = Some(t),
+        }
+    }
+    if let [Some(main_mean), Some(main_var), Some(aux_mean), Some(aux_var), Some(fused)] = maps {
+        out.maps = Some(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused });
+    }
+    out
 }

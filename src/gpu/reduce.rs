@@ -1,7 +1,7 @@
 //! Launchers of the reductions: `mean_var.wgsl` (mean and unbiased variance over the MC passes),
 //! `softmax_spatial.wgsl` and `softmax_channel.wgsl`.
 
-use crate::backend::SoftmaxAxis;
+use crate::backend::{shapes, SoftmaxAxis};
 use crate::error::Result;
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
@@ -17,18 +17,18 @@ struct Params4 {
 }
 
 pub fn mean_var(rec: &mut Recorder, xs: &GpuTensor) -> Result<(GpuTensor, GpuTensor)> {
-    let (t, c, h, w) = xs.dims4()?;
-    let mean = rec.tensor("mean", vec![1, c, h, w])?;
-    let var = rec.tensor("variance", vec![1, c, h, w])?;
-    let per = c * h * w;
+    let shape = shapes::mean_var(&xs.shape)?;
+    let (t, per) = (xs.shape[0], shape.iter().product::<usize>());
+    let mean = rec.tensor(shape.clone())?;
+    let var = rec.tensor(shape)?;
     let params = Params4 { a: per as u32, b: t as u32, c: 0, d: 0 };
     rec.step(Kernel::MeanVar, "mean_var".into(), &params, &[xs.bind(), mean.bind(), var.bind()], per.div_ceil(WG) as u32)?;
     Ok((mean, var))
 }
 
 pub fn softmax(rec: &mut Recorder, xs: &GpuTensor, axis: SoftmaxAxis) -> Result<GpuTensor> {
+    let out = rec.tensor(shapes::same4(&xs.shape)?)?;
     let (n, c, h, w) = xs.dims4()?;
-    let out = rec.tensor("softmax", xs.shape.clone())?;
     let plane = h * w;
     match axis {
         SoftmaxAxis::Spatial => {

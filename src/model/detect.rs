@@ -1,28 +1,24 @@
 //! The YOLOv5 Detect head: one 1x1 convolution with bias per level, then the decode of MODEL.md
-//! section 4 (done by the backend).
+//! section 4 (done by the backend from the head's [`DecodeSpec`]).
 
-use crate::backend::Backend;
+use crate::backend::{Backend, Conv2d, DecodeSpec};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
-use crate::model::ConvBlock;
+use crate::model::blocks::load_plain;
 
 /// The Detect head.
 #[derive(Clone, Debug)]
 pub struct Detect {
     /// One per level: c_l -> na * (5 + nc), with bias, no activation.
-    pub convs: Vec<ConvBlock>,
-    /// (nl, na, 2) anchor sizes in stride units, as stored in `anchors`.
-    pub anchors: Vec<f32>,
-    /// (nl) stride of each level in input pixels.
-    pub strides: Vec<f32>,
-    pub na: usize,
-    pub nc: usize,
+    pub convs: Vec<Conv2d>,
+    /// Anchors (nl, na, 2) in stride units, strides, anchors per level and classes.
+    pub spec: DecodeSpec,
 }
 
 impl Detect {
     /// Values per anchor: box (4), objectness, class scores.
     pub fn no(&self) -> usize {
-        5 + self.nc
+        self.spec.no()
     }
 
     pub fn nl(&self) -> usize {
@@ -42,9 +38,9 @@ impl Detect {
         let no = 5 + nc;
         let mut convs = Vec::with_capacity(nl);
         for (l, c1) in c_in.iter().enumerate() {
-            convs.push(ConvBlock::load_plain(&vars.pp("m").pp(l), *c1, na * no, 1)?);
+            convs.push(load_plain(&vars.pp("m").pp(l), *c1, na * no, 1)?);
         }
-        Ok(Detect { convs, anchors, strides, na, nc })
+        Ok(Detect { convs, spec: DecodeSpec { anchors, strides, na, nc } })
     }
 
     /// The head convolutions, then the decode: `(1, sum_l na * ny * nx, 5 + nc)` in input pixels.
@@ -54,6 +50,6 @@ impl Detect {
             outs.push(b.conv(x, conv, Default::default())?);
         }
         let refs: Vec<&B::Tensor> = outs.iter().collect();
-        b.decode(&refs, self)
+        b.decode(&refs, &self.spec)
     }
 }

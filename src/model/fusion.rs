@@ -4,7 +4,8 @@
 use crate::backend::{Backend, SoftmaxAxis};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
-use crate::model::ConvBlock;
+use crate::backend::Conv2d;
+use crate::model::blocks::load_conv;
 
 /// A fusion rule, named as in checkpoints' `fusion_method`.
 #[derive(Clone, Debug)]
@@ -14,9 +15,9 @@ pub enum Fusion {
     /// `vanilla_addition` (VA): `M_m + M_a`.
     VanillaAddition,
     /// `attention_2` (AM): `query_conv(M_m) * softmax_c(att_conv(M_a))`.
-    Attention2 { query: ConvBlock, att: ConvBlock },
+    Attention2 { query: Conv2d, att: Conv2d },
     /// `attention_1`: `M_m * softmax_c(att_conv(M_a))`.
-    Attention1 { att: ConvBlock },
+    Attention1 { att: Conv2d },
     /// `main_only`: `M_m`.
     MainOnly,
     /// `vanilla_product`: `M_m * M_a`.
@@ -53,7 +54,7 @@ impl Fusion {
 
     /// The rule `name`, loading `query_conv.*` / `att_conv.*` (Conv 1x1, c -> c) where it has them.
     pub fn load(name: &str, root: &Vars, c: usize) -> Result<Self> {
-        let conv = |key: &str| ConvBlock::load(&root.pp(key), c, c, 1, 1, 0);
+        let conv = |key: &str| load_conv(&root.pp(key), c, c, 1, 1, 0);
         Ok(match name {
             "spatial_variance_self_guidence" => Fusion::Ugf,
             "vanilla_addition" => Fusion::VanillaAddition,
@@ -88,8 +89,14 @@ impl Fusion {
         }
     }
 
+    /// Whether the rule normalises over the h*w positions, so that what it computes depends on the
+    /// input size (a checkpoint using it is tuned to its training size).
+    pub fn depends_on_size(&self) -> bool {
+        matches!(self, Fusion::Ugf | Fusion::SpatialCross)
+    }
+
     /// The convolutions the rule owns.
-    pub fn convs(&self) -> Vec<&ConvBlock> {
+    pub fn convs(&self) -> Vec<&Conv2d> {
         match self {
             Fusion::Attention2 { query, att } => vec![query, att],
             Fusion::Attention1 { att } => vec![att],

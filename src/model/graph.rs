@@ -3,10 +3,11 @@
 
 use serde_json::Value;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, Epilogue};
 use crate::checkpoint::{LayerSpec, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
-use crate::model::blocks::{C3, ConvBlock, LayerDropout, Sppf};
+use crate::backend::Conv2d;
+use crate::model::blocks::{load_conv, LayerDropout, C3, Sppf};
 use crate::model::Detect;
 
 /// Where a layer's input comes from.
@@ -21,7 +22,7 @@ pub enum Src {
 /// What a layer computes.
 #[derive(Clone, Debug)]
 pub enum Module {
-    Conv(ConvBlock),
+    Conv(Conv2d),
     C3(C3),
     Sppf(Sppf),
     Upsample,
@@ -49,7 +50,7 @@ impl Layer {
     /// Run the layer on its inputs (in `from` order).
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &[&B::Tensor], d: Option<&LayerDropout>) -> Result<B::Tensor> {
         match &self.module {
-            Module::Conv(c) => c.forward(b, xs[0], d.map(|d| d.at(0)), None),
+            Module::Conv(c) => b.conv(xs[0], c, Epilogue { dropout: d.map(|d| d.at(0)), residual: None }),
             Module::C3(c) => c.forward(b, xs[0], d),
             Module::Sppf(s) => s.forward(b, xs[0], d),
             Module::Upsample => b.upsample2(xs[0]),
@@ -59,7 +60,7 @@ impl Layer {
     }
 
     /// Every convolution of the layer in module order.
-    pub fn convs(&self) -> Vec<&ConvBlock> {
+    pub fn convs(&self) -> Vec<&Conv2d> {
         match &self.module {
             Module::Conv(c) => vec![c],
             Module::C3(c) => c.convs(),
@@ -70,9 +71,9 @@ impl Layer {
     }
 
     pub fn params(&self) -> usize {
-        let mut n: usize = self.convs().iter().map(|c| c.weight.len() + c.bias.len()).sum();
+        let mut n: usize = self.convs().iter().map(|c| c.params()).sum();
         if let Module::Detect(h) = &self.module {
-            n += h.anchors.len();
+            n += h.spec.anchors.len();
         }
         n
     }
@@ -156,7 +157,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             if a.len() > 4 || k == 0 || s == 0 {
                 return Err(UtmError::Config(format!("layer {i}: Conv arguments {a:?} are not supported (groups, dilation)")));
             }
-            (Module::Conv(ConvBlock::load(vars, c1, c2, k, s, p)?), c2, s_in * s)
+            (Module::Conv(load_conv(vars, c1, c2, k, s, p)?), c2, s_in * s)
         }
         "C3" => {
             single("C3")?;

@@ -12,11 +12,12 @@ pub mod detect;
 pub mod fusion;
 pub mod graph;
 
-pub use blocks::{ConvBlock, LayerDropout, BN_EPS};
+pub use blocks::{load_conv, load_plain, LayerDropout, BN_EPS};
 pub use detect::Detect;
 pub use fusion::Fusion;
 pub use graph::{Layer, Module, Src};
 
+use crate::backend::cost::{Cost, CostCounter};
 use crate::backend::Backend;
 use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
@@ -47,6 +48,9 @@ pub struct Utm {
 /// A loaded model.
 #[derive(Clone, Debug)]
 pub struct Model {
+    /// Unique per [`Model::load`] call (clones share it): what the weights a backend uploads for this
+    /// model are bound to, so another model's weights can never be used by mistake.
+    pub uid: u64,
     pub config: ModelConfig,
     /// `model.*`; for UTM, `layers[..split]` is the main (thermal) branch with a one-channel layer 0.
     pub layers: Vec<Layer>,
@@ -109,7 +113,9 @@ impl Model {
         };
         let names = class_names(&meta, cfg.nc)?;
         let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
-        Ok(Model { config: cfg, layers, utm, names, imgsz, input_channels, unused_keys: ckpt.unused_keys() })
+        static NEXT_UID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        let uid = NEXT_UID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, unused_keys: ckpt.unused_keys() })
     }
 
     /// The Detect head (the last layer).
@@ -122,14 +128,25 @@ impl Model {
 
     /// The largest stride: input sizes must be multiples of it.
     pub fn max_stride(&self) -> usize {
-        self.head().strides.iter().fold(1.0f32, |a, b| a.max(*b)) as usize
+        self.head().spec.strides.iter().fold(1.0f32, |a, b| a.max(*b)) as usize
     }
 
     /// Parameters as the engine holds them (BatchNorm folded).
     pub fn param_count(&self) -> usize {
         let aux: usize = self.utm.iter().flat_map(|u| u.aux.iter()).map(Layer::params).sum();
-        let fusion: usize = self.utm.iter().flat_map(|u| u.fusion.convs()).map(|c| c.weight.len() + c.bias.len()).sum();
+        let fusion: usize = self.utm.iter().flat_map(|u| u.fusion.convs()).map(|c| c.params()).sum();
         self.layers.iter().map(Layer::params).sum::<usize>() + aux + fusion
+    }
+
+    /// What one frame of `h x w` costs as the engine runs it (FLOPs, activation bytes, largest tensor),
+    /// found by running the model over the counting backend: no tensor is allocated.
+    pub fn frame_cost(&self, h: usize, w: usize, opts: &ForwardOptions) -> Result<Cost> {
+        let shape = vec![1, self.config.ch, h, w];
+        self.check_input(&shape)?;
+        let mut counter = CostCounter::default();
+        let xs = counter.input(shape);
+        self.forward_from(&mut counter, xs, opts)?;
+        Ok(counter.cost)
     }
 
     /// Check that `input` is (1, ch, H, W) with H and W positive multiples of the largest stride.
@@ -147,10 +164,15 @@ impl Model {
     /// The forward pass (MODEL.md sections 2-4).
     pub fn forward<B: Backend>(&self, b: &mut B, input: &Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         self.check_input(input.shape())?;
+        let xs = b.upload(input)?;
+        self.forward_from(b, xs, opts)
+    }
+
+    /// The forward pass from an input already on the backend (checked by the caller).
+    pub fn forward_from<B: Backend>(&self, b: &mut B, xs: B::Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         if opts.mc.is_some_and(|m| m.samples == 0) {
             return Err(UtmError::Input("MC dropout needs at least 1 sample".into()));
         }
-        let xs = b.upload(input)?;
         let mut outputs = Vec::with_capacity(self.layers.len());
         let Some(utm) = &self.utm else {
             run_layers(b, &self.layers, &xs, &mut outputs, &|_| None)?;
@@ -189,9 +211,6 @@ impl Model {
 
 /// `Some(split)` for a UTM checkpoint: one more than the largest `aux_encoder.{i}` index.
 fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
-    if let Some(n) = ckpt.synthetic_aux_layers() {
-        return Ok(Some(n));
-    }
     let mut split = None;
     for key in ckpt.keys() {
         if let Some(rest) = key.strip_prefix("aux_encoder.") {
@@ -289,11 +308,11 @@ fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], 
 fn check_strides(meta: &Metadata, layers: &[Layer]) -> Result<()> {
     let Some(Module::Detect(h)) = layers.last().map(|l| &l.module) else { return Ok(()) };
     if let Some(s) = &meta.stride
-        && s != &h.strides
+        && s != &h.spec.strides
     {
         return Err(UtmError::Metadata {
             key: "stride".into(),
-            reason: format!("{s:?} disagrees with the graph's {:?}", h.strides),
+            reason: format!("{s:?} disagrees with the graph's {:?}", h.spec.strides),
         });
     }
     Ok(())

@@ -7,7 +7,7 @@ use image::{DynamicImage, GrayImage, Rgb, RgbImage};
 
 use crate::error::{Result, UtmError};
 use crate::pre::calib::Calibration;
-use crate::pre::letterbox::{letterbox, Letterbox};
+use crate::pre::letterbox::{letterbox, letterbox_geometry, Letterbox};
 use crate::pre::{jpeg, pointcloud, thermal};
 use crate::tensor::Tensor;
 
@@ -74,6 +74,18 @@ impl Frame {
         let gray = thermal::read_thermal(thermal_path, calib.thermal_range)?;
         let points = pointcloud::read_points(radar_path)?;
         Self::from_sensors(&gray, &points, &calib)
+    }
+
+    /// The network input's (height, width) for [`Frame::to_input`] with the same arguments, found
+    /// without allocating anything.
+    pub fn input_hw(&self, size: u32, stride: u32) -> (usize, usize) {
+        match self {
+            Frame::Tensor(t) => (t.shape()[2], t.shape()[3]),
+            Frame::Picture(img) => {
+                let (w, h) = letterbox_geometry(img.width(), img.height(), size, stride).input;
+                (h as usize, w as usize)
+            }
+        }
     }
 
     /// The network input for a model of largest stride `stride` at nominal size `size`, with the

@@ -53,26 +53,30 @@ impl Letterbox {
     }
 }
 
-/// Letterbox `img` for a network of nominal size `size` and largest stride `stride`
-/// (YOLOv5 `letterbox(auto=True)`): the result's sides are multiples of `stride`.
-/// `size` is first rounded up to a multiple of `stride`, as YOLOv5's `check_img_size` does.
-pub fn letterbox(img: &RgbImage, size: u32, stride: u32) -> (RgbImage, Letterbox) {
+/// The geometry of YOLOv5's `letterbox(auto=True)` for a `w x h` image, a network of nominal size
+/// `size` and largest stride `stride`: the input's sides are multiples of `stride`. `size` is first
+/// rounded up to a multiple of `stride`, as YOLOv5's `check_img_size` does. Nothing is allocated.
+pub fn letterbox_geometry(w: u32, h: u32, size: u32, stride: u32) -> Letterbox {
     let stride = stride.max(1);
     let size = size.max(1).div_ceil(stride) * stride;
-    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
-    let r = (f64::from(size) / h).min(f64::from(size) / w);
-    let nw = ((w * r).round_ties_even() as u32).max(1);
-    let nh = ((h * r).round_ties_even() as u32).max(1);
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let r = (f64::from(size) / hf).min(f64::from(size) / wf);
+    let nw = ((wf * r).round_ties_even() as u32).max(1);
+    let nh = ((hf * r).round_ties_even() as u32).max(1);
     let dw = f64::from((size - nw.min(size)) % stride) / 2.0;
     let dh = f64::from((size - nh.min(size)) % stride) / 2.0;
     let top = (dh - 0.1).round_ties_even().max(0.0) as u32;
     let bottom = (dh + 0.1).round_ties_even() as u32;
     let left = (dw - 0.1).round_ties_even().max(0.0) as u32;
     let right = (dw + 0.1).round_ties_even() as u32;
-    let resized = resize_linear(img, nw, nh);
-    let (iw, ih) = (nw + left + right, nh + top + bottom);
-    let mut out = RgbImage::from_pixel(iw, ih, Rgb([PAD_VALUE; 3]));
-    image::imageops::replace(&mut out, &resized, i64::from(left), i64::from(top));
-    let lb = Letterbox { orig: (img.width(), img.height()), input: (iw, ih), resized: (nw, nh), left, top };
+    Letterbox { orig: (w, h), input: (nw + left + right, nh + top + bottom), resized: (nw, nh), left, top }
+}
+
+/// Letterbox `img` (see [`letterbox_geometry`]): bilinear resize, then padding with [`PAD_VALUE`].
+pub fn letterbox(img: &RgbImage, size: u32, stride: u32) -> (RgbImage, Letterbox) {
+    let lb = letterbox_geometry(img.width(), img.height(), size, stride);
+    let resized = resize_linear(img, lb.resized.0, lb.resized.1);
+    let mut out = RgbImage::from_pixel(lb.input.0, lb.input.1, Rgb([PAD_VALUE; 3]));
+    image::imageops::replace(&mut out, &resized, i64::from(lb.left), i64::from(lb.top));
     (out, lb)
 }

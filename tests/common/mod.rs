@@ -2,6 +2,7 @@
 //! `|a - b| <= atol + rtol * scale` with a report of the worst element and the outlier count.
 #![allow(dead_code)]
 
+pub mod backends;
 pub mod gpu;
 pub mod synth;
 
@@ -55,6 +56,11 @@ pub const DECODED: Tol = Tol { name: "DECODED", atol: 1e-3, rtol: 0.0, relative_
 pub const RAW: Tol = Tol { name: "RAW", atol: 1e-3, rtol: 2e-5, relative_to_max: false };
 /// Kernel vs kernel on the same inputs (summation order only).
 pub const CLOSE: Tol = Tol { name: "CLOSE", atol: 1e-5, rtol: 1e-5, relative_to_max: false };
+/// One GPU kernel against the CPU reference on the same inputs: same formula, other summation
+/// hardware and `exp`.
+pub const GPU_OP: Tol = Tol { name: "GPU_OP", atol: 2e-5, rtol: 2e-5, relative_to_max: false };
+/// GPU vs CPU over a whole network: float32 drift of two summation orders.
+pub const GPU_NET: Tol = Tol { name: "GPU_NET", atol: 0.0, rtol: 1e-4, relative_to_max: true };
 
 /// Max absolute and relative (to the reference's largest magnitude) errors.
 pub fn errors(a: &Tensor, b: &Tensor) -> (f32, f32) {

@@ -8,14 +8,14 @@ use safetensors::SafeTensors;
 
 /// The YOLOv5 v6 graph at a tiny width (channels 8..128) with `nc` classes (class names c0, c1, ...).
 pub fn plain_meta(nc: usize) -> HashMap<String, String> {
-    let mut m = utm::checkpoint::yolov5_meta(0.33, 0.125, nc, None);
+    let mut m = utm::synthetic::yolov5_meta(0.33, 0.125, nc, None);
     let names: Vec<String> = (0..nc).map(|i| format!("\"c{i}\"")).collect();
     m.insert("names".into(), format!("[{}]", names.join(", ")));
     m
 }
 
 pub fn utm_meta(nc: usize, fusion: &str) -> HashMap<String, String> {
-    let mut m = utm::checkpoint::yolov5_meta(0.33, 0.125, nc, Some(fusion));
+    let mut m = utm::synthetic::yolov5_meta(0.33, 0.125, nc, Some(fusion));
     let names: Vec<String> = (0..nc).map(|i| format!("\"c{i}\"")).collect();
     m.insert("names".into(), format!("[{}]", names.join(", ")));
     m
@@ -23,12 +23,12 @@ pub fn utm_meta(nc: usize, fusion: &str) -> HashMap<String, String> {
 
 /// A tiny plain YOLOv5 checkpoint.
 pub fn tiny_plain(seed: u64) -> Vec<u8> {
-    utm::checkpoint::random_checkpoint(plain_meta(2), None, seed).unwrap()
+    utm::synthetic::random_checkpoint(plain_meta(2), None, seed).unwrap()
 }
 
 /// A tiny UTM checkpoint with `fusion`.
 pub fn tiny_utm(fusion: &str, seed: u64) -> Vec<u8> {
-    utm::checkpoint::random_checkpoint(utm_meta(2, fusion), Some(5), seed).unwrap()
+    utm::synthetic::random_checkpoint(utm_meta(2, fusion), Some(5), seed).unwrap()
 }
 
 pub use utm::checkpoint::RawTensor as Raw;

@@ -1,9 +1,8 @@
 //! The reference convolution: direct loops, one output channel at a time, with the epilogue of
 //! [`Epilogue`] (dropout mask and scale, folded bias, SiLU, residual).
 
-use crate::backend::{shapes, Dropout, Epilogue};
+use crate::backend::{shapes, Conv2d, Dropout, Epilogue};
 use crate::error::Result;
-use crate::model::ConvBlock;
 use crate::rng;
 use crate::tensor::Tensor;
 
@@ -22,7 +21,7 @@ struct Geom {
 }
 
 /// `conv(xs)` with the epilogue; the output batch is the dropout's pass count, else the input's.
-pub fn conv2d(xs: &Tensor, cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, threads: usize) -> Result<Tensor> {
+pub fn conv2d(xs: &Tensor, cb: &Conv2d, epi: &Epilogue<'_, Tensor>, threads: usize) -> Result<Tensor> {
     let s = shapes::conv(cb, xs.shape(), epi.dropout, epi.residual.map(Tensor::shape))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, cb.c1, s.h, s.w, s.oh, s.ow, s.passes);
     let g = Geom { h, w, oh, ow };
@@ -39,11 +38,11 @@ pub fn conv2d(xs: &Tensor, cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, threads: 
     for p in 0..passes {
         epilogue(&mut out[p * per_out..(p + 1) * per_out], cb, epi, p, oh * ow);
     }
-    Tensor::new(vec![passes, cb.c2, oh, ow], out)
+    Tensor::new(shapes::conv_out(cb, &s), out)
 }
 
 /// Apply dropout, bias, activation and residual to one pass's output `ys` (c2, oh, ow).
-fn epilogue(ys: &mut [f32], cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, pass: usize, plane: usize) {
+fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize, plane: usize) {
     let mask = epi.dropout.map(|d: Dropout| {
         (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
     });
@@ -70,7 +69,7 @@ fn epilogue(ys: &mut [f32], cb: &ConvBlock, epi: &Epilogue<'_, Tensor>, pass: us
 
 /// The bias-free convolution of one input `xs` (c1, h, w) into `out` (c2, oh, ow), output channels
 /// split over `threads`.
-fn accumulate(xs: &[f32], cb: &ConvBlock, g: Geom, out: &mut [f32], threads: usize) {
+fn accumulate(xs: &[f32], cb: &Conv2d, g: Geom, out: &mut [f32], threads: usize) {
     let plane = g.oh * g.ow;
     let per_thread = cb.c2.div_ceil(threads.max(1)).max(1);
     if threads <= 1 || cb.c2 * plane < 4096 {
@@ -91,7 +90,7 @@ fn accumulate(xs: &[f32], cb: &ConvBlock, g: Geom, out: &mut [f32], threads: usi
 }
 
 /// Output columns `ox` whose input column `ox * s + kx - p` lies inside `0..w`.
-fn valid_cols(kx: usize, cb: &ConvBlock, g: Geom) -> std::ops::Range<usize> {
+fn valid_cols(kx: usize, cb: &Conv2d, g: Geom) -> std::ops::Range<usize> {
     let (s, p) = (cb.s, cb.p);
     let lo = if kx >= p { 0 } else { (p - kx).div_ceil(s) };
     let hi = if g.w + p > kx { ((g.w + p - kx - 1) / s + 1).min(g.ow) } else { 0 };
@@ -99,7 +98,7 @@ fn valid_cols(kx: usize, cb: &ConvBlock, g: Geom) -> std::ops::Range<usize> {
 }
 
 /// Output channel `o`: `ys[oy, ox] = sum_{ci, ky, kx} w[o, ci, ky, kx] * xs[ci, oy*s + ky - p, ox*s + kx - p]`.
-fn conv_channel(xs: &[f32], cb: &ConvBlock, g: Geom, o: usize, ys: &mut [f32]) {
+fn conv_channel(xs: &[f32], cb: &Conv2d, g: Geom, o: usize, ys: &mut [f32]) {
     let (k, s, p) = (cb.k, cb.s, cb.p);
     for ci in 0..cb.c1 {
         let x_plane = &xs[ci * g.h * g.w..(ci + 1) * g.h * g.w];

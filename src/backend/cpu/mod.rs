@@ -5,9 +5,8 @@
 mod conv;
 mod ops;
 
-use crate::backend::{Backend, Epilogue, SoftmaxAxis};
+use crate::backend::{Backend, Conv2d, DecodeSpec, Epilogue, SoftmaxAxis};
 use crate::error::Result;
-use crate::model::{ConvBlock, Detect};
 use crate::tensor::Tensor;
 
 pub use conv::conv2d;
@@ -44,15 +43,7 @@ impl Backend for Cpu {
         Ok(xs.clone())
     }
 
-    fn download(&mut self, xs: &Tensor) -> Result<Tensor> {
-        Ok(xs.clone())
-    }
-
-    fn shape(&self, xs: &Tensor) -> Vec<usize> {
-        xs.shape().to_vec()
-    }
-
-    fn conv(&mut self, xs: &Tensor, conv: &ConvBlock, epi: Epilogue<'_, Tensor>) -> Result<Tensor> {
+    fn conv(&mut self, xs: &Tensor, conv: &Conv2d, epi: Epilogue<'_, Tensor>) -> Result<Tensor> {
         conv2d(xs, conv, &epi, self.threads)
     }
 
@@ -77,7 +68,7 @@ impl Backend for Cpu {
     }
 
     fn sigmoid(&mut self, xs: &Tensor) -> Result<Tensor> {
-        Ok(ops::map(xs, ops::sigmoid))
+        ops::map(xs, ops::sigmoid)
     }
 
     fn softmax(&mut self, xs: &Tensor, axis: SoftmaxAxis) -> Result<Tensor> {
@@ -92,7 +83,7 @@ impl Backend for Cpu {
         ops::zip(a, b, |x, y| x + y)
     }
 
-    fn decode(&mut self, xs: &[&Tensor], head: &Detect) -> Result<Tensor> {
-        decode(xs, head)
+    fn decode(&mut self, xs: &[&Tensor], spec: &DecodeSpec) -> Result<Tensor> {
+        decode(xs, spec)
     }
 }

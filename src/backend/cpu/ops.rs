@@ -2,9 +2,8 @@
 //! the MC mean / unbiased variance, sigmoid, softmax over positions or channels, elementwise ops and
 //! the Detect decode.
 
-use crate::backend::{shapes, SoftmaxAxis};
-use crate::error::{Result, UtmError};
-use crate::model::Detect;
+use crate::backend::{shapes, DecodeSpec, SoftmaxAxis};
+use crate::error::Result;
 use crate::tensor::Tensor;
 
 /// The logistic sigmoid `1 / (1 + e^-x)`.
@@ -12,36 +11,36 @@ pub fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
-pub fn map(xs: &Tensor, f: impl Fn(f32) -> f32) -> Tensor {
-    Tensor::new(xs.shape().to_vec(), xs.data().iter().map(|v| f(*v)).collect()).expect("same shape")
+/// `f` of every element (a rank-4 tensor).
+pub fn map(xs: &Tensor, f: impl Fn(f32) -> f32) -> Result<Tensor> {
+    let shape = shapes::same4(xs.shape())?;
+    Tensor::new(shape, xs.data().iter().map(|v| f(*v)).collect())
 }
 
+/// `f` of every pair of elements of two tensors of one shape.
 pub fn zip(a: &Tensor, b: &Tensor, f: impl Fn(f32, f32) -> f32) -> Result<Tensor> {
-    if a.shape() != b.shape() {
-        return Err(UtmError::Input(format!("elementwise op on shapes {:?} and {:?}", a.shape(), b.shape())));
-    }
+    let shape = shapes::binary(a.shape(), b.shape())?;
     let data = a.data().iter().zip(b.data()).map(|(x, y)| f(*x, *y)).collect();
-    Tensor::new(a.shape().to_vec(), data)
+    Tensor::new(shape, data)
 }
 
 /// Channel `c` of every batch item, as (n, 1, h, w).
 pub fn take_channel(xs: &Tensor, c: usize) -> Result<Tensor> {
+    let shape = shapes::take_channel(xs.shape(), c)?;
     let (n, cs, h, w) = xs.dims4()?;
-    if c >= cs {
-        return Err(UtmError::Input(format!("channel {c} of a {cs}-channel tensor")));
-    }
     let plane = h * w;
     let mut out = Vec::with_capacity(n * plane);
     for i in 0..n {
         out.extend_from_slice(&xs.data()[(i * cs + c) * plane..(i * cs + c + 1) * plane]);
     }
-    Tensor::new(vec![n, 1, h, w], out)
+    Tensor::new(shape, out)
 }
 
 /// Concatenation along channels; inputs of batch 1 broadcast to the largest batch.
 pub fn concat(xs: &[&Tensor]) -> Result<Tensor> {
     let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape()).collect();
-    let [n, c_total, h, w] = shapes::concat(&shapes)?;
+    let shape = shapes::concat(&shapes)?;
+    let (n, c_total, h, w) = shapes::dims4(&shape)?;
     let mut out = Vec::with_capacity(n * c_total * h * w);
     for i in 0..n {
         for x in xs {
@@ -50,12 +49,13 @@ pub fn concat(xs: &[&Tensor]) -> Result<Tensor> {
             out.extend_from_slice(&x.data()[src * per..(src + 1) * per]);
         }
     }
-    Tensor::new(vec![n, c_total, h, w], out)
+    Tensor::new(shape, out)
 }
 
 /// Max pool with kernel `k` (odd), stride 1, padding `k / 2`; padded positions never win.
 pub fn max_pool(xs: &Tensor, k: usize) -> Result<Tensor> {
-    let (n, c, h, w) = xs.dims4()?;
+    let shape = shapes::max_pool(xs.shape(), k)?;
+    let (_, _, h, w) = xs.dims4()?;
     let r = k / 2;
     let mut out = vec![0.0f32; xs.len()];
     for (plane_in, plane_out) in xs.data().chunks(h * w).zip(out.chunks_mut(h * w)) {
@@ -71,12 +71,13 @@ pub fn max_pool(xs: &Tensor, k: usize) -> Result<Tensor> {
             }
         }
     }
-    Tensor::new(vec![n, c, h, w], out)
+    Tensor::new(shape, out)
 }
 
 /// Nearest-neighbour upsampling by 2: `out[y, x] = in[y / 2, x / 2]`.
 pub fn upsample2(xs: &Tensor) -> Result<Tensor> {
-    let (n, c, h, w) = xs.dims4()?;
+    let shape = shapes::upsample2(xs.shape())?;
+    let (_, _, h, w) = xs.dims4()?;
     let mut out = Vec::with_capacity(xs.len() * 4);
     for plane in xs.data().chunks(h * w) {
         for y in 0..2 * h {
@@ -85,13 +86,14 @@ pub fn upsample2(xs: &Tensor) -> Result<Tensor> {
             }
         }
     }
-    Tensor::new(vec![n, c, 2 * h, 2 * w], out)
+    Tensor::new(shape, out)
 }
 
 /// Mean and unbiased variance (divide by T - 1) over the batch of T passes; T = 1 gives variance 0.
 pub fn mean_var(xs: &Tensor) -> Result<(Tensor, Tensor)> {
-    let (t, c, h, w) = xs.dims4()?;
-    let per = c * h * w;
+    let shape = shapes::mean_var(xs.shape())?;
+    let t = xs.shape()[0];
+    let per: usize = shape.iter().product();
     let d = xs.data();
     let mut mean = vec![0.0f32; per];
     let mut var = vec![0.0f32; per];
@@ -111,12 +113,12 @@ pub fn mean_var(xs: &Tensor) -> Result<(Tensor, Tensor)> {
             var[e] = q / (t - 1) as f32;
         }
     }
-    let shape = vec![1, c, h, w];
     Ok((Tensor::new(shape.clone(), mean)?, Tensor::new(shape, var)?))
 }
 
 /// Softmax over the h*w positions of each (n, c) plane, or over the channels at each (n, y, x).
 pub fn softmax(xs: &Tensor, axis: SoftmaxAxis) -> Result<Tensor> {
+    let shape = shapes::same4(xs.shape())?;
     let (n, c, h, w) = xs.dims4()?;
     let plane = h * w;
     let mut out = xs.data().to_vec();
@@ -150,19 +152,18 @@ pub fn softmax(xs: &Tensor, axis: SoftmaxAxis) -> Result<Tensor> {
             }
         }
     }
-    Tensor::new(xs.shape().to_vec(), out)
+    Tensor::new(shape, out)
 }
 
 /// Detect decode of the per-level head outputs (1, na * no, ny, nx) into (1, rows, no), rows ordered
 /// level, anchor, y, x: `xy = (2 sigmoid(t) + (g - 0.5)) * s`, `wh = (2 sigmoid(t))^2 * (A * s)`.
-pub fn decode(xs: &[&Tensor], head: &Detect) -> Result<Tensor> {
+pub fn decode(xs: &[&Tensor], head: &DecodeSpec) -> Result<Tensor> {
+    let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape()).collect();
+    let shape = shapes::decode(&shapes, head)?;
     let (na, no) = (head.na, head.no());
-    let mut rows = Vec::new();
+    let mut rows = Vec::with_capacity(shape.iter().product());
     for (l, x) in xs.iter().enumerate() {
-        let (n, c, ny, nx) = x.dims4()?;
-        if n != 1 || c != na * no {
-            return Err(UtmError::Input(format!("Detect level {l}: shape {:?}, expected (1, {}, h, w)", x.shape(), na * no)));
-        }
+        let (_, _, ny, nx) = x.dims4()?;
         let s = head.strides[l];
         let d = x.data();
         for a in 0..na {
@@ -182,6 +183,5 @@ pub fn decode(xs: &[&Tensor], head: &Detect) -> Result<Tensor> {
             }
         }
     }
-    let count = rows.len() / no;
-    Tensor::new(vec![1, count, no], rows)
+    Tensor::new(shape, rows)
 }

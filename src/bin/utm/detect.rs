@@ -89,6 +89,9 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }
+    if let Some(w) = det.size_warning(a.size) {
+        eprintln!("utm: warning: {w}");
+    }
     let frame = frame(&a)?;
     let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };

@@ -75,6 +75,9 @@ fn ap_method(s: &str) -> Result<ApMethod> {
 fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<(Vec<ImageResult>, String)> {
     let device: Device = a.device.parse()?;
     let mut det = weights::detector(a.weights.as_deref(), device)?;
+    if let Some(w) = det.size_warning(a.size) {
+        eprintln!("utm: warning: {w}");
+    }
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }

@@ -5,9 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use utm::backend::cost::frame_cost;
 use utm::checkpoint::Checkpoint;
-use utm::gpu::{GpuContext, Plan, PlanRequest};
+use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, Layer, McOptions, Model};
 
 #[derive(Args)]
@@ -101,12 +100,12 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
         }
     }
     writeln!(out, "parameters: {} (BatchNorm folded)", model.param_count())?;
-    let det = frame_cost(&model, h, w, &ForwardOptions::default())?;
+    let det = model.frame_cost(h, w, &ForwardOptions::default())?;
     writeln!(out, "GFLOPs at {w}x{h}: {:.2} deterministic (one pass)", det.conv_flops as f64 / 1e9)?;
     if let Some(u) = &model.utm {
         let t = a.samples.unwrap_or(u.dropout_t);
         let mc = ForwardOptions { mc: Some(McOptions { samples: t, seed: 0 }) };
-        let c = frame_cost(&model, h, w, &mc)?;
+        let c = model.frame_cost(h, w, &mc)?;
         writeln!(
             out,
             "GFLOPs at {w}x{h}: {:.2} with MC dropout T={t} (layers before the first dropout once, the dropout layers batched)",
@@ -143,7 +142,7 @@ fn gpu_report(out: &mut String, device: &str, model: &Model, h: usize, w: usize,
     }
     for (name, o) in opts {
         let fresh = GpuContext::new()?;
-        let plan = Plan::build(&fresh, model, h, w, &o, &req)?;
+        let plan = Plan::build(&fresh, model, &GpuWeights::for_model(model.uid), h, w, &o, &req)?;
         writeln!(
             out,
             "GPU buffers at {w}x{h}, {name}: {:.1} MB ({} dispatches per frame)",

@@ -32,7 +32,19 @@ enum Command {
     Simulate(simulate::SimulateArgs),
 }
 
+/// Mesa's Vulkan device-selection layer connects to Wayland while choosing devices and prints
+/// "XDG_RUNTIME_DIR is invalid" on headless machines; it only reorders devices (wgpu picks its
+/// own), so it is switched off where no desktop session is visible. Runs before any thread exists.
+fn quiet_headless_vulkan() {
+    let unset = |k: &str| std::env::var_os(k).is_none();
+    if unset("XDG_RUNTIME_DIR") && unset("WAYLAND_DISPLAY") && unset("NODEVICE_SELECT") {
+        // SAFETY: called first thing in main, while the process has a single thread.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 fn main() -> ExitCode {
+    quiet_headless_vulkan();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Detect(a) => detect::run(a),

@@ -1,0 +1,127 @@
+//! Backend-level op descriptors: what a backend needs to run a convolution (geometry, activation,
+//! folded weights, the epilogue with MC dropout and residual), a softmax or the Detect decode
+//! (anchors, strides), independent of the model's layer structs. The model builds them at load time; every backend reads them.
+
+use crate::error::{Result, UtmError};
+
+/// Identifies a convolution within one loaded model: its index in the model's load order (main
+/// layers, then the auxiliary branch, then the fusion convolutions). GPU weight buffers are keyed by it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ConvId(pub u32);
+
+/// A convolution with its BatchNorm folded in, optionally followed by SiLU.
+#[derive(Clone, Debug)]
+pub struct Conv2d {
+    /// Position within the model (set when the model is loaded; 0 for stand-alone convolutions).
+    pub id: ConvId,
+    /// The checkpoint key prefix it was loaded from, e.g. `model.4.m.0.cv1` (for messages and labels).
+    pub name: String,
+    pub c1: usize,
+    pub c2: usize,
+    pub k: usize,
+    pub s: usize,
+    pub p: usize,
+    /// SiLU after the bias (false for the Detect head's plain convolutions).
+    pub act: bool,
+    /// (c2, c1, k, k), BatchNorm scale folded in.
+    pub weight: Vec<f32>,
+    /// (c2), BatchNorm shift folded in.
+    pub bias: Vec<f32>,
+}
+
+impl Conv2d {
+    /// The same convolution applied to an input whose `c1` channels are all equal: the weights summed
+    /// over the input channels, so it reads one channel (the UTM branches repeat one channel to three).
+    pub fn summed_over_inputs(&self) -> Conv2d {
+        let kk = self.k * self.k;
+        let mut weight = vec![0.0f32; self.c2 * kk];
+        for o in 0..self.c2 {
+            for i in 0..self.c1 {
+                for j in 0..kk {
+                    weight[o * kk + j] += self.weight[(o * self.c1 + i) * kk + j];
+                }
+            }
+        }
+        Conv2d { c1: 1, weight, ..self.clone() }
+    }
+
+    /// Output height and width for an input of `h x w`, or an error when the input is too small.
+    pub fn out_hw(&self, h: usize, w: usize) -> Result<(usize, usize)> {
+        let (hp, wp) = (h + 2 * self.p, w + 2 * self.p);
+        if hp < self.k || wp < self.k {
+            return Err(UtmError::Input(format!("{}: input {h}x{w} is smaller than its {}x{} kernel", self.name, self.k, self.k)));
+        }
+        Ok(((hp - self.k) / self.s + 1, (wp - self.k) / self.s + 1))
+    }
+
+    /// Multiply-accumulates for one pass at output size `oh x ow`.
+    pub fn macs(&self, oh: usize, ow: usize) -> u64 {
+        (self.c1 * self.k * self.k * self.c2 * oh * ow) as u64
+    }
+
+    /// Stored parameters (weights and bias).
+    pub fn params(&self) -> usize {
+        self.weight.len() + self.bias.len()
+    }
+}
+
+/// What the Detect decode (MODEL.md section 4) needs: anchors and strides per level.
+#[derive(Clone, Debug)]
+pub struct DecodeSpec {
+    /// (nl, na, 2) anchor sizes in stride units.
+    pub anchors: Vec<f32>,
+    /// (nl) stride of each level in input pixels.
+    pub strides: Vec<f32>,
+    pub na: usize,
+    pub nc: usize,
+}
+
+impl DecodeSpec {
+    /// Values per anchor: box (4), objectness, class scores.
+    pub fn no(&self) -> usize {
+        5 + self.nc
+    }
+
+    /// Number of levels.
+    pub fn nl(&self) -> usize {
+        self.strides.len()
+    }
+}
+
+/// Monte-Carlo dropout applied to one convolution's output (before its folded bias and SiLU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dropout {
+    pub seed: u32,
+    /// 0: main (thermal) branch, 1: auxiliary (radar) branch.
+    pub branch: u32,
+    /// [`crate::rng::conv_id`] of the convolution.
+    pub conv: u32,
+    /// Drop rate `p`; kept values are scaled by `1 / (1 - p)`.
+    pub p: f32,
+    /// Number of passes T: the output has batch T; the input has batch 1 (shared) or T.
+    pub passes: usize,
+}
+
+/// What a convolution does after its accumulation, in this order:
+/// `y = acc * mask / (1 - p)` (dropout), `y += bias`, `y = silu(y)` (when the block has an activation),
+/// `y += residual`.
+pub struct Epilogue<'a, T> {
+    pub dropout: Option<Dropout>,
+    /// Added after the activation; batch 1 broadcasts over the passes.
+    pub residual: Option<&'a T>,
+}
+
+impl<T> Default for Epilogue<'_, T> {
+    fn default() -> Self {
+        Epilogue { dropout: None, residual: None }
+    }
+}
+
+/// The axis a softmax normalises over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SoftmaxAxis {
+    /// Over the h*w positions of each channel.
+    Spatial,
+    /// Over the channels at each position.
+    Channel,
+}

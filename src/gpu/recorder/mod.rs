@@ -1,0 +1,210 @@
+//! Recording a frame: a [`Recorder`] is the GPU [`crate::backend::Backend`] (its impl is in
+//! `gpu/backend.rs`): running the model over it records every dispatch of a frame as a labelled step
+//! with its uniforms. Tensors are ids until [`finish`] assigns their buffers (reused by liveness,
+//! Concat inputs written in place) and builds the bind groups; [`run`] encodes, submits and reads back.
+
+pub mod finish;
+pub mod run;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use crate::backend::shapes;
+use crate::error::{Result, UtmError};
+use crate::gpu::context::GpuContext;
+use crate::gpu::kernels::Kernel;
+use crate::gpu::weights::GpuWeights;
+use crate::tensor::Tensor;
+
+pub use finish::{Step, Steps};
+
+/// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
+/// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
+#[derive(Clone, Debug)]
+pub struct GpuTensor {
+    pub id: usize,
+    pub shape: Vec<usize>,
+}
+
+impl GpuTensor {
+    pub fn bind(&self) -> Bind {
+        Bind::Tensor(self.id)
+    }
+
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn dims4(&self) -> Result<(usize, usize, usize, usize)> {
+        shapes::dims4(&self.shape)
+    }
+}
+
+/// What a binding of a step refers to.
+#[derive(Clone, Debug)]
+pub enum Bind {
+    /// A recorded tensor (its buffer is assigned at the end of recording).
+    Tensor(usize),
+    /// A buffer that exists already (weights, uniforms).
+    Fixed(Arc<wgpu::Buffer>),
+}
+
+/// Where a step writes its output: channels `c_off..` of a tensor with `c_total` channels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OutSlice {
+    pub c_total: u32,
+    pub c_off: u32,
+}
+
+/// A step that can write its output into a channel slice of a larger tensor (a Concat in place):
+/// its output binding and how to encode its parameters for a slice.
+pub struct Sliceable {
+    pub out_binding: usize,
+    pub encode: Box<dyn Fn(OutSlice) -> Vec<u8>>,
+}
+
+/// A Concat's copy of one input: (source tensor, destination tensor, channel offset, same batch).
+#[derive(Clone, Copy, Debug)]
+pub struct ConcatCopy {
+    pub src: usize,
+    pub dst: usize,
+    pub off: usize,
+    pub same_batch: bool,
+}
+
+/// One recorded dispatch whose tensor buffers are not assigned yet.
+pub struct Pending {
+    pub label: String,
+    pub kernel: Kernel,
+    pub pipeline: Arc<wgpu::ComputePipeline>,
+    pub params: Vec<u8>,
+    pub binds: Vec<Bind>,
+    pub groups: (u32, u32),
+    pub sliceable: Option<Sliceable>,
+    /// Set when the output goes into a Concat's slice (then `params` are re-encoded for it).
+    pub out_slice: Option<OutSlice>,
+    /// Set when this step is a Concat's copy.
+    pub concat: Option<ConcatCopy>,
+}
+
+/// The per-frame uniform of `common.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub(crate) struct FrameUniform {
+    pub(crate) seed: u32,
+    pub(crate) conf: f32,
+    pub(crate) pad: [u32; 2],
+}
+
+/// Records a frame's steps while the model runs over it.
+pub struct Recorder<'a> {
+    pub ctx: &'a GpuContext,
+    /// The model's weights (or an uncached store for stand-alone kernels).
+    pub weights: GpuWeights,
+    pending: Vec<Pending>,
+    /// Byte size and shape of every tensor id.
+    sizes: Vec<u64>,
+    shapes: Vec<Vec<usize>>,
+    /// Tensors that already have a buffer (constants), by id.
+    fixed: HashMap<usize, Arc<wgpu::Buffer>>,
+    /// The per-frame uniform (seed, confidence), bound by dropout convolutions and compaction.
+    pub frame: Arc<wgpu::Buffer>,
+    /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
+    pub dummy: Arc<wgpu::Buffer>,
+    pub(crate) input: Option<GpuTensor>,
+}
+
+/// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
+pub fn fold(ctx: &GpuContext, groups: u32, label: &str) -> Result<(u32, u32)> {
+    let max = ctx.limits.max_compute_workgroups_per_dimension;
+    if groups <= max {
+        return Ok((groups.max(1), 1));
+    }
+    let y = groups.div_ceil(max);
+    if y > max {
+        return Err(UtmError::Gpu(format!("{label}: {groups} workgroups exceed the device's grid")));
+    }
+    Ok((max, y))
+}
+
+impl<'a> Recorder<'a> {
+    /// A recorder for stand-alone kernels (tests, benchmarks): weights are uploaded per use.
+    pub fn new(ctx: &'a GpuContext) -> Result<Self> {
+        Self::with_weights(ctx, GpuWeights::uncached())
+    }
+
+    /// A recorder whose convolutions take their buffers from `weights`.
+    pub fn with_weights(ctx: &'a GpuContext, weights: GpuWeights) -> Result<Self> {
+        let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+        let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
+        let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
+        let (pending, sizes, shapes, fixed) = (Vec::new(), Vec::new(), Vec::new(), HashMap::new());
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None })
+    }
+
+    /// A new activation tensor of `shape` (its buffer comes at the end of recording).
+    pub fn tensor(&mut self, shape: Vec<usize>) -> Result<GpuTensor> {
+        let n: usize = shape.iter().product();
+        let bytes = (4 * n as u64).max(4);
+        let storage_max = self.ctx.limits.max_storage_buffer_binding_size;
+        if bytes > storage_max.min(self.ctx.limits.max_buffer_size) {
+            return Err(UtmError::Gpu(format!("a tensor of shape {shape:?} needs {bytes} bytes, over the device's {storage_max}-byte storage buffer limit")));
+        }
+        self.sizes.push(bytes);
+        self.shapes.push(shape.clone());
+        Ok(GpuTensor { id: self.sizes.len() - 1, shape })
+    }
+
+    /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).
+    pub fn constant(&mut self, label: &str, data: &Tensor) -> Result<GpuTensor> {
+        let t = self.tensor(data.shape().to_vec())?;
+        let buf = Arc::new(self.ctx.upload_f32(label, data.data())?);
+        self.fixed.insert(t.id, buf);
+        Ok(t)
+    }
+
+    /// Record one dispatch of `kernel`: binding 0 is `params`, bindings 1.. are `binds` in order.
+    pub fn step<P: bytemuck::Pod>(&mut self, kernel: Kernel, label: String, params: &P, binds: &[Bind], groups: u32) -> Result<()> {
+        self.push(kernel, label, bytemuck::bytes_of(params).to_vec(), binds, groups, None)
+    }
+
+    /// Record a dispatch whose output (`binds[sliceable.out_binding]`) may later be redirected
+    /// into a Concat's channel slice.
+    pub fn step_sliceable(&mut self, kernel: Kernel, label: String, params: Vec<u8>, binds: &[Bind], groups: u32, sliceable: Sliceable) -> Result<()> {
+        self.push(kernel, label, params, binds, groups, Some(sliceable))
+    }
+
+    fn push(&mut self, kernel: Kernel, label: String, params: Vec<u8>, binds: &[Bind], groups: u32, sliceable: Option<Sliceable>) -> Result<()> {
+        let pipeline = self.ctx.pipeline(kernel)?;
+        let groups = fold(self.ctx, groups, &label)?;
+        let binds = binds.to_vec();
+        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, concat: None });
+        Ok(())
+    }
+
+    /// Mark the step just recorded as a Concat's copy.
+    pub fn mark_concat(&mut self, copy: ConcatCopy) {
+        if let Some(p) = self.pending.last_mut() {
+            p.concat = Some(copy);
+        }
+    }
+
+    /// The frame uniform as a binding.
+    pub fn frame_bind(&self) -> Bind {
+        Bind::Fixed(self.frame.clone())
+    }
+
+    /// The placeholder for an absent optional input.
+    pub fn dummy_bind(&self) -> Bind {
+        Bind::Fixed(self.dummy.clone())
+    }
+
+    /// The network input, once the model has uploaded it.
+    pub fn input(&self) -> Option<&GpuTensor> {
+        self.input.as_ref()
+    }
+}

@@ -1,0 +1,103 @@
+//! Running recorded steps: every dispatch in one compute pass of one command buffer, staging
+//! buffers for readback, and mapping them after the submit. [`Recorder::execute`] runs a recording
+//! once (kernel tests); [`Steps::submit_and_wait`] runs finished steps again and again (benchmarks).
+
+use std::sync::Arc;
+
+use crate::error::{Result, UtmError};
+use crate::gpu::context::GpuContext;
+use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, Step, Steps};
+use crate::tensor::Tensor;
+
+/// Every step in one compute pass (WebGPU orders the dispatches' storage accesses).
+pub(crate) fn encode_steps(enc: &mut wgpu::CommandEncoder, steps: &[Step]) {
+    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("utm forward"), timestamp_writes: None });
+    for s in steps {
+        pass.set_pipeline(&s.pipeline);
+        pass.set_bind_group(0, &s.bind_group, &[]);
+        pass.dispatch_workgroups(s.groups.0, s.groups.1, 1);
+    }
+}
+
+/// A buffer the host can map after a copy into it.
+pub(crate) fn staging(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu::Buffer> {
+    ctx.buffer(label, bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)
+}
+
+fn wait(ctx: &GpuContext) -> Result<()> {
+    ctx.device
+        .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
+        .map(|_| ())
+        .map_err(|e| UtmError::Gpu(format!("waiting for the GPU: {e}")))
+}
+
+/// Map every buffer of `bufs` (after the submit that filled them) and copy `len` bytes of each.
+pub(crate) fn map_all(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>> {
+    let status = Arc::new(std::sync::Mutex::new(Vec::new()));
+    for (b, len) in bufs {
+        let s = status.clone();
+        b.slice(..(*len).max(4)).map_async(wgpu::MapMode::Read, move |r| {
+            if let Ok(mut v) = s.lock() {
+                v.push(r);
+            }
+        });
+    }
+    wait(ctx)?;
+    ctx.check_alive()?;
+    let results = std::mem::take(&mut *status.lock().map_err(|_| UtmError::Gpu("map status poisoned".into()))?);
+    if results.len() != bufs.len() || results.iter().any(|r| r.is_err()) {
+        return Err(UtmError::Gpu("reading results back from the GPU failed".into()));
+    }
+    let mut out = Vec::with_capacity(bufs.len());
+    for (b, len) in bufs {
+        let view = b.slice(..(*len).max(4)).get_mapped_range().map_err(|e| UtmError::Gpu(format!("mapping a readback: {e}")))?;
+        let bytes = view[..*len as usize].to_vec();
+        drop(view);
+        b.unmap();
+        out.push(bytes);
+    }
+    Ok(out)
+}
+
+/// Little-endian bytes as `f32`s.
+pub(crate) fn floats(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
+}
+
+impl Recorder<'_> {
+    /// Run the recorded steps once (with `seed` and `conf` in the frame uniform) and read `outputs`
+    /// back: one command buffer, one submit. For kernel tests and benchmarks; frames use a Plan.
+    pub fn execute(self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+        let ctx = self.ctx;
+        let frame = self.frame.clone();
+        let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
+        let steps = Steps::from_recorder(self, &ids)?;
+        ctx.scoped("executing recorded steps", || {
+            ctx.queue.write_buffer(&frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+            encode_steps(&mut enc, &steps.steps);
+            let mut stagings = Vec::with_capacity(outputs.len());
+            for t in outputs {
+                let s = staging(ctx, "readback", 4 * t.len() as u64)?;
+                enc.copy_buffer_to_buffer(&steps.buffers[t.id], 0, &s, 0, 4 * t.len() as u64);
+                stagings.push(s);
+            }
+            ctx.queue.submit([enc.finish()]);
+            let bufs: Vec<(&wgpu::Buffer, u64)> = stagings.iter().zip(outputs).map(|(s, t)| (s, 4 * t.len() as u64)).collect();
+            let data = map_all(ctx, &bufs)?;
+            data.iter().zip(outputs).map(|(d, t)| Tensor::new(t.shape.clone(), floats(d))).collect()
+        })
+    }
+}
+
+impl Steps {
+    /// Encode every step, submit once and wait for the GPU to finish.
+    pub fn submit_and_wait(&self, ctx: &GpuContext) -> Result<()> {
+        ctx.scoped("running steps", || {
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+            encode_steps(&mut enc, &self.steps);
+            ctx.queue.submit([enc.finish()]);
+            wait(ctx)
+        })
+    }
+}

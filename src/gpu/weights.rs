@@ -1,0 +1,87 @@
+//! The GPU copies of one model's weights: each convolution's folded weights and bias and the
+//! Detect anchors, uploaded once per loaded model (keyed by [`ConvId`], the convolution's place in
+//! the model) and shared by that model's plans, which hold them and free them with the last one.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use crate::backend::{Conv2d, ConvId, DecodeSpec};
+use crate::error::{Result, UtmError};
+use crate::gpu::context::GpuContext;
+
+/// What one weight buffer holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum Part {
+    ConvWeight(ConvId),
+    ConvBias(ConvId),
+    Anchors,
+}
+
+struct Inner {
+    /// The [`crate::model::Model::uid`] these weights belong to; `None`: not cached (kernel tests).
+    model: Option<u64>,
+    bufs: Mutex<HashMap<Part, Arc<wgpu::Buffer>>>,
+}
+
+/// One model's weights on one device; clones share the buffers.
+#[derive(Clone)]
+pub struct GpuWeights(Arc<Inner>);
+
+impl GpuWeights {
+    /// An empty store for the model with `uid`: buffers are uploaded the first time a plan asks.
+    pub fn for_model(uid: u64) -> Self {
+        GpuWeights(Arc::new(Inner { model: Some(uid), bufs: Mutex::new(HashMap::new()) }))
+    }
+
+    /// A store that caches nothing: every request uploads (stand-alone kernels in tests and benchmarks,
+    /// whose convolutions have no model to be unique in).
+    pub fn uncached() -> Self {
+        GpuWeights(Arc::new(Inner { model: None, bufs: Mutex::new(HashMap::new()) }))
+    }
+
+    /// The model these weights belong to.
+    pub fn model(&self) -> Option<u64> {
+        self.0.model
+    }
+
+    /// An error unless these are the weights of the model with `uid`.
+    pub fn check_owner(&self, uid: u64) -> Result<()> {
+        match self.0.model {
+            Some(m) if m == uid => Ok(()),
+            _ => Err(UtmError::Input("these GPU weights belong to another model; make them with GpuWeights::for_model(model.uid)".into())),
+        }
+    }
+
+    fn get(&self, ctx: &GpuContext, part: Part, label: &str, data: &[f32]) -> Result<Arc<wgpu::Buffer>> {
+        if self.0.model.is_none() {
+            return Ok(Arc::new(ctx.upload_f32(label, data)?));
+        }
+        let mut bufs = self.0.bufs.lock().map_err(|_| UtmError::Gpu("weight store poisoned".into()))?;
+        if let Some(b) = bufs.get(&part) {
+            if b.size() != (4 * data.len() as u64).max(4).next_multiple_of(4) {
+                return Err(UtmError::Gpu(format!("{label}: weights of another size are stored under {part:?}")));
+            }
+            return Ok(b.clone());
+        }
+        let b = Arc::new(ctx.upload_f32(label, data)?);
+        bufs.insert(part, b.clone());
+        Ok(b)
+    }
+
+    /// The folded weights (c2, c1, k, k) and bias (c2) of `c`.
+    pub fn conv(&self, ctx: &GpuContext, c: &Conv2d) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
+        let w = self.get(ctx, Part::ConvWeight(c.id), &format!("{}.weight", c.name), &c.weight)?;
+        let b = self.get(ctx, Part::ConvBias(c.id), &format!("{}.bias", c.name), &c.bias)?;
+        Ok((w, b))
+    }
+
+    /// The Detect anchors (nl, na, 2).
+    pub fn anchors(&self, ctx: &GpuContext, spec: &DecodeSpec) -> Result<Arc<wgpu::Buffer>> {
+        self.get(ctx, Part::Anchors, "detect.anchors", &spec.anchors)
+    }
+
+    /// Bytes held on the device.
+    pub fn bytes(&self) -> u64 {
+        self.0.bufs.lock().map_or(0, |b| b.values().map(|b| b.size()).sum())
+    }
+}
