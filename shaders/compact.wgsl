@@ -16,13 +16,13 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> count: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> cands: array<f32>;
 
-@compute @workgroup_size(64, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let r = group_index(wid, nwg) * 64u + li;
-    if (r >= params.rows) {
-        return;
-    }
+// The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
+// index below it.
+fn element_count() -> u32 {
+    return params.rows;
+}
+
+fn element(r: u32) {
     let base = r * params.no;
     let obj = raw[base + 4u];
     if (obj <= frame.conf) {

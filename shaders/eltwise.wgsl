@@ -12,13 +12,13 @@ struct Params {
 @group(0) @binding(2) var<storage, read> b: array<f32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;
 
-@compute @workgroup_size(64, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let i = group_index(wid, nwg) * 64u + li;
-    if (i >= params.len) {
-        return;
-    }
+// The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
+// index below it.
+fn element_count() -> u32 {
+    return params.len;
+}
+
+fn element(i: u32) {
     let x = a[i];
     if (params.op == 0u) {
         out[i] = sigmoid(x);

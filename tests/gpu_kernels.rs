@@ -173,3 +173,38 @@ fn matmul_yardstick_matches_cpu() {
     }
     assert_close("gpu matmul", &got, &Tensor::new(vec![m, n], want).unwrap(), GPU);
 }
+
+/// Each launcher's parameter struct has the size of its shader's `params` uniform, and it binds as
+/// many buffers as the shader declares: every kernel is recorded (a tiny UTM of every fusion rule
+/// with MC dropout, the candidate compaction, the matmul) and compared with the composed source.
+#[test]
+fn launcher_parameters_and_bindings_match_their_shaders() {
+    let Some(ctx) = gpu() else { return };
+    let mut layouts = Vec::new();
+    for name in utm::model::Fusion::NAMES {
+        let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm(name, 1)).unwrap()).unwrap();
+        let mut rec = Recorder::new(&ctx).unwrap();
+        let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 2, seed: 1 }) };
+        let out = model.forward(&mut rec, &Tensor::zeros(vec![1, 3, 64, 64]), &mc).unwrap();
+        let count = rec.tensor(vec![1]).unwrap();
+        let cands = rec.tensor(vec![out.raw.shape[1], out.raw.shape[2] + 1]).unwrap();
+        utm::gpu::detect::compact(&mut rec, &out.raw, &count, &cands).unwrap();
+        let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 4]).unwrap());
+        utm::gpu::matmul::record(&mut rec, &a, &b).unwrap();
+        layouts.extend(rec.step_layouts());
+    }
+    for k in Kernel::ALL {
+        let recorded: Vec<_> = layouts.iter().filter(|l| l.0 == k).collect();
+        assert!(!recorded.is_empty(), "{}: never recorded", k.name());
+        let module = naga::front::wgsl::parse_str(&k.source()).unwrap();
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let bound: Vec<_> = module.global_variables.iter().filter(|(_, v)| v.binding.is_some()).collect();
+        let params = bound.iter().find(|(_, v)| v.name.as_deref() == Some("params")).unwrap_or_else(|| panic!("{}: no params", k.name()));
+        let size = layouter[params.1.ty].size as usize;
+        for &&(_, bytes, binds) in &recorded {
+            assert_eq!(bytes, size, "{}: parameter struct size", k.name());
+            assert_eq!(binds + 1, bound.len(), "{}: bindings", k.name());
+        }
+    }
+}

@@ -93,7 +93,7 @@ pub fn take_channel(shape: &[usize], c: usize) -> Result<Vec<usize>> {
 /// Max pool of odd kernel `k`, stride 1, padding `k / 2`: the shape is kept.
 pub fn max_pool(shape: &[usize], k: usize) -> Result<Vec<usize>> {
     dims4(shape)?;
-    if k % 2 == 0 {
+    if k.is_multiple_of(2) {
         return Err(UtmError::Input(format!("max pool kernel {k} is not odd")));
     }
     Ok(shape.to_vec())

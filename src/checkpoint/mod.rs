@@ -59,7 +59,7 @@ impl Checkpoint {
     }
 
     /// A checkpoint of `tensors` and `meta` in which every tensor a loader asks for and the file
-    /// lacks is made by `source` and kept (how [`crate::synthetic`] builds complete random checkpoints).
+    /// lacks is made by `source` and kept (how the `synthetic` module builds complete random checkpoints).
     pub fn with_source(tensors: Vec<RawTensor>, meta: HashMap<String, String>, source: TensorSource) -> Self {
         let entries = tensors.into_iter().map(|t| (t.name, Entry { dtype: t.dtype, shape: t.shape, bytes: t.bytes })).collect();
         Self::assemble(entries, meta, Some(source))

@@ -6,8 +6,8 @@ use crate::error::Result;
 use crate::gpu::kernels::Kernel;
 use crate::gpu::recorder::{ConcatCopy, GpuTensor, Recorder};
 
-/// Invocations per workgroup of these kernels.
-pub const WG: usize = 64;
+/// Invocations per workgroup of these kernels (their entry point is generated with it).
+pub const WG: usize = crate::gpu::kernels::WG as usize;
 
 /// The elementwise operations of `eltwise.wgsl`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

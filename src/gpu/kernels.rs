@@ -1,5 +1,29 @@
 //! The registry of every WGSL kernel: one `shaders/*.wgsl` file per kernel, composed after
 //! `shaders/common.wgsl` (the dropout hash, SiLU, grid folding) exactly as it is compiled at run time.
+//!
+//! The one-invocation-per-element kernels do not repeat their entry point: each defines
+//! `element_count()` and `element(i)`, and the entry point generated here ([`element_entry`])
+//! holds the workgroup size ([`WG`], the same constant the launchers divide by), the flat index
+//! over a folded grid and the tail guard.
+
+/// Invocations per workgroup of the one-invocation-per-element kernels.
+pub const WG: u32 = 64;
+
+/// The generated entry point of an element kernel: invocation `i` of the (folded) grid runs
+/// `element(i)` when `i` is below `element_count()`.
+pub fn element_entry() -> String {
+    format!(
+        "@compute @workgroup_size({WG}, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {{
+    let i = group_index(wid, nwg) * {WG}u + li;
+    if (i < element_count()) {{
+        element(i);
+    }}
+}}
+"
+    )
+}
 
 /// A compute kernel; each has one shader file and one launcher in `src/gpu/`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -67,8 +91,15 @@ impl Kernel {
         }
     }
 
-    /// The composed WGSL source: common helpers, then the kernel.
+    /// Whether the kernel is one invocation per element (its entry point is generated).
+    pub fn is_elementwise(self) -> bool {
+        use Kernel::*;
+        matches!(self, Eltwise | CopyChannels | MaxPool | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
+    }
+
+    /// The composed WGSL source: common helpers, the kernel, and for element kernels the entry point.
     pub fn source(self) -> String {
-        format!("{COMMON}\n{}", self.body())
+        let entry = if self.is_elementwise() { element_entry() } else { String::new() };
+        format!("{COMMON}\n{}\n{entry}", self.body())
     }
 }

@@ -24,5 +24,6 @@ pub mod weights;
 
 pub use context::GpuContext;
 pub use plan::{Plan, PlanOutputs, PlanRequest};
-pub use recorder::{GpuTensor, Recorder, Steps};
+pub use recorder::finish::Steps;
+pub use recorder::{GpuTensor, Recorder};
 pub use weights::GpuWeights;

@@ -8,7 +8,7 @@ use crate::checkpoint::{LayerSpec, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
 use crate::backend::Conv2d;
 use crate::model::blocks::{load_conv, LayerDropout, C3, Sppf};
-use crate::model::Detect;
+use crate::model::detect::Detect;
 
 /// Where a layer's input comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

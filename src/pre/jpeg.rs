@@ -36,13 +36,12 @@ fn damaged(code: c_int) -> bool {
 fn message(cinfo: &ffi::jpeg_common_struct) -> String {
     // SAFETY: libjpeg calls our handlers with `err` pointing at the error manager we installed.
     let code = unsafe { (*cinfo.err).msg_code };
-    let text = match code as u32 {
+    match code as u32 {
         c if c == ffi::JWRN_JPEG_EOF as u32 => "the file ends before the image data does (truncated)".to_string(),
         c if c == ffi::JWRN_HIT_MARKER as u32 || c == ffi::JWRN_HUFF_BAD_CODE as u32 => "corrupt image data".to_string(),
         c if c == ffi::JWRN_MUST_RESYNC as u32 => "corrupt image data (lost sync between restart markers)".to_string(),
         _ => format!("libjpeg message {code}"),
-    };
-    text
+    }
 }
 
 unsafe extern "C-unwind" fn on_message(cinfo: &mut ffi::jpeg_common_struct, level: c_int) {

@@ -15,7 +15,7 @@ use super::Tol;
 /// Where a suite test runs.
 pub enum Runner {
     Cpu(Cpu),
-    Gpu(GpuContext),
+    Gpu(Box<GpuContext>),
 }
 
 /// What a forward gives back on the host.
@@ -31,7 +31,7 @@ pub struct HostOutput {
 /// The CPU reference, then the GPU when there is one.
 pub fn runners() -> Vec<Runner> {
     let mut v = vec![Runner::Cpu(Cpu::default())];
-    v.extend(gpu().map(Runner::Gpu));
+    v.extend(gpu().map(|g| Runner::Gpu(Box::new(g))));
     v
 }
 

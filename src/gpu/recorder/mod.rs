@@ -16,7 +16,6 @@ use crate::gpu::kernels::Kernel;
 use crate::gpu::weights::GpuWeights;
 use crate::tensor::Tensor;
 
-pub use finish::{Step, Steps};
 
 /// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
 /// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
@@ -201,6 +200,12 @@ impl<'a> Recorder<'a> {
     /// The placeholder for an absent optional input.
     pub fn dummy_bind(&self) -> Bind {
         Bind::Fixed(self.dummy.clone())
+    }
+
+    /// (kernel, parameter bytes, bindings after the parameters) of every step recorded so far: what
+    /// the tests compare with each shader's declarations.
+    pub fn step_layouts(&self) -> Vec<(Kernel, usize, usize)> {
+        self.pending.iter().map(|p| (p.kernel, p.params.len(), p.binds.len())).collect()
     }
 
     /// The network input, once the model has uploaded it.

@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
-use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, Step, Steps};
+use crate::gpu::recorder::finish::{Step, Steps};
+use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
 use crate::tensor::Tensor;
 
 /// Every step in one compute pass (WebGPU orders the dispatches' storage accesses).
