@@ -2,26 +2,11 @@
 // m an output channel, n = oy * ow + ox an output pixel and k = (ci * K + ky) * K + kx. One workgroup
 // computes a 64 x 64 tile of (m, n) for one input batch item; each of its 16 x 16 invocations
 // accumulates 4 x 4 outputs (rows ty + 16 i, columns tx + 16 j), staging 16-deep slices of W and of the
-// on-the-fly im2col of X in workgroup memory. The epilogue, per output pass: inverted dropout from the
-// counter hash (before the bias), the folded bias, SiLU, the residual. The output may be a channel
-// slice [c_off, c_off + c2) of a tensor with c_out channels (a Concat written in place).
+// on-the-fly im2col of X in workgroup memory (the tiling discrete GPUs favour). The epilogue is
+// conv_epilogue.wgsl's.
 
-struct Params {
-    c1: u32, h: u32, w: u32, c2: u32,
-    oh: u32, ow: u32, k: u32, s: u32,
-    p: u32, n_in: u32, passes: u32, act: u32,
-    residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
-    scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
-    c_out: u32, c_off: u32, pad0: u32, pad1: u32,
-}
-
-@group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<uniform> frame: Frame;
 @group(0) @binding(2) var<storage, read> xs: array<f32>;
 @group(0) @binding(3) var<storage, read> weight: array<f32>;
-@group(0) @binding(4) var<storage, read> bias: array<f32>;
-@group(0) @binding(5) var<storage, read> res: array<f32>;
-@group(0) @binding(6) var<storage, read_write> ys: array<f32>;
 
 const TM: u32 = 64u;
 const TN: u32 = 64u;
@@ -106,41 +91,16 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
         workgroupBarrier();
     }
-    // A shared (batch-1) input feeds every pass; otherwise batch item b is pass b.
-    var first = b;
-    var last = b + 1u;
-    if (params.n_in == 1u) {
-        first = 0u;
-        last = params.passes;
-    }
-    for (var pass_i = first; pass_i < last; pass_i++) {
+    let passes = pass_range(b);
+    for (var pass_i = passes.x; pass_i < passes.y; pass_i++) {
         let key = stream_key(frame.seed, pass_i, params.branch_conv);
         for (var i = 0u; i < 4u; i++) {
             let m = tm * TM + lid.y + 16u * i;
-            if (m >= params.c2) {
-                continue;
-            }
             for (var j = 0u; j < 4u; j++) {
                 let n = tn * TN + lid.x + 16u * j;
-                if (n >= npix) {
-                    continue;
+                if (m < params.c2 && n < npix) {
+                    store(key, pass_i, m, n, acc[i * 4u + j]);
                 }
-                let e = m * npix + n;
-                var v = acc[i * 4u + j];
-                if (params.dropout != 0u) {
-                    v = select(0.0, v * params.scale, keep(key, e, params.threshold));
-                }
-                v += bias[m];
-                if (params.act != 0u) {
-                    v = silu(v);
-                }
-                let per = params.c2 * npix;
-                if (params.residual == 1u) {
-                    v += res[e];
-                } else if (params.residual == 2u) {
-                    v += res[pass_i * per + e];
-                }
-                ys[(pass_i * params.c_out + params.c_off + m) * npix + n] = v;
             }
         }
     }

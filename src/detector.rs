@@ -370,7 +370,7 @@ fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) 
 fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
-    let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![] };
+    let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None };
     let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
     let plan = plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))?;
     let seed = params.mc.map_or(0, |m| m.seed);
@@ -393,7 +393,7 @@ mod tests {
     }
 
     fn key(h: usize) -> PlanKey {
-        PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![] } }
+        PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![], conv: None } }
     }
 
     #[test]

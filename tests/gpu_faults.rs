@@ -24,7 +24,7 @@ fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
     let model = Model::load(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
     let before = ctx.allocated_bytes();
     let mc = ForwardOptions { mc: Some(McOptions { samples: 5, seed: 0 }) };
-    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![] }).unwrap();
+    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![], conv: None }).unwrap();
     let used = ctx.allocated_bytes() - before;
     eprintln!("UTM-s 640x512 T=5: {} dispatches, {:.1} MB of GPU buffers", p.dispatches(), used as f64 / 1e6);
     assert!(used < 256 << 20, "{used} bytes");
@@ -61,7 +61,7 @@ fn more_candidates_than_the_first_readback_holds() {
     let Some(ctx) = gpu() else { return };
     let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(6)).unwrap()).unwrap();
     // 320x320: 3 * (40^2 + 20^2 + 10^2) = 6300 rows, over the 4096 read back at first; conf 0 keeps all.
-    let req = PlanRequest { raw: true, maps: false, layers: vec![] };
+    let req = PlanRequest { raw: true, maps: false, layers: vec![], conv: None };
     let p = plan(&ctx, &model, 320, 320, &ForwardOptions::default(), &req).unwrap();
     let x = Tensor::new(vec![1, 3, 320, 320], (0..3 * 320 * 320).map(|i| (i % 97) as f32 / 97.0).collect()).unwrap();
     for _ in 0..2 {

@@ -8,7 +8,7 @@ use common::gpu::gpu;
 use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
-use utm::gpu::kernels::Kernel;
+use utm::gpu::kernels::{ConvFamily, Kernel};
 use utm::gpu::Recorder;
 use utm::backend::{Conv2d, ConvId, DecodeSpec};
 use utm::{rng, Tensor};
@@ -50,16 +50,31 @@ fn every_composed_shader_validates_with_naga() {
 fn conv_matches_cpu_on_odd_shapes() {
     let Some(ctx) = gpu() else { return };
     // (n, c1, c2, h, w, k, s, p): 1x1, 3x3 s1 / s2, 6x6 s2 p2, > 64 channels, > 64 pixels per row.
-    let cases = [(1, 3, 5, 7, 9, 1, 1, 0), (2, 5, 3, 11, 6, 3, 1, 1), (1, 4, 70, 9, 13, 3, 2, 1), (1, 3, 17, 13, 10, 6, 2, 2), (2, 67, 9, 5, 69, 1, 1, 0)];
-    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
-        let xs = values(&[n, c1, h, w], j as u32);
-        let c = conv(c1, c2, k, s, p, 10 + j as u32);
-        let mut rec = Recorder::new(&ctx).unwrap();
-        let gx = rec.constant("x", &xs).unwrap();
-        let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
-        let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);
-        let want = cpu::conv2d(&xs, &c, &Epilogue::default(), 2).unwrap();
-        assert_close(&format!("gpu conv case {j}"), &got, &want, GPU);
+    // 1x1 on planes of 4k pixels (the vec4 GEMM variant) and not, channel counts that are not
+    // multiples of 8 or 64, a last tile of one pixel.
+    let cases = [
+        (1, 3, 5, 7, 9, 1, 1, 0),
+        (2, 5, 3, 11, 6, 3, 1, 1),
+        (1, 4, 70, 9, 13, 3, 2, 1),
+        (1, 3, 17, 13, 10, 6, 2, 2),
+        (2, 67, 9, 5, 69, 1, 1, 0),
+        (2, 19, 13, 6, 6, 1, 1, 0),
+        (1, 1, 11, 17, 23, 6, 2, 2),
+        (1, 9, 8, 5, 4, 1, 1, 0),
+    ];
+    for family in ConvFamily::ALL {
+        for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+            let xs = values(&[n, c1, h, w], j as u32);
+            let c = conv(c1, c2, k, s, p, 10 + j as u32);
+            let mut rec = Recorder::new(&ctx).unwrap();
+            rec.conv_family = Some(family);
+            let gx = rec.constant("x", &xs).unwrap();
+            let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
+            let kernel = rec.step_layouts()[0].0;
+            let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);
+            let want = cpu::conv2d(&xs, &c, &Epilogue::default(), 2).unwrap();
+            assert_close(&format!("gpu {} case {j}", kernel.name()), &got, &want, GPU);
+        }
     }
 }
 
@@ -67,16 +82,20 @@ fn conv_matches_cpu_on_odd_shapes() {
 fn conv_dropout_masks_and_residuals_match_cpu() {
     let Some(ctx) = gpu() else { return };
     let c = conv(6, 5, 3, 1, 1, 4);
-    for (n_in, res_n) in [(1, 1), (1, 3), (3, 3)] {
-        let xs = values(&[n_in, 6, 7, 9], 1);
-        let r = values(&[res_n, 5, 7, 9], 2);
+    let c1x1 = conv(6, 5, 1, 1, 0, 6);
+    for (family, c, (n_in, res_n)) in ConvFamily::ALL.into_iter().flat_map(|f| [&c, &c1x1].map(move |c| (f, c))).flat_map(|(f, c)| [(1, 1), (1, 3), (3, 3)].map(|r| (f, c, r))) {
+        let (h, w) = if c.k == 1 { (4, 9) } else { (7, 9) };
+        let xs = values(&[n_in, 6, h, w], 1);
+        let r = values(&[res_n, 5, h, w], 2);
         let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
         let mut rec = Recorder::new(&ctx).unwrap();
+        rec.conv_family = Some(family);
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
-        let gy = rec.conv(&gx, &c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
+        let gy = rec.conv(&gx, c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
+        let kernel = rec.step_layouts()[0].0;
         let got = rec.execute(1234, 0.0, &[&gy]).unwrap().remove(0);
-        let want = Cpu::default().conv(&xs, &c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
-        assert_close(&format!("gpu dropout conv n_in {n_in} residual {res_n}"), &got, &want, GPU);
+        let want = Cpu::default().conv(&xs, c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
+        assert_close(&format!("gpu {} dropout n_in {n_in} residual {res_n}", kernel.name()), &got, &want, GPU);
     }
 }
 
@@ -181,9 +200,10 @@ fn matmul_yardstick_matches_cpu() {
 fn launcher_parameters_and_bindings_match_their_shaders() {
     let Some(ctx) = gpu() else { return };
     let mut layouts = Vec::new();
-    for name in utm::model::Fusion::NAMES {
+    for (name, family) in utm::model::Fusion::NAMES.into_iter().flat_map(|n| ConvFamily::ALL.map(|f| (n, f))) {
         let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm(name, 1)).unwrap()).unwrap();
         let mut rec = Recorder::new(&ctx).unwrap();
+        rec.conv_family = Some(family);
         let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 2, seed: 1 }) };
         let out = model.forward(&mut rec, &Tensor::zeros(vec![1, 3, 64, 64]), &mc).unwrap();
         let count = rec.tensor(vec![1]).unwrap();

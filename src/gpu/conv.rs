@@ -1,16 +1,61 @@
-//! Launcher of `shaders/conv2d.wgsl`: the convolution with its epilogue (dropout mask from the
-//! counter hash, folded bias, SiLU, residual).
+//! Launcher of the convolution kernels: `conv2d.wgsl` (workgroup-memory tiles), `conv2d_reg.wgsl`
+//! and `conv1x1.wgsl` (register tiles), all with the fused epilogue of `conv_epilogue.wgsl` (dropout
+//! mask from the counter hash, folded bias, SiLU, residual, Concat slice). The recorder's
+//! [`ConvFamily`] says which design a plan uses; [`Variant::pick`] the kernel for each shape.
 
 use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::Result;
-use crate::gpu::kernels::Kernel;
+use crate::gpu::kernels::{ConvFamily, Kernel};
 use crate::gpu::recorder::{Bind, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
-/// Output tile of one workgroup: 64 output channels by 64 output pixels.
+/// Output tile of one workgroup of `conv2d.wgsl`: 64 output channels by 64 output pixels.
 pub const TILE: usize = 64;
+/// Invocations per workgroup of the register-tiled kernels.
+const REG_WG: usize = 64;
 
-/// Mirrors `Params` of conv2d.wgsl.
+/// The kernel, output tile (channels, pixels) and weight layout of one convolution.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Variant {
+    pub kernel: Kernel,
+    pub tile_m: usize,
+    pub tile_n: usize,
+}
+
+impl Variant {
+    /// What `family` runs for `c` with `npix` output pixels per plane.
+    pub fn pick(family: ConvFamily, c: &Conv2d, npix: usize) -> Self {
+        match family {
+            ConvFamily::Tiled => Variant { kernel: Kernel::Conv2d, tile_m: TILE, tile_n: TILE },
+            ConvFamily::Register if c.k == 1 && c.s == 1 && c.p == 0 && npix.is_multiple_of(4) => {
+                Variant { kernel: Kernel::Conv1x1, tile_m: 8, tile_n: 8 }
+            }
+            ConvFamily::Register if c.k == 3 && (c.s == 1 || c.s == 2) => {
+                let kernel = if c.s == 1 { Kernel::Conv3x3S1 } else { Kernel::Conv3x3S2 };
+                Variant { kernel, tile_m: 8, tile_n: 8 }
+            }
+            ConvFamily::Register => Variant { kernel: Kernel::Conv2dReg, tile_m: 8, tile_n: 8 },
+        }
+    }
+
+    /// Output-pixel tiles of a `oh x ow` plane: `conv2d_reg` tiles each row separately.
+    fn pixel_tiles(self, oh: usize, ow: usize) -> usize {
+        match self.kernel {
+            Kernel::Conv2dReg | Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => oh * ow.div_ceil(self.tile_n),
+            _ => (oh * ow).div_ceil(self.tile_n),
+        }
+    }
+
+    /// Workgroups for `tiles` output tiles.
+    fn groups(self, tiles: usize) -> usize {
+        match self.kernel {
+            Kernel::Conv2d => tiles,
+            _ => tiles.div_ceil(REG_WG),
+        }
+    }
+}
+
+/// Mirrors `Params` of conv_epilogue.wgsl (shared by every variant).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ConvParams {
@@ -37,7 +82,9 @@ pub struct ConvParams {
     /// Channels of the tensor written and the first channel of this convolution's slice of it.
     pub c_out: u32,
     pub c_off: u32,
-    pub pad: [u32; 2],
+    /// Row length of the transposed weights (register variants): c2 rounded up to 8.
+    pub wt_stride: u32,
+    pub pad: u32,
 }
 
 /// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).
@@ -53,8 +100,13 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
         Some(false) => 2,
     };
     let out = rec.tensor(shapes::conv_out(c, &s))?;
-    let (weight, bias) = rec.weights.conv(rec.ctx, c)?;
-    let (tiles_n, tiles_m) = ((oh * ow).div_ceil(TILE), c.c2.div_ceil(TILE));
+    let v = Variant::pick(rec.conv_family(), c, oh * ow);
+    let wt_stride = c.c2.next_multiple_of(8);
+    let (weight, bias) = match v.kernel {
+        Kernel::Conv2d => rec.weights.conv(rec.ctx, c)?,
+        _ => rec.weights.conv_transposed(rec.ctx, c, wt_stride)?,
+    };
+    let (tiles_n, tiles_m) = (v.pixel_tiles(oh, ow), c.c2.div_ceil(v.tile_m));
     let total = tiles_n * tiles_m * n;
     let d = epi.dropout;
     let params = ConvParams {
@@ -80,12 +132,14 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
         total: total as u32,
         c_out: c.c2 as u32,
         c_off: 0,
-        pad: [0; 2],
+        wt_stride: wt_stride as u32,
+        pad: 0,
     };
     let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
     let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
     let sliceable = Sliceable { out_binding: OUT_BINDING, encode };
-    rec.step_sliceable(Kernel::Conv2d, c.name.clone(), bytemuck::bytes_of(&params).to_vec(), &binds, total as u32, sliceable)?;
+    let groups = v.groups(total) as u32;
+    rec.step_sliceable(v.kernel, c.name.clone(), bytemuck::bytes_of(&params).to_vec(), &binds, groups, sliceable)?;
     Ok(out)
 }

@@ -6,6 +6,33 @@
 //! holds the workgroup size ([`WG`], the same constant the launchers divide by), the flat index
 //! over a folded grid and the tail guard.
 
+/// The two designs of the convolution kernels. Discrete GPUs favour workgroup-memory tiles;
+/// CPU-like adapters (lavapipe, WARP) favour register tiles with no workgroup memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ConvFamily {
+    /// `conv2d.wgsl`: 64 x 64 tiles staged in workgroup memory.
+    Tiled,
+    /// `conv3x3.wgsl` for 3x3 shapes of stride 1 or 2, `conv2d_reg.wgsl` (8 channels x 8 pixels of
+    /// a row per invocation) for other shapes and, for 1x1 stride-1 shapes whose planes hold a
+    /// multiple of 4 pixels, `conv1x1.wgsl` (8 x 8 with vec4 loads).
+    Register,
+}
+
+impl ConvFamily {
+    pub const ALL: [ConvFamily; 2] = [ConvFamily::Tiled, ConvFamily::Register];
+
+    /// `UTM_CONV=tiled|register` when set, else register tiles on CPU-like adapters and workgroup
+    /// tiles on GPUs (measured: BENCHMARKS.md).
+    pub fn for_adapter(device_type: wgpu::DeviceType) -> Self {
+        match std::env::var("UTM_CONV").as_deref() {
+            Ok("tiled") => ConvFamily::Tiled,
+            Ok("register") => ConvFamily::Register,
+            _ if device_type == wgpu::DeviceType::Cpu => ConvFamily::Register,
+            _ => ConvFamily::Tiled,
+        }
+    }
+}
+
 /// Invocations per workgroup of the one-invocation-per-element kernels.
 pub const WG: u32 = 64;
 
@@ -28,7 +55,16 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 /// A compute kernel; each has one shader file and one launcher in `src/gpu/`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
+    /// Convolution, workgroup-memory tiles (64 x 64 per workgroup).
     Conv2d,
+    /// Convolution, register tiles (8 channels x 8 pixels of a row per invocation).
+    Conv2dReg,
+    /// 1x1 convolution as a GEMM, register tiles with vec4 loads (8 x 8 per invocation).
+    Conv1x1,
+    /// 3x3 stride-1 convolution, register tiles reusing each loaded input row (8 x 8 per invocation).
+    Conv3x3S1,
+    /// The same kernel at stride 2.
+    Conv3x3S2,
     Eltwise,
     CopyChannels,
     MaxPool,
@@ -43,10 +79,16 @@ pub enum Kernel {
 }
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
+/// Composed before every convolution variant: shared parameters, bindings and the fused epilogue.
+const CONV_EPILOGUE: &str = include_str!("../../shaders/conv_epilogue.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 11] = [
+    pub const ALL: [Kernel; 15] = [
         Kernel::Conv2d,
+        Kernel::Conv2dReg,
+        Kernel::Conv1x1,
+        Kernel::Conv3x3S1,
+        Kernel::Conv3x3S2,
         Kernel::Eltwise,
         Kernel::CopyChannels,
         Kernel::MaxPool,
@@ -62,6 +104,10 @@ impl Kernel {
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Conv2d => "conv2d",
+            Kernel::Conv2dReg => "conv2d_reg",
+            Kernel::Conv1x1 => "conv1x1",
+            Kernel::Conv3x3S1 => "conv3x3_s1",
+            Kernel::Conv3x3S2 => "conv3x3_s2",
             Kernel::Eltwise => "eltwise",
             Kernel::CopyChannels => "copy_channels",
             Kernel::MaxPool => "maxpool",
@@ -78,6 +124,9 @@ impl Kernel {
     fn body(self) -> &'static str {
         match self {
             Kernel::Conv2d => include_str!("../../shaders/conv2d.wgsl"),
+            Kernel::Conv2dReg => include_str!("../../shaders/conv2d_reg.wgsl"),
+            Kernel::Conv1x1 => include_str!("../../shaders/conv1x1.wgsl"),
+            Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => include_str!("../../shaders/conv3x3.wgsl"),
             Kernel::Eltwise => include_str!("../../shaders/eltwise.wgsl"),
             Kernel::CopyChannels => include_str!("../../shaders/copy_channels.wgsl"),
             Kernel::MaxPool => include_str!("../../shaders/maxpool.wgsl"),
@@ -97,9 +146,16 @@ impl Kernel {
         matches!(self, Eltwise | CopyChannels | MaxPool | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
     }
 
-    /// The composed WGSL source: common helpers, the kernel, and for element kernels the entry point.
+    /// The composed WGSL source: common helpers, the convolution epilogue for convolutions, the
+    /// kernel, and for element kernels the generated entry point.
     pub fn source(self) -> String {
         let entry = if self.is_elementwise() { element_entry() } else { String::new() };
-        format!("{COMMON}\n{}\n{entry}", self.body())
+        let conv = match self {
+            Kernel::Conv2d | Kernel::Conv2dReg | Kernel::Conv1x1 => CONV_EPILOGUE.to_string(),
+            Kernel::Conv3x3S1 => format!("{CONV_EPILOGUE}\nconst S: u32 = 1u;\n"),
+            Kernel::Conv3x3S2 => format!("{CONV_EPILOGUE}\nconst S: u32 = 2u;\n"),
+            _ => String::new(),
+        };
+        format!("{COMMON}\n{conv}\n{}\n{entry}", self.body())
     }
 }

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::detect;
+use crate::gpu::kernels::ConvFamily;
 use crate::gpu::recorder::run::{encode_steps, floats, map_all, staging};
 use crate::gpu::recorder::finish::Step;
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
@@ -24,6 +25,8 @@ pub struct PlanRequest {
     pub maps: bool,
     /// Outputs of these layers (tests).
     pub layers: Vec<usize>,
+    /// Force a convolution design (tests, benchmarks); `None`: the adapter's.
+    pub conv: Option<ConvFamily>,
 }
 
 /// Host copies of what a frame produced.
@@ -100,6 +103,7 @@ impl Plan {
 
     fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         let mut rec = Recorder::with_weights(ctx, weights.clone())?;
+        rec.conv_family = req.conv;
         let input = rec.tensor(vec![1, model.config.ch, h, w])?;
         rec.input = Some(input.clone());
         let out = model.forward_from(&mut rec, input.clone(), opts)?;

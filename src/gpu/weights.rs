@@ -13,6 +13,8 @@ use crate::gpu::context::GpuContext;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Part {
     ConvWeight(ConvId),
+    /// Transposed (kdim, stride) with the output channels padded to `stride` by zeros.
+    ConvWeightT(ConvId),
     ConvBias(ConvId),
     Anchors,
 }
@@ -52,32 +54,53 @@ impl GpuWeights {
         }
     }
 
-    fn get(&self, ctx: &GpuContext, part: Part, label: &str, data: &[f32]) -> Result<Arc<wgpu::Buffer>> {
+    /// The buffer of `part` (`len` floats), made from `data()` the first time.
+    fn get<D: AsRef<[f32]>>(&self, ctx: &GpuContext, part: Part, label: &str, len: usize, data: impl FnOnce() -> D) -> Result<Arc<wgpu::Buffer>> {
         if self.0.model.is_none() {
-            return Ok(Arc::new(ctx.upload_f32(label, data)?));
+            return Ok(Arc::new(ctx.upload_f32(label, data().as_ref())?));
         }
         let mut bufs = self.0.bufs.lock().map_err(|_| UtmError::Gpu("weight store poisoned".into()))?;
         if let Some(b) = bufs.get(&part) {
-            if b.size() != (4 * data.len() as u64).max(4).next_multiple_of(4) {
+            if b.size() != (4 * len as u64).max(4).next_multiple_of(4) {
                 return Err(UtmError::Gpu(format!("{label}: weights of another size are stored under {part:?}")));
             }
             return Ok(b.clone());
         }
-        let b = Arc::new(ctx.upload_f32(label, data)?);
+        let b = Arc::new(ctx.upload_f32(label, data().as_ref())?);
         bufs.insert(part, b.clone());
         Ok(b)
     }
 
     /// The folded weights (c2, c1, k, k) and bias (c2) of `c`.
     pub fn conv(&self, ctx: &GpuContext, c: &Conv2d) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
-        let w = self.get(ctx, Part::ConvWeight(c.id), &format!("{}.weight", c.name), &c.weight)?;
-        let b = self.get(ctx, Part::ConvBias(c.id), &format!("{}.bias", c.name), &c.bias)?;
-        Ok((w, b))
+        let w = self.get(ctx, Part::ConvWeight(c.id), &format!("{}.weight", c.name), c.weight.len(), || &c.weight)?;
+        Ok((w, self.bias(ctx, c)?))
+    }
+
+    fn bias(&self, ctx: &GpuContext, c: &Conv2d) -> Result<Arc<wgpu::Buffer>> {
+        self.get(ctx, Part::ConvBias(c.id), &format!("{}.bias", c.name), c.bias.len(), || &c.bias)
+    }
+
+    /// The folded weights transposed to (c1 * k * k, stride), output channels padded with zeros to
+    /// `stride` (a multiple of 8), and the bias: what the register-tiled kernels read as vec4.
+    pub fn conv_transposed(&self, ctx: &GpuContext, c: &Conv2d, stride: usize) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
+        let kdim = c.c1 * c.k * c.k;
+        let transposed = || {
+            let mut t = vec![0.0f32; kdim * stride];
+            for m in 0..c.c2 {
+                for k in 0..kdim {
+                    t[k * stride + m] = c.weight[m * kdim + k];
+                }
+            }
+            t
+        };
+        let w = self.get(ctx, Part::ConvWeightT(c.id), &format!("{}.weight (transposed)", c.name), kdim * stride, transposed)?;
+        Ok((w, self.bias(ctx, c)?))
     }
 
     /// The Detect anchors (nl, na, 2).
     pub fn anchors(&self, ctx: &GpuContext, spec: &DecodeSpec) -> Result<Arc<wgpu::Buffer>> {
-        self.get(ctx, Part::Anchors, "detect.anchors", &spec.anchors)
+        self.get(ctx, Part::Anchors, "detect.anchors", spec.anchors.len(), || &spec.anchors)
     }
 
     /// Bytes held on the device.

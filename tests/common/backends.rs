@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 use utm::backend::cpu::Cpu;
+use utm::gpu::kernels::ConvFamily;
 use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, Model, UtmMaps};
 use utm::Tensor;
@@ -15,7 +16,8 @@ use super::Tol;
 /// Where a suite test runs.
 pub enum Runner {
     Cpu(Cpu),
-    Gpu(Box<GpuContext>),
+    /// A GPU plan with one convolution design: every variant a plan can pick is run by the suite.
+    Gpu(std::rc::Rc<GpuContext>, ConvFamily),
 }
 
 /// What a forward gives back on the host.
@@ -28,18 +30,20 @@ pub struct HostOutput {
     pub candidates: Option<Vec<f32>>,
 }
 
-/// The CPU reference, then the GPU when there is one.
+/// The CPU reference, then the GPU with each convolution design when there is one.
 pub fn runners() -> Vec<Runner> {
     let mut v = vec![Runner::Cpu(Cpu::default())];
-    v.extend(gpu().map(|g| Runner::Gpu(Box::new(g))));
+    if let Some(ctx) = gpu().map(std::rc::Rc::new) {
+        v.extend(ConvFamily::ALL.map(|f| Runner::Gpu(ctx.clone(), f)));
+    }
     v
 }
 
 impl Runner {
-    pub fn name(&self) -> &'static str {
+    pub fn name(&self) -> String {
         match self {
-            Runner::Cpu(_) => "cpu",
-            Runner::Gpu(_) => "gpu",
+            Runner::Cpu(_) => "cpu".into(),
+            Runner::Gpu(_, f) => format!("gpu {f:?}"),
         }
     }
 
@@ -48,7 +52,7 @@ impl Runner {
     pub fn vs_cpu(&self) -> Tol {
         match self {
             Runner::Cpu(_) => super::CLOSE,
-            Runner::Gpu(_) => super::GPU_NET,
+            Runner::Gpu(..) => super::GPU_NET,
         }
     }
 
@@ -60,9 +64,9 @@ impl Runner {
                 let picked = layers.iter().map(|&l| (l, out.layers[l].clone().unwrap())).collect();
                 HostOutput { raw: out.raw, maps: out.maps, layers: picked, candidates: None }
             }
-            Runner::Gpu(ctx) => {
+            Runner::Gpu(ctx, family) => {
                 let (h, w) = (input.shape()[2], input.shape()[3]);
-                let req = PlanRequest { raw: true, maps: model.utm.is_some(), layers: layers.to_vec() };
+                let req = PlanRequest { raw: true, maps: model.utm.is_some(), layers: layers.to_vec(), conv: Some(*family) };
                 let weights = GpuWeights::for_model(model.uid);
                 let plan = Plan::build(ctx, model, &weights, h, w, opts, &req).unwrap();
                 let seed = opts.mc.map_or(0, |m| m.seed);

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use crate::backend::shapes;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
-use crate::gpu::kernels::Kernel;
+use crate::gpu::kernels::{ConvFamily, Kernel};
 use crate::gpu::weights::GpuWeights;
 use crate::tensor::Tensor;
 
@@ -115,6 +115,8 @@ pub struct Recorder<'a> {
     /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
     pub dummy: Arc<wgpu::Buffer>,
     pub(crate) input: Option<GpuTensor>,
+    /// The convolution design this recording uses (by default the adapter's, [`ConvFamily::for_adapter`]).
+    pub conv_family: Option<ConvFamily>,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -142,7 +144,7 @@ impl<'a> Recorder<'a> {
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, fixed) = (Vec::new(), Vec::new(), Vec::new(), HashMap::new());
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv_family: None })
     }
 
     /// A new activation tensor of `shape` (its buffer comes at the end of recording).
@@ -206,6 +208,11 @@ impl<'a> Recorder<'a> {
     /// the tests compare with each shader's declarations.
     pub fn step_layouts(&self) -> Vec<(Kernel, usize, usize)> {
         self.pending.iter().map(|p| (p.kernel, p.params.len(), p.binds.len())).collect()
+    }
+
+    /// The convolution design of this recording.
+    pub fn conv_family(&self) -> ConvFamily {
+        self.conv_family.unwrap_or_else(|| ConvFamily::for_adapter(self.ctx.info.device_type))
     }
 
     /// The network input, once the model has uploaded it.

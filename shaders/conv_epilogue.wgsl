@@ -1,0 +1,77 @@
+// conv_epilogue.wgsl: composed before every convolution kernel (src/gpu/kernels.rs). It declares
+// the parameters and the bindings all variants share (frame, bias, residual, output) and the fused
+// epilogue of one output value: inverted dropout from the counter hash (before the bias), the folded
+// bias, SiLU, the residual, and the store into a channel slice [c_off, c_off + c2) of a tensor with
+// c_out channels (a Concat written in place). Each variant declares its own `xs` and `weight`.
+
+struct Params {
+    c1: u32, h: u32, w: u32, c2: u32,
+    oh: u32, ow: u32, k: u32, s: u32,
+    p: u32, n_in: u32, passes: u32, act: u32,
+    residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
+    scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
+    c_out: u32, c_off: u32, wt_stride: u32, pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<uniform> frame: Frame;
+@group(0) @binding(4) var<storage, read> bias: array<f32>;
+@group(0) @binding(5) var<storage, read> res: array<f32>;
+@group(0) @binding(6) var<storage, read_write> ys: array<f32>;
+
+// The passes an accumulation of input batch item `b` feeds: all of them for a shared (batch-1)
+// input, else pass b alone.
+fn pass_range(b: u32) -> vec2<u32> {
+    if (params.n_in == 1u) {
+        return vec2<u32>(0u, params.passes);
+    }
+    return vec2<u32>(b, b + 1u);
+}
+
+// Output channel m, pixel n of pass `pass_i` (dropout stream `key`) from its accumulation.
+fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
+    let npix = params.oh * params.ow;
+    let e = m * npix + n;
+    var v = acc;
+    if (params.dropout != 0u) {
+        v = select(0.0, v * params.scale, keep(key, e, params.threshold));
+    }
+    v += bias[m];
+    if (params.act != 0u) {
+        v = silu(v);
+    }
+    if (params.residual == 1u) {
+        v += res[e];
+    } else if (params.residual == 2u) {
+        v += res[pass_i * params.c2 * npix + e];
+    }
+    ys[(pass_i * params.c_out + params.c_off + m) * npix + n] = v;
+}
+
+// Four outputs of channel m at pixels n0..n0 + 4 (those inside the plane and the channel range).
+// Kernels pass their accumulators with constant indices, so that the accumulators stay in registers.
+fn store4(key: u32, pass_i: u32, m: u32, n0: u32, v: vec4<f32>, n_end: u32) {
+    if (m >= params.c2) {
+        return;
+    }
+    for (var j = 0u; j < 4u; j++) {
+        if (n0 + j < n_end) {
+            store(key, pass_i, m, n0 + j, v[j]);
+        }
+    }
+}
+
+// Channels m0..m0 + 8 of pixel n (lo: channels m0..m0 + 4, hi: the next four), when n < n_end.
+fn store8(key: u32, pass_i: u32, m0: u32, n: u32, lo: vec4<f32>, hi: vec4<f32>, n_end: u32) {
+    if (n >= n_end) {
+        return;
+    }
+    for (var i = 0u; i < 4u; i++) {
+        if (m0 + i < params.c2) {
+            store(key, pass_i, m0 + i, n, lo[i]);
+        }
+        if (m0 + 4u + i < params.c2) {
+            store(key, pass_i, m0 + 4u + i, n, hi[i]);
+        }
+    }
+}
