@@ -31,7 +31,8 @@ pub enum Device {
     /// A GPU through wgpu (an error where none is available).
     Gpu,
     /// A hardware GPU when one is available, else the CPU reference (a software adapter such as
-    /// lavapipe is slower than the CPU reference, so `auto` does not pick it).
+    /// lavapipe shares the CPU's cores, and whether it beats the CPU reference depends on the
+    /// machine, so `auto` does not pick it).
     Auto,
 }
 
@@ -211,7 +212,7 @@ impl Detector {
         let (engine, notice) = match device {
             Device::Cpu => (Engine::Cpu(Cpu::default()), None),
             Device::Gpu => (gpu(GpuContext::new()?), None),
-            // A software adapter (lavapipe, WARP) is slower than the CPU reference: auto skips it.
+            // A software adapter (lavapipe, WARP) shares the CPU's cores: auto leaves it to --device gpu.
             Device::Auto => match GpuContext::new() {
                 Ok(ctx) if ctx.info.device_type == wgpu::DeviceType::Cpu => {
                     let note = format!("only a software GPU adapter ({}) was found; running on the CPU reference (--device gpu forces it)", ctx.info.name);
