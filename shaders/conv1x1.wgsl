@@ -8,16 +8,17 @@
 @group(0) @binding(2) var<storage, read> xs: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> wt: array<vec4<f32>>;
 
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(REG_WG, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) li: u32) {
-    let t = group_index(wid, nwg) * 64u + li;
+    let t = group_index(wid, nwg) * REG_WG + li;
     if (t >= params.total) {
         return;
     }
-    let tn = t % params.tiles_n;
-    let tm = (t / params.tiles_n) % params.tiles_m;
-    let b = t / (params.tiles_n * params.tiles_m);
+    let g = tile_of(t);
+    let tn = g.x;
+    let tm = g.y;
+    let b = g.z;
     let npix = params.oh * params.ow;
     let np4 = npix / 4u;
     // The second vec4 of the last tile may lie past the plane: it reads the first one again.

@@ -37,9 +37,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (g >= params.total) {
         return;
     }
-    let tn = g % params.tiles_n;
-    let tm = (g / params.tiles_n) % params.tiles_m;
-    let b = g / (params.tiles_n * params.tiles_m);
+    let tile = tile_of(g);
+    let tn = tile.x;
+    let tm = tile.y;
+    let b = tile.z;
     let kdim = params.c1 * params.k * params.k;
     let npix = params.oh * params.ow;
     let t = lid.y * 16u + lid.x;

@@ -5,29 +5,23 @@
 // windows cover once (zero outside the image) and reuses them for the three kernel columns; per
 // kernel column it loads the 8 weights as two vec4 from the transposed weights wt[k][m] and does 16
 // vec4 multiply-adds. The loops over kernel columns and pixels are written out, so that every
-// accumulator index is a constant and the accumulators stay in registers. The epilogue is
-// conv_epilogue.wgsl's.
-
-@group(0) @binding(2) var<storage, read> xs: array<f32>;
-@group(0) @binding(3) var<storage, read> wt: array<vec4<f32>>;
+// accumulator index is a constant and the accumulators stay in registers. Bindings, tile placement
+// and the epilogue are conv_rows.wgsl's.
 
 const SPAN: u32 = 7u * S + 3u;
 
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(REG_WG, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) li: u32) {
-    let t = group_index(wid, nwg) * 64u + li;
+    let t = group_index(wid, nwg) * REG_WG + li;
     if (t >= params.total) {
         return;
     }
-    let tn = t % params.tiles_n;
-    let tm = (t / params.tiles_n) % params.tiles_m;
-    let b = t / (params.tiles_n * params.tiles_m);
-    let per_row = (params.ow + 7u) / 8u;
-    let oy = tn / per_row;
-    let ox0 = (tn - oy * per_row) * 8u;
-    let iy0 = i32(oy * S) - i32(params.p);
-    let ix0 = i32(ox0 * S) - i32(params.p);
+    let tile = row_tile(t);
+    let tm = tile.tm;
+    let b = tile.b;
+    let iy0 = i32(tile.oy * S) - i32(params.p);
+    let ix0 = i32(tile.ox0 * S) - i32(params.p);
     var lo: array<vec4<f32>, 8>;
     var hi: array<vec4<f32>, 8>;
     var xr: array<f32, SPAN>;
@@ -42,8 +36,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
             let row = x_ci + u32(iy) * params.w;
             for (var q = 0u; q < SPAN; q++) {
-                let ix = ix0 + i32(q);
-                xr[q] = select(0.0, xs[row + u32(max(ix, 0))], ix >= 0 && ix < i32(params.w));
+                xr[q] = row_value(row, ix0 + i32(q));
             }
             let k_row = (ci * 3u + ky) * 3u;
             let wa0 = wt[(k_row + 0u) * ws4 + 2u * tm];
@@ -78,19 +71,5 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             lo[7] += wa2 * xr[7u * S + 2u]; hi[7] += wb2 * xr[7u * S + 2u];
         }
     }
-    let passes = pass_range(b);
-    let m0 = tm * 8u;
-    let n0 = oy * params.ow + ox0;
-    let n_end = oy * params.ow + params.ow;
-    for (var pass_i = passes.x; pass_i < passes.y; pass_i++) {
-        let key = stream_key(frame.seed, pass_i, params.branch_conv);
-        store8(key, pass_i, m0, n0 + 0u, lo[0], hi[0], n_end);
-        store8(key, pass_i, m0, n0 + 1u, lo[1], hi[1], n_end);
-        store8(key, pass_i, m0, n0 + 2u, lo[2], hi[2], n_end);
-        store8(key, pass_i, m0, n0 + 3u, lo[3], hi[3], n_end);
-        store8(key, pass_i, m0, n0 + 4u, lo[4], hi[4], n_end);
-        store8(key, pass_i, m0, n0 + 5u, lo[5], hi[5], n_end);
-        store8(key, pass_i, m0, n0 + 6u, lo[6], hi[6], n_end);
-        store8(key, pass_i, m0, n0 + 7u, lo[7], hi[7], n_end);
-    }
+    store_row(tile, lo, hi);
 }

@@ -19,6 +19,12 @@ struct Params {
 @group(0) @binding(5) var<storage, read> res: array<f32>;
 @group(0) @binding(6) var<storage, read_write> ys: array<f32>;
 
+// Output tile `t` of a convolution's grid, pixel tiles fastest, then channel tiles, then input
+// batch items: (tn, tm, b).
+fn tile_of(t: u32) -> vec3<u32> {
+    return vec3<u32>(t % params.tiles_n, (t / params.tiles_n) % params.tiles_m, t / (params.tiles_n * params.tiles_m));
+}
+
 // The passes an accumulation of input batch item `b` feeds: all of them for a shared (batch-1)
 // input, else pass b alone.
 fn pass_range(b: u32) -> vec2<u32> {

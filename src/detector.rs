@@ -193,6 +193,9 @@ pub struct Detector {
     notice: Option<String>,
     /// Bytes of working memory a CPU frame may take (checked before anything is allocated).
     memory_budget: u64,
+    /// The last CPU input (h, w, MC passes) found to fit the budget: a stream of frames of one size
+    /// is counted once, not every frame.
+    fits_budget: Option<(usize, usize, Option<usize>)>,
 }
 
 impl Detector {
@@ -222,7 +225,7 @@ impl Detector {
                 Err(e) => (Engine::Cpu(Cpu::default()), Some(format!("{e}; running on the CPU reference"))),
             },
         };
-        Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()? })
+        Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()?, fits_budget: None })
     }
 
     pub fn model(&self) -> &Model {
@@ -268,6 +271,7 @@ impl Detector {
 
     pub fn set_memory_budget(&mut self, bytes: u64) {
         self.memory_budget = bytes;
+        self.fits_budget = None;
     }
 
     /// A warning when `size` is not the size this checkpoint was trained at and its fusion rule
@@ -290,7 +294,7 @@ impl Detector {
     }
 
     /// Check a frame's size and working memory before anything is allocated for it.
-    fn check_request(&self, frame: &Frame, size: u32, params: &DetectParams) -> Result<()> {
+    fn check_request(&mut self, frame: &Frame, size: u32, params: &DetectParams) -> Result<()> {
         let stride = self.model.max_stride() as u32;
         if matches!(frame, Frame::Picture(_)) && !(stride..=MAX_SIZE).contains(&size) {
             return Err(UtmError::Input(format!("size {size} is outside {stride}..={MAX_SIZE} (the model's stride to the largest size utm accepts)")));
@@ -299,6 +303,10 @@ impl Detector {
             return Ok(()); // a GPU plan checks its tensors against the device's limits when it is built
         }
         let (h, w) = frame.input_hw(size, stride);
+        let key = (h, w, params.mc.map(|m| m.samples));
+        if self.fits_budget == Some(key) {
+            return Ok(());
+        }
         let cost = self.model.frame_cost(h, w, &ForwardOptions { mc: params.mc })?;
         if cost.activation_bytes > self.memory_budget {
             let passes = params.mc.map_or(String::new(), |m| format!(" with {} MC passes", m.samples));
@@ -308,6 +316,7 @@ impl Detector {
                 self.memory_budget as f64 / 1e9
             )));
         }
+        self.fits_budget = Some(key);
         Ok(())
     }
 

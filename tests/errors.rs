@@ -100,10 +100,7 @@ fn f16_and_bf16_weights_load() {
 }
 
 fn with_meta(edit: impl Fn(&mut std::collections::HashMap<String, String>)) -> Result<Model, UtmError> {
-    let mut meta = utm_meta(2, "vanilla_addition");
-    edit(&mut meta);
-    let tensors = Checkpoint::from_bytes(&tiny_utm("vanilla_addition", 1)).unwrap().tensors();
-    let bytes = utm::checkpoint::serialize(&tensors, Some(meta)).unwrap();
+    let bytes = tiny_utm_with_meta("vanilla_addition", 1, edit);
     Model::load(&Checkpoint::from_bytes(&bytes).unwrap())
 }
 
@@ -272,10 +269,10 @@ fn damaged_frames_and_oversized_requests_fail_cleanly() {
     std::fs::create_dir_all(&dir).unwrap();
     let p = |p: &std::path::Path| p.display().to_string();
     let ckpt = dir.join("tiny.safetensors");
-    let tensors = Checkpoint::from_bytes(&tiny_utm("spatial_variance_self_guidence", 3)).unwrap().tensors();
-    let mut meta = utm_meta(2, "spatial_variance_self_guidence");
-    meta.insert("imgsz".into(), "128".into());
-    std::fs::write(&ckpt, utm::checkpoint::serialize(&tensors, Some(meta)).unwrap()).unwrap();
+    let bytes = tiny_utm_with_meta("spatial_variance_self_guidence", 3, |m| {
+        m.insert("imgsz".into(), "128".into());
+    });
+    std::fs::write(&ckpt, bytes).unwrap();
     let img = image::RgbImage::from_fn(160, 128, |x, y| image::Rgb([(x * 7 % 251) as u8, (y * 13 % 251) as u8, ((x + y) % 251) as u8]));
     let (jpg, png) = (dir.join("frame.jpg"), dir.join("frame.png"));
     img.save(&jpg).unwrap();

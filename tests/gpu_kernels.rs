@@ -67,7 +67,7 @@ fn conv_matches_cpu_on_odd_shapes() {
             let xs = values(&[n, c1, h, w], j as u32);
             let c = conv(c1, c2, k, s, p, 10 + j as u32);
             let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv_family = Some(family);
+            rec.conv_family = family;
             let gx = rec.constant("x", &xs).unwrap();
             let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
             let kernel = rec.step_layouts()[0].0;
@@ -89,7 +89,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
         let r = values(&[res_n, 5, h, w], 2);
         let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
         let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv_family = Some(family);
+        rec.conv_family = family;
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
         let gy = rec.conv(&gx, c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
         let kernel = rec.step_layouts()[0].0;
@@ -203,7 +203,7 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
     for (name, family) in utm::model::Fusion::NAMES.into_iter().flat_map(|n| ConvFamily::ALL.map(|f| (n, f))) {
         let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm(name, 1)).unwrap()).unwrap();
         let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv_family = Some(family);
+        rec.conv_family = family;
         let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 2, seed: 1 }) };
         let out = model.forward(&mut rec, &Tensor::zeros(vec![1, 3, 64, 64]), &mc).unwrap();
         let count = rec.tensor(vec![1]).unwrap();

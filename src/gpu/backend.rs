@@ -15,9 +15,7 @@ impl Backend for Recorder<'_> {
     }
 
     fn upload(&mut self, xs: &Tensor) -> Result<GpuTensor> {
-        let t = self.tensor(xs.shape().to_vec())?;
-        self.input = Some(t.clone());
-        Ok(t)
+        self.input_tensor(xs.shape().to_vec())
     }
 
     fn conv(&mut self, xs: &GpuTensor, c: &Conv2d, epi: Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {

@@ -5,14 +5,12 @@
 
 use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::Result;
-use crate::gpu::kernels::{ConvFamily, Kernel};
+use crate::gpu::kernels::{ConvFamily, Kernel, REG_WG};
 use crate::gpu::recorder::{Bind, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
 /// Output tile of one workgroup of `conv2d.wgsl`: 64 output channels by 64 output pixels.
 pub const TILE: usize = 64;
-/// Invocations per workgroup of the register-tiled kernels.
-const REG_WG: usize = 64;
 
 /// The kernel, output tile (channels, pixels) and weight layout of one convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,7 +48,7 @@ impl Variant {
     fn groups(self, tiles: usize) -> usize {
         match self.kernel {
             Kernel::Conv2d => tiles,
-            _ => tiles.div_ceil(REG_WG),
+            _ => tiles.div_ceil(REG_WG as usize),
         }
     }
 }
@@ -100,7 +98,7 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
         Some(false) => 2,
     };
     let out = rec.tensor(shapes::conv_out(c, &s))?;
-    let v = Variant::pick(rec.conv_family(), c, oh * ow);
+    let v = Variant::pick(rec.conv_family, c, oh * ow);
     let wt_stride = c.c2.next_multiple_of(8);
     let (weight, bias) = match v.kernel {
         Kernel::Conv2d => rec.weights.conv(rec.ctx, c)?,

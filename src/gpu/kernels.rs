@@ -81,6 +81,12 @@ pub enum Kernel {
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
 /// Composed before every convolution variant: shared parameters, bindings and the fused epilogue.
 const CONV_EPILOGUE: &str = include_str!("../../shaders/conv_epilogue.wgsl");
+/// Composed after it before the row-tiled register kernels (conv2d_reg, conv3x3).
+const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
+
+/// Invocations per workgroup of the register-tiled convolutions (composed into their source as
+/// `REG_WG`; the launcher divides by it).
+pub const REG_WG: u32 = 64;
 
 impl Kernel {
     pub const ALL: [Kernel; 15] = [
@@ -150,10 +156,13 @@ impl Kernel {
     /// kernel, and for element kernels the generated entry point.
     pub fn source(self) -> String {
         let entry = if self.is_elementwise() { element_entry() } else { String::new() };
+        let reg = format!("{CONV_EPILOGUE}\nconst REG_WG: u32 = {REG_WG}u;\n");
         let conv = match self {
-            Kernel::Conv2d | Kernel::Conv2dReg | Kernel::Conv1x1 => CONV_EPILOGUE.to_string(),
-            Kernel::Conv3x3S1 => format!("{CONV_EPILOGUE}\nconst S: u32 = 1u;\n"),
-            Kernel::Conv3x3S2 => format!("{CONV_EPILOGUE}\nconst S: u32 = 2u;\n"),
+            Kernel::Conv2d => CONV_EPILOGUE.to_string(),
+            Kernel::Conv1x1 => reg,
+            Kernel::Conv2dReg => format!("{reg}{CONV_ROWS}"),
+            Kernel::Conv3x3S1 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 1u;\n"),
+            Kernel::Conv3x3S2 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 2u;\n"),
             _ => String::new(),
         };
         format!("{COMMON}\n{conv}\n{}\n{entry}", self.body())

@@ -103,9 +103,10 @@ impl Plan {
 
     fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         let mut rec = Recorder::with_weights(ctx, weights.clone())?;
-        rec.conv_family = req.conv;
-        let input = rec.tensor(vec![1, model.config.ch, h, w])?;
-        rec.input = Some(input.clone());
+        if let Some(f) = req.conv {
+            rec.conv_family = f;
+        }
+        let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
         let out = model.forward_from(&mut rec, input.clone(), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
         let count = rec.tensor(vec![1])?;

@@ -41,11 +41,6 @@ impl GpuWeights {
         GpuWeights(Arc::new(Inner { model: None, bufs: Mutex::new(HashMap::new()) }))
     }
 
-    /// The model these weights belong to.
-    pub fn model(&self) -> Option<u64> {
-        self.0.model
-    }
-
     /// An error unless these are the weights of the model with `uid`.
     pub fn check_owner(&self, uid: u64) -> Result<()> {
         match self.0.model {
@@ -101,10 +96,5 @@ impl GpuWeights {
     /// The Detect anchors (nl, na, 2).
     pub fn anchors(&self, ctx: &GpuContext, spec: &DecodeSpec) -> Result<Arc<wgpu::Buffer>> {
         self.get(ctx, Part::Anchors, "detect.anchors", spec.anchors.len(), || &spec.anchors)
-    }
-
-    /// Bytes held on the device.
-    pub fn bytes(&self) -> u64 {
-        self.0.bufs.lock().map_or(0, |b| b.values().map(|b| b.size()).sum())
     }
 }

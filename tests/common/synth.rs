@@ -31,6 +31,14 @@ pub fn tiny_utm(fusion: &str, seed: u64) -> Vec<u8> {
     utm::synthetic::random_checkpoint(utm_meta(2, fusion), Some(5), seed).unwrap()
 }
 
+/// A tiny UTM checkpoint with `fusion` whose metadata `edit` has changed (the tensors unchanged).
+pub fn tiny_utm_with_meta(fusion: &str, seed: u64, edit: impl FnOnce(&mut HashMap<String, String>)) -> Vec<u8> {
+    let mut meta = utm_meta(2, fusion);
+    edit(&mut meta);
+    let tensors = utm::checkpoint::Checkpoint::from_bytes(&tiny_utm(fusion, seed)).unwrap().tensors();
+    utm::checkpoint::serialize(&tensors, Some(meta)).unwrap()
+}
+
 pub use utm::checkpoint::RawTensor as Raw;
 
 /// Rewrite a checkpoint: `edit` may change or drop (return None) each tensor; metadata kept.

@@ -76,18 +76,18 @@ pub struct ConcatCopy {
 }
 
 /// One recorded dispatch whose tensor buffers are not assigned yet.
-pub struct Pending {
-    pub label: String,
-    pub kernel: Kernel,
-    pub pipeline: Arc<wgpu::ComputePipeline>,
-    pub params: Vec<u8>,
-    pub binds: Vec<Bind>,
-    pub groups: (u32, u32),
-    pub sliceable: Option<Sliceable>,
+struct Pending {
+    label: String,
+    kernel: Kernel,
+    pipeline: Arc<wgpu::ComputePipeline>,
+    params: Vec<u8>,
+    binds: Vec<Bind>,
+    groups: (u32, u32),
+    sliceable: Option<Sliceable>,
     /// Set when the output goes into a Concat's slice (then `params` are re-encoded for it).
-    pub out_slice: Option<OutSlice>,
+    out_slice: Option<OutSlice>,
     /// Set when this step is a Concat's copy.
-    pub concat: Option<ConcatCopy>,
+    concat: Option<ConcatCopy>,
 }
 
 /// The per-frame uniform of `common.wgsl`.
@@ -114,9 +114,9 @@ pub struct Recorder<'a> {
     pub frame: Arc<wgpu::Buffer>,
     /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
     pub dummy: Arc<wgpu::Buffer>,
-    pub(crate) input: Option<GpuTensor>,
-    /// The convolution design this recording uses (by default the adapter's, [`ConvFamily::for_adapter`]).
-    pub conv_family: Option<ConvFamily>,
+    input: Option<GpuTensor>,
+    /// The convolution design this recording uses (at first the adapter's, [`ConvFamily::for_adapter`]).
+    pub conv_family: ConvFamily,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -144,7 +144,7 @@ impl<'a> Recorder<'a> {
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, fixed) = (Vec::new(), Vec::new(), Vec::new(), HashMap::new());
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv_family: None })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv_family: ConvFamily::for_adapter(ctx.info.device_type) })
     }
 
     /// A new activation tensor of `shape` (its buffer comes at the end of recording).
@@ -210,13 +210,10 @@ impl<'a> Recorder<'a> {
         self.pending.iter().map(|p| (p.kernel, p.params.len(), p.binds.len())).collect()
     }
 
-    /// The convolution design of this recording.
-    pub fn conv_family(&self) -> ConvFamily {
-        self.conv_family.unwrap_or_else(|| ConvFamily::for_adapter(self.ctx.info.device_type))
-    }
-
-    /// The network input, once the model has uploaded it.
-    pub fn input(&self) -> Option<&GpuTensor> {
-        self.input.as_ref()
+    /// The network input tensor of `shape` (its buffer is kept for the frame's upload).
+    pub fn input_tensor(&mut self, shape: Vec<usize>) -> Result<GpuTensor> {
+        let t = self.tensor(shape)?;
+        self.input = Some(t.clone());
+        Ok(t)
     }
 }
