@@ -1,5 +1,6 @@
 //! Warm frame latency of UTM-s (random weights, the paper's YOLOv5s width) on the CPU reference and
-//! on the GPU with each convolution design, in one run so the figures compare. Quicker than the
+//! on the GPU with each convolution design and with the tuner's picks (the plan's build time
+//! includes measuring shapes not in the cache yet), in one run so the figures compare. Quicker than the
 //! criterion benchmark, for a first look on a new adapter.
 //!
 //! `cargo run --release --example frame_time -- [WxH] [T] [frames]` (default 640x512, T=5, 3 frames)
@@ -42,17 +43,20 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let weights = GpuWeights::for_model(model.uid);
-    for family in ConvFamily::ALL {
-        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv: Some(family) };
+    for conv in ConvFamily::ALL.map(Some).into_iter().chain([None]) {
+        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv };
+        let t0 = Instant::now();
         let plan = Plan::build(&ctx, &model, &weights, h, w, &opts, &req)?;
+        let built = t0.elapsed().as_secs_f64();
         plan.run(&ctx, &x, 1, 0.25)?;
         let t0 = Instant::now();
         for _ in 0..frames {
             plan.run(&ctx, &x, 1, 0.25)?;
         }
         let s = t0.elapsed().as_secs_f64() / frames as f64;
-        let name = format!("{} {family:?} ({} dispatches)", ctx.info.name, plan.dispatches());
-        println!("{name:<40} {:>8.1} ms  {:>6.2} GFLOP/s", s * 1e3, gflop / s);
+        let design = conv.map_or("tuned".to_string(), |f| format!("{f:?}"));
+        let name = format!("{} {design} ({} dispatches)", ctx.info.name, plan.dispatches());
+        println!("{name:<40} {:>8.1} ms  {:>6.2} GFLOP/s  (plan built in {built:.2} s)", s * 1e3, gflop / s);
     }
     Ok(())
 }

@@ -15,6 +15,7 @@ use std::path::Path;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
+use crate::gpu::profile::Profile;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::Checkpoint;
 use crate::error::{Result, UtmError};
@@ -338,13 +339,7 @@ impl Detector {
         if params.mc.is_some() && self.model.utm.is_none() {
             return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
         }
-        let size = params.size.unwrap_or_else(|| self.default_size());
-        self.check_request(frame, size, params)?;
-        let (input, letterbox) = frame.to_input(size, self.model.max_stride() as u32)?;
-        let input = match self.model.input_channels {
-            Some(map) => remap_channels(&input, map),
-            None => input,
-        };
+        let (input, letterbox) = self.network_input(frame, params)?;
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
             Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
@@ -358,6 +353,32 @@ impl Detector {
             })
             .collect();
         Ok(Detections { detections, input_boxes, input, raw, letterbox, uncertainty })
+    }
+}
+
+impl Detector {
+    /// The letterboxed network input of `frame` (channels remapped where the checkpoint says so).
+    fn network_input(&mut self, frame: &Frame, params: &DetectParams) -> Result<(Tensor, Letterbox)> {
+        let size = params.size.unwrap_or_else(|| self.default_size());
+        self.check_request(frame, size, params)?;
+        let (input, letterbox) = frame.to_input(size, self.model.max_stride() as u32)?;
+        let input = match self.model.input_channels {
+            Some(map) => remap_channels(&input, map),
+            None => input,
+        };
+        Ok((input, letterbox))
+    }
+
+    /// GPU time of every dispatch of `frame`'s plan with `params` ([`Plan::profile`], `reps` runs
+    /// each): an input error on the CPU reference, which has no dispatches to time.
+    pub fn profile(&mut self, frame: &Frame, params: &DetectParams, reps: usize) -> Result<Profile> {
+        params.nms.validate()?;
+        let (input, _) = self.network_input(frame, params)?;
+        let Engine::Gpu { ctx, weights, plans } = &mut self.engine else {
+            return Err(UtmError::Input("the profiler times GPU dispatches; this detector runs on the CPU reference".into()));
+        };
+        let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params)?;
+        plan.profile(ctx, &input, params.mc.map_or(0, |m| m.seed), params.nms.conf, reps)
     }
 }
 
@@ -377,12 +398,17 @@ fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) 
     Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
 }
 
-fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
+/// The plan of `input`'s size and `params`, built (and its convolutions tuned) the first time.
+fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams) -> Result<&'p Plan> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
     let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None };
     let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
-    let plan = plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))?;
+    plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))
+}
+
+fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
+    let plan = gpu_plan(model, ctx, weights, plans, input, params)?;
     let seed = params.mc.map_or(0, |m| m.seed);
     let out = plan.run(ctx, input, seed, params.nms.conf)?;
     let boxes = nms(&out.candidates, no, &params.nms);

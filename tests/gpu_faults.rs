@@ -8,6 +8,7 @@ mod common;
 use common::gpu::gpu;
 use common::synth::*;
 use utm::checkpoint::Checkpoint;
+use utm::gpu::kernels::ConvFamily;
 use utm::gpu::{GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::synthetic::{random_checkpoint, yolov5_meta};
@@ -24,7 +25,10 @@ fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
     let model = Model::load(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
     let before = ctx.allocated_bytes();
     let mc = ForwardOptions { mc: Some(McOptions { samples: 5, seed: 0 }) };
-    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![], conv: None }).unwrap();
+    // The adapter's fixed kernels: the memory does not depend on the tuner's picks (and measuring
+    // every shape of this frame on a software adapter would take most of a minute).
+    let conv = Some(ConvFamily::for_adapter(ctx.info.device_type));
+    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![], conv }).unwrap();
     let used = ctx.allocated_bytes() - before;
     eprintln!("UTM-s 640x512 T=5: {} dispatches, {:.1} MB of GPU buffers", p.dispatches(), used as f64 / 1e6);
     assert!(used < 256 << 20, "{used} bytes");

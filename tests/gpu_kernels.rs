@@ -8,7 +8,8 @@ use common::gpu::gpu;
 use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
-use utm::gpu::kernels::{ConvFamily, Kernel};
+use utm::gpu::conv::Variant;
+use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
 use utm::gpu::Recorder;
 use utm::backend::{Conv2d, ConvId, DecodeSpec};
 use utm::{rng, Tensor};
@@ -62,15 +63,17 @@ fn conv_matches_cpu_on_odd_shapes() {
         (1, 1, 11, 17, 23, 6, 2, 2),
         (1, 9, 8, 5, 4, 1, 1, 0),
     ];
-    for family in ConvFamily::ALL {
-        for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+    // Every kernel the tuner can pick for the shape.
+    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+        let c = conv(c1, c2, k, s, p, 10 + j as u32);
+        let (oh, ow) = c.out_hw(h, w).unwrap();
+        for kernel in Variant::candidates(&c, oh * ow) {
             let xs = values(&[n, c1, h, w], j as u32);
-            let c = conv(c1, c2, k, s, p, 10 + j as u32);
             let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv_family = family;
+            rec.conv = ConvChoice::Kernel(kernel);
             let gx = rec.constant("x", &xs).unwrap();
             let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
-            let kernel = rec.step_layouts()[0].0;
+            assert_eq!(rec.step_layouts()[0].0, kernel);
             let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);
             let want = cpu::conv2d(&xs, &c, &Epilogue::default(), 2).unwrap();
             assert_close(&format!("gpu {} case {j}", kernel.name()), &got, &want, GPU);
@@ -83,16 +86,18 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
     let Some(ctx) = gpu() else { return };
     let c = conv(6, 5, 3, 1, 1, 4);
     let c1x1 = conv(6, 5, 1, 1, 0, 6);
-    for (family, c, (n_in, res_n)) in ConvFamily::ALL.into_iter().flat_map(|f| [&c, &c1x1].map(move |c| (f, c))).flat_map(|(f, c)| [(1, 1), (1, 3), (3, 3)].map(|r| (f, c, r))) {
+    let with_kernels = |c: &Conv2d, npix| Variant::candidates(c, npix).into_iter().map(|k| (k, c.clone())).collect::<Vec<_>>();
+    let pairs = [with_kernels(&c, 7 * 9), with_kernels(&c1x1, 4 * 9)].concat();
+    for (kernel, c, (n_in, res_n)) in pairs.iter().flat_map(|(k, c)| [(1, 1), (1, 3), (3, 3)].map(|r| (*k, c, r))) {
         let (h, w) = if c.k == 1 { (4, 9) } else { (7, 9) };
         let xs = values(&[n_in, 6, h, w], 1);
         let r = values(&[res_n, 5, h, w], 2);
         let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
         let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv_family = family;
+        rec.conv = ConvChoice::Kernel(kernel);
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
         let gy = rec.conv(&gx, c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
-        let kernel = rec.step_layouts()[0].0;
+        assert_eq!(rec.step_layouts()[0].0, kernel);
         let got = rec.execute(1234, 0.0, &[&gy]).unwrap().remove(0);
         let want = Cpu::default().conv(&xs, c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
         assert_close(&format!("gpu {} dropout n_in {n_in} residual {res_n}", kernel.name()), &got, &want, GPU);
@@ -203,7 +208,7 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
     for (name, family) in utm::model::Fusion::NAMES.into_iter().flat_map(|n| ConvFamily::ALL.map(|f| (n, f))) {
         let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm(name, 1)).unwrap()).unwrap();
         let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv_family = family;
+        rec.conv = ConvChoice::Family(family);
         let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 2, seed: 1 }) };
         let out = model.forward(&mut rec, &Tensor::zeros(vec![1, 3, 64, 64]), &mc).unwrap();
         let count = rec.tensor(vec![1]).unwrap();

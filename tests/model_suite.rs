@@ -141,11 +141,6 @@ fn utm_va_golden_and_mc() {
     utm_golden("utm-va-yolov5n-coco.safetensors", "utm-va-yolov5n-det.safetensors", "vanilla_addition", &[]);
 }
 
-fn pattern(shape: &[usize]) -> Tensor {
-    let n: usize = shape.iter().product();
-    Tensor::new(shape.to_vec(), (0..n).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect()).unwrap()
-}
-
 #[test]
 fn every_fusion_rule_matches_the_reference() {
     let x = pattern(&[1, 3, 64, 96]);

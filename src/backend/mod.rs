@@ -19,6 +19,9 @@ pub trait Backend {
 
     /// A human-readable name of the device this backend runs on.
     fn name(&self) -> String;
+    /// Names the part of the model (a layer) the ops that follow belong to; a profiling backend
+    /// groups its timings by it. Computing backends ignore it.
+    fn scope(&mut self, _name: &str) {}
     /// Host tensor to backend tensor (the network input).
     fn upload(&mut self, xs: &Tensor) -> Result<Self::Tensor>;
 

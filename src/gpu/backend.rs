@@ -14,6 +14,10 @@ impl Backend for Recorder<'_> {
         self.ctx.describe()
     }
 
+    fn scope(&mut self, name: &str) {
+        self.scope = name.to_string();
+    }
+
     fn upload(&mut self, xs: &Tensor) -> Result<GpuTensor> {
         self.input_tensor(xs.shape().to_vec())
     }

@@ -8,8 +8,12 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
+use std::path::{Path, PathBuf};
+
 use crate::error::{Result, UtmError};
+use crate::gpu::disk;
 use crate::gpu::kernels::Kernel;
+use crate::gpu::tune::{TuneMode, Tuner};
 
 /// A GPU adapter, its device and queue, built once and shared by every plan.
 pub struct GpuContext {
@@ -20,6 +24,72 @@ pub struct GpuContext {
     lost: Arc<AtomicBool>,
     allocated: AtomicU64,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    /// The driver's pipeline cache and its file, where the adapter has `PIPELINE_CACHE`.
+    pipeline_cache: Option<DiskPipelineCache>,
+    /// Each convolution shape's kernel, measured on this adapter.
+    pub tuner: Tuner,
+    cache_error: Mutex<Option<String>>,
+}
+
+/// How a context keeps what it learns about its adapter.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GpuOptions {
+    /// Where tuner picks and compiled pipelines are kept between runs; `None` keeps nothing.
+    pub cache_dir: Option<PathBuf>,
+    /// Whether plans measure each convolution shape's kernel.
+    pub tune: TuneMode,
+}
+
+impl GpuOptions {
+    /// The user's cache directory ([`disk::cache_dir`], `UTM_CACHE_DIR` overrides) and `UTM_TUNE`.
+    pub fn from_env() -> Self {
+        GpuOptions { cache_dir: disk::cache_dir(), tune: TuneMode::from_env() }
+    }
+}
+
+/// The driver's compiled pipelines, kept in a file between runs.
+struct DiskPipelineCache {
+    cache: wgpu::PipelineCache,
+    path: PathBuf,
+    /// Pipelines were compiled since the file was written.
+    dirty: AtomicBool,
+}
+
+/// Header of the pipeline cache file: the driver validates its own data, this guards against a
+/// truncated or damaged file (which is then ignored).
+const PIPELINE_MAGIC: &[u8; 8] = b"UTMPIPE1";
+
+impl DiskPipelineCache {
+    /// The cache of `info`'s adapter, filled from its file when that is whole.
+    fn open(device: &wgpu::Device, info: &wgpu::AdapterInfo, dir: &Path) -> Option<Self> {
+        if !device.features().contains(wgpu::Features::PIPELINE_CACHE) {
+            return None;
+        }
+        let path = dir.join(format!("pipelines-{}.bin", disk::adapter_key(info)));
+        let file = std::fs::read(&path).ok();
+        let data = file.as_deref().and_then(|f| {
+            let (head, rest) = f.split_at_checked(16)?;
+            let sum = u64::from_le_bytes(head[8..16].try_into().ok()?);
+            (&head[..8] == PIPELINE_MAGIC && disk::fingerprint(rest) == sum).then_some(rest)
+        });
+        // SAFETY: `data` is what `PipelineCache::get_data` returned in an earlier run (checked whole
+        // by its fingerprint); wgpu and the driver validate it and start empty (`fallback`) when it
+        // belongs to another adapter, driver or wgpu version.
+        let cache = unsafe { device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor { label: Some("utm pipelines"), data, fallback: true }) };
+        Some(DiskPipelineCache { cache, path, dirty: AtomicBool::new(false) })
+    }
+
+    fn save(&self) -> Result<()> {
+        if !self.dirty.swap(false, Ordering::SeqCst) {
+            return Ok(());
+        }
+        let Some(data) = self.cache.get_data() else { return Ok(()) };
+        let mut file = Vec::with_capacity(16 + data.len());
+        file.extend_from_slice(PIPELINE_MAGIC);
+        file.extend_from_slice(&disk::fingerprint(&data).to_le_bytes());
+        file.extend_from_slice(&data);
+        disk::write_atomic(&self.path, &file).map_err(|e| UtmError::Gpu(format!("writing {}: {e}", self.path.display())))
+    }
 }
 
 fn gpu_err(what: &str, e: impl std::fmt::Display) -> UtmError {
@@ -58,14 +128,22 @@ fn required_limits(adapter: &wgpu::Adapter) -> Result<wgpu::Limits> {
 }
 
 impl GpuContext {
-    /// Open the adapter the environment selects; an error when there is none.
+    /// Open the adapter the environment selects, with [`GpuOptions::from_env`]; an error when there is none.
     pub fn new() -> Result<Self> {
+        Self::with_options(&GpuOptions::from_env())
+    }
+
+    /// Open the adapter the environment selects, keeping caches and tuning as `opts` say.
+    pub fn with_options(opts: &GpuOptions) -> Result<Self> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pick_adapter(&instance)?;
         let limits = required_limits(&adapter)?;
+        // Optional features the engine uses where the adapter has them: timestamps for the
+        // profiler and the tuner, the driver's pipeline cache for fast second starts.
+        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE);
         let desc = wgpu::DeviceDescriptor {
             label: Some("utm"),
-            required_features: wgpu::Features::empty(),
+            required_features: features,
             required_limits: limits.clone(),
             ..Default::default()
         };
@@ -75,14 +153,20 @@ impl GpuContext {
         device.set_device_lost_callback(move |_, _| flag.store(true, Ordering::SeqCst));
         // Errors outside our scopes must not panic the host application.
         device.on_uncaptured_error(Arc::new(|e| eprintln!("utm: uncaptured GPU error: {e}")));
+        let info = adapter.get_info();
+        let pipeline_cache = opts.cache_dir.as_deref().and_then(|dir| DiskPipelineCache::open(&device, &info, dir));
+        let tuner = Tuner::new(&info, opts.cache_dir.as_deref(), opts.tune);
         Ok(GpuContext {
             device,
             queue,
-            info: adapter.get_info(),
+            info,
             limits,
             lost,
             allocated: AtomicU64::new(0),
             pipelines: Mutex::new(HashMap::new()),
+            pipeline_cache,
+            tuner,
+            cache_error: Mutex::new(None),
         })
     }
 
@@ -94,6 +178,11 @@ impl GpuContext {
     /// Bytes of every buffer the engine created on this device.
     pub fn allocated_bytes(&self) -> u64 {
         self.allocated.load(Ordering::Relaxed)
+    }
+
+    /// Take `bytes` of buffers that were freed again off the count (the tuner's trial runs).
+    pub(crate) fn uncount(&self, bytes: u64) {
+        self.allocated.fetch_sub(bytes, Ordering::Relaxed);
     }
 
     /// An error when the device has been lost (destroyed, reset, removed).
@@ -161,12 +250,37 @@ impl GpuContext {
                 module: &module,
                 entry_point: Some("main"),
                 compilation_options: Default::default(),
-                cache: None,
+                cache: self.pipeline_cache.as_ref().map(|c| &c.cache),
             }))
         })?;
+        if let Some(c) = &self.pipeline_cache {
+            c.dirty.store(true, Ordering::SeqCst);
+        }
         let p = Arc::new(p);
         cache.insert(kernel, p.clone());
         Ok(p)
+    }
+
+    /// Write what this run learnt to the cache directory: new tuner picks and newly compiled
+    /// pipelines. Plans call it when they are built. A failure costs only a slower next start; it
+    /// is kept for [`GpuContext::cache_error`].
+    pub fn save_caches(&self) {
+        let pipelines = self.pipeline_cache.as_ref().map_or(Ok(()), DiskPipelineCache::save);
+        if let Err(e) = self.tuner.save().and(pipelines)
+            && let Ok(mut last) = self.cache_error.lock()
+        {
+            *last = Some(e.to_string());
+        }
+    }
+
+    /// The last failure to write the cache directory, if any.
+    pub fn cache_error(&self) -> Option<String> {
+        self.cache_error.lock().ok().and_then(|e| e.clone())
+    }
+
+    /// Whether compiled pipelines are kept on disk (the adapter has `PIPELINE_CACHE` and there is a cache directory).
+    pub fn caches_pipelines(&self) -> bool {
+        self.pipeline_cache.is_some()
     }
 
     /// Destroy the device (for tests of the device-lost path).

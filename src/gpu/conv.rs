@@ -1,11 +1,13 @@
 //! Launcher of the convolution kernels: `conv2d.wgsl` (workgroup-memory tiles), `conv2d_reg.wgsl`
 //! and `conv1x1.wgsl` (register tiles), all with the fused epilogue of `conv_epilogue.wgsl` (dropout
 //! mask from the counter hash, folded bias, SiLU, residual, Concat slice). The recorder's
-//! [`ConvFamily`] says which design a plan uses; [`Variant::pick`] the kernel for each shape.
+//! [`ConvChoice`] says how each shape gets its kernel: measured by the tuner, a design's fixed rule
+//! ([`Variant::pick`]) or one kernel forced (tests, the tuner's own runs).
 
 use crate::backend::{shapes, Conv2d, Epilogue};
-use crate::error::Result;
-use crate::gpu::kernels::{ConvFamily, Kernel, REG_WG};
+use crate::error::{Result, UtmError};
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, REG_WG};
+use crate::gpu::tune::ConvShape as TuneShape;
 use crate::gpu::recorder::{Bind, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
@@ -21,19 +23,41 @@ pub struct Variant {
 }
 
 impl Variant {
+    /// The tile of `kernel`.
+    pub fn of(kernel: Kernel) -> Self {
+        let t = if kernel == Kernel::Conv2d { TILE } else { 8 };
+        Variant { kernel, tile_m: t, tile_n: t }
+    }
+
     /// What `family` runs for `c` with `npix` output pixels per plane.
     pub fn pick(family: ConvFamily, c: &Conv2d, npix: usize) -> Self {
-        match family {
-            ConvFamily::Tiled => Variant { kernel: Kernel::Conv2d, tile_m: TILE, tile_n: TILE },
-            ConvFamily::Register if c.k == 1 && c.s == 1 && c.p == 0 && npix.is_multiple_of(4) => {
-                Variant { kernel: Kernel::Conv1x1, tile_m: 8, tile_n: 8 }
-            }
-            ConvFamily::Register if c.k == 3 && (c.s == 1 || c.s == 2) => {
-                let kernel = if c.s == 1 { Kernel::Conv3x3S1 } else { Kernel::Conv3x3S2 };
-                Variant { kernel, tile_m: 8, tile_n: 8 }
-            }
-            ConvFamily::Register => Variant { kernel: Kernel::Conv2dReg, tile_m: 8, tile_n: 8 },
+        let kernel = match family {
+            ConvFamily::Tiled => Kernel::Conv2d,
+            ConvFamily::Register if Self::gemm_1x1(c, npix) => Kernel::Conv1x1,
+            ConvFamily::Register if c.k == 3 && c.s == 1 => Kernel::Conv3x3S1,
+            ConvFamily::Register if c.k == 3 && c.s == 2 => Kernel::Conv3x3S2,
+            ConvFamily::Register => Kernel::Conv2dReg,
+        };
+        Self::of(kernel)
+    }
+
+    /// Every kernel that computes `c` with `npix` output pixels per plane: the tuner's candidates.
+    pub fn candidates(c: &Conv2d, npix: usize) -> Vec<Kernel> {
+        let mut k = vec![Kernel::Conv2d, Kernel::Conv2dReg];
+        if Self::gemm_1x1(c, npix) {
+            k.push(Kernel::Conv1x1);
         }
+        match (c.k, c.s) {
+            (3, 1) => k.push(Kernel::Conv3x3S1),
+            (3, 2) => k.push(Kernel::Conv3x3S2),
+            _ => {}
+        }
+        k
+    }
+
+    /// Whether `conv1x1.wgsl` computes `c`: 1x1, stride 1, no padding, planes of a multiple of 4 pixels.
+    fn gemm_1x1(c: &Conv2d, npix: usize) -> bool {
+        c.k == 1 && c.s == 1 && c.p == 0 && npix.is_multiple_of(4)
     }
 
     /// Output-pixel tiles of a `oh x ow` plane: `conv2d_reg` tiles each row separately.
@@ -85,6 +109,38 @@ pub struct ConvParams {
     pub pad: u32,
 }
 
+/// What decides `c`'s kernel at shape `s` with `epi`.
+fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>) -> TuneShape {
+    TuneShape {
+        c1: c.c1,
+        c2: c.c2,
+        k: c.k,
+        s: c.s,
+        p: c.p,
+        h: s.h,
+        w: s.w,
+        n: s.n,
+        passes: s.passes,
+        dropout: epi.dropout.is_some(),
+        residual: match s.residual_shared {
+            None => 0,
+            Some(true) => 1,
+            Some(false) => 2,
+        },
+    }
+}
+
+/// The kernel the recorder's [`ConvChoice`] gives `c` at `shape`.
+fn kernel_for(rec: &Recorder, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>) -> Result<Kernel> {
+    let npix = shape.npix();
+    match rec.conv {
+        ConvChoice::Family(f) => Ok(Variant::pick(f, c, npix).kernel),
+        ConvChoice::Kernel(k) if Variant::candidates(c, npix).contains(&k) => Ok(k),
+        ConvChoice::Kernel(k) => Err(UtmError::Input(format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s))),
+        ConvChoice::Tuned => rec.ctx.tuner.kernel(rec.ctx, c, shape, epi),
+    }
+}
+
 /// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).
 const OUT_BINDING: usize = 5;
 
@@ -92,13 +148,10 @@ const OUT_BINDING: usize = 5;
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
-    let residual = match s.residual_shared {
-        None => 0,
-        Some(true) => 1,
-        Some(false) => 2,
-    };
+    let shape = tune_shape(c, &s, epi);
+    let residual = shape.residual;
     let out = rec.tensor(shapes::conv_out(c, &s))?;
-    let v = Variant::pick(rec.conv_family, c, oh * ow);
+    let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
     let wt_stride = c.c2.next_multiple_of(8);
     let (weight, bias) = match v.kernel {
         Kernel::Conv2d => rec.weights.conv(rec.ctx, c)?,
@@ -139,5 +192,6 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
     let sliceable = Sliceable { out_binding: OUT_BINDING, encode };
     let groups = v.groups(total) as u32;
     rec.step_sliceable(v.kernel, c.name.clone(), bytemuck::bytes_of(&params).to_vec(), &binds, groups, sliceable)?;
+    rec.describe_last(2 * n as u64 * c.macs(oh, ow), Some(shape.key()));
     Ok(out)
 }

@@ -33,6 +33,17 @@ impl ConvFamily {
     }
 }
 
+/// How a recording gives each convolution its kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ConvChoice {
+    /// Measured per shape on the adapter, once ([`crate::gpu::tune`]); plans use this.
+    Tuned,
+    /// The fixed rule of a design ([`crate::gpu::conv::Variant::pick`]).
+    Family(ConvFamily),
+    /// This kernel for every convolution (it must compute the shape): tests and the tuner's runs.
+    Kernel(Kernel),
+}
+
 /// Invocations per workgroup of the one-invocation-per-element kernels.
 pub const WG: u32 = 64;
 
@@ -125,6 +136,11 @@ impl Kernel {
             Kernel::Compact => "compact",
             Kernel::Matmul => "matmul",
         }
+    }
+
+    /// The kernel called `name` ([`Kernel::name`]).
+    pub fn from_name(name: &str) -> Option<Kernel> {
+        Kernel::ALL.into_iter().find(|k| k.name() == name)
     }
 
     fn body(self) -> &'static str {

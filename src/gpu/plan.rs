@@ -8,7 +8,7 @@ use std::sync::Arc;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::detect;
-use crate::gpu::kernels::ConvFamily;
+use crate::gpu::kernels::{ConvChoice, ConvFamily};
 use crate::gpu::recorder::run::{encode_steps, floats, map_all, staging};
 use crate::gpu::recorder::finish::Step;
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
@@ -25,7 +25,7 @@ pub struct PlanRequest {
     pub maps: bool,
     /// Outputs of these layers (tests).
     pub layers: Vec<usize>,
-    /// Force a convolution design (tests, benchmarks); `None`: the adapter's.
+    /// Force a convolution design (tests, benchmarks); `None`: the tuner picks per shape.
     pub conv: Option<ConvFamily>,
 }
 
@@ -98,19 +98,20 @@ impl Plan {
                 cost.max_tensor_bytes
             )));
         }
-        ctx.scoped("planning the GPU frame", || Self::record(ctx, model, weights, h, w, opts, req))
+        let plan = ctx.scoped("planning the GPU frame", || Self::record(ctx, model, weights, h, w, opts, req))?;
+        ctx.save_caches();
+        Ok(plan)
     }
 
     fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         let mut rec = Recorder::with_weights(ctx, weights.clone())?;
-        if let Some(f) = req.conv {
-            rec.conv_family = f;
-        }
+        rec.conv = req.conv.map_or(ConvChoice::Tuned, ConvChoice::Family);
         let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
         let out = model.forward_from(&mut rec, input.clone(), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
         let count = rec.tensor(vec![1])?;
         let candidates = rec.tensor(vec![rows, no + 1])?;
+        rec.scope = "candidates".into();
         detect::compact(&mut rec, &out.raw, &count, &candidates)?;
         let wanted = wanted(req, &out)?;
         let frame = rec.frame.clone();

@@ -207,15 +207,18 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
     Ok(Layer { index: i, from, n, kind: spec.module.clone(), module, c2, stride })
 }
 
-/// Run `layers` in order; `outputs[j]` holds layer j's output (None where it is not kept).
+/// Run `layers` in order; `outputs[j]` holds layer j's output (None where it is not kept). Each
+/// layer's ops are scoped `{prefix}.{index}` (the checkpoint's key prefix of the layer).
 pub fn run_layers<B: Backend>(
     b: &mut B,
+    prefix: &str,
     layers: &[Layer],
     input: &B::Tensor,
     outputs: &mut Vec<Option<B::Tensor>>,
     dropout: &dyn Fn(usize) -> Option<LayerDropout>,
 ) -> Result<()> {
     for layer in layers {
+        b.scope(&format!("{prefix}.{}", layer.index));
         let ys = {
             let mut xs = Vec::with_capacity(layer.from.len());
             for s in &layer.from {

@@ -175,10 +175,11 @@ impl Model {
         }
         let mut outputs = Vec::with_capacity(self.layers.len());
         let Some(utm) = &self.utm else {
-            run_layers(b, &self.layers, &xs, &mut outputs, &|_| None)?;
+            run_layers(b, "model", &self.layers, &xs, &mut outputs, &|_| None)?;
             let raw = outputs.last().cloned().flatten().expect("Detect output");
             return Ok(ForwardOutput { raw, layers: outputs, maps: None });
         };
+        b.scope("input");
         let main_in = b.take_channel(&xs, MAIN_CHANNEL)?;
         let aux_in = b.take_channel(&xs, AUX_CHANNEL)?;
         let drop = |branch: u32| {
@@ -193,16 +194,17 @@ impl Model {
                 })
             }
         };
-        run_layers(b, &self.layers[..utm.split], &main_in, &mut outputs, &drop(0))?;
+        run_layers(b, "model", &self.layers[..utm.split], &main_in, &mut outputs, &drop(0))?;
         let mut aux_outputs = Vec::with_capacity(utm.split);
-        run_layers(b, &utm.aux, &aux_in, &mut aux_outputs, &drop(1))?;
+        run_layers(b, "aux_encoder", &utm.aux, &aux_in, &mut aux_outputs, &drop(1))?;
         let last = utm.split - 1;
+        b.scope("fusion");
         let (main_mean, main_var) = b.mean_var(outputs[last].as_ref().expect("branch output"))?;
         let (aux_mean, aux_var) = b.mean_var(aux_outputs[last].as_ref().expect("branch output"))?;
         let stats = BranchStats { main_mean: &main_mean, main_var: &main_var, aux_mean: &aux_mean, aux_var: &aux_var };
         let fused = utm.fusion.apply(b, &stats)?;
         outputs[last] = Some(fused.clone());
-        run_layers(b, &self.layers[utm.split..], &xs, &mut outputs, &|_| None)?;
+        run_layers(b, "model", &self.layers[utm.split..], &xs, &mut outputs, &|_| None)?;
         let raw = outputs.last().cloned().flatten().expect("Detect output");
         let maps = UtmMaps { main_mean, main_var, aux_mean, aux_var, fused };
         Ok(ForwardOutput { raw, layers: outputs, maps: Some(maps) })

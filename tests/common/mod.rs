@@ -62,6 +62,12 @@ pub const GPU_OP: Tol = Tol { name: "GPU_OP", atol: 2e-5, rtol: 2e-5, relative_t
 /// GPU vs CPU over a whole network: float32 drift of two summation orders.
 pub const GPU_NET: Tol = Tol { name: "GPU_NET", atol: 0.0, rtol: 1e-4, relative_to_max: true };
 
+/// A deterministic input in [0, 1) of `shape` (a network input without the fixtures).
+pub fn pattern(shape: &[usize]) -> Tensor {
+    let n: usize = shape.iter().product();
+    Tensor::new(shape.to_vec(), (0..n).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect()).unwrap()
+}
+
 /// Max absolute and relative (to the reference's largest magnitude) errors.
 pub fn errors(a: &Tensor, b: &Tensor) -> (f32, f32) {
     let scale = b.data().iter().fold(0.0f32, |m, v| m.max(v.abs())).max(f32::MIN_POSITIVE);

@@ -72,6 +72,10 @@ pub struct DetectArgs {
     /// Print the backend and timings to stderr.
     #[arg(short, long)]
     verbose: bool,
+    /// Time every GPU dispatch of the frame (timestamp queries where the adapter has them) and
+    /// print them by layer and by kernel, with GFLOP/s and GB/s, to stderr.
+    #[arg(long)]
+    profile: bool,
 }
 
 fn frame(a: &DetectArgs) -> Result<Frame> {
@@ -109,6 +113,9 @@ pub fn run(a: DetectArgs) -> Result<()> {
         );
     }
     print_detections(&out.detections, a.json)?;
+    if a.profile {
+        eprintln!("{}", det.profile(&frame, &params, 3)?);
+    }
     if let Some(path) = &a.save_txt {
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
         let preds: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();

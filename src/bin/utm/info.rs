@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use utm::checkpoint::Checkpoint;
+use utm::gpu::tune::TuneMode;
 use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, Layer, McOptions, Model};
 
@@ -149,6 +150,33 @@ fn gpu_report(out: &mut String, device: &str, model: &Model, h: usize, w: usize,
             fresh.allocated_bytes() as f64 / 1e6,
             plan.dispatches()
         )?;
+        kernel_report(out, &fresh, &plan)?;
+    }
+    Ok(())
+}
+
+/// The kernel of each convolution shape of `plan`, with what the tuner measured for every candidate.
+fn kernel_report(out: &mut String, ctx: &GpuContext, plan: &Plan) -> Result<()> {
+    let picks = ctx.tuner.picks()?;
+    let how = match (ctx.tuner.mode, ctx.tuner.path()) {
+        (TuneMode::Off, _) => "UTM_TUNE=off: the adapter's fixed kernels".to_string(),
+        (TuneMode::Measure, Some(p)) => format!("measured on this adapter, cached in {}", p.display()),
+        (TuneMode::Measure, None) => "measured on this adapter (no cache directory)".to_string(),
+    };
+    writeln!(out, "  convolution kernels ({how}):")?;
+    let mut seen = Vec::new();
+    for step in &plan.steps {
+        let Some(shape) = &step.shape else { continue };
+        if seen.contains(shape) {
+            continue;
+        }
+        seen.push(shape.clone());
+        let times = picks.get(shape).map_or(String::new(), |p| {
+            let mut t: Vec<(&String, &f64)> = p.micros.iter().collect();
+            t.sort_by(|a, b| a.1.total_cmp(b.1));
+            t.iter().map(|(k, us)| format!("{k} {:.0} us", us)).collect::<Vec<_>>().join(", ")
+        });
+        writeln!(out, "    {:<52} {:<11} {times}", shape, step.kernel.name())?;
     }
     Ok(())
 }

@@ -14,6 +14,13 @@ use crate::gpu::recorder::{Bind, OutSlice, Pending, Recorder};
 pub struct Step {
     pub label: String,
     pub kernel: Kernel,
+    /// The model part (layer) it belongs to.
+    pub group: String,
+    /// Arithmetic (FLOPs) and bytes of the buffers it binds.
+    pub flops: u64,
+    pub bytes: u64,
+    /// A convolution's shape key (what the tuner picked its kernel for).
+    pub shape: Option<String>,
     pub(crate) pipeline: Arc<wgpu::ComputePipeline>,
     pub(crate) bind_group: wgpu::BindGroup,
     pub(crate) groups: (u32, u32),
@@ -110,7 +117,7 @@ impl Recorder<'_> {
                     pool.give(self.sizes[*id], buf.clone());
                 }
             }
-            steps.push(Step { label: p.label, kernel: p.kernel, pipeline: p.pipeline, bind_group, groups: p.groups });
+            steps.push(Step { label: p.label, kernel: p.kernel, group: p.group, flops: p.flops, bytes: p.bytes, shape: p.shape, pipeline: p.pipeline, bind_group, groups: p.groups });
         }
         // Tensors no step touches (fused Concat inputs) get no buffer of their own.
         let mut buffers = Vec::with_capacity(n);

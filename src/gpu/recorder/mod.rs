@@ -12,7 +12,7 @@ use std::sync::Arc;
 use crate::backend::shapes;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
-use crate::gpu::kernels::{ConvFamily, Kernel};
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
 use crate::gpu::weights::GpuWeights;
 use crate::tensor::Tensor;
 
@@ -88,6 +88,12 @@ struct Pending {
     out_slice: Option<OutSlice>,
     /// Set when this step is a Concat's copy.
     concat: Option<ConcatCopy>,
+    /// The model part it belongs to ([`crate::backend::Backend::scope`]) and its arithmetic and
+    /// traffic, for the profiler.
+    group: String,
+    flops: u64,
+    bytes: u64,
+    shape: Option<String>,
 }
 
 /// The per-frame uniform of `common.wgsl`.
@@ -115,8 +121,11 @@ pub struct Recorder<'a> {
     /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
     pub dummy: Arc<wgpu::Buffer>,
     input: Option<GpuTensor>,
-    /// The convolution design this recording uses (at first the adapter's, [`ConvFamily::for_adapter`]).
-    pub conv_family: ConvFamily,
+    /// How convolutions get their kernel (at first the adapter's design, [`ConvFamily::for_adapter`];
+    /// plans use the tuner).
+    pub conv: ConvChoice,
+    /// The model part being recorded (a layer), set through [`crate::backend::Backend::scope`].
+    pub scope: String,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -144,7 +153,7 @@ impl<'a> Recorder<'a> {
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, fixed) = (Vec::new(), Vec::new(), Vec::new(), HashMap::new());
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv_family: ConvFamily::for_adapter(ctx.info.device_type) })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv: ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type)), scope: String::new() })
     }
 
     /// A new activation tensor of `shape` (its buffer comes at the end of recording).
@@ -183,8 +192,23 @@ impl<'a> Recorder<'a> {
         let pipeline = self.ctx.pipeline(kernel)?;
         let groups = fold(self.ctx, groups, &label)?;
         let binds = binds.to_vec();
-        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, concat: None });
+        // Traffic as the bytes of every buffer the step binds, each read or written once.
+        let bytes = binds.iter().map(|b| match b {
+            Bind::Tensor(id) => self.sizes[*id],
+            Bind::Fixed(buf) => buf.size(),
+        }).sum();
+        let group = self.scope.clone();
+        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, concat: None, group, flops: 0, bytes, shape: None });
         Ok(())
+    }
+
+    /// The arithmetic (multiply and add counted as two) and the problem shape (a convolution's
+    /// [`crate::gpu::tune::ConvShape::key`]) of the step just recorded.
+    pub fn describe_last(&mut self, flops: u64, shape: Option<String>) {
+        if let Some(p) = self.pending.last_mut() {
+            p.flops = flops;
+            p.shape = shape;
+        }
     }
 
     /// Mark the step just recorded as a Concat's copy.

@@ -25,7 +25,7 @@ pub(crate) fn staging(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu:
     ctx.buffer(label, bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST)
 }
 
-fn wait(ctx: &GpuContext) -> Result<()> {
+pub(crate) fn wait(ctx: &GpuContext) -> Result<()> {
     ctx.device
         .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
         .map(|_| ())

@@ -1,0 +1,235 @@
+//! The tuner: when a plan is recorded, each distinct convolution shape runs every kernel that can
+//! compute it ([`Variant::candidates`]) on the adapter, once, and keeps the fastest. Picks are
+//! cached in memory and on disk (`tune-<adapter and driver>.json` in [`disk::cache_dir`]), keyed by
+//! the kernels' source fingerprint and the shape, so a second start measures nothing.
+//! `UTM_TUNE=off` skips measuring: each shape gets its adapter family's fixed kernel
+//! ([`ConvFamily::for_adapter`]). Every candidate is tested against the CPU reference, so a pick
+//! changes speed, not results beyond the stated tolerance.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use serde::{Deserialize, Serialize};
+
+use crate::backend::{Conv2d, Epilogue};
+use crate::error::{Result, UtmError};
+use crate::gpu::context::GpuContext;
+use crate::gpu::conv::{self, Variant};
+use crate::gpu::disk;
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
+use crate::gpu::recorder::finish::Steps;
+use crate::gpu::recorder::Recorder;
+use crate::gpu::timing::time_steps;
+
+/// What decides a convolution's kernel: geometry, batch and what its epilogue does.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct ConvShape {
+    pub c1: usize,
+    pub c2: usize,
+    pub k: usize,
+    pub s: usize,
+    pub p: usize,
+    pub h: usize,
+    pub w: usize,
+    /// Input batch and output passes (MC dropout with a shared input has 1 and T).
+    pub n: usize,
+    pub passes: usize,
+    pub dropout: bool,
+    /// 0: none, 1: shared over the passes, 2: one per pass.
+    pub residual: u32,
+}
+
+impl ConvShape {
+    /// The key of this shape in the cache file.
+    pub fn key(&self) -> String {
+        format!(
+            "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}",
+            self.n, self.c1, self.h, self.w, self.k, self.s, self.p, self.c2, self.passes,
+            if self.dropout { " dropout" } else { "" },
+            ["", " residual", " residual per pass"][self.residual.min(2) as usize]
+        )
+    }
+
+    /// Output pixels of one plane.
+    pub fn npix(&self) -> usize {
+        let o = |x: usize| (x + 2 * self.p).saturating_sub(self.k) / self.s.max(1) + 1;
+        o(self.h) * o(self.w)
+    }
+}
+
+/// One shape's measurement: the pick and every candidate's time in microseconds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pick {
+    pub kernel: String,
+    pub micros: BTreeMap<String, f64>,
+}
+
+/// The cache file: picks of one adapter and driver, valid for one set of kernel sources.
+#[derive(Default, Serialize, Deserialize)]
+struct TuneFile {
+    kernels: String,
+    shapes: BTreeMap<String, Pick>,
+}
+
+/// Whether plans measure their convolutions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TuneMode {
+    /// Measure each new shape once (the default).
+    Measure,
+    /// `UTM_TUNE=off`: the adapter family's fixed kernel for every shape.
+    Off,
+}
+
+impl TuneMode {
+    pub fn from_env() -> Self {
+        match std::env::var("UTM_TUNE").as_deref() {
+            Ok("off") | Ok("0") => TuneMode::Off,
+            _ => TuneMode::Measure,
+        }
+    }
+}
+
+/// The picks of one context (an adapter and its driver).
+pub struct Tuner {
+    pub mode: TuneMode,
+    path: Option<PathBuf>,
+    fingerprint: String,
+    state: Mutex<State>,
+    measured: std::sync::atomic::AtomicUsize,
+}
+
+#[derive(Default)]
+struct State {
+    shapes: BTreeMap<String, Pick>,
+    loaded: bool,
+    dirty: bool,
+}
+
+/// The fingerprint of every kernel source: picks measured with other sources are not reused.
+fn kernels_fingerprint() -> String {
+    let all: String = Kernel::ALL.iter().map(|k| k.source()).collect();
+    format!("{:016x}", disk::fingerprint(all.as_bytes()))
+}
+
+impl Tuner {
+    /// The tuner of the adapter described by `info`, keeping its picks in `dir` (if any).
+    pub fn new(info: &wgpu::AdapterInfo, dir: Option<&Path>, mode: TuneMode) -> Self {
+        let path = dir.map(|d| d.join(format!("tune-{}.json", disk::adapter_key(info))));
+        Tuner { mode, path, fingerprint: kernels_fingerprint(), state: Mutex::new(State::default()), measured: Default::default() }
+    }
+
+    /// The cache file, when there is a cache directory.
+    pub fn path(&self) -> Option<&PathBuf> {
+        self.path.as_ref()
+    }
+
+    /// Shapes measured by this context (not loaded from the cache file).
+    pub fn measured(&self) -> usize {
+        self.measured.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn lock(&self) -> Result<std::sync::MutexGuard<'_, State>> {
+        self.state.lock().map_err(|_| UtmError::Gpu("tuner state poisoned".into()))
+    }
+
+    /// Read the cache file once; an unreadable, stale or damaged file is ignored (and replaced at the next save).
+    fn load(&self, st: &mut State) {
+        if st.loaded {
+            return;
+        }
+        st.loaded = true;
+        let Some(path) = &self.path else { return };
+        let Ok(text) = std::fs::read_to_string(path) else { return };
+        if let Ok(file) = serde_json::from_str::<TuneFile>(&text)
+            && file.kernels == self.fingerprint
+        {
+            st.shapes.extend(file.shapes);
+        }
+    }
+
+    /// The kernel for `c` at `shape`: the cached pick, else measured now (or the fixed default when off).
+    pub fn kernel(&self, ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>) -> Result<Kernel> {
+        let fixed = Variant::pick(ConvFamily::for_adapter(ctx.info.device_type), c, shape.npix()).kernel;
+        if self.mode == TuneMode::Off {
+            return Ok(fixed);
+        }
+        let key = shape.key();
+        {
+            let mut st = self.lock()?;
+            self.load(&mut st);
+            if let Some(k) = st.shapes.get(&key).and_then(|p| Kernel::from_name(&p.kernel)) {
+                return Ok(k);
+            }
+        }
+        let before = ctx.allocated_bytes();
+        let pick = measure(ctx, c, shape, epi, fixed);
+        // The measurement's buffers are gone again: they are not part of any plan's memory.
+        ctx.uncount(ctx.allocated_bytes() - before);
+        let pick = pick?;
+        self.measured.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let kernel = Kernel::from_name(&pick.kernel).unwrap_or(fixed);
+        let mut st = self.lock()?;
+        st.shapes.insert(key, pick);
+        st.dirty = true;
+        Ok(kernel)
+    }
+
+    /// Every pick known (loaded or measured), by shape key.
+    pub fn picks(&self) -> Result<BTreeMap<String, Pick>> {
+        let mut st = self.lock()?;
+        self.load(&mut st);
+        Ok(st.shapes.clone())
+    }
+
+    /// Write new picks to the cache file; a failure is returned for the caller to report, and
+    /// costs nothing but a measurement next time.
+    pub fn save(&self) -> Result<()> {
+        let mut st = self.lock()?;
+        let Some(path) = &self.path else { return Ok(()) };
+        if !st.dirty {
+            return Ok(());
+        }
+        let file = TuneFile { kernels: self.fingerprint.clone(), shapes: st.shapes.clone() };
+        let text = serde_json::to_string_pretty(&file).map_err(|e| UtmError::Gpu(format!("tuner cache: {e}")))?;
+        disk::write_atomic(path, text.as_bytes()).map_err(|e| UtmError::Gpu(format!("writing {}: {e}", path.display())))?;
+        st.dirty = false;
+        Ok(())
+    }
+}
+
+/// Run every candidate of `shape` on zeroed inputs and return the fastest. The adapter's default
+/// runs first; a candidate is run once, those within twice the best so far twice more, and the
+/// least time counts.
+fn measure(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>, default: Kernel) -> Result<Pick> {
+    let mut micros = BTreeMap::new();
+    let mut best: Option<(Kernel, f64)> = None;
+    let mut candidates = Variant::candidates(c, shape.npix());
+    candidates.sort_by_key(|&k| k != default);
+    for kernel in candidates {
+        let steps = one_conv(ctx, c, shape, epi, kernel)?;
+        let mut t = time_steps(ctx, &steps.steps, 1)?.iter().sum::<f64>();
+        if best.is_none_or(|(_, b)| t < 2.0 * b) {
+            t = t.min(time_steps(ctx, &steps.steps, 2)?.iter().sum::<f64>());
+        }
+        micros.insert(kernel.name().to_string(), (t * 1e7).round() / 10.0);
+        if best.is_none_or(|(_, b)| t < b) {
+            best = Some((kernel, t));
+        }
+    }
+    let (kernel, _) = best.ok_or_else(|| UtmError::Gpu(format!("{}: no kernel computes this convolution", c.name)))?;
+    Ok(Pick { kernel: kernel.name().to_string(), micros })
+}
+
+/// `c` alone on a zeroed input of `shape`, with the same epilogue, as finished steps.
+fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>, kernel: Kernel) -> Result<Steps> {
+    let mut rec = Recorder::new(ctx)?;
+    rec.conv = ConvChoice::Kernel(kernel);
+    let x = rec.tensor(vec![shape.n, shape.c1, shape.h, shape.w])?;
+    let residual = match &epi.residual {
+        Some(r) => Some(rec.tensor(r.shape.clone())?),
+        None => None,
+    };
+    let y = conv::record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?;
+    Steps::from_recorder(rec, &[y.id])
+}
