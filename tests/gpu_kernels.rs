@@ -182,20 +182,27 @@ fn decode_and_candidates_match_cpu() {
 #[test]
 fn matmul_yardstick_matches_cpu() {
     let Some(ctx) = gpu() else { return };
-    let (m, k, n) = (67, 45, 131);
-    let a = values(&[m, k], 1);
-    let b = values(&[k, n], 2);
-    let mut rec = Recorder::new(&ctx).unwrap();
-    let (ga, gb) = (rec.constant("a", &a).unwrap(), rec.constant("b", &b).unwrap());
-    let gc = utm::gpu::matmul::record(&mut rec, &ga, &gb).unwrap();
-    let got = rec.execute(0, 0.0, &[&gc]).unwrap().remove(0);
-    let mut want = vec![0.0f32; m * n];
-    for i in 0..m {
-        for j in 0..n {
-            want[i * n + j] = (0..k).map(|t| a.data()[i * k + t] * b.data()[t * n + j]).sum();
+    // Odd row counts and depths; 132 columns (33 vec4: a last 8-column tile half outside) for the
+    // register kernels, 131 for the workgroup-tiled one.
+    for kernel in utm::gpu::matmul::KERNELS {
+        let (m, k, n) = (67, 45, if kernel == Kernel::Matmul { 131 } else { 132 });
+        let a = values(&[m, k], 1);
+        let b = values(&[k, n], 2);
+        let mut rec = Recorder::new(&ctx).unwrap();
+        let (ga, gb) = (rec.constant("a", &a).unwrap(), rec.constant("b", &b).unwrap());
+        let gc = utm::gpu::matmul::record(&mut rec, &ga, &gb, kernel).unwrap();
+        let got = rec.execute(0, 0.0, &[&gc]).unwrap().remove(0);
+        let mut want = vec![0.0f32; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                want[i * n + j] = (0..k).map(|t| a.data()[i * k + t] * b.data()[t * n + j]).sum();
+            }
         }
+        assert_close(&format!("gpu {}", kernel.name()), &got, &Tensor::new(vec![m, n], want).unwrap(), GPU);
     }
-    assert_close("gpu matmul", &got, &Tensor::new(vec![m, n], want).unwrap(), GPU);
+    let mut rec = Recorder::new(&ctx).unwrap();
+    let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 6]).unwrap());
+    assert!(utm::gpu::matmul::record(&mut rec, &a, &b, Kernel::MatmulReg8).is_err(), "6 columns are not vec4s");
 }
 
 /// Each launcher's parameter struct has the size of its shader's `params` uniform, and it binds as
@@ -215,7 +222,9 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
         let cands = rec.tensor(vec![out.raw.shape[1], out.raw.shape[2] + 1]).unwrap();
         utm::gpu::detect::compact(&mut rec, &out.raw, &count, &cands).unwrap();
         let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 4]).unwrap());
-        utm::gpu::matmul::record(&mut rec, &a, &b).unwrap();
+        for k in utm::gpu::matmul::KERNELS {
+            utm::gpu::matmul::record(&mut rec, &a, &b, k).unwrap();
+        }
         layouts.extend(rec.step_layouts());
     }
     for k in Kernel::ALL {

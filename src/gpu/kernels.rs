@@ -85,8 +85,12 @@ pub enum Kernel {
     SoftmaxChannel,
     Decode,
     Compact,
-    /// Plain matrix multiply: the yardstick of the convolution's benchmark.
+    /// Plain matrix multiply, workgroup-memory tiles: a yardstick of the convolution benchmarks.
     Matmul,
+    /// Plain matrix multiply, register tiles of 4 rows x 8 columns with vec4 loads.
+    MatmulReg4,
+    /// The same with 8 rows x 8 columns.
+    MatmulReg8,
 }
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
@@ -100,7 +104,7 @@ const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
-    pub const ALL: [Kernel; 15] = [
+    pub const ALL: [Kernel; 17] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
         Kernel::Conv1x1,
@@ -116,6 +120,8 @@ impl Kernel {
         Kernel::Decode,
         Kernel::Compact,
         Kernel::Matmul,
+        Kernel::MatmulReg4,
+        Kernel::MatmulReg8,
     ];
 
     pub fn name(self) -> &'static str {
@@ -135,6 +141,8 @@ impl Kernel {
             Kernel::Decode => "decode",
             Kernel::Compact => "compact",
             Kernel::Matmul => "matmul",
+            Kernel::MatmulReg4 => "matmul_reg4x8",
+            Kernel::MatmulReg8 => "matmul_reg8x8",
         }
     }
 
@@ -159,6 +167,7 @@ impl Kernel {
             Kernel::Decode => include_str!("../../shaders/decode.wgsl"),
             Kernel::Compact => include_str!("../../shaders/compact.wgsl"),
             Kernel::Matmul => include_str!("../../shaders/matmul.wgsl"),
+            Kernel::MatmulReg4 | Kernel::MatmulReg8 => include_str!("../../shaders/matmul_reg.wgsl"),
         }
     }
 
@@ -168,19 +177,21 @@ impl Kernel {
         matches!(self, Eltwise | CopyChannels | MaxPool | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
     }
 
-    /// The composed WGSL source: common helpers, the convolution epilogue for convolutions, the
-    /// kernel, and for element kernels the generated entry point.
+    /// The composed WGSL source: common helpers, the convolution epilogue for convolutions and
+    /// the constants composed from Rust, the kernel, and for element kernels the generated entry point.
     pub fn source(self) -> String {
         let entry = if self.is_elementwise() { element_entry() } else { String::new() };
         let reg = format!("{CONV_EPILOGUE}\nconst REG_WG: u32 = {REG_WG}u;\n");
-        let conv = match self {
+        let prelude = match self {
             Kernel::Conv2d => CONV_EPILOGUE.to_string(),
             Kernel::Conv1x1 => reg,
             Kernel::Conv2dReg => format!("{reg}{CONV_ROWS}"),
             Kernel::Conv3x3S1 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 1u;\n"),
             Kernel::Conv3x3S2 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 2u;\n"),
+            Kernel::MatmulReg4 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 4u;\n"),
+            Kernel::MatmulReg8 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 8u;\n"),
             _ => String::new(),
         };
-        format!("{COMMON}\n{conv}\n{}\n{entry}", self.body())
+        format!("{COMMON}\n{prelude}\n{}\n{entry}", self.body())
     }
 }
