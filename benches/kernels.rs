@@ -32,8 +32,11 @@ fn conv_block(c1: usize, c2: usize, k: usize, s: usize) -> Conv2d {
     Conv2d { id: ConvId(0), name: format!("bench {c1}->{c2} k{k} s{s}"), c1, c2, k, s, p: if k == 6 { 2 } else { k / 2 }, act: true, weight: filled(&[c2 * c1 * k * k]).into_data(), bias: vec![0.01; c2] }
 }
 
-/// (label, batch, c1, c2, h, w, k, s): the main convolution shapes of UTM-s at 640x512.
-const CONVS: [(&str, usize, usize, usize, usize, usize, usize, usize); 5] = [
+/// (label, batch, c1, c2, h, w, k, s).
+type ConvCase = (&'static str, usize, usize, usize, usize, usize, usize, usize);
+
+/// The main convolution shapes of UTM-s at 640x512.
+const CONVS: [ConvCase; 5] = [
     ("conv 6x6 s2 1->32 @640x512 (layer 0)", 1, 1, 32, 512, 640, 6, 2),
     ("conv 3x3 s2 32->64 @320x256", 1, 32, 64, 256, 320, 3, 2),
     ("conv 3x3 64->64 @80x64 T=5", 5, 64, 64, 64, 80, 3, 1),
@@ -91,10 +94,10 @@ fn table(ctx: &GpuContext) {
         }
     }
     println!("  best matmul: {} at {:.2} GFLOP/s", best.1, best.0);
-    for i in 0..CONVS.len() {
+    for (i, conv) in CONVS.iter().enumerate() {
         let (steps, flops, kernel) = conv_steps(ctx, i);
         let r = rate(ctx, &steps, flops);
-        println!("  {:<44} {r:>8.2} GFLOP/s {:>5.0}% of best matmul ({})", CONVS[i].0, 100.0 * r / best.0, kernel.name());
+        println!("  {:<44} {r:>8.2} GFLOP/s {:>5.0}% of best matmul ({})", conv.0, 100.0 * r / best.0, kernel.name());
     }
     let bytes = random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 7).unwrap();
     let model = Model::load(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
