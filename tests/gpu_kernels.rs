@@ -7,7 +7,7 @@ mod common;
 use common::gpu::gpu;
 use common::*;
 use utm::backend::cpu::{self, Cpu};
-use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
+use utm::backend::{Backend, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis};
 use utm::gpu::conv::Variant;
 use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
 use utm::gpu::Recorder;
@@ -165,6 +165,32 @@ fn reductions_match_cpu() {
     assert!(got[3].data().iter().all(|x| *x == 0.0), "T = 1: variance exactly 0");
 }
 
+/// The fused SPPF pools and the one-dispatch guided fusion against the CPU's compositions of
+/// the plain ops, on planes larger and smaller than a workgroup, T = 1 and T > 1, each guidance.
+#[test]
+fn fused_pools_and_guided_fusion_match_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let x = values(&[2, 3, 9, 14], 7);
+    let got = run1(&ctx, &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap()]).remove(0);
+    assert_close("gpu pool_pyramid", &got, &Cpu::default().pool_pyramid(&x, 5, 3).unwrap(), GPU);
+    for (t_main, t_aux, (h, w)) in [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))] {
+        let main = values(&[t_main, 5, h, w], 8);
+        let aux = values(&[t_aux, 5, h, w], 9);
+        for guidance in [Guidance::SelfGuided, Guidance::Cross, Guidance::SharedAux] {
+            let f = GuidedFusion { axis: SoftmaxAxis::Spatial, guidance };
+            let got = run1(&ctx, &[&main, &aux], |r, g| {
+                let m = r.guided_fusion(&g[0], &g[1], f).unwrap();
+                vec![m.main_mean, m.main_var, m.aux_mean, m.aux_var, m.fused]
+            });
+            let w = Cpu::default().guided_fusion(&main, &aux, f).unwrap();
+            let want = [w.main_mean, w.main_var, w.aux_mean, w.aux_var, w.fused];
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_close(&format!("gpu guided fusion {guidance:?} T {t_main}/{t_aux} map {i}"), g, w, GPU);
+            }
+        }
+    }
+}
+
 #[test]
 fn decode_and_candidates_match_cpu() {
     let Some(ctx) = gpu() else { return };
@@ -207,7 +233,8 @@ fn matmul_yardstick_matches_cpu() {
 
 /// Each launcher's parameter struct has the size of its shader's `params` uniform, and it binds as
 /// many buffers as the shader declares: every kernel is recorded (a tiny UTM of every fusion rule
-/// with MC dropout, the candidate compaction, the matmul) and compared with the composed source.
+/// with MC dropout, the candidate compaction, the ops fused away in models, the matmuls) and
+/// compared with the composed source.
 #[test]
 fn launcher_parameters_and_bindings_match_their_shaders() {
     let Some(ctx) = gpu() else { return };
@@ -221,6 +248,11 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
         let count = rec.tensor(vec![1]).unwrap();
         let cands = rec.tensor(vec![out.raw.shape[1], out.raw.shape[2] + 1]).unwrap();
         utm::gpu::detect::compact(&mut rec, &out.raw, &count, &cands).unwrap();
+        // Ops the models no longer record on the GPU (fused into pool_pyramid and guided_fusion).
+        let t = rec.tensor(vec![2, 3, 5, 7]).unwrap();
+        rec.max_pool(&t, 5).unwrap();
+        rec.mean_var(&t).unwrap();
+        rec.softmax(&t, SoftmaxAxis::Spatial).unwrap();
         let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 4]).unwrap());
         for k in utm::gpu::matmul::KERNELS {
             utm::gpu::matmul::record(&mut rec, &a, &b, k).unwrap();

@@ -7,7 +7,7 @@ pub mod cpu;
 pub mod ops;
 pub mod shapes;
 
-pub use ops::{Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
+pub use ops::{Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 
 use crate::error::Result;
 use crate::tensor::Tensor;
@@ -47,4 +47,61 @@ pub trait Backend {
     fn add(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
     /// Detect decode (MODEL.md section 4) of the per-level head convolution outputs.
     fn decode(&mut self, xs: &[&Self::Tensor], spec: &DecodeSpec) -> Result<Self::Tensor>;
+
+    /// Both branches' mean and variance over the passes and the variance-guided fusion F of
+    /// them; the default composes the ops above exactly as MODEL.md writes the rule.
+    fn guided_fusion(&mut self, main: &Self::Tensor, aux: &Self::Tensor, f: GuidedFusion) -> Result<UtmMaps<Self::Tensor>>
+    where
+        Self: Sized,
+    {
+        compose_guided_fusion(self, main, aux, f)
+    }
+
+    /// The max pools of SPPF with their input: `concat(x, p(x), p(p(x)), ...)` with `levels` pools
+    /// of kernel `k` (`levels + 1` blocks of channels); the default composes max_pool and concat.
+    fn pool_pyramid(&mut self, xs: &Self::Tensor, k: usize, levels: usize) -> Result<Self::Tensor>
+    where
+        Self: Sized,
+    {
+        let mut blocks = vec![xs.clone()];
+        for _ in 0..levels {
+            let next = self.max_pool(blocks.last().unwrap_or(xs), k)?;
+            blocks.push(next);
+        }
+        let refs: Vec<&Self::Tensor> = blocks.iter().collect();
+        self.concat(&refs)
+    }
+}
+
+/// [`Backend::guided_fusion`] composed of the backend's elementwise ops, in MODEL.md's order.
+pub fn compose_guided_fusion<B: Backend>(b: &mut B, main: &B::Tensor, aux: &B::Tensor, f: GuidedFusion) -> Result<UtmMaps<B::Tensor>> {
+    let (main_mean, main_var) = b.mean_var(main)?;
+    let (aux_mean, aux_var) = b.mean_var(aux)?;
+    let fused = guided_feature(b, [&main_mean, &main_var, &aux_mean, &aux_var], f)?;
+    Ok(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused })
+}
+
+/// F of a variance-guided fusion from the branches' `[M_m, V_m, M_a, V_a]`, composed of the
+/// backend's elementwise ops exactly as MODEL.md writes each rule.
+pub fn guided_feature<B: Backend>(b: &mut B, [mm, vm, ma, va]: [&B::Tensor; 4], f: GuidedFusion) -> Result<B::Tensor> {
+    let weight = |b: &mut B, v: &B::Tensor| -> Result<B::Tensor> {
+        let s = b.sigmoid(v)?;
+        b.softmax(&s, f.axis)
+    };
+    match f.guidance {
+        Guidance::SelfGuided | Guidance::Cross => {
+            let (wm, wa) = match f.guidance {
+                Guidance::SelfGuided => (weight(b, vm)?, weight(b, va)?),
+                _ => (weight(b, va)?, weight(b, vm)?),
+            };
+            let x = b.mul(&wm, mm)?;
+            let y = b.mul(&wa, ma)?;
+            b.add(&x, &y)
+        }
+        Guidance::SharedAux => {
+            let w = weight(b, va)?;
+            let sum = b.add(mm, ma)?;
+            b.mul(&sum, &w)
+        }
+    }
 }

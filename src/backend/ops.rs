@@ -125,3 +125,34 @@ pub enum SoftmaxAxis {
     /// Over the channels at each position.
     Channel,
 }
+
+/// The maps a UTM forward produces besides the detections, each (1, C, h, w): both branches' MC
+/// mean and variance and the fused feature F.
+#[derive(Clone, Debug)]
+pub struct UtmMaps<T> {
+    pub main_mean: T,
+    pub main_var: T,
+    pub aux_mean: T,
+    pub aux_var: T,
+    pub fused: T,
+}
+
+/// Which variance weights which mean in a variance-guided fusion (MODEL.md section 3), with
+/// `w(V) = softmax(sigmoid(V))` over the fusion's axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Guidance {
+    /// `w(V_m) M_m + w(V_a) M_a` (UGF over positions, channel_variance_self_guidence over channels).
+    SelfGuided,
+    /// `w(V_a) M_m + w(V_m) M_a` (channel_variance_cross_guidence).
+    Cross,
+    /// `(M_m + M_a) w(V_a)` (spatial_variance_cross_guidence).
+    SharedAux,
+}
+
+/// A variance-guided fusion of the two branches' MC outputs: mean and variance over the passes,
+/// the weights and F in one op, so a backend may compute them in one pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GuidedFusion {
+    pub axis: SoftmaxAxis,
+    pub guidance: Guidance,
+}

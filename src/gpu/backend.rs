@@ -1,7 +1,7 @@
 //! The GPU backend: [`Recorder`] implements [`Backend`] by handing each op to its launcher, so
 //! running the model over a recorder records the frame.
 
-use crate::backend::{Backend, Conv2d, DecodeSpec, Epilogue, SoftmaxAxis};
+use crate::backend::{Backend, Conv2d, DecodeSpec, Epilogue, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::error::Result;
 use crate::gpu::recorder::{GpuTensor, Recorder};
 use crate::gpu::{conv, detect, elementwise, reduce};
@@ -64,5 +64,13 @@ impl Backend for Recorder<'_> {
 
     fn decode(&mut self, xs: &[&GpuTensor], spec: &DecodeSpec) -> Result<GpuTensor> {
         detect::decode(self, xs, spec)
+    }
+
+    fn guided_fusion(&mut self, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
+        reduce::guided_fusion(self, main, aux, f)
+    }
+
+    fn pool_pyramid(&mut self, xs: &GpuTensor, k: usize, levels: usize) -> Result<GpuTensor> {
+        elementwise::pool_pyramid(self, xs, k, levels)
     }
 }

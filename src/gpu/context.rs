@@ -120,8 +120,9 @@ fn required_limits(adapter: &wgpu::Adapter) -> Result<wgpu::Limits> {
     let mut need = wgpu::Limits::default();
     need.max_storage_buffer_binding_size = have.max_storage_buffer_binding_size;
     need.max_buffer_size = have.max_buffer_size;
-    need.max_storage_buffers_per_shader_stage = 6.max(need.max_storage_buffers_per_shader_stage.min(have.max_storage_buffers_per_shader_stage));
-    if have.max_storage_buffers_per_shader_stage < 6 || have.max_compute_invocations_per_workgroup < 256 || have.max_compute_workgroup_storage_size < 16384 {
+    // 8 storage buffers per stage is WebGPU's baseline; the guided fusion binds 7.
+    need.max_storage_buffers_per_shader_stage = 8;
+    if have.max_storage_buffers_per_shader_stage < 8 || have.max_compute_invocations_per_workgroup < 256 || have.max_compute_workgroup_storage_size < 16384 {
         return Err(UtmError::Backend(format!("adapter `{}` lacks the compute limits the engine needs", adapter.get_info().name)));
     }
     Ok(need)

@@ -1,4 +1,4 @@
-//! Launchers of `decode.wgsl` (the Detect decode, one dispatch per level into one output) and
+//! Launchers of `decode.wgsl` (the Detect decode of every level into one output, one dispatch) and
 //! `compact.wgsl` (the NMS candidates above the confidence, so only those are read back).
 
 use crate::backend::{shapes, DecodeSpec};
@@ -7,40 +7,50 @@ use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
 use crate::gpu::recorder::{Bind, GpuTensor, Recorder};
 
+/// Levels decoded by one dispatch (the kernel's level bindings).
+const LEVELS_PER_DISPATCH: usize = 4;
+
 #[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
 struct DecodeParams {
     len: u32,
     na: u32,
     no: u32,
-    ny: u32,
-    nx: u32,
+    levels: u32,
+    ny: [u32; 4],
+    nx: [u32; 4],
+    first: [u32; 4],
+    stride: [f32; 4],
     row_offset: u32,
     anchor_offset: u32,
-    stride: f32,
+    pad: [u32; 2],
 }
 
+/// The decode of every level into one output, up to four levels per dispatch (YOLOv5's three in one).
 pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Result<GpuTensor> {
     let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
     let out = rec.tensor(shapes::decode(&shapes, head)?)?;
     let (na, no) = (head.na, head.no());
     let anchors = rec.weights.anchors(rec.ctx, head)?;
-    let mut offset = 0;
-    for (l, x) in xs.iter().enumerate() {
-        let (ny, nx) = (x.shape[2], x.shape[3]);
-        let len = na * ny * nx;
-        let params = DecodeParams {
-            len: len as u32,
-            na: na as u32,
-            no: no as u32,
-            ny: ny as u32,
-            nx: nx as u32,
-            row_offset: offset as u32,
-            anchor_offset: (l * na * 2) as u32,
-            stride: head.strides[l],
-        };
-        rec.step(Kernel::Decode, format!("decode level {l}"), &params, &[x.bind(), Bind::Fixed(anchors.clone()), out.bind()], len.div_ceil(WG) as u32)?;
-        offset += len;
+    let mut row_offset = 0;
+    for (chunk, levels) in xs.chunks(LEVELS_PER_DISPATCH).enumerate() {
+        let l0 = chunk * LEVELS_PER_DISPATCH;
+        let mut p = DecodeParams { na: na as u32, no: no as u32, levels: levels.len() as u32, row_offset: row_offset as u32, anchor_offset: (l0 * na) as u32, ..Default::default() };
+        let mut len = 0;
+        let mut binds = Vec::with_capacity(LEVELS_PER_DISPATCH + 2);
+        for (j, x) in levels.iter().enumerate() {
+            let (ny, nx) = (x.shape[2], x.shape[3]);
+            (p.ny[j], p.nx[j], p.first[j], p.stride[j]) = (ny as u32, nx as u32, len as u32, head.strides[l0 + j]);
+            len += na * ny * nx;
+            binds.push(x.bind());
+        }
+        while binds.len() < LEVELS_PER_DISPATCH {
+            binds.push(rec.dummy_bind());
+        }
+        binds.extend([Bind::Fixed(anchors.clone()), out.bind()]);
+        p.len = len as u32;
+        rec.step(Kernel::Decode, format!("decode levels {l0}..{}", l0 + levels.len()), &p, &binds, len.div_ceil(WG) as u32)?;
+        row_offset += len;
     }
     Ok(out)
 }

@@ -83,6 +83,10 @@ pub enum Kernel {
     MeanVar,
     SoftmaxSpatial,
     SoftmaxChannel,
+    /// SPPF's max pools and Concat in one pass.
+    PoolPyramid,
+    /// Mean, variance, weights and F of a variance-guided fusion over positions, one pass per channel.
+    GuidedFusion,
     Decode,
     Compact,
     /// Plain matrix multiply, workgroup-memory tiles: a yardstick of the convolution benchmarks.
@@ -104,7 +108,7 @@ const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
-    pub const ALL: [Kernel; 17] = [
+    pub const ALL: [Kernel; 19] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
         Kernel::Conv1x1,
@@ -117,6 +121,8 @@ impl Kernel {
         Kernel::MeanVar,
         Kernel::SoftmaxSpatial,
         Kernel::SoftmaxChannel,
+        Kernel::PoolPyramid,
+        Kernel::GuidedFusion,
         Kernel::Decode,
         Kernel::Compact,
         Kernel::Matmul,
@@ -138,6 +144,8 @@ impl Kernel {
             Kernel::MeanVar => "mean_var",
             Kernel::SoftmaxSpatial => "softmax_spatial",
             Kernel::SoftmaxChannel => "softmax_channel",
+            Kernel::PoolPyramid => "pool_pyramid",
+            Kernel::GuidedFusion => "guided_fusion",
             Kernel::Decode => "decode",
             Kernel::Compact => "compact",
             Kernel::Matmul => "matmul",
@@ -164,6 +172,8 @@ impl Kernel {
             Kernel::MeanVar => include_str!("../../shaders/mean_var.wgsl"),
             Kernel::SoftmaxSpatial => include_str!("../../shaders/softmax_spatial.wgsl"),
             Kernel::SoftmaxChannel => include_str!("../../shaders/softmax_channel.wgsl"),
+            Kernel::PoolPyramid => include_str!("../../shaders/pool_pyramid.wgsl"),
+            Kernel::GuidedFusion => include_str!("../../shaders/guided_fusion.wgsl"),
             Kernel::Decode => include_str!("../../shaders/decode.wgsl"),
             Kernel::Compact => include_str!("../../shaders/compact.wgsl"),
             Kernel::Matmul => include_str!("../../shaders/matmul.wgsl"),
@@ -174,7 +184,7 @@ impl Kernel {
     /// Whether the kernel is one invocation per element (its entry point is generated).
     pub fn is_elementwise(self) -> bool {
         use Kernel::*;
-        matches!(self, Eltwise | CopyChannels | MaxPool | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
+        matches!(self, Eltwise | CopyChannels | MaxPool | PoolPyramid | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
     }
 
     /// The composed WGSL source: common helpers, the convolution epilogue for convolutions and

@@ -1,7 +1,8 @@
 //! Launchers of the reductions: `mean_var.wgsl` (mean and unbiased variance over the MC passes),
-//! `softmax_spatial.wgsl` and `softmax_channel.wgsl`.
+//! `softmax_spatial.wgsl`, `softmax_channel.wgsl` and `guided_fusion.wgsl` (a variance-guided
+//! fusion over positions in one dispatch).
 
-use crate::backend::{shapes, SoftmaxAxis};
+use crate::backend::{compose_guided_fusion, shapes, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::error::Result;
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
@@ -42,4 +43,37 @@ pub fn softmax(rec: &mut Recorder, xs: &GpuTensor, axis: SoftmaxAxis) -> Result<
         }
     }
     Ok(out)
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GuidedParams {
+    plane: u32,
+    c: u32,
+    t_main: u32,
+    t_aux: u32,
+    guidance: u32,
+    pad: [u32; 3],
+}
+
+/// Both branches' statistics and F: one dispatch for fusions over positions; over channels the
+/// composition of the kernels above.
+pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
+    if f.axis == SoftmaxAxis::Channel {
+        return compose_guided_fusion(rec, main, aux, f);
+    }
+    let shape = shapes::mean_var(&main.shape)?;
+    shapes::binary(&shape, &shapes::mean_var(&aux.shape)?)?;
+    let (_, c, h, w) = shapes::dims4(&shape)?;
+    let [main_mean, main_var, aux_mean, aux_var, fused] = [(); 5].map(|_| rec.tensor(shape.clone()));
+    let (main_mean, main_var, aux_mean, aux_var, fused) = (main_mean?, main_var?, aux_mean?, aux_var?, fused?);
+    let guidance = match f.guidance {
+        Guidance::SelfGuided => 0,
+        Guidance::Cross => 1,
+        Guidance::SharedAux => 2,
+    };
+    let params = GuidedParams { plane: (h * w) as u32, c: c as u32, t_main: main.shape[0] as u32, t_aux: aux.shape[0] as u32, guidance, pad: [0; 3] };
+    let binds = [main.bind(), aux.bind(), main_mean.bind(), main_var.bind(), aux_mean.bind(), aux_var.bind(), fused.bind()];
+    rec.step(Kernel::GuidedFusion, "guided fusion".into(), &params, &binds, c as u32)?;
+    Ok(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused })
 }

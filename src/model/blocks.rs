@@ -151,10 +151,8 @@ impl Sppf {
 
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
         let x = conv_fwd(b, &self.cv1, xs, drop_at(d, 0), None)?;
-        let y1 = b.max_pool(&x, self.k)?;
-        let y2 = b.max_pool(&y1, self.k)?;
-        let y3 = b.max_pool(&y2, self.k)?;
-        let cat = b.concat(&[&x, &y1, &y2, &y3])?;
+        // concat(x, m(x), m(m(x)), m(m(m(x)))) with m the max pool of kernel k.
+        let cat = b.pool_pyramid(&x, self.k, 3)?;
         conv_fwd(b, &self.cv2, &cat, drop_at(d, 1), None)
     }
 }

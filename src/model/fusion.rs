@@ -1,7 +1,7 @@
 //! The fusion rules of MODEL.md section 3: how the two branches' mean and variance maps become the
 //! feature F that replaces layer 4's output.
 
-use crate::backend::{Backend, SoftmaxAxis};
+use crate::backend::{guided_feature, Backend, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
 use crate::backend::Conv2d;
@@ -104,12 +104,36 @@ impl Fusion {
         }
     }
 
-    /// The fused feature F.
-    pub fn apply<B: Backend>(&self, b: &mut B, st: &BranchStats<'_, B::Tensor>) -> Result<B::Tensor> {
+    /// The variance-guided form of the rule, for the rules that are one.
+    pub fn guided(&self) -> Option<GuidedFusion> {
         use SoftmaxAxis::{Channel, Spatial};
+        let (axis, guidance) = match self {
+            Fusion::Ugf => (Spatial, Guidance::SelfGuided),
+            Fusion::ChannelSelf => (Channel, Guidance::SelfGuided),
+            Fusion::ChannelCross => (Channel, Guidance::Cross),
+            Fusion::SpatialCross => (Spatial, Guidance::SharedAux),
+            _ => return None,
+        };
+        Some(GuidedFusion { axis, guidance })
+    }
+
+    /// Both branches' MC mean and variance and F, from the branches' outputs (T passes each):
+    /// variance-guided rules as one backend op ([`Backend::guided_fusion`]), the rest composed.
+    pub fn fuse<B: Backend>(&self, b: &mut B, main: &B::Tensor, aux: &B::Tensor) -> Result<UtmMaps<B::Tensor>> {
+        if let Some(g) = self.guided() {
+            return b.guided_fusion(main, aux, g);
+        }
+        let (main_mean, main_var) = b.mean_var(main)?;
+        let (aux_mean, aux_var) = b.mean_var(aux)?;
+        let st = BranchStats { main_mean: &main_mean, main_var: &main_var, aux_mean: &aux_mean, aux_var: &aux_var };
+        let fused = self.apply(b, &st)?;
+        Ok(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused })
+    }
+
+    /// The fused feature F from the branches' statistics.
+    pub fn apply<B: Backend>(&self, b: &mut B, st: &BranchStats<'_, B::Tensor>) -> Result<B::Tensor> {
+        use SoftmaxAxis::Channel;
         match self {
-            Fusion::Ugf => self_guided(b, st, Spatial),
-            Fusion::ChannelSelf => self_guided(b, st, Channel),
             Fusion::VanillaAddition => b.add(st.main_mean, st.aux_mean),
             Fusion::VanillaProduct => b.mul(st.main_mean, st.aux_mean),
             Fusion::MainOnly => Ok(st.main_mean.clone()),
@@ -124,32 +148,10 @@ impl Fusion {
                 let w = b.softmax(&a, Channel)?;
                 b.mul(st.main_mean, &w)
             }
-            Fusion::SpatialCross => {
-                let w = weight(b, st.aux_var, Spatial)?;
-                let sum = b.add(st.main_mean, st.aux_mean)?;
-                b.mul(&sum, &w)
-            }
-            Fusion::ChannelCross => {
-                let wa = weight(b, st.aux_var, Channel)?;
-                let wm = weight(b, st.main_var, Channel)?;
-                let x = b.mul(&wa, st.main_mean)?;
-                let y = b.mul(&wm, st.aux_mean)?;
-                b.add(&x, &y)
+            Fusion::Ugf | Fusion::ChannelSelf | Fusion::ChannelCross | Fusion::SpatialCross => {
+                let g = self.guided().ok_or_else(|| UtmError::Config(format!("{}: no variance-guided form", self.label())))?;
+                guided_feature(b, [st.main_mean, st.main_var, st.aux_mean, st.aux_var], g)
             }
         }
     }
-}
-
-/// `softmax(sigmoid(v))` over `axis`.
-fn weight<B: Backend>(b: &mut B, v: &B::Tensor, axis: SoftmaxAxis) -> Result<B::Tensor> {
-    let s = b.sigmoid(v)?;
-    b.softmax(&s, axis)
-}
-
-fn self_guided<B: Backend>(b: &mut B, st: &BranchStats<'_, B::Tensor>, axis: SoftmaxAxis) -> Result<B::Tensor> {
-    let wm = weight(b, st.main_var, axis)?;
-    let wa = weight(b, st.aux_var, axis)?;
-    let x = b.mul(&wm, st.main_mean)?;
-    let y = b.mul(&wa, st.aux_mean)?;
-    b.add(&x, &y)
 }

@@ -22,7 +22,6 @@ use crate::backend::Backend;
 use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
 use crate::tensor::Tensor;
-use fusion::BranchStats;
 use graph::{build_layer, run_layers, BuildCtx};
 
 /// The input channel each UTM branch reads: thermal for the main branch, radar for the auxiliary one.
@@ -79,15 +78,7 @@ pub struct ForwardOptions {
     pub mc: Option<McOptions>,
 }
 
-/// The maps a UTM forward produces besides the detections, each (1, C, h, w).
-#[derive(Clone, Debug)]
-pub struct UtmMaps<T> {
-    pub main_mean: T,
-    pub main_var: T,
-    pub aux_mean: T,
-    pub aux_var: T,
-    pub fused: T,
-}
+pub use crate::backend::ops::UtmMaps;
 
 /// The result of a forward.
 pub struct ForwardOutput<T> {
@@ -199,14 +190,10 @@ impl Model {
         run_layers(b, "aux_encoder", &utm.aux, &aux_in, &mut aux_outputs, &drop(1))?;
         let last = utm.split - 1;
         b.scope("fusion");
-        let (main_mean, main_var) = b.mean_var(outputs[last].as_ref().expect("branch output"))?;
-        let (aux_mean, aux_var) = b.mean_var(aux_outputs[last].as_ref().expect("branch output"))?;
-        let stats = BranchStats { main_mean: &main_mean, main_var: &main_var, aux_mean: &aux_mean, aux_var: &aux_var };
-        let fused = utm.fusion.apply(b, &stats)?;
-        outputs[last] = Some(fused.clone());
+        let maps = utm.fusion.fuse(b, outputs[last].as_ref().expect("branch output"), aux_outputs[last].as_ref().expect("branch output"))?;
+        outputs[last] = Some(maps.fused.clone());
         run_layers(b, "model", &self.layers[utm.split..], &xs, &mut outputs, &|_| None)?;
         let raw = outputs.last().cloned().flatten().expect("Detect output");
-        let maps = UtmMaps { main_mean, main_var, aux_mean, aux_var, fused };
         Ok(ForwardOutput { raw, layers: outputs, maps: Some(maps) })
     }
 }

@@ -1,0 +1,116 @@
+// guided_fusion.wgsl: a variance-guided fusion over positions in one pass per channel (one
+// workgroup of 256 per channel c): both branches' mean and unbiased variance over their passes
+// (two-pass, as mean_var.wgsl), the weights w(V) = softmax over the h * w positions of
+// sigmoid(V) (max, then sum of exponentials, by tree reductions in workgroup memory), and F:
+//   guidance 0: w(V_m) M_m + w(V_a) M_a    1: w(V_a) M_m + w(V_m) M_a    2: (M_m + M_a) w(V_a)
+// The four statistics maps are written too (they are the frame's uncertainty output).
+
+struct Params {
+    plane: u32,
+    c: u32,
+    t_main: u32,
+    t_aux: u32,
+    guidance: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> main_in: array<f32>;
+@group(0) @binding(2) var<storage, read> aux_in: array<f32>;
+@group(0) @binding(3) var<storage, read_write> main_mean: array<f32>;
+@group(0) @binding(4) var<storage, read_write> main_var: array<f32>;
+@group(0) @binding(5) var<storage, read_write> aux_mean: array<f32>;
+@group(0) @binding(6) var<storage, read_write> aux_var: array<f32>;
+@group(0) @binding(7) var<storage, read_write> fused: array<f32>;
+
+var<workgroup> red: array<vec2<f32>, 256>;
+
+// Mean and unbiased variance (0 for one pass) of element i of the main branch over its passes.
+fn stats_main(i: u32) -> vec2<f32> {
+    let per = params.c * params.plane;
+    var s = 0.0;
+    for (var p = 0u; p < params.t_main; p++) {
+        s += main_in[p * per + i];
+    }
+    let m = s / f32(params.t_main);
+    var q = 0.0;
+    for (var p = 0u; p < params.t_main; p++) {
+        let d = main_in[p * per + i] - m;
+        q += d * d;
+    }
+    return vec2<f32>(m, select(0.0, q / f32(max(params.t_main, 2u) - 1u), params.t_main > 1u));
+}
+
+fn stats_aux(i: u32) -> vec2<f32> {
+    let per = params.c * params.plane;
+    var s = 0.0;
+    for (var p = 0u; p < params.t_aux; p++) {
+        s += aux_in[p * per + i];
+    }
+    let m = s / f32(params.t_aux);
+    var q = 0.0;
+    for (var p = 0u; p < params.t_aux; p++) {
+        let d = aux_in[p * per + i] - m;
+        q += d * d;
+    }
+    return vec2<f32>(m, select(0.0, q / f32(max(params.t_aux, 2u) - 1u), params.t_aux > 1u));
+}
+
+// Tree reduction of red[] with max (op 0) or sum (op 1); every invocation gets red[0].
+fn reduce(li: u32, v: vec2<f32>, op: u32) -> vec2<f32> {
+    red[li] = v;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if (li < s) {
+            red[li] = select(red[li] + red[li + s], max(red[li], red[li + s]), op == 0u);
+        }
+        workgroupBarrier();
+    }
+    let r = red[0];
+    workgroupBarrier();
+    return r;
+}
+
+@compute @workgroup_size(256, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+        @builtin(local_invocation_index) li: u32) {
+    let ch = group_index(wid, nwg);
+    if (ch >= params.c) {
+        return;
+    }
+    let base = ch * params.plane;
+    // Pass 1: statistics, and the largest sigmoid of each variance.
+    var mx = vec2<f32>(-3.4028235e38);
+    for (var e = li; e < params.plane; e += 256u) {
+        let i = base + e;
+        let sm = stats_main(i);
+        let sa = stats_aux(i);
+        main_mean[i] = sm.x;
+        main_var[i] = sm.y;
+        aux_mean[i] = sa.x;
+        aux_var[i] = sa.y;
+        mx = max(mx, vec2<f32>(sigmoid(sm.y), sigmoid(sa.y)));
+    }
+    mx = reduce(li, mx, 0u);
+    // Pass 2: the softmax denominators.
+    var sum = vec2<f32>(0.0);
+    for (var e = li; e < params.plane; e += 256u) {
+        let i = base + e;
+        sum += exp(vec2<f32>(sigmoid(main_var[i]), sigmoid(aux_var[i])) - mx);
+    }
+    sum = reduce(li, sum, 1u);
+    // Pass 3: the weights and F.
+    for (var e = li; e < params.plane; e += 256u) {
+        let i = base + e;
+        let w = exp(vec2<f32>(sigmoid(main_var[i]), sigmoid(aux_var[i])) - mx) / sum;
+        let mm = main_mean[i];
+        let ma = aux_mean[i];
+        switch params.guidance {
+            case 0u: { fused[i] = w.x * mm + w.y * ma; }
+            case 1u: { fused[i] = w.y * mm + w.x * ma; }
+            default: { fused[i] = (mm + ma) * w.y; }
+        }
+    }
+}

@@ -1,0 +1,46 @@
+// pool_pyramid.wgsl: SPPF's pools and Concat in one pass, one invocation per output element:
+// channel block g of the output is g stride-1 max pools of kernel k applied to the input, which is
+// one max pool of radius g * (k / 2) (windows clipped to the image compose exactly), block 0 the
+// input itself. Output (n, blocks * c, h, w).
+
+struct Params {
+    len: u32,
+    h: u32,
+    w: u32,
+    c: u32,
+    blocks: u32,
+    r: u32, // k / 2
+    pad0: u32,
+    pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> xs: array<f32>;
+@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+
+// The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
+// index below it.
+fn element_count() -> u32 {
+    return params.len;
+}
+
+fn element(i: u32) {
+    let x = i % params.w;
+    let y = (i / params.w) % params.h;
+    let ch = (i / (params.w * params.h)) % (params.blocks * params.c);
+    let n = i / (params.w * params.h * params.blocks * params.c);
+    let g = ch / params.c;
+    let base = (n * params.c + ch % params.c) * params.h * params.w;
+    let r = g * params.r;
+    let y0 = u32(max(i32(y) - i32(r), 0));
+    let y1 = min(y + r + 1u, params.h);
+    let x0 = u32(max(i32(x) - i32(r), 0));
+    let x1 = min(x + r + 1u, params.w);
+    var m = xs[base + y * params.w + x];
+    for (var yy = y0; yy < y1; yy++) {
+        for (var xx = x0; xx < x1; xx++) {
+            m = max(m, xs[base + yy * params.w + xx]);
+        }
+    }
+    ys[i] = m;
+}
