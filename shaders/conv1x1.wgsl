@@ -27,7 +27,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let ws4 = params.wt_stride / 4u;
     var lo: array<vec4<f32>, 8>;
     var hi: array<vec4<f32>, 8>;
-    var x_at = b * params.c1 * np4;
+    var x_at = input_channel(b, 0u) / 4u;
     for (var k = 0u; k < params.c1; k++) {
         let x0 = xs[x_at + q0];
         let x1 = xs[x_at + q1];

@@ -51,7 +51,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let ox = n_load - oy * params.ow;
     let iy0 = i32(oy * params.s) - i32(params.p);
     let ix0 = i32(ox * params.s) - i32(params.p);
-    let x_base = b * params.c1 * params.h * params.w;
+    let x_base = input_channel(b, 0u);
     var acc: array<f32, 16>;
     for (var i = 0u; i < 16u; i++) {
         acc[i] = 0.0;

@@ -24,7 +24,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let ws4 = params.wt_stride / 4u;
     var kk = 0u;
     for (var ci = 0u; ci < params.c1; ci++) {
-        let x_ci = (b * params.c1 + ci) * plane;
+        let x_ci = input_channel(b, ci);
         for (var ky = 0u; ky < params.k; ky++) {
             let iy = iy0 + i32(ky);
             if (iy < 0 || iy >= i32(params.h)) {

@@ -10,7 +10,14 @@ struct Params {
     p: u32, n_in: u32, passes: u32, act: u32,
     residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
     scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
-    c_out: u32, c_off: u32, wt_stride: u32, pad1: u32,
+    c_out: u32, c_off: u32, wt_stride: u32,
+    // The input is channels c_in_off.. of a buffer of c_in channels (a channel view).
+    c_in: u32, c_in_off: u32, pad1: u32, pad2: u32, pad3: u32,
+}
+
+// First element of input channel ci of batch item b.
+fn input_channel(b: u32, ci: u32) -> u32 {
+    return (b * params.c_in + params.c_in_off + ci) * params.h * params.w;
 }
 
 @group(0) @binding(0) var<uniform> params: Params;

@@ -81,6 +81,30 @@ fn conv_matches_cpu_on_odd_shapes() {
     }
 }
 
+/// A convolution reading one channel of a larger tensor in place (the UTM branches' layer 0 on
+/// the pseudo-RGB input), with every kernel that computes the shape.
+#[test]
+fn conv_reads_channel_views_in_place() {
+    let Some(ctx) = gpu() else { return };
+    let xs = values(&[1, 3, 13, 16], 3);
+    for (k, s, p) in [(6, 2, 2), (3, 1, 1), (1, 1, 0)] {
+        let c = conv(1, 9, k, s, p, 20 + k as u32);
+        let (oh, ow) = c.out_hw(13, 16).unwrap();
+        let one = cpu::take_channel(&xs, 2).unwrap();
+        let want = cpu::conv2d(&one, &c, &Epilogue::default(), 2).unwrap();
+        for kernel in Variant::candidates(&c, oh * ow) {
+            let mut rec = Recorder::new(&ctx).unwrap();
+            rec.conv = ConvChoice::Kernel(kernel);
+            let gx = rec.constant("x", &xs).unwrap();
+            let view = rec.take_channel(&gx, 2).unwrap();
+            let gy = rec.conv(&view, &c, Epilogue::default()).unwrap();
+            assert_eq!(rec.step_layouts().len(), 1, "the channel is read in place, not copied");
+            let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);
+            assert_close(&format!("gpu {} on channel 2 of 3", kernel.name()), &got, &want, GPU);
+        }
+    }
+}
+
 #[test]
 fn conv_dropout_masks_and_residuals_match_cpu() {
     let Some(ctx) = gpu() else { return };

@@ -106,7 +106,10 @@ pub struct ConvParams {
     pub c_off: u32,
     /// Row length of the transposed weights (register variants): c2 rounded up to 8.
     pub wt_stride: u32,
-    pub pad: u32,
+    /// Channels of the input's buffer and the first one read (a channel view: a taken channel).
+    pub c_in: u32,
+    pub c_in_off: u32,
+    pub pad: [u32; 3],
 }
 
 /// What decides `c`'s kernel at shape `s` with `epi`.
@@ -146,6 +149,12 @@ const OUT_BINDING: usize = 5;
 
 /// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
+    let residual_dense = match epi.residual {
+        Some(r) if r.view.is_some() => Some(crate::gpu::elementwise::dense(rec, r)?),
+        _ => None,
+    };
+    let epi = &Epilogue { dropout: epi.dropout, residual: residual_dense.as_ref().or(epi.residual) };
+    let (c_in, c_in_off) = xs.channels_in_buffer();
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
     let shape = tune_shape(c, &s, epi);
@@ -184,7 +193,9 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
         c_out: c.c2 as u32,
         c_off: 0,
         wt_stride: wt_stride as u32,
-        pad: 0,
+        c_in: c_in as u32,
+        c_in_off: c_in_off as u32,
+        pad: [0; 3],
     };
     let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];

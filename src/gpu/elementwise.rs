@@ -5,7 +5,7 @@
 use crate::backend::shapes;
 use crate::error::Result;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::recorder::{ConcatCopy, GpuTensor, Recorder};
+use crate::gpu::recorder::{ChannelView, ConcatCopy, GpuTensor, Recorder};
 
 /// Invocations per workgroup of these kernels (their entry point is generated with it).
 pub const WG: usize = crate::gpu::kernels::WG as usize;
@@ -57,8 +57,11 @@ struct CopyParams {
     src_batch: u32,
 }
 
+/// Copy channels `c0..c0 + c` of `src` (of a view: relative to the view) into `dst` at `off`.
 fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: &GpuTensor, off: usize, label: &str) -> Result<()> {
-    let (ns, cs, h, w) = src.dims4()?;
+    let (ns, _, h, w) = src.dims4()?;
+    let (cs, view_off) = src.channels_in_buffer();
+    let c0 = c0 + view_off;
     let (nd, cd, _, _) = dst.dims4()?;
     let len = nd * c * h * w;
     let params = CopyParams {
@@ -74,9 +77,20 @@ fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: 
     rec.step(Kernel::CopyChannels, label.to_string(), &params, &[src.bind(), dst.bind()], groups(len))
 }
 
-pub fn take_channel(rec: &mut Recorder, xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
-    let out = rec.tensor(shapes::take_channel(&xs.shape, c)?)?;
-    copy_channels(rec, xs, c, 1, &out, 0, "take channel")?;
+/// Channel `c` of `xs` as a view: no dispatch (a consumer that cannot read views copies it).
+pub fn take_channel(xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
+    let shape = shapes::take_channel(&xs.shape, c)?;
+    let (c_total, c_off) = xs.channels_in_buffer();
+    Ok(GpuTensor { id: xs.id, shape, view: Some(ChannelView { c_total, c_off: c_off + c }) })
+}
+
+/// `xs` itself, or for a view a dense copy of its channels.
+pub fn dense(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
+    if xs.view.is_none() {
+        return Ok(xs.clone());
+    }
+    let out = rec.tensor(xs.shape.clone())?;
+    copy_channels(rec, xs, 0, xs.shape[1], &out, 0, "dense copy of a view")?;
     Ok(out)
 }
 
@@ -87,7 +101,10 @@ pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
     let mut off = 0;
     for x in xs {
         copy_channels(rec, x, 0, x.shape[1], &out, off, "concat")?;
-        rec.mark_concat(ConcatCopy { src: x.id, dst: out.id, off, same_batch: x.shape[0] == n });
+        // A view's channels are copied; only a whole tensor's writer can write the slice instead.
+        if x.view.is_none() {
+            rec.mark_concat(ConcatCopy { src: x.id, dst: out.id, off, same_batch: x.shape[0] == n });
+        }
         off += x.shape[1];
     }
     Ok(out)

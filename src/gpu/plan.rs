@@ -113,7 +113,10 @@ impl Plan {
         let candidates = rec.tensor(vec![rows, no + 1])?;
         rec.scope = "candidates".into();
         detect::compact(&mut rec, &out.raw, &count, &candidates)?;
-        let wanted = wanted(req, &out)?;
+        let wanted = wanted(req, &out)?
+            .into_iter()
+            .map(|(kind, t)| Ok((kind, crate::gpu::elementwise::dense(&mut rec, &t)?)))
+            .collect::<Result<Vec<_>>>()?;
         let frame = rec.frame.clone();
         let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
         keep.extend([count.id, candidates.id, input.id]);

@@ -19,15 +19,32 @@ use crate::tensor::Tensor;
 
 /// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
 /// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
+/// A view is channels of another tensor (`id` is then that tensor's): the convolutions and the
+/// Concat copies read views in place, other launchers take a dense copy ([`Recorder::dense`]).
 #[derive(Clone, Debug)]
 pub struct GpuTensor {
     pub id: usize,
     pub shape: Vec<usize>,
+    pub view: Option<ChannelView>,
+}
+
+/// Channels `c_off..c_off + shape[1]` of a tensor of `c_total` channels (same N, H, W).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChannelView {
+    pub c_total: usize,
+    pub c_off: usize,
 }
 
 impl GpuTensor {
+    /// The tensor's buffer (for a view, the viewed tensor's: launchers that bind a view pass its
+    /// channel range in their parameters).
     pub fn bind(&self) -> Bind {
         Bind::Tensor(self.id)
+    }
+
+    /// (channels of the buffer, first channel) of what this tensor reads.
+    pub fn channels_in_buffer(&self) -> (usize, usize) {
+        self.view.map_or((self.shape.get(1).copied().unwrap_or(1), 0), |v| (v.c_total, v.c_off))
     }
 
     pub fn len(&self) -> usize {
@@ -166,7 +183,7 @@ impl<'a> Recorder<'a> {
         }
         self.sizes.push(bytes);
         self.shapes.push(shape.clone());
-        Ok(GpuTensor { id: self.sizes.len() - 1, shape })
+        Ok(GpuTensor { id: self.sizes.len() - 1, shape, view: None })
     }
 
     /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).

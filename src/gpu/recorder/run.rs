@@ -68,7 +68,10 @@ pub(crate) fn floats(bytes: &[u8]) -> Vec<f32> {
 impl Recorder<'_> {
     /// Run the recorded steps once (with `seed` and `conf` in the frame uniform) and read `outputs`
     /// back: one command buffer, one submit. For kernel tests and benchmarks; frames use a Plan.
-    pub fn execute(self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+    pub fn execute(mut self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+        let dense = outputs.iter().map(|t| crate::gpu::elementwise::dense(&mut self, t)).collect::<Result<Vec<_>>>()?;
+        let outputs: Vec<&GpuTensor> = dense.iter().collect();
+        let outputs = outputs.as_slice();
         let ctx = self.ctx;
         let frame = self.frame.clone();
         let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
