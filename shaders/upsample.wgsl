@@ -1,10 +1,15 @@
-// upsample.wgsl: one invocation per output element: nearest-neighbour x2, out[y, x] = in[y / 2, x / 2].
+// upsample.wgsl: one invocation per output element: nearest-neighbour x2, out[y, x] = in[y / 2, x / 2],
+// written to channels c_off.. of a tensor of c_out channels (a Concat written in place).
 
 struct Params {
     len: u32,
     h: u32, // input height
     w: u32, // input width
+    c: u32, // channels
+    c_out: u32,
+    c_off: u32,
     pad0: u32,
+    pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -19,8 +24,12 @@ fn element_count() -> u32 {
 
 fn element(i: u32) {
     let ow = 2u * params.w;
-    let x = i % ow;
-    let y = (i / ow) % (2u * params.h);
-    let plane = i / (ow * 2u * params.h);
-    ys[i] = xs[(plane * params.h + y / 2u) * params.w + x / 2u];
+    let out_plane = ow * 2u * params.h;
+    let e = i % out_plane;
+    let x = e % ow;
+    let y = e / ow;
+    let plane = i / out_plane;
+    let c = plane % params.c;
+    let n = plane / params.c;
+    ys[(n * params.c_out + params.c_off + c) * out_plane + e] = xs[(plane * params.h + y / 2u) * params.w + x / 2u];
 }

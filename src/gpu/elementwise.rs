@@ -5,7 +5,7 @@
 use crate::backend::shapes;
 use crate::error::Result;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::recorder::{ChannelView, ConcatCopy, GpuTensor, Recorder};
+use crate::gpu::recorder::{ChannelView, ConcatCopy, GpuTensor, OutSlice, Recorder, Sliceable};
 
 /// Invocations per workgroup of these kernels (their entry point is generated with it).
 pub const WG: usize = crate::gpu::kernels::WG as usize;
@@ -149,10 +149,25 @@ pub fn pool_pyramid(rec: &mut Recorder, xs: &GpuTensor, k: usize, levels: usize)
     Ok(out)
 }
 
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct UpsampleParams {
+    len: u32,
+    h: u32,
+    w: u32,
+    c: u32,
+    c_out: u32,
+    c_off: u32,
+    pad: [u32; 2],
+}
+
+/// Nearest-neighbour x2; the output may later be redirected into a Concat's slice.
 pub fn upsample2(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
     let out = rec.tensor(shapes::upsample2(&xs.shape)?)?;
-    let (_, _, h, w) = xs.dims4()?;
-    let params = SpatialParams { len: out.len() as u32, h: h as u32, w: w as u32, r: 0 };
-    rec.step(Kernel::Upsample, "upsample".into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
+    let (_, c, h, w) = xs.dims4()?;
+    let params = UpsampleParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, c_out: c as u32, c_off: 0, pad: [0; 2] };
+    let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&UpsampleParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
+    let sliceable = Sliceable { out_binding: 1, encode };
+    rec.step_sliceable(Kernel::Upsample, "upsample".into(), bytemuck::bytes_of(&params).to_vec(), &[xs.bind(), out.bind()], groups(out.len()), sliceable)?;
     Ok(out)
 }
