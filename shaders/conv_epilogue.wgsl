@@ -12,7 +12,12 @@ struct Params {
     scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
     c_out: u32, c_off: u32, wt_stride: u32,
     // The input is channels c_in_off.. of a buffer of c_in channels (a channel view).
-    c_in: u32, c_in_off: u32, pad1: u32, pad2: u32, pad3: u32,
+    c_in: u32, c_in_off: u32,
+    // Two stacked convolutions: from output channel `split` on, the dropout stream of
+    // `branch_conv2`, channels counted from `split` (no split: split = 0xffffffff).
+    split: u32, branch_conv2: u32,
+    // The residual is channels res_c_off.. of a buffer of res_c channels.
+    res_c: u32, res_c_off: u32, pad1: u32, pad2: u32,
 }
 
 // First element of input channel ci of batch item b.
@@ -42,23 +47,32 @@ fn pass_range(b: u32) -> vec2<u32> {
 }
 
 // Output channel m, pixel n of pass `pass_i` (dropout stream `key`) from its accumulation.
+// Residual modes: 1 shared by the passes, 2 one per pass, 3 in place (the output's own old value).
 fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
     let npix = params.oh * params.ow;
-    let e = m * npix + n;
     var v = acc;
     if (params.dropout != 0u) {
-        v = select(0.0, v * params.scale, keep(key, e, params.threshold));
+        var k = key;
+        var mm = m;
+        if (m >= params.split) {
+            k = stream_key(frame.seed, pass_i, params.branch_conv2);
+            mm = m - params.split;
+        }
+        v = select(0.0, v * params.scale, keep(k, mm * npix + n, params.threshold));
     }
     v += bias[m];
     if (params.act != 0u) {
         v = silu(v);
     }
+    let out = (pass_i * params.c_out + params.c_off + m) * npix + n;
     if (params.residual == 1u) {
-        v += res[e];
+        v += res[(params.res_c_off + m) * npix + n];
     } else if (params.residual == 2u) {
-        v += res[pass_i * params.c2 * npix + e];
+        v += res[(pass_i * params.res_c + params.res_c_off + m) * npix + n];
+    } else if (params.residual == 3u) {
+        v += ys[out];
     }
-    ys[(pass_i * params.c_out + params.c_off + m) * npix + n] = v;
+    ys[out] = v;
 }
 
 // Four outputs of channel m at pixels n0..n0 + 4 (those inside the plane and the channel range).

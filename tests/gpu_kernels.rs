@@ -11,7 +11,7 @@ use utm::backend::{Backend, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAx
 use utm::gpu::conv::Variant;
 use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
 use utm::gpu::Recorder;
-use utm::backend::{Conv2d, ConvId, DecodeSpec};
+use utm::backend::{Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec};
 use utm::{rng, Tensor};
 
 /// GPU vs CPU: same formula, other summation hardware and `exp`.
@@ -105,6 +105,36 @@ fn conv_reads_channel_views_in_place() {
     }
 }
 
+/// A C3 block as the GPU runs it (stacked cv1 + cv2 laid out as the Concat, the last bottleneck
+/// written over cv1's half with its shortcut added in place) against the block as written on the
+/// CPU: one and two bottlenecks, with and without shortcuts, with MC dropout from a shared input.
+#[test]
+fn csp_block_matches_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let (c1, c2) = (6, 10);
+    let c_ = c2 / 2;
+    for (n, shortcut, dropout) in [(1, true, true), (2, true, false), (1, false, true), (3, true, true)] {
+        let m = (0..n).map(|j| Bottleneck { cv1: conv(c_, c_, 1, 1, 0, 40 + j), cv2: conv(c_, c_, 3, 1, 1, 50 + j) }).collect();
+        let (cv1, cv2) = (conv(c1, c_, 1, 1, 0, 30), conv(c1, c_, 1, 1, 0, 32));
+        let cv12 = cv1.stacked(&cv2, ConvId(99)).unwrap();
+        let blk = CspBlock { cv1, cv2, cv3: conv(2 * c_, c2, 1, 1, 0, 32), m, shortcut, cv12 };
+        let xs = values(&[1, c1, 7, 12], 5);
+        let drops: Vec<Option<Dropout>> = (0..3 + 2 * n as usize)
+            .map(|i| dropout.then_some(Dropout { seed: 77, branch: 0, conv: rng::conv_id(2, i), p: 0.25, passes: 3, then: None }))
+            .collect();
+        let want = Cpu::default().csp(&xs, &blk, &drops).unwrap();
+        for family in ConvFamily::ALL {
+            let mut rec = Recorder::new(&ctx).unwrap();
+            rec.conv = ConvChoice::Family(family);
+            let gx = rec.constant("x", &xs).unwrap();
+            let gy = rec.csp(&gx, &blk, &drops).unwrap();
+            assert_eq!(rec.step_layouts().len(), 2 + 2 * n as usize, "stacked cv1 + cv2, the bottlenecks, cv3; no copy");
+            let got = rec.execute(77, 0.0, &[&gy]).unwrap().remove(0);
+            assert_close(&format!("gpu {family:?} C3 n={n} shortcut {shortcut} dropout {dropout}"), &got, &want, GPU);
+        }
+    }
+}
+
 #[test]
 fn conv_dropout_masks_and_residuals_match_cpu() {
     let Some(ctx) = gpu() else { return };
@@ -116,7 +146,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
         let (h, w) = if c.k == 1 { (4, 9) } else { (7, 9) };
         let xs = values(&[n_in, 6, h, w], 1);
         let r = values(&[res_n, 5, h, w], 2);
-        let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
+        let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3, then: None };
         let mut rec = Recorder::new(&ctx).unwrap();
         rec.conv = ConvChoice::Kernel(kernel);
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());

@@ -7,7 +7,7 @@ pub mod cpu;
 pub mod ops;
 pub mod shapes;
 
-pub use ops::{Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
+pub use ops::{Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 
 use crate::error::Result;
 use crate::tensor::Tensor;
@@ -57,6 +57,15 @@ pub trait Backend {
         compose_guided_fusion(self, main, aux, f)
     }
 
+    /// A C3 block on `xs` with `drops[i]` the dropout of its convolution `i` (local order, see
+    /// [`CspBlock`]); the default composes conv and concat in the block's order.
+    fn csp(&mut self, xs: &Self::Tensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Self::Tensor>
+    where
+        Self: Sized,
+    {
+        compose_csp(self, xs, block, drops)
+    }
+
     /// The max pools of SPPF with their input: `concat(x, p(x), p(p(x)), ...)` with `levels` pools
     /// of kernel `k` (`levels + 1` blocks of channels); the default composes max_pool and concat.
     fn pool_pyramid(&mut self, xs: &Self::Tensor, k: usize, levels: usize) -> Result<Self::Tensor>
@@ -71,6 +80,20 @@ pub trait Backend {
         let refs: Vec<&Self::Tensor> = blocks.iter().collect();
         self.concat(&refs)
     }
+}
+
+/// [`Backend::csp`] composed of convolutions and a Concat, as the block is written.
+pub fn compose_csp<B: Backend>(b: &mut B, xs: &B::Tensor, blk: &CspBlock, drops: &[Option<Dropout>]) -> Result<B::Tensor> {
+    let d = |i: usize| drops.get(i).copied().flatten();
+    let mut a = b.conv(xs, &blk.cv1, Epilogue { dropout: d(0), residual: None })?;
+    for (j, m) in blk.m.iter().enumerate() {
+        let h = b.conv(&a, &m.cv1, Epilogue { dropout: d(3 + 2 * j), residual: None })?;
+        let residual = if blk.shortcut { Some(&a) } else { None };
+        a = b.conv(&h, &m.cv2, Epilogue { dropout: d(4 + 2 * j), residual })?;
+    }
+    let bx = b.conv(xs, &blk.cv2, Epilogue { dropout: d(1), residual: None })?;
+    let cat = b.concat(&[&a, &bx])?;
+    b.conv(&cat, &blk.cv3, Epilogue { dropout: d(2), residual: None })
 }
 
 /// [`Backend::guided_fusion`] composed of the backend's elementwise ops, in MODEL.md's order.

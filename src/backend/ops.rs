@@ -63,6 +63,44 @@ impl Conv2d {
     pub fn params(&self) -> usize {
         self.weight.len() + self.bias.len()
     }
+
+    /// `self` and `other` (same input, geometry and activation) as one convolution whose output
+    /// channels are `self`'s then `other`'s.
+    pub fn stacked(&self, other: &Conv2d, id: ConvId) -> Result<Conv2d> {
+        if (self.c1, self.k, self.s, self.p, self.act) != (other.c1, other.k, other.s, other.p, other.act) {
+            return Err(UtmError::Config(format!("{} and {} cannot be stacked: different inputs or geometry", self.name, other.name)));
+        }
+        Ok(Conv2d {
+            id,
+            name: format!("{}+{}", self.name, other.name.rsplit('.').next().unwrap_or(&other.name)),
+            c2: self.c2 + other.c2,
+            weight: [self.weight.as_slice(), &other.weight].concat(),
+            bias: [self.bias.as_slice(), &other.bias].concat(),
+            ..self.clone()
+        })
+    }
+}
+
+/// `cv2(cv1(a))`, plus `a` when the block has shortcuts (inside C3: 1x1 then 3x3, both c_ -> c_).
+#[derive(Clone, Debug)]
+pub struct Bottleneck {
+    pub cv1: Conv2d,
+    pub cv2: Conv2d,
+}
+
+/// YOLOv5's C3, the CSP bottleneck with 3 convolutions: `cv3(concat(m(cv1(x)), cv2(x)))`, `m` the
+/// bottlenecks in order. Dropouts are given per convolution in the block's local order (cv1 0,
+/// cv2 1, cv3 2, m.j.cv1 3 + 2j, m.j.cv2 4 + 2j; [`crate::rng::conv_id`]).
+#[derive(Clone, Debug)]
+pub struct CspBlock {
+    pub cv1: Conv2d,
+    pub cv2: Conv2d,
+    pub cv3: Conv2d,
+    pub m: Vec<Bottleneck>,
+    pub shortcut: bool,
+    /// cv1 and cv2 stacked: a backend that writes channel slices computes both in one
+    /// convolution whose output already is the Concat's second half.
+    pub cv12: Conv2d,
 }
 
 /// What the Detect decode (MODEL.md section 4) needs: anchors and strides per level.
@@ -100,6 +138,9 @@ pub struct Dropout {
     pub p: f32,
     /// Number of passes T: the output has batch T; the input has batch 1 (shared) or T.
     pub passes: usize,
+    /// Two convolutions stacked in one ([`CspBlock::cv12`]): output channels from `.0` on draw
+    /// the masks of convolution `.1` (counting their channels from 0), as they would alone.
+    pub then: Option<(usize, u32)>,
 }
 
 /// What a convolution does after its accumulation, in this order:

@@ -2,10 +2,10 @@
 //! running the model over a recorder records the frame. Channel views (a taken channel) go to the
 //! launchers that read them in place (convolution, Concat); the others get a dense copy.
 
-use crate::backend::{Backend, Conv2d, DecodeSpec, Epilogue, GuidedFusion, SoftmaxAxis, UtmMaps};
+use crate::backend::{Backend, Conv2d, CspBlock, DecodeSpec, Dropout, Epilogue, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::error::Result;
 use crate::gpu::recorder::{GpuTensor, Recorder};
-use crate::gpu::{conv, detect, elementwise, reduce};
+use crate::gpu::{conv, csp, detect, elementwise, reduce};
 use crate::tensor::Tensor;
 
 impl Backend for Recorder<'_> {
@@ -79,6 +79,10 @@ impl Backend for Recorder<'_> {
     fn guided_fusion(&mut self, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
         let (main, aux) = (&elementwise::dense(self, main)?, &elementwise::dense(self, aux)?);
         reduce::guided_fusion(self, main, aux, f)
+    }
+
+    fn csp(&mut self, xs: &GpuTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<GpuTensor> {
+        csp::record(self, xs, block, drops)
     }
 
     fn pool_pyramid(&mut self, xs: &GpuTensor, k: usize, levels: usize) -> Result<GpuTensor> {

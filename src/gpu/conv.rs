@@ -8,7 +8,7 @@ use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, REG_WG};
 use crate::gpu::tune::ConvShape as TuneShape;
-use crate::gpu::recorder::{Bind, GpuTensor, OutSlice, Recorder, Sliceable};
+use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
 /// Output tile of one workgroup of `conv2d.wgsl`: 64 output channels by 64 output pixels.
@@ -109,7 +109,14 @@ pub struct ConvParams {
     /// Channels of the input's buffer and the first one read (a channel view: a taken channel).
     pub c_in: u32,
     pub c_in_off: u32,
-    pub pad: [u32; 3],
+    /// Stacked convolutions: the output channel where the second one's dropout stream starts
+    /// (`u32::MAX`: none) and that stream's branch and convolution.
+    pub split: u32,
+    pub branch_conv2: u32,
+    /// Channels of the residual's buffer and the first one read.
+    pub res_c: u32,
+    pub res_c_off: u32,
+    pub pad: [u32; 2],
 }
 
 /// What decides `c`'s kernel at shape `s` with `epi`.
@@ -149,17 +156,46 @@ const OUT_BINDING: usize = 5;
 
 /// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
-    let residual_dense = match epi.residual {
-        Some(r) if r.view.is_some() => Some(crate::gpu::elementwise::dense(rec, r)?),
-        _ => None,
-    };
-    let epi = &Epilogue { dropout: epi.dropout, residual: residual_dense.as_ref().or(epi.residual) };
+    record_to(rec, xs, c, epi, None)
+}
+
+/// Record `c` writing channels `c_off..c_off + c.c2` of `dst` (which already exists); the result is
+/// a view of `dst`. A residual that is that same region of `dst` is added in place.
+pub fn record_into(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>, dst: &GpuTensor, c_off: usize) -> Result<GpuTensor> {
+    record_to(rec, xs, c, epi, Some((dst, c_off)))
+}
+
+fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>, into: Option<(&GpuTensor, usize)>) -> Result<GpuTensor> {
     let (c_in, c_in_off) = xs.channels_in_buffer();
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
     let shape = tune_shape(c, &s, epi);
-    let residual = shape.residual;
-    let out = rec.tensor(shapes::conv_out(c, &s))?;
+    let out_shape = shapes::conv_out(c, &s);
+    let (out, c_out, c_off) = match into {
+        None => (rec.tensor(out_shape.clone())?, c.c2, 0),
+        Some((dst, off)) => {
+            let (dn, dc, dh, dw) = dst.dims4()?;
+            if dst.view.is_some() || dn != passes || (dh, dw) != (oh, ow) || off + c.c2 > dc {
+                return Err(UtmError::Input(format!("{}: output {out_shape:?} does not fit channels {off}.. of {:?}", c.name, dst.shape)));
+            }
+            (dst.clone(), dc, off)
+        }
+    };
+    let (mut residual, res_c, res_c_off) = match epi.residual {
+        None => (0, 0, 0),
+        Some(r) => {
+            let (rc, roff) = r.channels_in_buffer();
+            (shape.residual, rc, roff)
+        }
+    };
+    let in_place = epi.residual.is_some_and(|r| r.id == out.id);
+    if in_place {
+        // The output's own region: read before it is written, by the same invocation.
+        if (res_c, res_c_off, epi.residual.map(|r| r.shape[0])) != (c_out, c_off, Some(passes)) {
+            return Err(UtmError::Input(format!("{}: the residual overlaps the output without being its region", c.name)));
+        }
+        residual = 3;
+    }
     let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
     let wt_stride = c.c2.next_multiple_of(8);
     let (weight, bias) = match v.kernel {
@@ -169,6 +205,8 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
     let (tiles_n, tiles_m) = (v.pixel_tiles(oh, ow), c.c2.div_ceil(v.tile_m));
     let total = tiles_n * tiles_m * n;
     let d = epi.dropout;
+    let branch_conv = |conv: u32| d.map_or(0, |d| (d.branch << 16) | (conv & 0xffff));
+    let split = d.and_then(|d| d.then);
     let params = ConvParams {
         c1: c1 as u32,
         h: h as u32,
@@ -184,25 +222,39 @@ pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_,
         act: u32::from(c.act),
         residual,
         dropout: u32::from(d.is_some()),
-        branch_conv: d.map_or(0, |d| (d.branch << 16) | (d.conv & 0xffff)),
+        branch_conv: branch_conv(d.map_or(0, |d| d.conv)),
         threshold: d.map_or(0, |d| rng::threshold(d.p)),
         scale: d.map_or(1.0, |d| 1.0f32 / (1.0f32 - d.p)),
         tiles_n: tiles_n as u32,
         tiles_m: tiles_m as u32,
         total: total as u32,
-        c_out: c.c2 as u32,
-        c_off: 0,
+        c_out: c_out as u32,
+        c_off: c_off as u32,
         wt_stride: wt_stride as u32,
         c_in: c_in as u32,
         c_in_off: c_in_off as u32,
-        pad: [0; 3],
+        split: split.map_or(u32::MAX, |(at, _)| at as u32),
+        branch_conv2: split.map_or(0, |(_, conv)| branch_conv(conv)),
+        res_c: res_c as u32,
+        res_c_off: res_c_off as u32,
+        pad: [0; 2],
     };
-    let res = epi.residual.map_or_else(|| rec.dummy_bind(), GpuTensor::bind);
+    let res = match epi.residual {
+        Some(r) if !in_place => r.bind(),
+        _ => rec.dummy_bind(),
+    };
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
-    let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
-    let sliceable = Sliceable { out_binding: OUT_BINDING, encode };
     let groups = v.groups(total) as u32;
-    rec.step_sliceable(v.kernel, c.name.clone(), bytemuck::bytes_of(&params).to_vec(), &binds, groups, sliceable)?;
+    let bytes = bytemuck::bytes_of(&params).to_vec();
+    if into.is_some() {
+        rec.step(v.kernel, c.name.clone(), &params, &binds, groups)?;
+    } else {
+        let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
+        rec.step_sliceable(v.kernel, c.name.clone(), bytes, &binds, groups, Sliceable { out_binding: OUT_BINDING, encode })?;
+    }
     rec.describe_last(2 * n as u64 * c.macs(oh, ow), Some(shape.key()));
-    Ok(out)
+    Ok(match into {
+        None => out,
+        Some(_) => GpuTensor { id: out.id, shape: out_shape, view: Some(ChannelView { c_total: c_out, c_off }) },
+    })
 }

@@ -11,11 +11,12 @@
 //! - [`tune`]: per convolution shape, the fastest kernel measured on the adapter (cached on disk,
 //!   [`disk`]); [`timing`] measures steps (timestamp queries or wall clock); [`profile`] times a
 //!   planned frame dispatch by dispatch;
-//! - one launcher per kernel: [`conv`], [`elementwise`], [`reduce`], [`detect`], [`matmul`].
+//! - one launcher per kernel: [`conv`] ([`csp`]: a C3 block's convolutions with no Concat copy), [`elementwise`], [`reduce`], [`detect`], [`matmul`].
 
 mod backend;
 pub mod context;
 pub mod conv;
+pub mod csp;
 pub mod detect;
 pub mod disk;
 pub mod elementwise;

@@ -67,7 +67,7 @@ pub struct LayerDropout {
 impl LayerDropout {
     /// The dropout of the layer's conv number `local` (see [`rng::conv_id`]).
     pub fn at(&self, local: usize) -> Dropout {
-        Dropout { seed: self.seed, branch: self.branch, conv: rng::conv_id(self.layer, local), p: self.p, passes: self.passes }
+        Dropout { seed: self.seed, branch: self.branch, conv: rng::conv_id(self.layer, local), p: self.p, passes: self.passes, then: None }
     }
 }
 
@@ -75,22 +75,7 @@ fn drop_at(d: Option<&LayerDropout>, local: usize) -> Option<Dropout> {
     d.map(|d| d.at(local))
 }
 
-/// `cv2(cv1(x))`, plus `x` when `shortcut` (inside C3: 1x1 then 3x3, both c_ -> c_).
-#[derive(Clone, Debug)]
-pub struct Bottleneck {
-    pub cv1: Conv2d,
-    pub cv2: Conv2d,
-}
-
-/// CSP bottleneck with 3 convolutions.
-#[derive(Clone, Debug)]
-pub struct C3 {
-    pub cv1: Conv2d,
-    pub cv2: Conv2d,
-    pub cv3: Conv2d,
-    pub m: Vec<Bottleneck>,
-    pub shortcut: bool,
-}
+pub use crate::backend::ops::{Bottleneck, CspBlock as C3};
 
 impl C3 {
     pub fn load(vars: &Vars, c1: usize, c2: usize, n: usize, shortcut: bool) -> Result<Self> {
@@ -105,23 +90,16 @@ impl C3 {
             let cv2 = load_conv(&mv.pp("cv2"), c_, c_, 3, 1, 1)?;
             m.push(Bottleneck { cv1, cv2 });
         }
-        Ok(C3 { cv1, cv2, cv3, m, shortcut })
+        let cv12 = cv1.stacked(&cv2, vars.next_conv_id())?;
+        Ok(C3 { cv1, cv2, cv3, m, shortcut, cv12 })
     }
 
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
-        let mut a = conv_fwd(b, &self.cv1, xs, drop_at(d, 0), None)?;
-        for (j, m) in self.m.iter().enumerate() {
-            let h = conv_fwd(b, &m.cv1, &a, drop_at(d, 3 + 2 * j), None)?;
-            let residual = if self.shortcut { Some(&a) } else { None };
-            let next = conv_fwd(b, &m.cv2, &h, drop_at(d, 4 + 2 * j), residual)?;
-            a = next;
-        }
-        let bx = conv_fwd(b, &self.cv2, xs, drop_at(d, 1), None)?;
-        let cat = b.concat(&[&a, &bx])?;
-        conv_fwd(b, &self.cv3, &cat, drop_at(d, 2), None)
+        let drops: Vec<Option<Dropout>> = (0..3 + 2 * self.m.len()).map(|i| drop_at(d, i)).collect();
+        b.csp(xs, self, &drops)
     }
 
-    /// Every convolution in module order, for counting.
+    /// Every convolution in module order, for counting (the stacked cv1 + cv2 is not one more).
     pub fn convs(&self) -> Vec<&Conv2d> {
         let mut v = vec![&self.cv1, &self.cv2, &self.cv3];
         for m in &self.m {
@@ -130,7 +108,6 @@ impl C3 {
         }
         v
     }
-
 }
 
 /// Spatial pyramid pooling, fast: three chained max pools of kernel `k`.

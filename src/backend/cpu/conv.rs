@@ -44,7 +44,10 @@ pub fn conv2d(xs: &Tensor, cb: &Conv2d, epi: &Epilogue<'_, Tensor>, threads: usi
 /// Apply dropout, bias, activation and residual to one pass's output `ys` (c2, oh, ow).
 fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize, plane: usize) {
     let mask = epi.dropout.map(|d: Dropout| {
-        (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
+        let key = |conv| rng::stream_key(d.seed, pass as u32, d.branch, conv);
+        // A stacked convolution: from channel `split` on, the second convolution's stream.
+        let (split, key2) = d.then.map_or((usize::MAX, 0), |(c, conv)| (c * plane, key(conv)));
+        (key(d.conv), split, key2, rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
     });
     let residual = epi.residual.map(|r| {
         let per = ys.len();
@@ -53,8 +56,9 @@ fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize
     });
     for (e, y) in ys.iter_mut().enumerate() {
         let mut v = *y;
-        if let Some((key, thr, scale)) = mask {
-            v = if rng::keep(key, e as u32, thr) { v * scale } else { 0.0 };
+        if let Some((key, split, key2, thr, scale)) = mask {
+            let (k, at) = if e >= split { (key2, e - split) } else { (key, e) };
+            v = if rng::keep(k, at as u32, thr) { v * scale } else { 0.0 };
         }
         v += cb.bias[e / plane];
         if cb.act {
