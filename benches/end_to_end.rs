@@ -41,7 +41,7 @@ fn bench(c: &mut Criterion) {
             let mut g = c.benchmark_group(format!("end to end {w}x{h} on {}", ctx.describe()));
             g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
             for (name, m, opts) in &configs {
-                let req = PlanRequest { raw: false, maps: m.utm.is_some(), layers: vec![], conv: None };
+                let req = PlanRequest { raw: false, maps: m.utm.is_some(), layers: vec![], conv: None, ..Default::default() };
                 let plan = Plan::build(ctx, m, &GpuWeights::for_model(m.uid), h, w, opts, &req).unwrap();
                 g.bench_function(*name, |b| {
                     b.iter(|| {

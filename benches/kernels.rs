@@ -103,7 +103,7 @@ fn table(ctx: &GpuContext) {
     let model = Model::load(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
     let opts = ForwardOptions { mc: Some(McOptions { samples: 5, seed: 1 }) };
     let flops = model.frame_cost(512, 640, &opts).unwrap().conv_flops;
-    let req = PlanRequest { raw: false, maps: true, layers: vec![], conv: None };
+    let req = PlanRequest { raw: false, maps: true, layers: vec![], conv: None, ..Default::default() };
     let plan = Plan::build(ctx, &model, &GpuWeights::for_model(model.uid), 512, 640, &opts, &req).unwrap();
     let x = filled(&[1, 3, 512, 640]);
     plan.run(ctx, &x, 1, 0.25).unwrap();

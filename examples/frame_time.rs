@@ -44,7 +44,7 @@ fn main() -> anyhow::Result<()> {
     };
     let weights = GpuWeights::for_model(model.uid);
     for conv in ConvFamily::ALL.map(Some).into_iter().chain([None]) {
-        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv };
+        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv, ..Default::default() };
         let t0 = Instant::now();
         let plan = Plan::build(&ctx, &model, &weights, h, w, &opts, &req)?;
         let built = t0.elapsed().as_secs_f64();

@@ -1,12 +1,12 @@
 // conv1x1.wgsl: a 1x1 stride-1 convolution as a plain GEMM, out[m, n] = sum_k W[m, k] X[k, n], for
 // planes whose pixel count is a multiple of 4, with register tiles and vec4 loads on both sides and
 // no workgroup memory. One invocation computes 8 output channels x 8 pixels of one input batch
-// item: per input channel k it loads the 8 weights as two vec4 from the transposed weights wt[k][m]
+// item: per input channel k it loads the 8 weights as two vec4 from the transposed weights vec4<f32>(wt[k])[m]
 // (m padded to wt_stride) and 8 pixels as two vec4, then does 16 vec4 multiply-adds. The epilogue
 // is conv_epilogue.wgsl's.
 
-@group(0) @binding(2) var<storage, read> xs: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> wt: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> xs: array<act4>;
+@group(0) @binding(3) var<storage, read> wt: array<wgt4>;
 
 @compute @workgroup_size(REG_WG, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -29,11 +29,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var hi: array<vec4<f32>, 8>;
     var x_at = input_channel(b, 0u) / 4u;
     for (var k = 0u; k < params.c1; k++) {
-        let x0 = xs[x_at + q0];
-        let x1 = xs[x_at + q1];
+        let x0 = vec4<f32>(xs[x_at + q0]);
+        let x1 = vec4<f32>(xs[x_at + q1]);
         x_at += np4;
-        let wa = wt[k * ws4 + 2u * tm];
-        let wb = wt[k * ws4 + 2u * tm + 1u];
+        let wa = vec4<f32>(wt[k * ws4 + 2u * tm]);
+        let wb = vec4<f32>(wt[k * ws4 + 2u * tm + 1u]);
         lo[0] += wa.x * x0; hi[0] += wa.x * x1;
         lo[1] += wa.y * x0; hi[1] += wa.y * x1;
         lo[2] += wa.z * x0; hi[2] += wa.z * x1;

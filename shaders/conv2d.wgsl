@@ -5,8 +5,8 @@
 // on-the-fly im2col of X in workgroup memory (the tiling discrete GPUs favour). The epilogue is
 // conv_epilogue.wgsl's.
 
-@group(0) @binding(2) var<storage, read> xs: array<f32>;
-@group(0) @binding(3) var<storage, read> weight: array<f32>;
+@group(0) @binding(2) var<storage, read> xs: array<act>;
+@group(0) @binding(3) var<storage, read> weight: array<wgt>;
 
 const TM: u32 = 64u;
 const TN: u32 = 64u;
@@ -27,7 +27,7 @@ fn load_x(base: u32, kk: u32, iy0: i32, ix0: i32) -> f32 {
     if (iy < 0 || ix < 0 || iy >= i32(params.h) || ix >= i32(params.w)) {
         return 0.0;
     }
-    return xs[base + (ci * params.h + u32(iy)) * params.w + u32(ix)];
+    return f32(xs[base + (ci * params.h + u32(iy)) * params.w + u32(ix)]);
 }
 
 @compute @workgroup_size(16, 16, 1)
@@ -66,7 +66,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             let kg = k0 + kk;
             var av = 0.0;
             if (m < params.c2 && kg < kdim) {
-                av = weight[m * kdim + kg];
+                av = f32(weight[m * kdim + kg]);
             }
             a_tile[kk * TM + mm] = av;
             let nn = idx % TN;

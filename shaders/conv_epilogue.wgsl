@@ -28,8 +28,8 @@ fn input_channel(b: u32, ci: u32) -> u32 {
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<uniform> frame: Frame;
 @group(0) @binding(4) var<storage, read> bias: array<f32>;
-@group(0) @binding(5) var<storage, read> res: array<f32>;
-@group(0) @binding(6) var<storage, read_write> ys: array<f32>;
+@group(0) @binding(5) var<storage, read> res: array<act>;
+@group(0) @binding(6) var<storage, read_write> ys: array<act>;
 
 // Output tile `t` of a convolution's grid, pixel tiles fastest, then channel tiles, then input
 // batch items: (tn, tm, b).
@@ -66,13 +66,13 @@ fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
     }
     let out = (pass_i * params.c_out + params.c_off + m) * npix + n;
     if (params.residual == 1u) {
-        v += res[(params.res_c_off + m) * npix + n];
+        v += f32(res[(params.res_c_off + m) * npix + n]);
     } else if (params.residual == 2u) {
-        v += res[(pass_i * params.res_c + params.res_c_off + m) * npix + n];
+        v += f32(res[(pass_i * params.res_c + params.res_c_off + m) * npix + n]);
     } else if (params.residual == 3u) {
-        v += ys[out];
+        v += f32(ys[out]);
     }
-    ys[out] = v;
+    ys[out] = act(v);
 }
 
 // Four outputs of channel m at pixels n0..n0 + 4 (those inside the plane and the channel range).

@@ -4,9 +4,9 @@
 // zero padding, and the epilogue of a whole tile. REG_WG, the workgroup size, is composed in front
 // from src/gpu/conv.rs.
 
-@group(0) @binding(2) var<storage, read> xs: array<f32>;
+@group(0) @binding(2) var<storage, read> xs: array<act>;
 // Transposed weights wt[k][m], m padded with zeros to wt_stride (a multiple of 8), read as vec4.
-@group(0) @binding(3) var<storage, read> wt: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> wt: array<wgt4>;
 
 // Where one invocation's tile lies: input batch item, channel tile, output row, first column.
 struct RowTile {
@@ -26,7 +26,7 @@ fn row_tile(t: u32) -> RowTile {
 
 // Input value at column ix of the row starting at `row`, 0 outside the image.
 fn row_value(row: u32, ix: i32) -> f32 {
-    return select(0.0, xs[row + u32(max(ix, 0))], ix >= 0 && ix < i32(params.w));
+    return select(0.0, f32(xs[row + u32(max(ix, 0))]), ix >= 0 && ix < i32(params.w));
 }
 
 // The epilogue of a tile: lo[j] holds channels tm * 8 .. + 4 of pixel ox0 + j, hi[j] the next four.

@@ -20,10 +20,10 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> xs0: array<f32>;
-@group(0) @binding(2) var<storage, read> xs1: array<f32>;
-@group(0) @binding(3) var<storage, read> xs2: array<f32>;
-@group(0) @binding(4) var<storage, read> xs3: array<f32>;
+@group(0) @binding(1) var<storage, read> xs0: array<act>;
+@group(0) @binding(2) var<storage, read> xs1: array<act>;
+@group(0) @binding(3) var<storage, read> xs2: array<act>;
+@group(0) @binding(4) var<storage, read> xs3: array<act>;
 @group(0) @binding(5) var<storage, read> anchors: array<f32>;
 @group(0) @binding(6) var<storage, read_write> rows: array<f32>;
 
@@ -36,10 +36,10 @@ fn element_count() -> u32 {
 // Head output `idx` of level `l` (bindings cannot be indexed).
 fn head(l: u32, idx: u32) -> f32 {
     switch l {
-        case 0u: { return xs0[idx]; }
-        case 1u: { return xs1[idx]; }
-        case 2u: { return xs2[idx]; }
-        default: { return xs3[idx]; }
+        case 0u: { return f32(xs0[idx]); }
+        case 1u: { return f32(xs1[idx]); }
+        case 2u: { return f32(xs2[idx]); }
+        default: { return f32(xs3[idx]); }
     }
 }
 

@@ -8,9 +8,9 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> a: array<f32>;
-@group(0) @binding(2) var<storage, read> b: array<f32>;
-@group(0) @binding(3) var<storage, read_write> out: array<f32>;
+@group(0) @binding(1) var<storage, read> a: array<act>;
+@group(0) @binding(2) var<storage, read> b: array<act>;
+@group(0) @binding(3) var<storage, read_write> out: array<act>;
 
 // The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
 // index below it.
@@ -19,12 +19,12 @@ fn element_count() -> u32 {
 }
 
 fn element(i: u32) {
-    let x = a[i];
+    let x = f32(a[i]);
     if (params.op == 0u) {
-        out[i] = sigmoid(x);
+        out[i] = act(sigmoid(x));
     } else if (params.op == 1u) {
-        out[i] = x + b[i];
+        out[i] = act(x + f32(b[i]));
     } else {
-        out[i] = x * b[i];
+        out[i] = act(x * f32(b[i]));
     }
 }

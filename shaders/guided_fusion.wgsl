@@ -17,13 +17,13 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> main_in: array<f32>;
-@group(0) @binding(2) var<storage, read> aux_in: array<f32>;
-@group(0) @binding(3) var<storage, read_write> main_mean: array<f32>;
-@group(0) @binding(4) var<storage, read_write> main_var: array<f32>;
-@group(0) @binding(5) var<storage, read_write> aux_mean: array<f32>;
-@group(0) @binding(6) var<storage, read_write> aux_var: array<f32>;
-@group(0) @binding(7) var<storage, read_write> fused: array<f32>;
+@group(0) @binding(1) var<storage, read> main_in: array<act>;
+@group(0) @binding(2) var<storage, read> aux_in: array<act>;
+@group(0) @binding(3) var<storage, read_write> main_mean: array<act>;
+@group(0) @binding(4) var<storage, read_write> main_var: array<act>;
+@group(0) @binding(5) var<storage, read_write> aux_mean: array<act>;
+@group(0) @binding(6) var<storage, read_write> aux_var: array<act>;
+@group(0) @binding(7) var<storage, read_write> fused: array<act>;
 
 var<workgroup> red: array<vec2<f32>, 256>;
 
@@ -32,12 +32,12 @@ fn stats_main(i: u32) -> vec2<f32> {
     let per = params.c * params.plane;
     var s = 0.0;
     for (var p = 0u; p < params.t_main; p++) {
-        s += main_in[p * per + i];
+        s += f32(main_in[p * per + i]);
     }
     let m = s / f32(params.t_main);
     var q = 0.0;
     for (var p = 0u; p < params.t_main; p++) {
-        let d = main_in[p * per + i] - m;
+        let d = f32(main_in[p * per + i]) - m;
         q += d * d;
     }
     return vec2<f32>(m, select(0.0, q / f32(max(params.t_main, 2u) - 1u), params.t_main > 1u));
@@ -47,12 +47,12 @@ fn stats_aux(i: u32) -> vec2<f32> {
     let per = params.c * params.plane;
     var s = 0.0;
     for (var p = 0u; p < params.t_aux; p++) {
-        s += aux_in[p * per + i];
+        s += f32(aux_in[p * per + i]);
     }
     let m = s / f32(params.t_aux);
     var q = 0.0;
     for (var p = 0u; p < params.t_aux; p++) {
-        let d = aux_in[p * per + i] - m;
+        let d = f32(aux_in[p * per + i]) - m;
         q += d * d;
     }
     return vec2<f32>(m, select(0.0, q / f32(max(params.t_aux, 2u) - 1u), params.t_aux > 1u));
@@ -87,10 +87,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let i = base + e;
         let sm = stats_main(i);
         let sa = stats_aux(i);
-        main_mean[i] = sm.x;
-        main_var[i] = sm.y;
-        aux_mean[i] = sa.x;
-        aux_var[i] = sa.y;
+        main_mean[i] = act(sm.x);
+        main_var[i] = act(sm.y);
+        aux_mean[i] = act(sa.x);
+        aux_var[i] = act(sa.y);
         mx = max(mx, vec2<f32>(sigmoid(sm.y), sigmoid(sa.y)));
     }
     mx = reduce(li, mx, 0u);
@@ -98,19 +98,19 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var sum = vec2<f32>(0.0);
     for (var e = li; e < params.plane; e += 256u) {
         let i = base + e;
-        sum += exp(vec2<f32>(sigmoid(main_var[i]), sigmoid(aux_var[i])) - mx);
+        sum += exp(vec2<f32>(sigmoid(f32(main_var[i])), sigmoid(f32(aux_var[i]))) - mx);
     }
     sum = reduce(li, sum, 1u);
     // Pass 3: the weights and F.
     for (var e = li; e < params.plane; e += 256u) {
         let i = base + e;
-        let w = exp(vec2<f32>(sigmoid(main_var[i]), sigmoid(aux_var[i])) - mx) / sum;
-        let mm = main_mean[i];
-        let ma = aux_mean[i];
+        let w = exp(vec2<f32>(sigmoid(f32(main_var[i])), sigmoid(f32(aux_var[i]))) - mx) / sum;
+        let mm = f32(main_mean[i]);
+        let ma = f32(aux_mean[i]);
         switch params.guidance {
-            case 0u: { fused[i] = w.x * mm + w.y * ma; }
-            case 1u: { fused[i] = w.y * mm + w.x * ma; }
-            default: { fused[i] = (mm + ma) * w.y; }
+            case 0u: { fused[i] = act(w.x * mm + w.y * ma); }
+            case 1u: { fused[i] = act(w.y * mm + w.x * ma); }
+            default: { fused[i] = act((mm + ma) * w.y); }
         }
     }
 }

@@ -15,8 +15,8 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> xs: array<f32>;
-@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+@group(0) @binding(1) var<storage, read> xs: array<act>;
+@group(0) @binding(2) var<storage, read_write> ys: array<act>;
 
 // The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
 // index below it.
@@ -36,11 +36,11 @@ fn element(i: u32) {
     let y1 = min(y + r + 1u, params.h);
     let x0 = u32(max(i32(x) - i32(r), 0));
     let x1 = min(x + r + 1u, params.w);
-    var m = xs[base + y * params.w + x];
+    var m = f32(xs[base + y * params.w + x]);
     for (var yy = y0; yy < y1; yy++) {
         for (var xx = x0; xx < x1; xx++) {
-            m = max(m, xs[base + yy * params.w + xx]);
+            m = max(m, f32(xs[base + yy * params.w + xx]));
         }
     }
-    ys[i] = m;
+    ys[i] = act(m);
 }

@@ -8,8 +8,8 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> xs: array<f32>;
-@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+@group(0) @binding(1) var<storage, read> xs: array<act>;
+@group(0) @binding(2) var<storage, read_write> ys: array<act>;
 
 // The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
 // index below it.
@@ -22,13 +22,13 @@ fn element(i: u32) {
     let base = (i / params.plane) * params.c * params.plane + e;
     var m = -3.4028235e38;
     for (var c = 0u; c < params.c; c++) {
-        m = max(m, xs[base + c * params.plane]);
+        m = max(m, f32(xs[base + c * params.plane]));
     }
     var s = 0.0;
     for (var c = 0u; c < params.c; c++) {
-        s += exp(xs[base + c * params.plane] - m);
+        s += exp(f32(xs[base + c * params.plane]) - m);
     }
     for (var c = 0u; c < params.c; c++) {
-        ys[base + c * params.plane] = exp(xs[base + c * params.plane] - m) / s;
+        ys[base + c * params.plane] = act(exp(f32(xs[base + c * params.plane]) - m) / s);
     }
 }

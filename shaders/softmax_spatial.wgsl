@@ -9,8 +9,8 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> xs: array<f32>;
-@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+@group(0) @binding(1) var<storage, read> xs: array<act>;
+@group(0) @binding(2) var<storage, read_write> ys: array<act>;
 
 var<workgroup> red: array<f32, 256>;
 
@@ -24,7 +24,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let base = pl * params.plane;
     var m = -3.4028235e38;
     for (var e = li; e < params.plane; e += 256u) {
-        m = max(m, xs[base + e]);
+        m = max(m, f32(xs[base + e]));
     }
     red[li] = m;
     workgroupBarrier();
@@ -38,7 +38,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     workgroupBarrier();
     var sum = 0.0;
     for (var e = li; e < params.plane; e += 256u) {
-        sum += exp(xs[base + e] - mx);
+        sum += exp(f32(xs[base + e]) - mx);
     }
     red[li] = sum;
     workgroupBarrier();
@@ -50,6 +50,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let total = red[0];
     for (var e = li; e < params.plane; e += 256u) {
-        ys[base + e] = exp(xs[base + e] - mx) / total;
+        ys[base + e] = act(exp(f32(xs[base + e]) - mx) / total);
     }
 }

@@ -13,8 +13,8 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> xs: array<f32>;
-@group(0) @binding(2) var<storage, read_write> ys: array<f32>;
+@group(0) @binding(1) var<storage, read> xs: array<act>;
+@group(0) @binding(2) var<storage, read_write> ys: array<act>;
 
 // The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
 // index below it.

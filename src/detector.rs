@@ -15,6 +15,7 @@ use std::path::Path;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
+use crate::gpu::kernels::Precision;
 use crate::gpu::profile::Profile;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::Checkpoint;
@@ -61,11 +62,14 @@ pub struct DetectParams {
     pub mc: Option<McOptions>,
     /// Also return the whole decoded output (on the GPU only the candidates are read back otherwise).
     pub keep_raw: bool,
+    /// How the GPU stores activations and weights (f16 on adapters with `SHADER_F16`; the CPU
+    /// reference computes f32 only).
+    pub precision: Precision,
 }
 
 impl Default for DetectParams {
     fn default() -> Self {
-        DetectParams { nms: NmsParams::DETECT, size: None, mc: None, keep_raw: false }
+        DetectParams { nms: NmsParams::DETECT, size: None, mc: None, keep_raw: false, precision: Precision::F32 }
     }
 }
 
@@ -393,6 +397,9 @@ fn remap_channels(input: &Tensor, map: [usize; 3]) -> Tensor {
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 
 fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) -> Result<RunResult> {
+    if params.precision != Precision::F32 {
+        return Err(UtmError::Input("the CPU reference computes f32 only; f16 runs on a GPU (--device gpu)".into()));
+    }
     let out = model.forward(cpu, input, &ForwardOptions { mc: params.mc })?;
     let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
     Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
@@ -402,7 +409,7 @@ fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) 
 fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams) -> Result<&'p Plan> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
-    let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None };
+    let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None, precision: params.precision };
     let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
     plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))
 }
@@ -429,7 +436,7 @@ mod tests {
     }
 
     fn key(h: usize) -> PlanKey {
-        PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![], conv: None } }
+        PlanKey { h, w: 320, samples: None, req: PlanRequest { raw: false, maps: true, layers: vec![], conv: None, precision: Precision::F32 } }
     }
 
     #[test]

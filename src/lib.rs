@@ -31,6 +31,7 @@ pub mod draw;
 pub mod dump;
 
 pub use detector::{DetectParams, Detection, Detections, Detector, Device, Uncertainty};
+pub use gpu::kernels::Precision;
 pub use model::McOptions;
 pub use post::NmsParams;
 pub use pre::Frame;

@@ -28,7 +28,7 @@ fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
     // The adapter's fixed kernels: the memory does not depend on the tuner's picks (and measuring
     // every shape of this frame on a software adapter would take most of a minute).
     let conv = Some(ConvFamily::for_adapter(ctx.info.device_type));
-    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![], conv }).unwrap();
+    let p = plan(&ctx, &model, 512, 640, &mc, &PlanRequest { raw: false, maps: true, layers: vec![], conv, ..Default::default() }).unwrap();
     let used = ctx.allocated_bytes() - before;
     eprintln!("UTM-s 640x512 T=5: {} dispatches, {:.1} MB of GPU buffers", p.dispatches(), used as f64 / 1e6);
     assert!(used < 256 << 20, "{used} bytes");
@@ -65,7 +65,7 @@ fn more_candidates_than_the_first_readback_holds() {
     let Some(ctx) = gpu() else { return };
     let model = Model::load(&Checkpoint::from_bytes(&tiny_plain(6)).unwrap()).unwrap();
     // 320x320: 3 * (40^2 + 20^2 + 10^2) = 6300 rows, over the 4096 read back at first; conf 0 keeps all.
-    let req = PlanRequest { raw: true, maps: false, layers: vec![], conv: None };
+    let req = PlanRequest { raw: true, maps: false, layers: vec![], conv: None, ..Default::default() };
     let p = plan(&ctx, &model, 320, 320, &ForwardOptions::default(), &req).unwrap();
     let x = Tensor::new(vec![1, 3, 320, 320], (0..3 * 320 * 320).map(|i| (i % 97) as f32 / 97.0).collect()).unwrap();
     for _ in 0..2 {

@@ -28,7 +28,7 @@ fn context(dir: Option<PathBuf>, tune: TuneMode) -> GpuContext {
 }
 
 fn tuned_plan(ctx: &GpuContext, model: &Model, opts: &ForwardOptions) -> Plan {
-    let req = PlanRequest { raw: true, maps: true, layers: vec![], conv: None };
+    let req = PlanRequest { raw: true, maps: true, layers: vec![], conv: None, ..Default::default() };
     Plan::build(ctx, model, &GpuWeights::for_model(model.uid), 64, 96, opts, &req).unwrap()
 }
 

@@ -168,7 +168,7 @@ fn two_models_on_one_gpu_context() {
         Model::load(&Checkpoint::from_bytes(&tiny_plain(23)).unwrap()).unwrap(),
     ];
     let x = pattern(&[1, 3, 64, 64]);
-    let req = PlanRequest { raw: true, maps: false, layers: vec![], conv: None };
+    let req = PlanRequest { raw: true, maps: false, layers: vec![], conv: None, ..Default::default() };
     let opts = ForwardOptions::default();
     let weights: Vec<GpuWeights> = models.iter().map(|m| GpuWeights::for_model(m.uid)).collect();
     let plans: Vec<Plan> = models.iter().zip(&weights).map(|(m, w)| Plan::build(&ctx, m, w, 64, 64, &opts, &req).unwrap()).collect();

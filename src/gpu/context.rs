@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, UtmError};
 use crate::gpu::disk;
-use crate::gpu::kernels::Kernel;
+use crate::gpu::kernels::{Kernel, Precision};
 use crate::gpu::tune::{TuneMode, Tuner};
 
 /// A GPU adapter, its device and queue, built once and shared by every plan.
@@ -23,7 +23,7 @@ pub struct GpuContext {
     pub limits: wgpu::Limits,
     lost: Arc<AtomicBool>,
     allocated: AtomicU64,
-    pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    pipelines: Mutex<HashMap<(Kernel, Precision), Arc<wgpu::ComputePipeline>>>,
     /// The driver's pipeline cache and its file, where the adapter has `PIPELINE_CACHE`.
     pipeline_cache: Option<DiskPipelineCache>,
     /// Each convolution shape's kernel, measured on this adapter.
@@ -140,8 +140,8 @@ impl GpuContext {
         let adapter = pick_adapter(&instance)?;
         let limits = required_limits(&adapter)?;
         // Optional features the engine uses where the adapter has them: timestamps for the
-        // profiler and the tuner, the driver's pipeline cache for fast second starts.
-        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE);
+        // profiler and the tuner, the driver's pipeline cache for fast second starts, f16 storage.
+        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE | wgpu::Features::SHADER_F16);
         let desc = wgpu::DeviceDescriptor {
             label: Some("utm"),
             required_features: features,
@@ -223,6 +223,22 @@ impl GpuContext {
         Ok(buf)
     }
 
+    /// A storage buffer holding `data` stored at `precision`.
+    pub fn upload(&self, label: &str, data: &[f32], precision: Precision) -> Result<wgpu::Buffer> {
+        match precision {
+            Precision::F32 => self.upload_f32(label, data),
+            Precision::F16 => {
+                let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
+                let buf = self.buffer(label, 2 * data.len() as u64, usage)?;
+                let bytes = to_f16_bytes(data);
+                if !bytes.is_empty() {
+                    self.queue.write_buffer(&buf, 0, &bytes);
+                }
+                Ok(buf)
+            }
+        }
+    }
+
     /// A storage buffer holding `data`.
     pub fn upload_f32(&self, label: &str, data: &[f32]) -> Result<wgpu::Buffer> {
         let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
@@ -233,13 +249,27 @@ impl GpuContext {
         Ok(buf)
     }
 
-    /// The compute pipeline of `kernel`, compiled once per context.
-    pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>> {
+    /// Whether kernels can store f16 (the adapter has `SHADER_F16`).
+    pub fn has_f16(&self) -> bool {
+        self.device.features().contains(wgpu::Features::SHADER_F16)
+    }
+
+    /// An error unless this adapter can run kernels at `precision`.
+    pub fn check_precision(&self, precision: Precision) -> Result<()> {
+        if precision == Precision::F16 && !self.has_f16() {
+            return Err(UtmError::Backend(format!("f16 needs SHADER_F16, which `{}` does not have; use f32", self.info.name)));
+        }
+        Ok(())
+    }
+
+    /// The compute pipeline of `kernel` at `precision`, compiled once per context.
+    pub fn pipeline(&self, kernel: Kernel, precision: Precision) -> Result<Arc<wgpu::ComputePipeline>> {
+        self.check_precision(precision)?;
         let mut cache = self.pipelines.lock().map_err(|_| UtmError::Gpu("pipeline cache poisoned".into()))?;
-        if let Some(p) = cache.get(&kernel) {
+        if let Some(p) = cache.get(&(kernel, precision)) {
             return Ok(p.clone());
         }
-        let source = kernel.source();
+        let source = kernel.source_at(precision);
         let p = self.scoped(kernel.name(), || {
             let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(kernel.name()),
@@ -258,7 +288,7 @@ impl GpuContext {
             c.dirty.store(true, Ordering::SeqCst);
         }
         let p = Arc::new(p);
-        cache.insert(kernel, p.clone());
+        cache.insert((kernel, precision), p.clone());
         Ok(p)
     }
 
@@ -288,4 +318,16 @@ impl GpuContext {
     pub fn destroy(&self) {
         self.device.destroy();
     }
+}
+
+/// `data` as little-endian f16 (round to nearest even), padded to a multiple of 4 bytes.
+pub fn to_f16_bytes(data: &[f32]) -> Vec<u8> {
+    let mut out: Vec<u8> = data.iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect();
+    out.resize(out.len().next_multiple_of(4), 0);
+    out
+}
+
+/// Little-endian f16 bytes as f32s.
+pub fn from_f16_bytes(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect()
 }

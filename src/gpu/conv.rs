@@ -6,7 +6,7 @@
 
 use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::{Result, UtmError};
-use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, REG_WG};
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision, REG_WG};
 use crate::gpu::tune::ConvShape as TuneShape;
 use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
@@ -120,7 +120,7 @@ pub struct ConvParams {
 }
 
 /// What decides `c`'s kernel at shape `s` with `epi`.
-fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>) -> TuneShape {
+fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>, precision: Precision) -> TuneShape {
     TuneShape {
         c1: c.c1,
         c2: c.c2,
@@ -137,6 +137,7 @@ fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>) 
             Some(true) => 1,
             Some(false) => 2,
         },
+        precision,
     }
 }
 
@@ -169,7 +170,7 @@ fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, 
     let (c_in, c_in_off) = xs.channels_in_buffer();
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
-    let shape = tune_shape(c, &s, epi);
+    let shape = tune_shape(c, &s, epi, rec.precision);
     let out_shape = shapes::conv_out(c, &s);
     let (out, c_out, c_off) = match into {
         None => (rec.tensor(out_shape.clone())?, c.c2, 0),
@@ -199,8 +200,8 @@ fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, 
     let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
     let wt_stride = c.c2.next_multiple_of(8);
     let (weight, bias) = match v.kernel {
-        Kernel::Conv2d => rec.weights.conv(rec.ctx, c)?,
-        _ => rec.weights.conv_transposed(rec.ctx, c, wt_stride)?,
+        Kernel::Conv2d => rec.weights.conv(rec.ctx, c, rec.precision)?,
+        _ => rec.weights.conv_transposed(rec.ctx, c, wt_stride, rec.precision)?,
     };
     let (tiles_n, tiles_m) = (v.pixel_tiles(oh, ow), c.c2.div_ceil(v.tile_m));
     let total = tiles_n * tiles_m * n;

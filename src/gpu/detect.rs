@@ -29,7 +29,8 @@ struct DecodeParams {
 /// The decode of every level into one output, up to four levels per dispatch (YOLOv5's three in one).
 pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Result<GpuTensor> {
     let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
-    let out = rec.tensor(shapes::decode(&shapes, head)?)?;
+    // Boxes in input pixels stay f32 whatever the precision (f16 would round 600 px to 0.5 px).
+    let out = rec.tensor_f32(shapes::decode(&shapes, head)?)?;
     let (na, no) = (head.na, head.no());
     let anchors = rec.weights.anchors(rec.ctx, head)?;
     let mut row_offset = 0;

@@ -33,6 +33,47 @@ impl ConvFamily {
     }
 }
 
+/// How activations and weights are stored on the GPU; every kernel accumulates in f32.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Precision {
+    /// 32-bit floats everywhere (the default).
+    #[default]
+    F32,
+    /// Activations and weights stored as 16-bit floats (adapters with `SHADER_F16`), arithmetic,
+    /// biases, anchors and the decoded boxes in f32.
+    F16,
+}
+
+impl Precision {
+    /// Bytes of one stored activation or weight.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F16 => 2,
+        }
+    }
+
+    /// The WGSL that opens every kernel: the storage types `act`/`act4` (activations) and
+    /// `wgt`/`wgt4` (weights) the kernels load through `f32(..)` and store through `act(..)`.
+    fn prelude(self) -> &'static str {
+        match self {
+            Precision::F32 => "alias act = f32;\nalias act4 = vec4<f32>;\nalias wgt = f32;\nalias wgt4 = vec4<f32>;\n",
+            Precision::F16 => "enable f16;\nalias act = f16;\nalias act4 = vec4<f16>;\nalias wgt = f16;\nalias wgt4 = vec4<f16>;\n",
+        }
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = crate::error::UtmError;
+    fn from_str(s: &str) -> crate::error::Result<Self> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "f16" => Ok(Precision::F16),
+            other => Err(crate::error::UtmError::Input(format!("precision `{other}` is not f32 or f16"))),
+        }
+    }
+}
+
 /// How a recording gives each convolution its kernel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ConvChoice {
@@ -187,9 +228,15 @@ impl Kernel {
         matches!(self, Eltwise | CopyChannels | MaxPool | PoolPyramid | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
     }
 
-    /// The composed WGSL source: common helpers, the convolution epilogue for convolutions and
-    /// the constants composed from Rust, the kernel, and for element kernels the generated entry point.
+    /// The composed WGSL source at f32: see [`Kernel::source_at`].
     pub fn source(self) -> String {
+        self.source_at(Precision::F32)
+    }
+
+    /// The composed WGSL source: the storage types of `precision`, common helpers, the convolution
+    /// epilogue for convolutions and the constants composed from Rust, the kernel, and for element
+    /// kernels the generated entry point.
+    pub fn source_at(self, precision: Precision) -> String {
         let entry = if self.is_elementwise() { element_entry() } else { String::new() };
         let reg = format!("{CONV_EPILOGUE}\nconst REG_WG: u32 = {REG_WG}u;\n");
         let prelude = match self {
@@ -202,6 +249,6 @@ impl Kernel {
             Kernel::MatmulReg8 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 8u;\n"),
             _ => String::new(),
         };
-        format!("{COMMON}\n{prelude}\n{}\n{entry}", self.body())
+        format!("{}{COMMON}\n{prelude}\n{}\n{entry}", precision.prelude(), self.body())
     }
 }

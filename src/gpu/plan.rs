@@ -8,8 +8,9 @@ use std::sync::Arc;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::detect;
-use crate::gpu::kernels::{ConvChoice, ConvFamily};
-use crate::gpu::recorder::run::{encode_steps, floats, map_all, staging};
+use crate::gpu::context::to_f16_bytes;
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Precision};
+use crate::gpu::recorder::run::{decode_values, encode_steps, floats, map_all, staging, stored_bytes};
 use crate::gpu::recorder::finish::Step;
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
 use crate::gpu::weights::GpuWeights;
@@ -27,6 +28,8 @@ pub struct PlanRequest {
     pub layers: Vec<usize>,
     /// Force a convolution design (tests, benchmarks); `None`: the tuner picks per shape.
     pub conv: Option<ConvFamily>,
+    /// How activations and weights are stored (f16 needs an adapter with `SHADER_F16`).
+    pub precision: Precision,
 }
 
 /// Host copies of what a frame produced.
@@ -56,13 +59,18 @@ enum ReadKind {
 struct Readback {
     kind: ReadKind,
     shape: Vec<usize>,
+    dtype: Precision,
     src: Arc<wgpu::Buffer>,
     staging: wgpu::Buffer,
 }
 
 impl Readback {
+    fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
     fn bytes(&self) -> u64 {
-        4 * self.shape.iter().product::<usize>() as u64
+        stored_bytes(self.len(), self.dtype)
     }
 }
 
@@ -71,6 +79,7 @@ pub struct Plan {
     pub steps: Vec<Step>,
     input_shape: Vec<usize>,
     input: Arc<wgpu::Buffer>,
+    precision: Precision,
     frame: Arc<wgpu::Buffer>,
     count: Arc<wgpu::Buffer>,
     candidates: Arc<wgpu::Buffer>,
@@ -89,6 +98,7 @@ impl Plan {
     /// reading the buffers of `weights` (which must be this model's: [`GpuWeights::for_model`]).
     pub fn build(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         weights.check_owner(model.uid)?;
+        ctx.check_precision(req.precision)?;
         // Shapes first: a tensor no storage binding can hold is rejected before anything is allocated.
         let cost = model.frame_cost(h, w, opts)?;
         let limit = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
@@ -106,11 +116,12 @@ impl Plan {
     fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
         let mut rec = Recorder::with_weights(ctx, weights.clone())?;
         rec.conv = req.conv.map_or(ConvChoice::Tuned, ConvChoice::Family);
+        rec.precision = req.precision;
         let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
         let out = model.forward_from(&mut rec, input.clone(), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
-        let count = rec.tensor(vec![1])?;
-        let candidates = rec.tensor(vec![rows, no + 1])?;
+        let count = rec.tensor_f32(vec![1])?;
+        let candidates = rec.tensor_f32(vec![rows, no + 1])?;
         rec.scope = "candidates".into();
         detect::compact(&mut rec, &out.raw, &count, &candidates)?;
         let wanted = wanted(req, &out)?
@@ -120,17 +131,20 @@ impl Plan {
         let frame = rec.frame.clone();
         let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
         keep.extend([count.id, candidates.id, input.id]);
+        let rec_dtypes: Vec<Precision> = (0..=keep.iter().copied().max().unwrap_or(0)).map(|id| rec.dtype(id)).collect();
         let done = rec.finish(&keep)?;
         let bufs = &done.buffers;
         let mut reads = Vec::with_capacity(wanted.len());
         for (kind, t) in wanted {
-            let staging = staging(ctx, &format!("{kind:?} readback"), 4 * t.len() as u64)?;
-            reads.push(Readback { kind, shape: t.shape.clone(), src: bufs[t.id].clone(), staging });
+            let dtype = rec_dtypes[t.id];
+            let staging = staging(ctx, &format!("{kind:?} readback"), stored_bytes(t.len(), dtype))?;
+            reads.push(Readback { kind, shape: t.shape.clone(), dtype, src: bufs[t.id].clone(), staging });
         }
         let cap = rows.min(4096);
         Ok(Plan {
             input_shape: input.shape.clone(),
             input: bufs[input.id].clone(),
+            precision: req.precision,
             frame,
             count: bufs[count.id].clone(),
             candidates: bufs[candidates.id].clone(),
@@ -168,7 +182,10 @@ impl Plan {
             return Err(UtmError::Input(format!("plan for input {:?} got {:?}", self.input_shape, input.shape())));
         }
         ctx.scoped("running a GPU frame", || {
-            ctx.queue.write_buffer(&self.input, 0, bytemuck::cast_slice(input.data()));
+            match self.precision {
+                Precision::F32 => ctx.queue.write_buffer(&self.input, 0, bytemuck::cast_slice(input.data())),
+                Precision::F16 => ctx.queue.write_buffer(&self.input, 0, &to_f16_bytes(input.data())),
+            }
             ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
             ctx.queue.submit([self.encode(ctx)]);
             let row = self.no + 1;
@@ -186,8 +203,12 @@ impl Plan {
             if count > self.cap.get() {
                 cands = self.read_all_candidates(ctx, count)?;
             }
-            let read: Vec<(ReadKind, Tensor)> =
-                self.reads.iter().zip(data.drain(2..)).map(|(r, bytes)| Ok((r.kind, Tensor::new(r.shape.clone(), floats(&bytes))?))).collect::<Result<_>>()?;
+            let read: Vec<(ReadKind, Tensor)> = self
+                .reads
+                .iter()
+                .zip(data.drain(2..))
+                .map(|(r, bytes)| Ok((r.kind, Tensor::new(r.shape.clone(), decode_values(&bytes, r.dtype, r.len()))?)))
+                .collect::<Result<_>>()?;
             Ok(outputs(sort_candidates(cands, row), read))
         })
     }

@@ -17,7 +17,7 @@ use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::conv::{self, Variant};
 use crate::gpu::disk;
-use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision};
 use crate::gpu::recorder::finish::Steps;
 use crate::gpu::recorder::Recorder;
 use crate::gpu::timing::time_steps;
@@ -38,16 +38,18 @@ pub struct ConvShape {
     pub dropout: bool,
     /// 0: none, 1: shared over the passes, 2: one per pass.
     pub residual: u32,
+    pub precision: Precision,
 }
 
 impl ConvShape {
     /// The key of this shape in the cache file.
     pub fn key(&self) -> String {
         format!(
-            "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}",
+            "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}{}",
             self.n, self.c1, self.h, self.w, self.k, self.s, self.p, self.c2, self.passes,
             if self.dropout { " dropout" } else { "" },
-            ["", " residual", " residual per pass"][self.residual.min(2) as usize]
+            ["", " residual", " residual per pass"][self.residual.min(2) as usize],
+            if self.precision == Precision::F16 { " f16" } else { "" }
         )
     }
 
@@ -225,6 +227,7 @@ fn measure(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, c
 fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>, kernel: Kernel) -> Result<Steps> {
     let mut rec = Recorder::new(ctx)?;
     rec.conv = ConvChoice::Kernel(kernel);
+    rec.precision = shape.precision;
     let x = rec.tensor(vec![shape.n, shape.c1, shape.h, shape.w])?;
     let residual = match &epi.residual {
         Some(r) => Some(rec.tensor(r.shape.clone())?),

@@ -66,7 +66,7 @@ impl Runner {
             }
             Runner::Gpu(ctx, family) => {
                 let (h, w) = (input.shape()[2], input.shape()[3]);
-                let req = PlanRequest { raw: true, maps: model.utm.is_some(), layers: layers.to_vec(), conv: Some(*family) };
+                let req = PlanRequest { raw: true, maps: model.utm.is_some(), layers: layers.to_vec(), conv: Some(*family), ..Default::default() };
                 let weights = GpuWeights::for_model(model.uid);
                 let plan = Plan::build(ctx, model, &weights, h, w, opts, &req).unwrap();
                 let seed = opts.mc.map_or(0, |m| m.seed);

@@ -54,6 +54,10 @@ pub struct DetectArgs {
     /// cpu, gpu or auto.
     #[arg(long, default_value = "auto")]
     device: String,
+    /// How the GPU stores activations and weights: f32, or f16 on adapters with SHADER_F16
+    /// (arithmetic stays f32; see BENCHMARKS.md for the measured differences).
+    #[arg(long, default_value = "f32")]
+    precision: String,
     /// Print detections as a JSON array of {x1, y1, x2, y2, score, class, name}.
     #[arg(long)]
     json: bool,
@@ -99,7 +103,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
     let frame = frame(&a)?;
     let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
-    let params = DetectParams { nms, size: a.size, mc, keep_raw: a.dump.is_some() };
+    let params = DetectParams { nms, size: a.size, mc, keep_raw: a.dump.is_some(), precision: a.precision.parse()? };
     let t1 = Instant::now();
     let out = det.detect(&frame, &params)?;
     if a.verbose {

@@ -49,6 +49,10 @@ pub struct EvalArgs {
     /// cpu, gpu or auto.
     #[arg(long, default_value = "auto")]
     device: String,
+    /// How the GPU stores activations and weights: f32, or f16 on adapters with SHADER_F16
+    /// (arithmetic stays f32; see BENCHMARKS.md for the measured differences).
+    #[arg(long, default_value = "f32")]
+    precision: String,
     /// AP integration: coco (101-point, the default) or yolov5 (YOLOv5's trapezoid variant).
     #[arg(long, default_value = "coco")]
     ap_method: String,
@@ -83,7 +87,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<(Vec<ImageResult>,
     }
     let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
-    let params = DetectParams { nms, size: a.size, mc, keep_raw: false };
+    let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
     let list = files::dataset_images(dir)?;
     if let Some(out) = &a.save_txt {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

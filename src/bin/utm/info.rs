@@ -135,7 +135,7 @@ fn gpu_report(out: &mut String, device: &str, model: &Model, h: usize, w: usize,
         Err(e) => return Err(e.into()),
     };
     writeln!(out, "GPU: {}", ctx.describe())?;
-    let req = PlanRequest { raw: false, maps: model.utm.is_some(), layers: vec![], conv: None };
+    let req = PlanRequest { raw: false, maps: model.utm.is_some(), layers: vec![], conv: None, ..Default::default() };
     let mut opts = vec![("deterministic".to_string(), ForwardOptions::default())];
     if let Some(u) = &model.utm {
         let t = samples.unwrap_or(u.dropout_t);

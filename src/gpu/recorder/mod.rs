@@ -12,7 +12,7 @@ use std::sync::Arc;
 use crate::backend::shapes;
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
-use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
+use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision};
 use crate::gpu::weights::GpuWeights;
 use crate::tensor::Tensor;
 
@@ -128,9 +128,10 @@ pub struct Recorder<'a> {
     /// The model's weights (or an uncached store for stand-alone kernels).
     pub weights: GpuWeights,
     pending: Vec<Pending>,
-    /// Byte size and shape of every tensor id.
+    /// Byte size, shape and storage type of every tensor id.
     sizes: Vec<u64>,
     shapes: Vec<Vec<usize>>,
+    dtypes: Vec<Precision>,
     /// Tensors that already have a buffer (constants), by id.
     fixed: HashMap<usize, Arc<wgpu::Buffer>>,
     /// The per-frame uniform (seed, confidence), bound by dropout convolutions and compaction.
@@ -143,6 +144,8 @@ pub struct Recorder<'a> {
     pub conv: ConvChoice,
     /// The model part being recorded (a layer), set through [`crate::backend::Backend::scope`].
     pub scope: String,
+    /// How activations and weights are stored (set before recording).
+    pub precision: Precision,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -169,27 +172,44 @@ impl<'a> Recorder<'a> {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
-        let (pending, sizes, shapes, fixed) = (Vec::new(), Vec::new(), Vec::new(), HashMap::new());
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, fixed, frame, dummy, input: None, conv: ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type)), scope: String::new() })
+        let (pending, sizes, shapes, dtypes, fixed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), HashMap::new());
+        let conv = ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type));
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32 })
     }
 
-    /// A new activation tensor of `shape` (its buffer comes at the end of recording).
+    /// A new activation tensor of `shape`, stored at the recording's precision (its buffer comes
+    /// at the end of recording).
     pub fn tensor(&mut self, shape: Vec<usize>) -> Result<GpuTensor> {
+        self.tensor_as(shape, self.precision)
+    }
+
+    /// A new tensor of `shape` stored as f32 whatever the precision (decoded boxes, counters).
+    pub fn tensor_f32(&mut self, shape: Vec<usize>) -> Result<GpuTensor> {
+        self.tensor_as(shape, Precision::F32)
+    }
+
+    fn tensor_as(&mut self, shape: Vec<usize>, dtype: Precision) -> Result<GpuTensor> {
         let n: usize = shape.iter().product();
-        let bytes = (4 * n as u64).max(4);
+        let bytes = ((dtype.bytes() * n) as u64).next_multiple_of(4).max(4);
         let storage_max = self.ctx.limits.max_storage_buffer_binding_size;
         if bytes > storage_max.min(self.ctx.limits.max_buffer_size) {
             return Err(UtmError::Gpu(format!("a tensor of shape {shape:?} needs {bytes} bytes, over the device's {storage_max}-byte storage buffer limit")));
         }
         self.sizes.push(bytes);
         self.shapes.push(shape.clone());
+        self.dtypes.push(dtype);
         Ok(GpuTensor { id: self.sizes.len() - 1, shape, view: None })
+    }
+
+    /// How tensor `id` is stored.
+    pub fn dtype(&self, id: usize) -> Precision {
+        self.dtypes.get(id).copied().unwrap_or_default()
     }
 
     /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).
     pub fn constant(&mut self, label: &str, data: &Tensor) -> Result<GpuTensor> {
         let t = self.tensor(data.shape().to_vec())?;
-        let buf = Arc::new(self.ctx.upload_f32(label, data.data())?);
+        let buf = Arc::new(self.ctx.upload(label, data.data(), self.precision)?);
         self.fixed.insert(t.id, buf);
         Ok(t)
     }
@@ -206,7 +226,7 @@ impl<'a> Recorder<'a> {
     }
 
     fn push(&mut self, kernel: Kernel, label: String, params: Vec<u8>, binds: &[Bind], groups: u32, sliceable: Option<Sliceable>) -> Result<()> {
-        let pipeline = self.ctx.pipeline(kernel)?;
+        let pipeline = self.ctx.pipeline(kernel, self.precision)?;
         let groups = fold(self.ctx, groups, &label)?;
         let binds = binds.to_vec();
         // Traffic as the bytes of every buffer the step binds, each read or written once.

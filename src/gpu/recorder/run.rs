@@ -5,7 +5,8 @@
 use std::sync::Arc;
 
 use crate::error::{Result, UtmError};
-use crate::gpu::context::GpuContext;
+use crate::gpu::context::{from_f16_bytes, GpuContext};
+use crate::gpu::kernels::Precision;
 use crate::gpu::recorder::finish::{Step, Steps};
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
 use crate::tensor::Tensor;
@@ -60,6 +61,21 @@ pub(crate) fn map_all(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result
     Ok(out)
 }
 
+/// Bytes a buffer of `len` values at `dtype` holds (whole 4-byte words).
+pub(crate) fn stored_bytes(len: usize, dtype: Precision) -> u64 {
+    ((len * dtype.bytes()) as u64).next_multiple_of(4).max(4)
+}
+
+/// The first `len` values of a buffer stored at `dtype`, as f32.
+pub(crate) fn decode_values(bytes: &[u8], dtype: Precision, len: usize) -> Vec<f32> {
+    let mut v = match dtype {
+        Precision::F32 => floats(bytes),
+        Precision::F16 => from_f16_bytes(bytes),
+    };
+    v.truncate(len);
+    v
+}
+
 /// Little-endian bytes as `f32`s.
 pub(crate) fn floats(bytes: &[u8]) -> Vec<f32> {
     bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
@@ -75,21 +91,23 @@ impl Recorder<'_> {
         let ctx = self.ctx;
         let frame = self.frame.clone();
         let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
+        let dtypes: Vec<Precision> = ids.iter().map(|&id| self.dtype(id)).collect();
         let steps = Steps::from_recorder(self, &ids)?;
         ctx.scoped("executing recorded steps", || {
             ctx.queue.write_buffer(&frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
             encode_steps(&mut enc, &steps.steps);
             let mut stagings = Vec::with_capacity(outputs.len());
-            for t in outputs {
-                let s = staging(ctx, "readback", 4 * t.len() as u64)?;
-                enc.copy_buffer_to_buffer(&steps.buffers[t.id], 0, &s, 0, 4 * t.len() as u64);
+            let sizes: Vec<u64> = outputs.iter().zip(&dtypes).map(|(t, d)| stored_bytes(t.len(), *d)).collect();
+            for (t, &bytes) in outputs.iter().zip(&sizes) {
+                let s = staging(ctx, "readback", bytes)?;
+                enc.copy_buffer_to_buffer(&steps.buffers[t.id], 0, &s, 0, bytes);
                 stagings.push(s);
             }
             ctx.queue.submit([enc.finish()]);
-            let bufs: Vec<(&wgpu::Buffer, u64)> = stagings.iter().zip(outputs).map(|(s, t)| (s, 4 * t.len() as u64)).collect();
+            let bufs: Vec<(&wgpu::Buffer, u64)> = stagings.iter().zip(&sizes).map(|(s, b)| (s, *b)).collect();
             let data = map_all(ctx, &bufs)?;
-            data.iter().zip(outputs).map(|(d, t)| Tensor::new(t.shape.clone(), floats(d))).collect()
+            data.iter().zip(outputs).zip(&dtypes).map(|((d, t), dt)| Tensor::new(t.shape.clone(), decode_values(d, *dt, t.len()))).collect()
         })
     }
 }
