@@ -10,7 +10,7 @@ use std::time::Instant;
 use utm::backend::cpu::Cpu;
 use utm::backend::Backend;
 use utm::checkpoint::Checkpoint;
-use utm::gpu::kernels::ConvFamily;
+use utm::gpu::kernels::{ConvFamily, Precision};
 use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::synthetic::{random_checkpoint, yolov5_meta};
@@ -43,8 +43,16 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let weights = GpuWeights::for_model(model.uid);
-    for conv in ConvFamily::ALL.map(Some).into_iter().chain([None]) {
-        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv, ..Default::default() };
+    // Each fixed design at f32 (`UTM_FRAME_FIXED=0` skips them), then the tuner's picks at f32 and,
+    // where the adapter has SHADER_F16, at f16.
+    let fixed = std::env::var("UTM_FRAME_FIXED").as_deref() != Ok("0");
+    let mut runs: Vec<(Option<ConvFamily>, Precision)> = if fixed { ConvFamily::ALL.map(|f| (Some(f), Precision::F32)).to_vec() } else { vec![] };
+    runs.push((None, Precision::F32));
+    if ctx.has_f16() {
+        runs.push((None, Precision::F16));
+    }
+    for (conv, precision) in runs {
+        let req = PlanRequest { raw: false, maps: true, layers: vec![], conv, precision };
         let t0 = Instant::now();
         let plan = Plan::build(&ctx, &model, &weights, h, w, &opts, &req)?;
         let built = t0.elapsed().as_secs_f64();
@@ -54,7 +62,7 @@ fn main() -> anyhow::Result<()> {
             plan.run(&ctx, &x, 1, 0.25)?;
         }
         let s = t0.elapsed().as_secs_f64() / frames as f64;
-        let design = conv.map_or("tuned".to_string(), |f| format!("{f:?}"));
+        let design = conv.map_or("tuned".to_string(), |f| format!("{f:?}")) + if precision == Precision::F16 { " f16" } else { "" };
         let name = format!("{} {design} ({} dispatches)", ctx.info.name, plan.dispatches());
         println!("{name:<40} {:>8.1} ms  {:>6.2} GFLOP/s  (plan built in {built:.2} s)", s * 1e3, gflop / s);
     }
