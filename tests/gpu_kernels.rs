@@ -302,8 +302,11 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
         let count = rec.tensor(vec![1]).unwrap();
         let cands = rec.tensor(vec![out.raw.shape[1], out.raw.shape[2] + 1]).unwrap();
         utm::gpu::detect::compact(&mut rec, &out.raw, &count, &cands).unwrap();
-        // Ops the models no longer record on the GPU (fused into pool_pyramid and guided_fusion).
+        // Ops the models no longer record on the GPU (fused into pool_pyramid and guided_fusion),
+        // and the general register convolution (the tuner's fallback for every shape).
         let t = rec.tensor(vec![2, 3, 5, 7]).unwrap();
+        rec.conv = ConvChoice::Kernel(Kernel::Conv2dReg);
+        rec.conv(&t, &conv(3, 4, 3, 1, 1, 2), Epilogue::default()).unwrap();
         rec.max_pool(&t, 5).unwrap();
         rec.mean_var(&t).unwrap();
         rec.softmax(&t, SoftmaxAxis::Spatial).unwrap();
