@@ -162,6 +162,8 @@ fn run1(ctx: &utm::gpu::GpuContext, inputs: &[&Tensor], f: impl FnOnce(&mut Reco
     let mut rec = Recorder::new(ctx).unwrap();
     let gs: Vec<_> = inputs.iter().map(|t| rec.constant("in", t).unwrap()).collect();
     let outs = f(&mut rec, &gs);
+    // A taken channel is a view: read back a dense copy of it.
+    let outs: Vec<_> = outs.iter().map(|t| utm::gpu::elementwise::dense(&mut rec, t).unwrap()).collect();
     let refs: Vec<_> = outs.iter().collect();
     rec.execute(0, 0.0, &refs).unwrap()
 }

@@ -117,11 +117,13 @@ fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
 /// What the engine needs beyond WebGPU's defaults: the largest storage buffers the adapter allows.
 fn required_limits(adapter: &wgpu::Adapter) -> Result<wgpu::Limits> {
     let have = adapter.limits();
-    let mut need = wgpu::Limits::default();
-    need.max_storage_buffer_binding_size = have.max_storage_buffer_binding_size;
-    need.max_buffer_size = have.max_buffer_size;
     // 8 storage buffers per stage is WebGPU's baseline; the guided fusion binds 7.
-    need.max_storage_buffers_per_shader_stage = 8;
+    let need = wgpu::Limits {
+        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
+        max_buffer_size: have.max_buffer_size,
+        max_storage_buffers_per_shader_stage: 8,
+        ..Default::default()
+    };
     if have.max_storage_buffers_per_shader_stage < 8 || have.max_compute_invocations_per_workgroup < 256 || have.max_compute_workgroup_storage_size < 16384 {
         return Err(UtmError::Backend(format!("adapter `{}` lacks the compute limits the engine needs", adapter.get_info().name)));
     }

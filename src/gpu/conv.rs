@@ -2,12 +2,18 @@
 //! and `conv1x1.wgsl` (register tiles), all with the fused epilogue of `conv_epilogue.wgsl` (dropout
 //! mask from the counter hash, folded bias, SiLU, residual, Concat slice). The recorder's
 //! [`ConvChoice`] says how each shape gets its kernel: measured by the tuner, a design's fixed rule
-//! ([`Variant::pick`]) or one kernel forced (tests, the tuner's own runs).
+//! ([`Variant::pick`]) or one kernel forced (tests, the tuner's own runs). The tuner's
+//! measurements are made here; `gpu::tune` keeps the picks.
 
 use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::{Result, UtmError};
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision, REG_WG};
-use crate::gpu::tune::ConvShape as TuneShape;
+use std::collections::BTreeMap;
+
+use crate::gpu::context::GpuContext;
+use crate::gpu::recorder::finish::Steps;
+use crate::gpu::timing::time_steps;
+use crate::gpu::tune::{ConvShape as TuneShape, Pick, TuneMode};
 use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, Sliceable};
 use crate::rng;
 
@@ -148,8 +154,65 @@ fn kernel_for(rec: &Recorder, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, 
         ConvChoice::Family(f) => Ok(Variant::pick(f, c, npix).kernel),
         ConvChoice::Kernel(k) if Variant::candidates(c, npix).contains(&k) => Ok(k),
         ConvChoice::Kernel(k) => Err(UtmError::Input(format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s))),
-        ConvChoice::Tuned => rec.ctx.tuner.kernel(rec.ctx, c, shape, epi),
+        ConvChoice::Tuned => tuned_kernel(rec.ctx, c, shape, epi),
     }
+}
+
+/// The tuner's kernel for `c` at `shape`: the cached pick, else measured now (the adapter
+/// family's fixed kernel with `UTM_TUNE=off`).
+fn tuned_kernel(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>) -> Result<Kernel> {
+    let fixed = Variant::pick(ConvFamily::for_adapter(ctx.info.device_type), c, shape.npix()).kernel;
+    if ctx.tuner.mode == TuneMode::Off {
+        return Ok(fixed);
+    }
+    if let Some(k) = ctx.tuner.cached(shape)? {
+        return Ok(k);
+    }
+    let before = ctx.allocated_bytes();
+    let pick = measure(ctx, c, shape, epi, fixed);
+    // The measurement's buffers are gone again: they are not part of any plan's memory.
+    ctx.uncount(ctx.allocated_bytes() - before);
+    let pick = pick?;
+    let kernel = Kernel::from_name(&pick.kernel).unwrap_or(fixed);
+    ctx.tuner.insert(shape, pick)?;
+    Ok(kernel)
+}
+
+/// Run every candidate of `shape` on zeroed inputs and return the fastest. The adapter's default
+/// runs first; a candidate is run once, those within twice the best so far twice more, and the
+/// least time counts.
+fn measure(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>, default: Kernel) -> Result<Pick> {
+    let mut micros = BTreeMap::new();
+    let mut best: Option<(Kernel, f64)> = None;
+    let mut candidates = Variant::candidates(c, shape.npix());
+    candidates.sort_by_key(|&k| k != default);
+    for kernel in candidates {
+        let steps = one_conv(ctx, c, shape, epi, kernel)?;
+        let mut t = time_steps(ctx, &steps.steps, 1)?.iter().sum::<f64>();
+        if best.is_none_or(|(_, b)| t < 2.0 * b) {
+            t = t.min(time_steps(ctx, &steps.steps, 2)?.iter().sum::<f64>());
+        }
+        micros.insert(kernel.name().to_string(), (t * 1e7).round() / 10.0);
+        if best.is_none_or(|(_, b)| t < b) {
+            best = Some((kernel, t));
+        }
+    }
+    let (kernel, _) = best.ok_or_else(|| UtmError::Gpu(format!("{}: no kernel computes this convolution", c.name)))?;
+    Ok(Pick { kernel: kernel.name().to_string(), micros })
+}
+
+/// `c` alone on a zeroed input of `shape`, with the same epilogue, as finished steps.
+fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>, kernel: Kernel) -> Result<Steps> {
+    let mut rec = Recorder::new(ctx)?;
+    rec.conv = ConvChoice::Kernel(kernel);
+    rec.precision = shape.precision;
+    let x = rec.tensor(vec![shape.n, shape.c1, shape.h, shape.w])?;
+    let residual = match &epi.residual {
+        Some(r) => Some(rec.tensor(r.shape.clone())?),
+        None => None,
+    };
+    let y = record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?;
+    Steps::from_recorder(rec, &[y.id])
 }
 
 /// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).

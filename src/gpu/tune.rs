@@ -1,10 +1,9 @@
-//! The tuner: when a plan is recorded, each distinct convolution shape runs every kernel that can
-//! compute it ([`Variant::candidates`]) on the adapter, once, and keeps the fastest. Picks are
-//! cached in memory and on disk (`tune-<adapter and driver>.json` in [`disk::cache_dir`]), keyed by
-//! the kernels' source fingerprint and the shape, so a second start measures nothing.
-//! `UTM_TUNE=off` skips measuring: each shape gets its adapter family's fixed kernel
-//! ([`ConvFamily::for_adapter`]). Every candidate is tested against the CPU reference, so a pick
-//! changes speed, not results beyond the stated tolerance.
+//! The tuner's memory: when a plan is recorded, each distinct convolution shape runs every kernel
+//! that can compute it on the adapter, once (`gpu::conv` measures), and the fastest is kept here,
+//! in memory and on disk (`tune-<adapter and driver>.json` in [`disk::cache_dir`]), keyed by the
+//! kernels' source fingerprint and the shape, so a second start measures nothing. `UTM_TUNE=off`
+//! skips measuring: each shape gets its adapter family's fixed kernel. Every candidate is tested
+//! against the CPU reference, so a pick changes speed, not results beyond the stated tolerance.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -12,15 +11,9 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::backend::{Conv2d, Epilogue};
 use crate::error::{Result, UtmError};
-use crate::gpu::context::GpuContext;
-use crate::gpu::conv::{self, Variant};
 use crate::gpu::disk;
-use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision};
-use crate::gpu::recorder::finish::Steps;
-use crate::gpu::recorder::Recorder;
-use crate::gpu::timing::time_steps;
+use crate::gpu::kernels::{Kernel, Precision};
 
 /// What decides a convolution's kernel: geometry, batch and what its epilogue does.
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -150,31 +143,20 @@ impl Tuner {
         }
     }
 
-    /// The kernel for `c` at `shape`: the cached pick, else measured now (or the fixed default when off).
-    pub fn kernel(&self, ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>) -> Result<Kernel> {
-        let fixed = Variant::pick(ConvFamily::for_adapter(ctx.info.device_type), c, shape.npix()).kernel;
-        if self.mode == TuneMode::Off {
-            return Ok(fixed);
-        }
-        let key = shape.key();
-        {
-            let mut st = self.lock()?;
-            self.load(&mut st);
-            if let Some(k) = st.shapes.get(&key).and_then(|p| Kernel::from_name(&p.kernel)) {
-                return Ok(k);
-            }
-        }
-        let before = ctx.allocated_bytes();
-        let pick = measure(ctx, c, shape, epi, fixed);
-        // The measurement's buffers are gone again: they are not part of any plan's memory.
-        ctx.uncount(ctx.allocated_bytes() - before);
-        let pick = pick?;
-        self.measured.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let kernel = Kernel::from_name(&pick.kernel).unwrap_or(fixed);
+    /// The cached pick for `shape`, if any (the cache file is read the first time).
+    pub fn cached(&self, shape: &ConvShape) -> Result<Option<Kernel>> {
         let mut st = self.lock()?;
-        st.shapes.insert(key, pick);
+        self.load(&mut st);
+        Ok(st.shapes.get(&shape.key()).and_then(|p| Kernel::from_name(&p.kernel)))
+    }
+
+    /// Keep a measured pick for `shape` (written at the next [`Tuner::save`]).
+    pub fn insert(&self, shape: &ConvShape, pick: Pick) -> Result<()> {
+        self.measured.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let mut st = self.lock()?;
+        st.shapes.insert(shape.key(), pick);
         st.dirty = true;
-        Ok(kernel)
+        Ok(())
     }
 
     /// Every pick known (loaded or measured), by shape key.
@@ -200,39 +182,3 @@ impl Tuner {
     }
 }
 
-/// Run every candidate of `shape` on zeroed inputs and return the fastest. The adapter's default
-/// runs first; a candidate is run once, those within twice the best so far twice more, and the
-/// least time counts.
-fn measure(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>, default: Kernel) -> Result<Pick> {
-    let mut micros = BTreeMap::new();
-    let mut best: Option<(Kernel, f64)> = None;
-    let mut candidates = Variant::candidates(c, shape.npix());
-    candidates.sort_by_key(|&k| k != default);
-    for kernel in candidates {
-        let steps = one_conv(ctx, c, shape, epi, kernel)?;
-        let mut t = time_steps(ctx, &steps.steps, 1)?.iter().sum::<f64>();
-        if best.is_none_or(|(_, b)| t < 2.0 * b) {
-            t = t.min(time_steps(ctx, &steps.steps, 2)?.iter().sum::<f64>());
-        }
-        micros.insert(kernel.name().to_string(), (t * 1e7).round() / 10.0);
-        if best.is_none_or(|(_, b)| t < b) {
-            best = Some((kernel, t));
-        }
-    }
-    let (kernel, _) = best.ok_or_else(|| UtmError::Gpu(format!("{}: no kernel computes this convolution", c.name)))?;
-    Ok(Pick { kernel: kernel.name().to_string(), micros })
-}
-
-/// `c` alone on a zeroed input of `shape`, with the same epilogue, as finished steps.
-fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &ConvShape, epi: &Epilogue<'_, crate::gpu::GpuTensor>, kernel: Kernel) -> Result<Steps> {
-    let mut rec = Recorder::new(ctx)?;
-    rec.conv = ConvChoice::Kernel(kernel);
-    rec.precision = shape.precision;
-    let x = rec.tensor(vec![shape.n, shape.c1, shape.h, shape.w])?;
-    let residual = match &epi.residual {
-        Some(r) => Some(rec.tensor(r.shape.clone())?),
-        None => None,
-    };
-    let y = conv::record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?;
-    Steps::from_recorder(rec, &[y.id])
-}

@@ -23,7 +23,7 @@ pub enum Src {
 #[derive(Clone, Debug)]
 pub enum Module {
     Conv(Conv2d),
-    C3(C3),
+    C3(Box<C3>),
     Sppf(Sppf),
     Upsample,
     Concat,
@@ -166,7 +166,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
                 None => true,
                 Some(v) => v.as_bool().ok_or_else(|| UtmError::Config(format!("layer {i}: C3 shortcut {v} is not a bool")))?,
             };
-            (Module::C3(C3::load(vars, c1, c2, n, shortcut)?), c2, s_in)
+            (Module::C3(Box::new(C3::load(vars, c1, c2, n, shortcut)?)), c2, s_in)
         }
         "SPPF" => {
             single("SPPF")?;

@@ -84,10 +84,11 @@ pub(crate) fn floats(bytes: &[u8]) -> Vec<f32> {
 impl Recorder<'_> {
     /// Run the recorded steps once (with `seed` and `conf` in the frame uniform) and read `outputs`
     /// back: one command buffer, one submit. For kernel tests and benchmarks; frames use a Plan.
-    pub fn execute(mut self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
-        let dense = outputs.iter().map(|t| crate::gpu::elementwise::dense(&mut self, t)).collect::<Result<Vec<_>>>()?;
-        let outputs: Vec<&GpuTensor> = dense.iter().collect();
-        let outputs = outputs.as_slice();
+    /// The outputs must be whole tensors, not channel views (`gpu::elementwise::dense` copies one).
+    pub fn execute(self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+        if let Some(t) = outputs.iter().find(|t| t.view.is_some()) {
+            return Err(UtmError::Input(format!("a read-back of shape {:?} is a view of another tensor; copy it with gpu::elementwise::dense", t.shape)));
+        }
         let ctx = self.ctx;
         let frame = self.frame.clone();
         let ids: Vec<usize> = outputs.iter().map(|t| t.id).collect();
