@@ -1,7 +1,7 @@
 // conv1x1.wgsl: a 1x1 stride-1 convolution as a plain GEMM, out[m, n] = sum_k W[m, k] X[k, n], for
 // planes whose pixel count is a multiple of 4, with register tiles and vec4 loads on both sides and
 // no workgroup memory. One invocation computes 8 output channels x 8 pixels of one input batch
-// item: per input channel k it loads the 8 weights as two vec4 from the transposed weights vec4<f32>(wt[k])[m]
+// item: per input channel k it loads the 8 weights as two vec4 from the transposed weights wt[k][m]
 // (m padded to wt_stride) and 8 pixels as two vec4, then does 16 vec4 multiply-adds. The epilogue
 // is conv_epilogue.wgsl's.
 
@@ -25,6 +25,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let q0 = 2u * tn;
     let q1 = min(2u * tn + 1u, np4 - 1u);
     let ws4 = params.wt_stride / 4u;
+    let wbase = weight_base(b);
     var lo: array<vec4<f32>, 8>;
     var hi: array<vec4<f32>, 8>;
     var x_at = input_channel(b, 0u) / 4u;
@@ -32,8 +33,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let x0 = vec4<f32>(xs[x_at + q0]);
         let x1 = vec4<f32>(xs[x_at + q1]);
         x_at += np4;
-        let wa = vec4<f32>(wt[k * ws4 + 2u * tm]);
-        let wb = vec4<f32>(wt[k * ws4 + 2u * tm + 1u]);
+        let wa = vec4<f32>(wt[wbase + k * ws4 + 2u * tm]);
+        let wb = vec4<f32>(wt[wbase + k * ws4 + 2u * tm + 1u]);
         lo[0] += wa.x * x0; hi[0] += wa.x * x1;
         lo[1] += wa.y * x0; hi[1] += wa.y * x1;
         lo[2] += wa.z * x0; hi[2] += wa.z * x1;
@@ -47,7 +48,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let m0 = tm * 8u;
     let n0 = tn * 8u;
     for (var pass_i = passes.x; pass_i < passes.y; pass_i++) {
-        let key = stream_key(frame.seed, pass_i, params.branch_conv);
+        let key = pass_key(pass_i);
         store4(key, pass_i, m0 + 0u, n0, lo[0], npix);
         store4(key, pass_i, m0 + 0u, n0 + 4u, hi[0], npix);
         store4(key, pass_i, m0 + 1u, n0, lo[1], npix);

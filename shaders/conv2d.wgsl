@@ -52,6 +52,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let iy0 = i32(oy * params.s) - i32(params.p);
     let ix0 = i32(ox * params.s) - i32(params.p);
     let x_base = input_channel(b, 0u);
+    let wbase = weight_base(b);
     var acc: array<f32, 16>;
     for (var i = 0u; i < 16u; i++) {
         acc[i] = 0.0;
@@ -66,7 +67,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             let kg = k0 + kk;
             var av = 0.0;
             if (m < params.c2 && kg < kdim) {
-                av = f32(weight[m * kdim + kg]);
+                av = f32(weight[wbase + m * kdim + kg]);
             }
             a_tile[kk * TM + mm] = av;
             let nn = idx % TN;
@@ -94,7 +95,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let passes = pass_range(b);
     for (var pass_i = passes.x; pass_i < passes.y; pass_i++) {
-        let key = stream_key(frame.seed, pass_i, params.branch_conv);
+        let key = pass_key(pass_i);
         for (var i = 0u; i < 4u; i++) {
             let m = tm * TM + lid.y + 16u * i;
             for (var j = 0u; j < 4u; j++) {

@@ -22,6 +22,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var hi: array<vec4<f32>, 8>;
     let plane = params.h * params.w;
     let ws4 = params.wt_stride / 4u;
+    let wbase = weight_base(b);
     var kk = 0u;
     for (var ci = 0u; ci < params.c1; ci++) {
         let x_ci = input_channel(b, ci);
@@ -33,8 +34,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             }
             let row = x_ci + u32(iy) * params.w;
             for (var kx = 0u; kx < params.k; kx++) {
-                let w0 = vec4<f32>(wt[kk * ws4 + 2u * tm]);
-                let w1 = vec4<f32>(wt[kk * ws4 + 2u * tm + 1u]);
+                let w0 = vec4<f32>(wt[wbase + kk * ws4 + 2u * tm]);
+                let w1 = vec4<f32>(wt[wbase + kk * ws4 + 2u * tm + 1u]);
                 kk++;
                 let x0 = row_value(row, ix0 + i32(0u * params.s + kx)); lo[0] += w0 * x0; hi[0] += w1 * x0;
                 let x1 = row_value(row, ix0 + i32(1u * params.s + kx)); lo[1] += w0 * x1; hi[1] += w1 * x1;

@@ -3,7 +3,7 @@
 // invocation computes 8 output channels x 8 consecutive output pixels of one output row of one
 // input batch item. Per input channel and kernel row it loads the 7 S + 3 input values the 8
 // windows cover once (zero outside the image) and reuses them for the three kernel columns; per
-// kernel column it loads the 8 weights as two vec4 from the transposed weights vec4<f32>(wt[k])[m] and does 16
+// kernel column it loads the 8 weights as two vec4 from the transposed weights wt[k][m] and does 16
 // vec4 multiply-adds. The loops over kernel columns and pixels are written out, so that every
 // accumulator index is a constant and the accumulators stay in registers. Bindings, tile placement
 // and the epilogue are conv_rows.wgsl's.
@@ -27,6 +27,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var xr: array<f32, SPAN>;
     let plane = params.h * params.w;
     let ws4 = params.wt_stride / 4u;
+    let wbase = weight_base(b);
     for (var ci = 0u; ci < params.c1; ci++) {
         let x_ci = input_channel(b, ci);
         for (var ky = 0u; ky < 3u; ky++) {
@@ -39,8 +40,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                 xr[q] = row_value(row, ix0 + i32(q));
             }
             let k_row = (ci * 3u + ky) * 3u;
-            let wa0 = vec4<f32>(wt[(k_row + 0u) * ws4 + 2u * tm]);
-            let wb0 = vec4<f32>(wt[(k_row + 0u) * ws4 + 2u * tm + 1u]);
+            let wa0 = vec4<f32>(wt[wbase + (k_row + 0u) * ws4 + 2u * tm]);
+            let wb0 = vec4<f32>(wt[wbase + (k_row + 0u) * ws4 + 2u * tm + 1u]);
             lo[0] += wa0 * xr[0u * S + 0u]; hi[0] += wb0 * xr[0u * S + 0u];
             lo[1] += wa0 * xr[1u * S + 0u]; hi[1] += wb0 * xr[1u * S + 0u];
             lo[2] += wa0 * xr[2u * S + 0u]; hi[2] += wb0 * xr[2u * S + 0u];
@@ -49,8 +50,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             lo[5] += wa0 * xr[5u * S + 0u]; hi[5] += wb0 * xr[5u * S + 0u];
             lo[6] += wa0 * xr[6u * S + 0u]; hi[6] += wb0 * xr[6u * S + 0u];
             lo[7] += wa0 * xr[7u * S + 0u]; hi[7] += wb0 * xr[7u * S + 0u];
-            let wa1 = vec4<f32>(wt[(k_row + 1u) * ws4 + 2u * tm]);
-            let wb1 = vec4<f32>(wt[(k_row + 1u) * ws4 + 2u * tm + 1u]);
+            let wa1 = vec4<f32>(wt[wbase + (k_row + 1u) * ws4 + 2u * tm]);
+            let wb1 = vec4<f32>(wt[wbase + (k_row + 1u) * ws4 + 2u * tm + 1u]);
             lo[0] += wa1 * xr[0u * S + 1u]; hi[0] += wb1 * xr[0u * S + 1u];
             lo[1] += wa1 * xr[1u * S + 1u]; hi[1] += wb1 * xr[1u * S + 1u];
             lo[2] += wa1 * xr[2u * S + 1u]; hi[2] += wb1 * xr[2u * S + 1u];
@@ -59,8 +60,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             lo[5] += wa1 * xr[5u * S + 1u]; hi[5] += wb1 * xr[5u * S + 1u];
             lo[6] += wa1 * xr[6u * S + 1u]; hi[6] += wb1 * xr[6u * S + 1u];
             lo[7] += wa1 * xr[7u * S + 1u]; hi[7] += wb1 * xr[7u * S + 1u];
-            let wa2 = vec4<f32>(wt[(k_row + 2u) * ws4 + 2u * tm]);
-            let wb2 = vec4<f32>(wt[(k_row + 2u) * ws4 + 2u * tm + 1u]);
+            let wa2 = vec4<f32>(wt[wbase + (k_row + 2u) * ws4 + 2u * tm]);
+            let wb2 = vec4<f32>(wt[wbase + (k_row + 2u) * ws4 + 2u * tm + 1u]);
             lo[0] += wa2 * xr[0u * S + 2u]; hi[0] += wb2 * xr[0u * S + 2u];
             lo[1] += wa2 * xr[1u * S + 2u]; hi[1] += wb2 * xr[1u * S + 2u];
             lo[2] += wa2 * xr[2u * S + 2u]; hi[2] += wb2 * xr[2u * S + 2u];

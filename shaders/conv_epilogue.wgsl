@@ -11,18 +11,48 @@ struct Params {
     residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
     scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
     c_out: u32, c_off: u32, wt_stride: u32,
-    // The input is channels c_in_off.. of a buffer of c_in channels (a channel view).
-    c_in: u32, c_in_off: u32,
+    // Channels of the input's buffer (its batch stride in channels).
+    c_in: u32,
     // Two stacked convolutions: from output channel `split` on, the dropout stream of
     // `branch_conv2`, channels counted from `split` (no split: split = 0xffffffff).
     split: u32, branch_conv2: u32,
     // The residual is channels res_c_off.. of a buffer of res_c channels.
-    res_c: u32, res_c_off: u32, pad1: u32, pad2: u32,
+    res_c: u32, res_c_off: u32,
+    // Grouped convolutions (the two UTM branches in one dispatch): batch items and passes come in
+    // `groups` blocks of n_in and passes; group g reads its input from element in_origin_g, its
+    // weights from g * w_group (in the weight binding's elements), its bias from g * c2, and draws
+    // the dropout streams of its own branch (branch_conv_g1, branch_conv2_g1 for group 1).
+    in_origin0: u32, in_origin1: u32, w_group: u32, branch_conv_g1: u32,
+    branch_conv2_g1: u32, groups: u32,
+    // The residual's first batch item in its buffer (one branch of a grouped tensor).
+    res_n_off: u32, pad1: u32,
 }
 
-// First element of input channel ci of batch item b.
+// The group of input batch item b and of output pass pass_i.
+fn group_of_item(b: u32) -> u32 {
+    return b / params.n_in;
+}
+
+fn group_of_pass(pass_i: u32) -> u32 {
+    return pass_i / params.passes;
+}
+
+// First element of input channel ci of input batch item b.
 fn input_channel(b: u32, ci: u32) -> u32 {
-    return (b * params.c_in + params.c_in_off + ci) * params.h * params.w;
+    let g = group_of_item(b);
+    let origin = select(params.in_origin0, params.in_origin1, g == 1u);
+    return origin + ((b - g * params.n_in) * params.c_in + ci) * params.h * params.w;
+}
+
+// Where the weights of batch item b's group start in the weight binding.
+fn weight_base(b: u32) -> u32 {
+    return group_of_item(b) * params.w_group;
+}
+
+// The dropout stream of output pass pass_i: its group's branch and its pass within the group.
+fn pass_key(pass_i: u32) -> u32 {
+    let g = group_of_pass(pass_i);
+    return stream_key(frame.seed, pass_i - g * params.passes, select(params.branch_conv, params.branch_conv_g1, g == 1u));
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -37,16 +67,19 @@ fn tile_of(t: u32) -> vec3<u32> {
     return vec3<u32>(t % params.tiles_n, (t / params.tiles_n) % params.tiles_m, t / (params.tiles_n * params.tiles_m));
 }
 
-// The passes an accumulation of input batch item `b` feeds: all of them for a shared (batch-1)
-// input, else pass b alone.
+// The output passes an accumulation of input batch item `b` feeds: its group's passes for a
+// shared (batch-1) input, else its own pass alone.
 fn pass_range(b: u32) -> vec2<u32> {
+    let g = group_of_item(b);
+    let first = g * params.passes;
     if (params.n_in == 1u) {
-        return vec2<u32>(0u, params.passes);
+        return vec2<u32>(first, first + params.passes);
     }
-    return vec2<u32>(b, b + 1u);
+    let own = first + b - g * params.n_in;
+    return vec2<u32>(own, own + 1u);
 }
 
-// Output channel m, pixel n of pass `pass_i` (dropout stream `key`) from its accumulation.
+// Output channel m, pixel n of pass `pass_i` (dropout stream `key`, [`pass_key`]) from its accumulation.
 // Residual modes: 1 shared by the passes, 2 one per pass, 3 in place (the output's own old value).
 fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
     let npix = params.oh * params.ow;
@@ -55,20 +88,22 @@ fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
         var k = key;
         var mm = m;
         if (m >= params.split) {
-            k = stream_key(frame.seed, pass_i, params.branch_conv2);
+            let g = group_of_pass(pass_i);
+            k = stream_key(frame.seed, pass_i - g * params.passes, select(params.branch_conv2, params.branch_conv2_g1, g == 1u));
             mm = m - params.split;
         }
         v = select(0.0, v * params.scale, keep(k, mm * npix + n, params.threshold));
     }
-    v += bias[m];
+    let g = group_of_pass(pass_i);
+    v += bias[g * params.c2 + m];
     if (params.act != 0u) {
         v = silu(v);
     }
     let out = (pass_i * params.c_out + params.c_off + m) * npix + n;
     if (params.residual == 1u) {
-        v += f32(res[(params.res_c_off + m) * npix + n]);
+        v += f32(res[((params.res_n_off + g) * params.res_c + params.res_c_off + m) * npix + n]);
     } else if (params.residual == 2u) {
-        v += f32(res[(pass_i * params.res_c + params.res_c_off + m) * npix + n]);
+        v += f32(res[((params.res_n_off + pass_i) * params.res_c + params.res_c_off + m) * npix + n]);
     } else if (params.residual == 3u) {
         v += f32(ys[out]);
     }

@@ -37,7 +37,7 @@ fn store_row(tile: RowTile, lo: array<vec4<f32>, 8>, hi: array<vec4<f32>, 8>) {
     let n0 = tile.oy * params.ow + tile.ox0;
     let n_end = tile.oy * params.ow + params.ow;
     for (var pass_i = passes.x; pass_i < passes.y; pass_i++) {
-        let key = stream_key(frame.seed, pass_i, params.branch_conv);
+        let key = pass_key(pass_i);
         store8(key, pass_i, m0, n0 + 0u, lo[0], hi[0], n_end);
         store8(key, pass_i, m0, n0 + 1u, lo[1], hi[1], n_end);
         store8(key, pass_i, m0, n0 + 2u, lo[2], hi[2], n_end);

@@ -11,6 +11,10 @@ struct Params {
     c_dst: u32,     // channels of the destination
     off: u32,       // first destination channel
     src_batch: u32, // 1: broadcast, else per pass
+    src_n_off: u32, // first batch item of the source (a view)
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -27,6 +31,6 @@ fn element(i: u32) {
     let e = i % params.plane;
     let c = (i / params.plane) % params.c;
     let n = i / (params.plane * params.c);
-    let ns = select(n, 0u, params.src_batch == 1u);
+    let ns = select(n, 0u, params.src_batch == 1u) + params.src_n_off;
     dst[((n * params.c_dst) + params.off + c) * params.plane + e] = src[((ns * params.c_src) + params.c0 + c) * params.plane + e];
 }

@@ -11,9 +11,11 @@ struct Params {
     t_main: u32,
     t_aux: u32,
     guidance: u32,
+    // Elements of the input buffers where each branch starts (the branches may be two halves of
+    // one grouped tensor).
+    main_origin: u32,
+    aux_origin: u32,
     pad0: u32,
-    pad1: u32,
-    pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -32,12 +34,12 @@ fn stats_main(i: u32) -> vec2<f32> {
     let per = params.c * params.plane;
     var s = 0.0;
     for (var p = 0u; p < params.t_main; p++) {
-        s += f32(main_in[p * per + i]);
+        s += f32(main_in[params.main_origin + p * per + i]);
     }
     let m = s / f32(params.t_main);
     var q = 0.0;
     for (var p = 0u; p < params.t_main; p++) {
-        let d = f32(main_in[p * per + i]) - m;
+        let d = f32(main_in[params.main_origin + p * per + i]) - m;
         q += d * d;
     }
     return vec2<f32>(m, select(0.0, q / f32(max(params.t_main, 2u) - 1u), params.t_main > 1u));
@@ -47,12 +49,12 @@ fn stats_aux(i: u32) -> vec2<f32> {
     let per = params.c * params.plane;
     var s = 0.0;
     for (var p = 0u; p < params.t_aux; p++) {
-        s += f32(aux_in[p * per + i]);
+        s += f32(aux_in[params.aux_origin + p * per + i]);
     }
     let m = s / f32(params.t_aux);
     var q = 0.0;
     for (var p = 0u; p < params.t_aux; p++) {
-        let d = f32(aux_in[p * per + i]) - m;
+        let d = f32(aux_in[params.aux_origin + p * per + i]) - m;
         q += d * d;
     }
     return vec2<f32>(m, select(0.0, q / f32(max(params.t_aux, 2u) - 1u), params.t_aux > 1u));

@@ -135,6 +135,49 @@ fn csp_block_matches_cpu() {
     }
 }
 
+/// Two convolutions of one geometry as one grouped dispatch (the UTM branches), with every kernel
+/// the tuner can pick: inputs as two channels of one tensor (layer 0) and as the two halves of a
+/// grouped tensor, each branch's own weights, bias and dropout stream, residuals per pass.
+#[test]
+fn grouped_convolution_pairs_match_two_convolutions() {
+    let Some(ctx) = gpu() else { return };
+    for (k, s, p, c1, c2, shared) in [(3, 1, 1, 5, 9, false), (1, 1, 0, 6, 12, false), (3, 2, 1, 4, 7, false), (6, 2, 2, 1, 8, true)] {
+        let (h, w) = (9, 12);
+        let (a, b) = (conv(c1, c2, k, s, p, 60), conv(c1, c2, k, s, p, 62));
+        let (oh, ow) = a.out_hw(h, w).unwrap();
+        let d = |branch| Dropout { seed: 9, branch, conv: rng::conv_id(3, 0), p: 0.3, passes: 3, then: None };
+        // shared: both read one channel of a 3-channel batch-1 input; else each branch's 3 passes.
+        let x = if shared { values(&[1, 3, h, w], 1) } else { values(&[6, c1, h, w], 1) };
+        let (x0, x1) = if shared {
+            (cpu::take_channel(&x, 2).unwrap(), cpu::take_channel(&x, 0).unwrap())
+        } else {
+            let half = x.data().len() / 2;
+            (Tensor::new(vec![3, c1, h, w], x.data()[..half].to_vec()).unwrap(), Tensor::new(vec![3, c1, h, w], x.data()[half..].to_vec()).unwrap())
+        };
+        let r = values(&[6, c2, oh, ow], 2);
+        let half = r.data().len() / 2;
+        let (r0, r1) = (Tensor::new(vec![3, c2, oh, ow], r.data()[..half].to_vec()).unwrap(), Tensor::new(vec![3, c2, oh, ow], r.data()[half..].to_vec()).unwrap());
+        let mut cpu = Cpu::default();
+        let want0 = cpu.conv(&x0, &a, Epilogue { dropout: Some(d(0)), residual: Some(&r0) }).unwrap();
+        let want1 = cpu.conv(&x1, &b, Epilogue { dropout: Some(d(1)), residual: Some(&r1) }).unwrap();
+        for kernel in Variant::candidates(&a, oh * ow) {
+            let mut rec = Recorder::new(&ctx).unwrap();
+            rec.conv = ConvChoice::Kernel(kernel);
+            let gx = rec.constant("x", &x).unwrap();
+            let (g0, g1) = if shared { (rec.take_channel(&gx, 2).unwrap(), rec.take_channel(&gx, 0).unwrap()) } else { (gx.batch_view(0, 3), gx.batch_view(3, 3)) };
+            let gr = rec.constant("r", &r).unwrap();
+            let (gr0, gr1) = (gr.batch_view(0, 3), gr.batch_view(3, 3));
+            let (e0, e1) = (Epilogue { dropout: Some(d(0)), residual: Some(&gr0) }, Epilogue { dropout: Some(d(1)), residual: Some(&gr1) });
+            let [y0, y1] = rec.conv_pair([&g0, &g1], [&a, &b], [e0, e1]).unwrap();
+            assert_eq!(rec.step_layouts().len(), 1, "one grouped dispatch");
+            let (y0, y1) = (utm::gpu::elementwise::dense(&mut rec, &y0).unwrap(), utm::gpu::elementwise::dense(&mut rec, &y1).unwrap());
+            let got = rec.execute(9, 0.0, &[&y0, &y1]).unwrap();
+            assert_close(&format!("gpu {} group 0 k{k} s{s}", kernel.name()), &got[0], &want0, GPU);
+            assert_close(&format!("gpu {} group 1 k{k} s{s}", kernel.name()), &got[1], &want1, GPU);
+        }
+    }
+}
+
 #[test]
 fn conv_dropout_masks_and_residuals_match_cpu() {
     let Some(ctx) = gpu() else { return };

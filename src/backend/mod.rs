@@ -57,6 +57,24 @@ pub trait Backend {
         compose_guided_fusion(self, main, aux, f)
     }
 
+    /// Two convolutions of one geometry on their own inputs (the two UTM branches' layers): a
+    /// backend may run them as one grouped dispatch; the default runs them one after the other.
+    fn conv_pair(&mut self, xs: [&Self::Tensor; 2], convs: [&Conv2d; 2], epis: [Epilogue<'_, Self::Tensor>; 2]) -> Result<[Self::Tensor; 2]>
+    where
+        Self: Sized,
+    {
+        let [e0, e1] = epis;
+        Ok([self.conv(xs[0], convs[0], e0)?, self.conv(xs[1], convs[1], e1)?])
+    }
+
+    /// Two C3 blocks of one structure on their own inputs, as [`Backend::conv_pair`] for convolutions.
+    fn csp_pair(&mut self, xs: [&Self::Tensor; 2], blocks: [&CspBlock; 2], drops: [&[Option<Dropout>]; 2]) -> Result<[Self::Tensor; 2]>
+    where
+        Self: Sized,
+    {
+        Ok([self.csp(xs[0], blocks[0], drops[0])?, self.csp(xs[1], blocks[1], drops[1])?])
+    }
+
     /// A C3 block on `xs` with `drops[i]` the dropout of its convolution `i` (local order, see
     /// [`CspBlock`]); the default composes conv and concat in the block's order.
     fn csp(&mut self, xs: &Self::Tensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Self::Tensor>

@@ -77,12 +77,27 @@ impl Backend for Recorder<'_> {
     }
 
     fn guided_fusion(&mut self, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
-        let (main, aux) = (&elementwise::dense(self, main)?, &elementwise::dense(self, aux)?);
+        // Whole-channel views (one branch of a grouped tensor) are read in place.
+        let whole = |t: &GpuTensor| t.channels_in_buffer() == (t.shape[1], 0);
+        let main = &if whole(main) { main.clone() } else { elementwise::dense(self, main)? };
+        let aux = &if whole(aux) { aux.clone() } else { elementwise::dense(self, aux)? };
         reduce::guided_fusion(self, main, aux, f)
     }
 
     fn csp(&mut self, xs: &GpuTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<GpuTensor> {
         csp::record(self, xs, block, drops)
+    }
+
+    fn conv_pair(&mut self, xs: [&GpuTensor; 2], convs: [&Conv2d; 2], epis: [Epilogue<'_, GpuTensor>; 2]) -> Result<[GpuTensor; 2]> {
+        if let Some(ys) = conv::record_pair(self, (xs[0], convs[0], &epis[0]), (xs[1], convs[1], &epis[1]), None)? {
+            return Ok(ys);
+        }
+        let [e0, e1] = epis;
+        Ok([conv::record(self, xs[0], convs[0], &e0)?, conv::record(self, xs[1], convs[1], &e1)?])
+    }
+
+    fn csp_pair(&mut self, xs: [&GpuTensor; 2], blocks: [&CspBlock; 2], drops: [&[Option<Dropout>]; 2]) -> Result<[GpuTensor; 2]> {
+        csp::record_pair(self, xs, blocks, drops)
     }
 
     fn pool_pyramid(&mut self, xs: &GpuTensor, k: usize, levels: usize) -> Result<GpuTensor> {

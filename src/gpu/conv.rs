@@ -112,9 +112,8 @@ pub struct ConvParams {
     pub c_off: u32,
     /// Row length of the transposed weights (register variants): c2 rounded up to 8.
     pub wt_stride: u32,
-    /// Channels of the input's buffer and the first one read (a channel view: a taken channel).
+    /// Channels of the input's buffer (its batch stride in channels).
     pub c_in: u32,
-    pub c_in_off: u32,
     /// Stacked convolutions: the output channel where the second one's dropout stream starts
     /// (`u32::MAX`: none) and that stream's branch and convolution.
     pub split: u32,
@@ -122,7 +121,18 @@ pub struct ConvParams {
     /// Channels of the residual's buffer and the first one read.
     pub res_c: u32,
     pub res_c_off: u32,
-    pub pad: [u32; 2],
+    /// Grouped convolutions (two branches in one dispatch): where each group's input starts (an
+    /// element of the input buffer), the weights of one group (in the weight binding's elements),
+    /// group 1's dropout streams.
+    pub in_origin0: u32,
+    pub in_origin1: u32,
+    pub w_group: u32,
+    pub branch_conv_g1: u32,
+    pub branch_conv2_g1: u32,
+    pub groups: u32,
+    /// The residual's first batch item in its buffer.
+    pub res_n_off: u32,
+    pub pad: u32,
 }
 
 /// What decides `c`'s kernel at shape `s` with `epi`.
@@ -144,6 +154,7 @@ fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>, 
             Some(false) => 2,
         },
         precision,
+        groups: 1,
     }
 }
 
@@ -201,17 +212,27 @@ fn measure(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, G
     Ok(Pick { kernel: kernel.name().to_string(), micros })
 }
 
-/// `c` alone on a zeroed input of `shape`, with the same epilogue, as finished steps.
+/// `c` alone (or as `shape.groups` groups of itself) on a zeroed input of `shape`, with the same
+/// epilogue, as finished steps: the dispatch the plan will run.
 fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>, kernel: Kernel) -> Result<Steps> {
     let mut rec = Recorder::new(ctx)?;
     rec.conv = ConvChoice::Kernel(kernel);
     rec.precision = shape.precision;
-    let x = rec.tensor(vec![shape.n, shape.c1, shape.h, shape.w])?;
+    let x = rec.tensor(vec![shape.groups * shape.n, shape.c1, shape.h, shape.w])?;
     let residual = match &epi.residual {
-        Some(r) => Some(rec.tensor(r.shape.clone())?),
+        Some(r) => Some(rec.tensor([&[shape.groups * r.shape[0]], &r.shape[1..]].concat())?),
         None => None,
     };
-    let y = record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?;
+    let part = |t: &GpuTensor, g: usize| t.batch_view(g * (t.shape[0] / shape.groups), t.shape[0] / shape.groups);
+    let y = if shape.groups == 2 {
+        let (x0, x1) = (part(&x, 0), part(&x, 1));
+        let (r0, r1) = (residual.as_ref().map(|r| part(r, 0)), residual.as_ref().map(|r| part(r, 1)));
+        let (e0, e1) = (Epilogue { dropout: epi.dropout, residual: r0.as_ref() }, Epilogue { dropout: epi.dropout, residual: r1.as_ref() });
+        let pair = record_pair(&mut rec, (&x0, c, &e0), (&x1, c, &e1), None)?;
+        pair.ok_or_else(|| UtmError::Gpu(format!("{}: the tuner's grouped trial could not be grouped", c.name)))?[0].clone()
+    } else {
+        record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?
+    };
     Steps::from_recorder(rec, &[y.id])
 }
 
@@ -220,57 +241,98 @@ const OUT_BINDING: usize = 5;
 
 /// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
-    record_to(rec, xs, c, epi, None)
+    let [y] = record_groups(rec, [(xs, c, epi)], None)?;
+    Ok(y)
 }
 
 /// Record `c` writing channels `c_off..c_off + c.c2` of `dst` (which already exists); the result is
 /// a view of `dst`. A residual that is that same region of `dst` is added in place.
 pub fn record_into(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>, dst: &GpuTensor, c_off: usize) -> Result<GpuTensor> {
-    record_to(rec, xs, c, epi, Some((dst, c_off)))
+    let [y] = record_groups(rec, [(xs, c, epi)], Some((dst, c_off)))?;
+    Ok(y)
 }
 
-fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>, into: Option<(&GpuTensor, usize)>) -> Result<GpuTensor> {
-    let (c_in, c_in_off) = xs.channels_in_buffer();
+/// One convolution of a grouped dispatch: input, convolution, epilogue.
+pub type Group<'g, 'e> = (&'g GpuTensor, &'g Conv2d, &'g Epilogue<'e, GpuTensor>);
+
+/// Whether two convolutions can run as one grouped dispatch: one geometry and activation, inputs
+/// of one shape in one buffer, epilogues of one kind (dropout of one seed, rate and pass count;
+/// residuals of one shape, the second group's right after the first's in one buffer).
+pub fn pairable(a: Group<'_, '_>, b: Group<'_, '_>) -> bool {
+    let geometry = |c: &Conv2d| (c.c1, c.c2, c.k, c.s, c.p, c.act);
+    let drop = |e: &Epilogue<'_, GpuTensor>| e.dropout.map(|d| (d.seed, d.p.to_bits(), d.passes, d.then.map(|t| t.0)));
+    let residual_ok = match (a.2.residual, b.2.residual) {
+        (None, None) => true,
+        (Some(r0), Some(r1)) => {
+            r0.id == r1.id && r0.shape == r1.shape && r0.channels_in_buffer() == r1.channels_in_buffer() && r1.batch_offset() == r0.batch_offset() + r0.shape[0]
+        }
+        _ => false,
+    };
+    geometry(a.1) == geometry(b.1)
+        && a.0.id == b.0.id
+        && a.0.shape == b.0.shape
+        && a.0.channels_in_buffer().0 == b.0.channels_in_buffer().0
+        && drop(a.2) == drop(b.2)
+        && residual_ok
+}
+
+/// Two convolutions as one grouped dispatch when [`pairable`] (the two UTM branches' layers), else
+/// `None`. The outputs are the two halves (by batch) of one tensor, or of `into`'s slice.
+pub fn record_pair(rec: &mut Recorder, a: Group<'_, '_>, b: Group<'_, '_>, into: Option<(&GpuTensor, usize)>) -> Result<Option<[GpuTensor; 2]>> {
+    if !pairable(a, b) {
+        return Ok(None);
+    }
+    record_groups(rec, [a, b], into).map(Some)
+}
+
+fn record_groups<const G: usize>(rec: &mut Recorder, groups: [Group<'_, '_>; G], into: Option<(&GpuTensor, usize)>) -> Result<[GpuTensor; G]> {
+    let (xs, c, epi) = groups[0];
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
-    let shape = tune_shape(c, &s, epi, rec.precision);
-    let out_shape = shapes::conv_out(c, &s);
+    let shape = TuneShape { groups: G, ..tune_shape(c, &s, epi, rec.precision) };
+    let group_shape = shapes::conv_out(c, &s);
+    let mut out_shape = group_shape.clone();
+    out_shape[0] = G * passes;
     let (out, c_out, c_off) = match into {
         None => (rec.tensor(out_shape.clone())?, c.c2, 0),
         Some((dst, off)) => {
             let (dn, dc, dh, dw) = dst.dims4()?;
-            if dst.view.is_some() || dn != passes || (dh, dw) != (oh, ow) || off + c.c2 > dc {
+            if dst.view.is_some() || dn != G * passes || (dh, dw) != (oh, ow) || off + c.c2 > dc {
                 return Err(UtmError::Input(format!("{}: output {out_shape:?} does not fit channels {off}.. of {:?}", c.name, dst.shape)));
             }
             (dst.clone(), dc, off)
         }
     };
-    let (mut residual, res_c, res_c_off) = match epi.residual {
-        None => (0, 0, 0),
+    let (mut residual, res_c, res_c_off, res_n_off) = match epi.residual {
+        None => (0, 0, 0, 0),
         Some(r) => {
             let (rc, roff) = r.channels_in_buffer();
-            (shape.residual, rc, roff)
+            (shape.residual, rc, roff, r.batch_offset())
         }
     };
     let in_place = epi.residual.is_some_and(|r| r.id == out.id);
     if in_place {
         // The output's own region: read before it is written, by the same invocation.
-        if (res_c, res_c_off, epi.residual.map(|r| r.shape[0])) != (c_out, c_off, Some(passes)) {
+        if (res_c, res_c_off, res_n_off, epi.residual.map(|r| r.shape[0])) != (c_out, c_off, 0, Some(passes)) {
             return Err(UtmError::Input(format!("{}: the residual overlaps the output without being its region", c.name)));
         }
         residual = 3;
     }
     let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
     let wt_stride = c.c2.next_multiple_of(8);
-    let (weight, bias) = match v.kernel {
-        Kernel::Conv2d => rec.weights.conv(rec.ctx, c, rec.precision)?,
-        _ => rec.weights.conv_transposed(rec.ctx, c, wt_stride, rec.precision)?,
+    let convs: Vec<&Conv2d> = groups.iter().map(|g| g.1).collect();
+    let ((weight, bias), w_group) = match v.kernel {
+        Kernel::Conv2d => (rec.weights.conv(rec.ctx, &convs, rec.precision)?, c.weight.len()),
+        _ => (rec.weights.conv_transposed(rec.ctx, &convs, wt_stride, rec.precision)?, c1 * c.k * c.k * wt_stride / 4),
     };
     let (tiles_n, tiles_m) = (v.pixel_tiles(oh, ow), c.c2.div_ceil(v.tile_m));
-    let total = tiles_n * tiles_m * n;
-    let d = epi.dropout;
-    let branch_conv = |conv: u32| d.map_or(0, |d| (d.branch << 16) | (conv & 0xffff));
-    let split = d.and_then(|d| d.then);
+    let total = tiles_n * tiles_m * n * G;
+    let drops: Vec<Option<crate::backend::Dropout>> = groups.iter().map(|g| g.2.dropout).collect();
+    let d = drops[0];
+    let branch_conv = |d: Option<crate::backend::Dropout>, conv: Option<u32>| d.map_or(0, |d| (d.branch << 16) | (conv.unwrap_or(d.conv) & 0xffff));
+    let second = |d: Option<crate::backend::Dropout>| branch_conv(d, d.and_then(|d| d.then.map(|t| t.1)));
+    let plane = h * w;
+    let origin = |g: usize| groups.get(g).map_or(0, |gr| gr.0.origin(plane)) as u32;
     let params = ConvParams {
         c1: c1 as u32,
         h: h as u32,
@@ -286,7 +348,7 @@ fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, 
         act: u32::from(c.act),
         residual,
         dropout: u32::from(d.is_some()),
-        branch_conv: branch_conv(d.map_or(0, |d| d.conv)),
+        branch_conv: branch_conv(d, None),
         threshold: d.map_or(0, |d| rng::threshold(d.p)),
         scale: d.map_or(1.0, |d| 1.0f32 / (1.0f32 - d.p)),
         tiles_n: tiles_n as u32,
@@ -295,30 +357,35 @@ fn record_to(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, 
         c_out: c_out as u32,
         c_off: c_off as u32,
         wt_stride: wt_stride as u32,
-        c_in: c_in as u32,
-        c_in_off: c_in_off as u32,
-        split: split.map_or(u32::MAX, |(at, _)| at as u32),
-        branch_conv2: split.map_or(0, |(_, conv)| branch_conv(conv)),
+        c_in: xs.channels_in_buffer().0 as u32,
+        split: d.and_then(|d| d.then).map_or(u32::MAX, |(at, _)| at as u32),
+        branch_conv2: second(d),
         res_c: res_c as u32,
         res_c_off: res_c_off as u32,
-        pad: [0; 2],
+        in_origin0: origin(0),
+        in_origin1: origin(1),
+        w_group: w_group as u32,
+        branch_conv_g1: drops.get(1).map_or(0, |d| branch_conv(*d, None)),
+        branch_conv2_g1: drops.get(1).map_or(0, |d| second(*d)),
+        groups: G as u32,
+        res_n_off: res_n_off as u32,
+        pad: 0,
     };
     let res = match epi.residual {
         Some(r) if !in_place => r.bind(),
         _ => rec.dummy_bind(),
     };
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
-    let groups = v.groups(total) as u32;
-    let bytes = bytemuck::bytes_of(&params).to_vec();
-    if into.is_some() {
-        rec.step(v.kernel, c.name.clone(), &params, &binds, groups)?;
+    let wgs = v.groups(total) as u32;
+    let label = convs.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(" + ");
+    if into.is_some() || G > 1 {
+        rec.step(v.kernel, label, &params, &binds, wgs)?;
     } else {
+        let bytes = bytemuck::bytes_of(&params).to_vec();
         let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
-        rec.step_sliceable(v.kernel, c.name.clone(), bytes, &binds, groups, Sliceable { out_binding: OUT_BINDING, encode })?;
+        rec.step_sliceable(v.kernel, label, bytes, &binds, wgs, Sliceable { out_binding: OUT_BINDING, encode })?;
     }
-    rec.describe_last(2 * n as u64 * c.macs(oh, ow), Some(shape.key()));
-    Ok(match into {
-        None => out,
-        Some(_) => GpuTensor { id: out.id, shape: out_shape, view: Some(ChannelView { c_total: c_out, c_off }) },
-    })
+    rec.describe_last(2 * (G * n) as u64 * c.macs(oh, ow), Some(shape.key()));
+    let view = |g: usize| GpuTensor { id: out.id, shape: group_shape.clone(), view: Some(ChannelView { c_total: c_out, c_off, n_off: g * passes }) };
+    Ok(std::array::from_fn(|g| if G == 1 && into.is_none() { out.clone() } else { view(g) }))
 }

@@ -55,6 +55,8 @@ struct CopyParams {
     c_dst: u32,
     off: u32,
     src_batch: u32,
+    src_n_off: u32,
+    pad: [u32; 3],
 }
 
 /// Copy channels `c0..c0 + c` of `src` (of a view: relative to the view) into `dst` at `off`.
@@ -73,6 +75,8 @@ fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: 
         c_dst: cd as u32,
         off: off as u32,
         src_batch: ns as u32,
+        src_n_off: src.batch_offset() as u32,
+        pad: [0; 3],
     };
     rec.step(Kernel::CopyChannels, label.to_string(), &params, &[src.bind(), dst.bind()], groups(len))
 }
@@ -81,7 +85,7 @@ fn copy_channels(rec: &mut Recorder, src: &GpuTensor, c0: usize, c: usize, dst: 
 pub fn take_channel(xs: &GpuTensor, c: usize) -> Result<GpuTensor> {
     let shape = shapes::take_channel(&xs.shape, c)?;
     let (c_total, c_off) = xs.channels_in_buffer();
-    Ok(GpuTensor { id: xs.id, shape, view: Some(ChannelView { c_total, c_off: c_off + c }) })
+    Ok(GpuTensor { id: xs.id, shape, view: Some(ChannelView { c_total, c_off: c_off + c, n_off: xs.batch_offset() }) })
 }
 
 /// `xs` itself, or for a view a dense copy of its channels.

@@ -53,7 +53,9 @@ struct GuidedParams {
     t_main: u32,
     t_aux: u32,
     guidance: u32,
-    pad: [u32; 3],
+    main_origin: u32,
+    aux_origin: u32,
+    pad: u32,
 }
 
 /// Both branches' statistics and F: one dispatch for fusions over positions; over channels the
@@ -72,7 +74,9 @@ pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: G
         Guidance::Cross => 1,
         Guidance::SharedAux => 2,
     };
-    let params = GuidedParams { plane: (h * w) as u32, c: c as u32, t_main: main.shape[0] as u32, t_aux: aux.shape[0] as u32, guidance, pad: [0; 3] };
+    let plane = h * w;
+    let (main_origin, aux_origin) = (main.origin(plane) as u32, aux.origin(plane) as u32);
+    let params = GuidedParams { plane: plane as u32, c: c as u32, t_main: main.shape[0] as u32, t_aux: aux.shape[0] as u32, guidance, main_origin, aux_origin, pad: 0 };
     let binds = [main.bind(), aux.bind(), main_mean.bind(), main_var.bind(), aux_mean.bind(), aux_var.bind(), fused.bind()];
     rec.step(Kernel::GuidedFusion, "guided fusion".into(), &params, &binds, c as u32)?;
     Ok(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused })

@@ -32,17 +32,21 @@ pub struct ConvShape {
     /// 0: none, 1: shared over the passes, 2: one per pass.
     pub residual: u32,
     pub precision: Precision,
+    /// Convolutions of this shape in one grouped dispatch (the two UTM branches: 2); `n` and
+    /// `passes` are per group.
+    pub groups: usize,
 }
 
 impl ConvShape {
     /// The key of this shape in the cache file.
     pub fn key(&self) -> String {
         format!(
-            "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}{}",
+            "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}{}{}",
             self.n, self.c1, self.h, self.w, self.k, self.s, self.p, self.c2, self.passes,
             if self.dropout { " dropout" } else { "" },
             ["", " residual", " residual per pass"][self.residual.min(2) as usize],
-            if self.precision == Precision::F16 { " f16" } else { "" }
+            if self.precision == Precision::F16 { " f16" } else { "" },
+            if self.groups > 1 { format!(" x{} groups", self.groups) } else { String::new() }
         )
     }
 

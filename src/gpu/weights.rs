@@ -13,11 +13,23 @@ use crate::gpu::kernels::Precision;
 /// What one weight buffer holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Part {
-    ConvWeight(ConvId, Precision),
+    /// One convolution's weights, or a grouped pair's one after the other.
+    ConvWeight(ConvIds, Precision),
     /// Transposed (kdim, stride) with the output channels padded to `stride` by zeros.
-    ConvWeightT(ConvId, Precision),
-    ConvBias(ConvId),
+    ConvWeightT(ConvIds, Precision),
+    ConvBias(ConvIds),
     Anchors,
+}
+
+/// The convolutions of one (possibly grouped) dispatch.
+type ConvIds = (ConvId, Option<ConvId>);
+
+fn ids(convs: &[&Conv2d]) -> ConvIds {
+    (convs.first().map_or(ConvId::default(), |c| c.id), convs.get(1).map(|c| c.id))
+}
+
+fn names(convs: &[&Conv2d]) -> String {
+    convs.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(" + ")
 }
 
 struct Inner {
@@ -67,31 +79,40 @@ impl GpuWeights {
         Ok(b)
     }
 
-    /// The folded weights (c2, c1, k, k) stored at `precision` and the bias (c2, f32) of `c`.
-    pub fn conv(&self, ctx: &GpuContext, c: &Conv2d, precision: Precision) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
-        let w = self.get(ctx, Part::ConvWeight(c.id, precision), &format!("{}.weight", c.name), c.weight.len(), precision, || &c.weight)?;
-        Ok((w, self.bias(ctx, c)?))
+    /// The folded weights (c2, c1, k, k) stored at `precision` and the bias (c2, f32) of `convs`
+    /// (one, or a grouped pair's one group after the other).
+    pub fn conv(&self, ctx: &GpuContext, convs: &[&Conv2d], precision: Precision) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
+        let len = convs.iter().map(|c| c.weight.len()).sum();
+        let data = || convs.iter().flat_map(|c| c.weight.iter().copied()).collect::<Vec<f32>>();
+        let w = self.get(ctx, Part::ConvWeight(ids(convs), precision), &format!("{}.weight", names(convs)), len, precision, data)?;
+        Ok((w, self.bias(ctx, convs)?))
     }
 
-    fn bias(&self, ctx: &GpuContext, c: &Conv2d) -> Result<Arc<wgpu::Buffer>> {
-        self.get(ctx, Part::ConvBias(c.id), &format!("{}.bias", c.name), c.bias.len(), Precision::F32, || &c.bias)
+    fn bias(&self, ctx: &GpuContext, convs: &[&Conv2d]) -> Result<Arc<wgpu::Buffer>> {
+        let len = convs.iter().map(|c| c.bias.len()).sum();
+        let data = || convs.iter().flat_map(|c| c.bias.iter().copied()).collect::<Vec<f32>>();
+        self.get(ctx, Part::ConvBias(ids(convs)), &format!("{}.bias", names(convs)), len, Precision::F32, data)
     }
 
     /// The folded weights transposed to (c1 * k * k, stride), output channels padded with zeros to
     /// `stride` (a multiple of 8), and the bias: what the register-tiled kernels read as vec4.
-    pub fn conv_transposed(&self, ctx: &GpuContext, c: &Conv2d, stride: usize, precision: Precision) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
-        let kdim = c.c1 * c.k * c.k;
+    pub fn conv_transposed(&self, ctx: &GpuContext, convs: &[&Conv2d], stride: usize, precision: Precision) -> Result<(Arc<wgpu::Buffer>, Arc<wgpu::Buffer>)> {
+        let per: usize = convs.first().map_or(0, |c| c.c1 * c.k * c.k * stride);
         let transposed = || {
-            let mut t = vec![0.0f32; kdim * stride];
-            for m in 0..c.c2 {
-                for k in 0..kdim {
-                    t[k * stride + m] = c.weight[m * kdim + k];
+            let mut t = vec![0.0f32; per * convs.len()];
+            for (g, c) in convs.iter().enumerate() {
+                let kdim = c.c1 * c.k * c.k;
+                for m in 0..c.c2 {
+                    for k in 0..kdim {
+                        t[g * per + k * stride + m] = c.weight[m * kdim + k];
+                    }
                 }
             }
             t
         };
-        let w = self.get(ctx, Part::ConvWeightT(c.id, precision), &format!("{}.weight (transposed)", c.name), kdim * stride, precision, transposed)?;
-        Ok((w, self.bias(ctx, c)?))
+        let label = format!("{}.weight (transposed)", names(convs));
+        let w = self.get(ctx, Part::ConvWeightT(ids(convs), precision), &label, per * convs.len(), precision, transposed)?;
+        Ok((w, self.bias(ctx, convs)?))
     }
 
     /// The Detect anchors (nl, na, 2).

@@ -95,8 +95,12 @@ impl C3 {
     }
 
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
-        let drops: Vec<Option<Dropout>> = (0..3 + 2 * self.m.len()).map(|i| drop_at(d, i)).collect();
-        b.csp(xs, self, &drops)
+        b.csp(xs, self, &self.drops(d))
+    }
+
+    /// The dropout of each of the block's convolutions (local order) within layer dropout `d`.
+    pub fn drops(&self, d: Option<&LayerDropout>) -> Vec<Option<Dropout>> {
+        (0..3 + 2 * self.m.len()).map(|i| drop_at(d, i)).collect()
     }
 
     /// Every convolution in module order, for counting (the stacked cv1 + cv2 is not one more).

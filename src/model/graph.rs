@@ -238,3 +238,56 @@ pub fn run_layers<B: Backend>(
     }
     Ok(())
 }
+
+/// The inputs of `layer` from its branch's input and outputs.
+fn layer_inputs<'t, T>(layer: &Layer, input: &'t T, outputs: &'t [Option<T>]) -> Result<Vec<&'t T>> {
+    layer
+        .from
+        .iter()
+        .map(|s| match *s {
+            Src::Input => Ok(input),
+            Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| UtmError::Config(format!("layer {}: input layer {j} is not available here", layer.index))),
+        })
+        .collect()
+}
+
+/// The two UTM branches, layer by layer: where both branches' layer i is a convolution or a C3,
+/// the pair is one backend op ([`Backend::conv_pair`], [`Backend::csp_pair`]: a GPU runs each as
+/// grouped dispatches), else each layer runs on its own. Each pair is scoped `{p0}.{i}+{p1}.{i}`.
+pub fn run_branch_pair<B: Backend>(
+    b: &mut B,
+    prefixes: [&str; 2],
+    layers: [&[Layer]; 2],
+    inputs: [&B::Tensor; 2],
+    outputs: [&mut Vec<Option<B::Tensor>>; 2],
+    dropout: [&dyn Fn(usize) -> Option<LayerDropout>; 2],
+) -> Result<()> {
+    let [out0, out1] = outputs;
+    if layers[0].len() != layers[1].len() {
+        run_layers(b, prefixes[0], layers[0], inputs[0], out0, dropout[0])?;
+        return run_layers(b, prefixes[1], layers[1], inputs[1], out1, dropout[1]);
+    }
+    for (l0, l1) in layers[0].iter().zip(layers[1]) {
+        b.scope(&format!("{}.{}+{}.{}", prefixes[0], l0.index, prefixes[1], l1.index));
+        let (d0, d1) = (dropout[0](l0.index), dropout[1](l1.index));
+        let ys = {
+            let (x0, x1) = (layer_inputs(l0, inputs[0], out0)?, layer_inputs(l1, inputs[1], out1)?);
+            match (&l0.module, &l1.module) {
+                (Module::Conv(c0), Module::Conv(c1)) => {
+                    let e = |d: &Option<LayerDropout>| Epilogue { dropout: d.as_ref().map(|d| d.at(0)), residual: None };
+                    b.conv_pair([x0[0], x1[0]], [c0, c1], [e(&d0), e(&d1)])?
+                }
+                (Module::C3(c0), Module::C3(c1)) => b.csp_pair([x0[0], x1[0]], [c0, c1], [&c0.drops(d0.as_ref()), &c1.drops(d1.as_ref())])?,
+                _ => [l0.forward(b, &x0, d0.as_ref())?, l1.forward(b, &x1, d1.as_ref())?],
+            }
+        };
+        let [y0, y1] = ys;
+        for (outputs, layer, y) in [(&mut *out0, l0, y0), (&mut *out1, l1, y1)] {
+            if outputs.len() <= layer.index {
+                outputs.resize_with(layer.index + 1, || None);
+            }
+            outputs[layer.index] = Some(y);
+        }
+    }
+    Ok(())
+}

@@ -22,7 +22,7 @@ use crate::backend::Backend;
 use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
 use crate::tensor::Tensor;
-use graph::{build_layer, run_layers, BuildCtx};
+use graph::{build_layer, run_branch_pair, run_layers, BuildCtx};
 
 /// The input channel each UTM branch reads: thermal for the main branch, radar for the auxiliary one.
 pub const MAIN_CHANNEL: usize = 2;
@@ -185,9 +185,16 @@ impl Model {
                 })
             }
         };
-        run_layers(b, "model", &self.layers[..utm.split], &main_in, &mut outputs, &drop(0))?;
         let mut aux_outputs = Vec::with_capacity(utm.split);
-        run_layers(b, "aux_encoder", &utm.aux, &aux_in, &mut aux_outputs, &drop(1))?;
+        let (drop_main, drop_aux) = (drop(0), drop(1));
+        run_branch_pair(
+            b,
+            ["model", "aux_encoder"],
+            [&self.layers[..utm.split], &utm.aux],
+            [&main_in, &aux_in],
+            [&mut outputs, &mut aux_outputs],
+            [&drop_main, &drop_aux],
+        )?;
         let last = utm.split - 1;
         b.scope("fusion");
         let maps = utm.fusion.fuse(b, outputs[last].as_ref().expect("branch output"), aux_outputs[last].as_ref().expect("branch output"))?;

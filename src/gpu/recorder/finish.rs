@@ -107,9 +107,12 @@ impl Recorder<'_> {
                 });
             }
             let bind_group = self.bind_group(&p, &entries);
+            // A tensor bound twice by one step (two views of one grouped tensor) goes back once.
+            let mut released = HashSet::new();
             for b in &p.binds {
                 if let Bind::Tensor(id) = b
                     && last[*id] == i
+                    && released.insert(*id)
                     && !pinned[*id]
                     && !self.fixed.contains_key(id)
                     && let Some(buf) = &bufs[*id]

@@ -28,11 +28,14 @@ pub struct GpuTensor {
     pub view: Option<ChannelView>,
 }
 
-/// Channels `c_off..c_off + shape[1]` of a tensor of `c_total` channels (same N, H, W).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Channels `c_off..c_off + shape[1]` of batch items `n_off..n_off + shape[0]` of a tensor of
+/// `c_total` channels (same H, W): a taken channel, half of a C3's stacked output, one branch of a
+/// grouped (two-branch) tensor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ChannelView {
     pub c_total: usize,
     pub c_off: usize,
+    pub n_off: usize,
 }
 
 impl GpuTensor {
@@ -45,6 +48,25 @@ impl GpuTensor {
     /// (channels of the buffer, first channel) of what this tensor reads.
     pub fn channels_in_buffer(&self) -> (usize, usize) {
         self.view.map_or((self.shape.get(1).copied().unwrap_or(1), 0), |v| (v.c_total, v.c_off))
+    }
+
+    /// The first batch item of the buffer this tensor reads.
+    pub fn batch_offset(&self) -> usize {
+        self.view.map_or(0, |v| v.n_off)
+    }
+
+    /// The element of the buffer where this tensor's first value lies (planes of `plane` values).
+    pub fn origin(&self, plane: usize) -> usize {
+        let (c_total, c_off) = self.channels_in_buffer();
+        (self.batch_offset() * c_total + c_off) * plane
+    }
+
+    /// `shape`'s batch items `n_off..` of this tensor as a view (same channels).
+    pub fn batch_view(&self, n_off: usize, n: usize) -> GpuTensor {
+        let (c_total, c_off) = self.channels_in_buffer();
+        let mut shape = self.shape.clone();
+        shape[0] = n;
+        GpuTensor { id: self.id, shape, view: Some(ChannelView { c_total, c_off, n_off: self.batch_offset() + n_off }) }
     }
 
     pub fn len(&self) -> usize {
