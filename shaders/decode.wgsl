@@ -1,7 +1,9 @@
 // decode.wgsl: one invocation per (level, anchor, y, x) of up to four Detect levels in one
 // dispatch: sigmoid of the head output, then xy = (2 s + (g - 0.5)) * stride, wh = (2 s)^2 *
 // anchor * stride, scores kept; level l's rows start at row `first[l]` of the decoded output
-// (1, rows, no), ordered (a * ny + y) * nx + x within the level.
+// (1, rows, no), ordered (a * ny + y) * nx + x within the level. With `compact`, a row above the
+// frame's confidence is also appended to the NMS candidates (as compact.wgsl does), so a plan
+// needs no compaction dispatch.
 
 struct Params {
     len: u32, // rows decoded by this dispatch
@@ -15,7 +17,7 @@ struct Params {
     stride: vec4<f32>,
     row_offset: u32,  // first output row of this dispatch
     anchor_offset: u32, // first anchor pair of this dispatch's level 0 (level * na)
-    pad0: u32,
+    compact: u32,     // 1: also append rows above the frame's confidence to the candidates
     pad1: u32,
 }
 
@@ -26,6 +28,9 @@ struct Params {
 @group(0) @binding(4) var<storage, read> xs3: array<act>;
 @group(0) @binding(5) var<storage, read> anchors: array<f32>;
 @group(0) @binding(6) var<storage, read_write> rows: array<f32>;
+@group(0) @binding(7) var<uniform> frame: Frame;
+@group(0) @binding(8) var<storage, read_write> count: array<atomic<u32>>;
+@group(0) @binding(9) var<storage, read_write> cands: array<f32>;
 
 // The element count; the generated entry point (src/gpu/kernels.rs) calls `element` for each
 // index below it.
@@ -71,7 +76,23 @@ fn element(i: u32) {
     rows[dst + 1u] = (py * 2.0 + (f32(gy) - 0.5)) * s;
     rows[dst + 2u] = pw * pw * aw;
     rows[dst + 3u] = ph * ph * ah;
+    var best = -1.0;
+    let obj = sigmoid(head(l, src + 4u * plane));
     for (var j = 4u; j < params.no; j++) {
-        rows[dst + j] = sigmoid(head(l, src + j * plane));
+        let v = sigmoid(head(l, src + j * plane));
+        rows[dst + j] = v;
+        if (j > 4u) {
+            best = max(best, v * obj);
+        }
+    }
+    // compact.wgsl's rule, on the row just decoded: objectness and best class score above conf.
+    if (params.compact == 0u || obj <= frame.conf || best <= frame.conf) {
+        return;
+    }
+    let slot = atomicAdd(&count[0], 1u);
+    let cand = slot * (params.no + 1u);
+    cands[cand] = f32(params.row_offset + i);
+    for (var j = 0u; j < params.no; j++) {
+        cands[cand + 1u + j] = rows[dst + j];
     }
 }

@@ -302,6 +302,29 @@ fn decode_and_candidates_match_cpu() {
     let got = rec.execute(0, 0.0, &[&raw]).unwrap().remove(0);
     let want = cpu::decode(&[&scaled[0], &scaled[1], &scaled[2]], &head).unwrap();
     assert_close("gpu decode", &got, &want, GPU);
+    // As a plan records it: the decode also appends the rows above the confidence to the
+    // candidate list, each with its row index.
+    let conf = 0.3;
+    let mut rec = Recorder::new(&ctx).unwrap();
+    rec.compact = true;
+    let g: Vec<_> = scaled.iter().map(|t| rec.constant("level", t).unwrap()).collect();
+    let raw = rec.decode(&[&g[0], &g[1], &g[2]], &head).unwrap();
+    let (count, cands) = rec.candidates.clone().unwrap();
+    assert_eq!(rec.step_layouts().len(), 1, "decode and compaction in one dispatch");
+    let out = rec.execute(0, conf, &[&raw, &count, &cands]).unwrap();
+    let n = out[1].data()[0].to_bits() as usize;
+    let no = head.no();
+    let mut got_rows: Vec<usize> = out[2].data().chunks(no + 1).take(n).map(|c| c[0] as usize).collect();
+    got_rows.sort_unstable();
+    let want_rows: Vec<usize> = want
+        .data()
+        .chunks(no)
+        .enumerate()
+        .filter(|(_, r)| r[4] > conf && r[5..].iter().map(|c| c * r[4]).fold(-1.0f32, f32::max) > conf)
+        .map(|(i, _)| i)
+        .collect();
+    assert!(!want_rows.is_empty() && want_rows.len() < want.data().len() / no, "the threshold splits the rows");
+    assert_eq!(got_rows, want_rows);
 }
 
 #[test]

@@ -99,7 +99,7 @@ fn profile_times_every_dispatch_by_layer() {
     let cost = model.frame_cost(64, 96, &opts).unwrap();
     assert_eq!(p.total().flops, cost.conv_flops, "the profile counts FLOPs as the model does");
     let groups: Vec<String> = p.by_group().into_iter().map(|g| g.group).collect();
-    for g in ["model.0+aux_encoder.0", "model.4+aux_encoder.4", "fusion", "model.9", "model.24", "candidates"] {
+    for g in ["model.0+aux_encoder.0", "model.4+aux_encoder.4", "fusion", "model.9", "model.24"] {
         assert!(groups.iter().any(|x| x == g), "{g} in {groups:?}");
     }
     assert_eq!(p.by_group().iter().map(|g| g.dispatches).sum::<usize>(), plan.dispatches());

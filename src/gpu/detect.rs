@@ -1,5 +1,6 @@
-//! Launchers of `decode.wgsl` (the Detect decode of every level into one output, one dispatch) and
-//! `compact.wgsl` (the NMS candidates above the confidence, so only those are read back).
+//! Launchers of `decode.wgsl` (the Detect decode of every level into one output, one dispatch;
+//! in a plan it also appends the NMS candidates above the confidence, so only those are read
+//! back) and `compact.wgsl` (the same compaction as a dispatch of its own).
 
 use crate::backend::{shapes, DecodeSpec};
 use crate::error::Result;
@@ -23,7 +24,8 @@ struct DecodeParams {
     stride: [f32; 4],
     row_offset: u32,
     anchor_offset: u32,
-    pad: [u32; 2],
+    compact: u32,
+    pad: u32,
 }
 
 /// The decode of every level into one output, up to four levels per dispatch (YOLOv5's three in one).
@@ -33,10 +35,27 @@ pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Resul
     let out = rec.tensor_f32(shapes::decode(&shapes, head)?)?;
     let (na, no) = (head.na, head.no());
     let anchors = rec.weights.anchors(rec.ctx, head)?;
+    // The candidate list of a plan (filled as rows are decoded), or placeholders.
+    let rows = out.shape[1];
+    let (count, cands) = if rec.compact {
+        let c = (rec.tensor_f32(vec![1])?, rec.tensor_f32(vec![rows, no + 1])?);
+        rec.candidates = Some(c.clone());
+        c
+    } else {
+        (rec.tensor_f32(vec![1])?, rec.tensor_f32(vec![1])?)
+    };
     let mut row_offset = 0;
     for (chunk, levels) in xs.chunks(LEVELS_PER_DISPATCH).enumerate() {
         let l0 = chunk * LEVELS_PER_DISPATCH;
-        let mut p = DecodeParams { na: na as u32, no: no as u32, levels: levels.len() as u32, row_offset: row_offset as u32, anchor_offset: (l0 * na) as u32, ..Default::default() };
+        let mut p = DecodeParams {
+            na: na as u32,
+            no: no as u32,
+            levels: levels.len() as u32,
+            row_offset: row_offset as u32,
+            anchor_offset: (l0 * na) as u32,
+            compact: u32::from(rec.compact),
+            ..Default::default()
+        };
         let mut len = 0;
         let mut binds = Vec::with_capacity(LEVELS_PER_DISPATCH + 2);
         for (j, x) in levels.iter().enumerate() {
@@ -48,7 +67,7 @@ pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Resul
         while binds.len() < LEVELS_PER_DISPATCH {
             binds.push(rec.dummy_bind());
         }
-        binds.extend([Bind::Fixed(anchors.clone()), out.bind()]);
+        binds.extend([Bind::Fixed(anchors.clone()), out.bind(), rec.frame_bind(), count.bind(), cands.bind()]);
         p.len = len as u32;
         rec.step(Kernel::Decode, format!("decode levels {l0}..{}", l0 + levels.len()), &p, &binds, len.div_ceil(WG) as u32)?;
         row_offset += len;

@@ -7,7 +7,6 @@ use std::sync::Arc;
 
 use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
-use crate::gpu::detect;
 use crate::gpu::context::to_f16_bytes;
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Precision};
 use crate::gpu::recorder::run::{decode_values, encode_steps, floats, map_all, staging, stored_bytes};
@@ -117,13 +116,12 @@ impl Plan {
         let mut rec = Recorder::with_weights(ctx, weights.clone())?;
         rec.conv = req.conv.map_or(ConvChoice::Tuned, ConvChoice::Family);
         rec.precision = req.precision;
+        rec.compact = true;
         let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
         let out = model.forward_from(&mut rec, input.clone(), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
-        let count = rec.tensor_f32(vec![1])?;
-        let candidates = rec.tensor_f32(vec![rows, no + 1])?;
-        rec.scope = "candidates".into();
-        detect::compact(&mut rec, &out.raw, &count, &candidates)?;
+        // The decode compacted the candidates as it wrote the rows.
+        let (count, candidates) = rec.candidates.take().ok_or_else(|| UtmError::Gpu("the plan's Detect decode recorded no candidate list".into()))?;
         let wanted = wanted(req, &out)?
             .into_iter()
             .map(|(kind, t)| Ok((kind, crate::gpu::elementwise::dense(&mut rec, &t)?)))

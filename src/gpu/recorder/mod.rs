@@ -168,6 +168,10 @@ pub struct Recorder<'a> {
     pub scope: String,
     /// How activations and weights are stored (set before recording).
     pub precision: Precision,
+    /// Set by a plan: the Detect decode also compacts the NMS candidates, into the (count,
+    /// candidates) tensors it leaves in `candidates`.
+    pub compact: bool,
+    pub candidates: Option<(GpuTensor, GpuTensor)>,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -196,7 +200,7 @@ impl<'a> Recorder<'a> {
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, dtypes, fixed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), HashMap::new());
         let conv = ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type));
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32 })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32, compact: false, candidates: None })
     }
 
     /// A new activation tensor of `shape`, stored at the recording's precision (its buffer comes
