@@ -1,5 +1,6 @@
 // upsample.wgsl: one invocation per output element: nearest-neighbour x2, out[y, x] = in[y / 2, x / 2],
-// written to channels c_off.. of a tensor of c_out channels (a Concat written in place).
+// written to channels c_off.. of a tensor of c_out channels (a Concat written in place), read from
+// channels of a larger tensor where the input lies in another Concat's slice.
 
 struct Params {
     len: u32,
@@ -8,8 +9,8 @@ struct Params {
     c: u32, // channels
     c_out: u32,
     c_off: u32,
-    pad0: u32,
-    pad1: u32,
+    c_in: u32,      // channels of the input's buffer
+    in_origin: u32, // element of the input buffer where the input starts
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -31,5 +32,6 @@ fn element(i: u32) {
     let plane = i / out_plane;
     let c = plane % params.c;
     let n = plane / params.c;
-    ys[(n * params.c_out + params.c_off + c) * out_plane + e] = xs[(plane * params.h + y / 2u) * params.w + x / 2u];
+    let src = params.in_origin + ((n * params.c_in + c) * params.h + y / 2u) * params.w + x / 2u;
+    ys[(n * params.c_out + params.c_off + c) * out_plane + e] = xs[src];
 }

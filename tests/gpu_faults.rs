@@ -19,7 +19,7 @@ fn plan(ctx: &utm::gpu::GpuContext, model: &Model, h: usize, w: usize, opts: &Fo
 }
 
 #[test]
-fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
+fn utm_s_plan_at_640x512_t5_stays_under_256_mb_and_60_dispatches() {
     let Some(ctx) = gpu() else { return };
     let bytes = random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 1).unwrap();
     let model = Model::load(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
@@ -32,6 +32,9 @@ fn utm_s_plan_at_640x512_t5_stays_under_256_mb() {
     let used = ctx.allocated_bytes() - before;
     eprintln!("UTM-s 640x512 T=5: {} dispatches, {:.1} MB of GPU buffers", p.dispatches(), used as f64 / 1e6);
     assert!(used < 256 << 20, "{used} bytes");
+    // The fusions hold: the branches grouped, C3 without its Concat, the guided fusion, SPPF and
+    // the decode with its compaction one dispatch each, the head's Concats written in place.
+    assert!(p.dispatches() <= 60, "{} dispatches", p.dispatches());
 }
 
 #[test]

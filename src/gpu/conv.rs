@@ -236,7 +236,9 @@ fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, 
     Steps::from_recorder(rec, &[y.id])
 }
 
-/// The binding of a conv step that receives its output (frame, xs, weight, bias, residual, out).
+/// The bindings of a conv step that hold its input and receive its output (frame, xs, weight,
+/// bias, residual, out).
+const IN_BINDING: usize = 1;
 const OUT_BINDING: usize = 5;
 
 /// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
@@ -382,8 +384,21 @@ fn record_groups<const G: usize>(rec: &mut Recorder, groups: [Group<'_, '_>; G],
         rec.step(v.kernel, label, &params, &binds, wgs)?;
     } else {
         let bytes = bytemuck::bytes_of(&params).to_vec();
-        let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&ConvParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
-        rec.step_sliceable(v.kernel, label, bytes, &binds, wgs, Sliceable { out_binding: OUT_BINDING, encode })?;
+        // Re-encoded when the output goes into a Concat's slice or the input comes from one (a
+        // dense input only: a view's origin is already in the parameters).
+        let input_dense = xs.view.is_none();
+        let encode = Box::new(move |o: Option<OutSlice>, i: Option<ChannelView>| {
+            let mut q = params;
+            if let Some(o) = o {
+                (q.c_out, q.c_off) = (o.c_total, o.c_off);
+            }
+            if let Some(v) = i {
+                (q.c_in, q.in_origin0) = (v.c_total as u32, ((v.n_off * v.c_total + v.c_off) * plane) as u32);
+            }
+            bytemuck::bytes_of(&q).to_vec()
+        });
+        let in_binding = input_dense.then_some(IN_BINDING);
+        rec.step_sliceable(v.kernel, label, bytes, &binds, wgs, Sliceable { out_binding: OUT_BINDING, in_binding, encode })?;
     }
     rec.describe_last(2 * (G * n) as u64 * c.macs(oh, ow), Some(shape.key()));
     let view = |g: usize| GpuTensor { id: out.id, shape: group_shape.clone(), view: Some(ChannelView { c_total: c_out, c_off, n_off: g * passes }) };

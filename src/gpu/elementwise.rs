@@ -162,16 +162,27 @@ struct UpsampleParams {
     c: u32,
     c_out: u32,
     c_off: u32,
-    pad: [u32; 2],
+    /// Channels of the input's buffer and the element where the input starts.
+    c_in: u32,
+    in_origin: u32,
 }
 
 /// Nearest-neighbour x2; the output may later be redirected into a Concat's slice.
 pub fn upsample2(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
     let out = rec.tensor(shapes::upsample2(&xs.shape)?)?;
     let (_, c, h, w) = xs.dims4()?;
-    let params = UpsampleParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, c_out: c as u32, c_off: 0, pad: [0; 2] };
-    let encode = Box::new(move |o: OutSlice| bytemuck::bytes_of(&UpsampleParams { c_out: o.c_total, c_off: o.c_off, ..params }).to_vec());
-    let sliceable = Sliceable { out_binding: 1, encode };
+    let params = UpsampleParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, c_out: c as u32, c_off: 0, c_in: c as u32, in_origin: 0 };
+    let encode = Box::new(move |o: Option<OutSlice>, i: Option<ChannelView>| {
+        let mut q = params;
+        if let Some(o) = o {
+            (q.c_out, q.c_off) = (o.c_total, o.c_off);
+        }
+        if let Some(v) = i {
+            (q.c_in, q.in_origin) = (v.c_total as u32, ((v.n_off * v.c_total + v.c_off) * h * w) as u32);
+        }
+        bytemuck::bytes_of(&q).to_vec()
+    });
+    let sliceable = Sliceable { out_binding: 1, in_binding: Some(0), encode };
     rec.step_sliceable(Kernel::Upsample, "upsample".into(), bytemuck::bytes_of(&params).to_vec(), &[xs.bind(), out.bind()], groups(out.len()), sliceable)?;
     Ok(out)
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use crate::error::Result;
 use crate::gpu::context::GpuContext;
 use crate::gpu::kernels::Kernel;
-use crate::gpu::recorder::{Bind, OutSlice, Pending, Recorder};
+use crate::gpu::recorder::{Bind, ChannelView, OutSlice, Pending, Recorder};
 
 /// One dispatch, ready to encode.
 pub struct Step {
@@ -33,32 +33,49 @@ pub struct Steps {
 }
 
 impl Recorder<'_> {
-    /// Concat without copies: where a Concat input is written by one sliceable step and read by
-    /// nothing but the Concat, that step writes its channel slice of the Concat's output directly
-    /// and the copy is dropped.
+    /// Concat without copies: where a Concat input is written by one sliceable step, that step
+    /// writes its channel slice of the Concat's output directly and the copy is dropped, provided
+    /// every other step reading the input can read it from that slice instead (its `in_binding`);
+    /// those then read the slice.
     fn fuse_concats(&mut self, pinned: &[bool]) {
-        let mut refs = vec![0usize; self.sizes.len()];
-        for b in self.pending.iter().flat_map(|p| &p.binds) {
-            if let Bind::Tensor(id) = b {
-                refs[*id] += 1;
-            }
-        }
         let mut fused = Vec::new();
         for (i, step) in self.pending.iter().enumerate() {
-            let Some(copy) = step.concat.filter(|c| c.same_batch && refs[c.src] == 2 && !pinned[c.src]) else { continue };
-            let writes_src = |p: &Pending| {
-                p.sliceable.as_ref().is_some_and(|s| matches!(p.binds.get(s.out_binding), Some(Bind::Tensor(id)) if *id == copy.src))
-            };
-            if let Some(j) = self.pending[..i].iter().position(writes_src) {
-                fused.push((i, j, copy));
+            let Some(copy) = step.concat.filter(|c| c.same_batch && !pinned[c.src]) else { continue };
+            let binds_src = |p: &Pending| p.binds.iter().filter(|b| matches!(b, Bind::Tensor(id) if *id == copy.src)).count();
+            let writes_src = |p: &Pending| p.sliceable.as_ref().is_some_and(|s| matches!(p.binds.get(s.out_binding), Some(Bind::Tensor(id)) if *id == copy.src));
+            let Some(j) = self.pending[..i].iter().position(writes_src) else { continue };
+            let mut readers = Vec::new();
+            let mut ok = binds_src(&self.pending[j]) == 1;
+            for (k, p) in self.pending.iter().enumerate() {
+                if k == i || k == j || binds_src(p) == 0 {
+                    continue;
+                }
+                let reads_in_slice = binds_src(p) == 1
+                    && p.in_view.is_none()
+                    && p.sliceable.as_ref().and_then(|s| s.in_binding).is_some_and(|b| matches!(p.binds.get(b), Some(Bind::Tensor(id)) if *id == copy.src));
+                ok &= reads_in_slice && k > j;
+                readers.push(k);
+            }
+            if ok {
+                fused.push((i, j, copy, readers));
             }
         }
-        for &(_, j, copy) in &fused {
-            let c_total = self.shapes[copy.dst][1] as u32;
-            let p = &mut self.pending[j];
+        // A reader that writes into the same Concat (another input's slice) would read and write
+        // one buffer in one dispatch: such inputs keep their copy.
+        let writers: Vec<(usize, usize)> = fused.iter().map(|f| (f.1, f.2.dst)).collect();
+        fused.retain(|(_, _, copy, readers)| !readers.iter().any(|k| writers.contains(&(*k, copy.dst))));
+        for (_, j, copy, readers) in &fused {
+            let c_total = self.shapes[copy.dst][1];
+            let p = &mut self.pending[*j];
             let out = p.sliceable.as_ref().map_or(0, |s| s.out_binding);
             p.binds[out] = Bind::Tensor(copy.dst);
-            p.out_slice = Some(OutSlice { c_total, c_off: copy.off as u32 });
+            p.out_slice = Some(OutSlice { c_total: c_total as u32, c_off: copy.off as u32 });
+            for &k in readers {
+                let p = &mut self.pending[k];
+                let b = p.sliceable.as_ref().and_then(|s| s.in_binding).unwrap_or(0);
+                p.binds[b] = Bind::Tensor(copy.dst);
+                p.in_view = Some(ChannelView { c_total, c_off: copy.off, n_off: 0 });
+            }
         }
         let dropped: HashSet<usize> = fused.iter().map(|f| f.0).collect();
         let mut k = 0;
@@ -134,10 +151,11 @@ impl Recorder<'_> {
         Ok(Steps { steps, buffers })
     }
 
-    /// The step's uniform buffer, holding its parameters (re-encoded for its output slice, if any).
+    /// The step's uniform buffer, holding its parameters (re-encoded for its output slice or
+    /// input slice, if any).
     fn uniform(&self, p: &Pending) -> Result<Arc<wgpu::Buffer>> {
-        let params = match (&p.sliceable, p.out_slice) {
-            (Some(s), Some(slice)) => (s.encode)(slice),
+        let params = match &p.sliceable {
+            Some(s) if p.out_slice.is_some() || p.in_view.is_some() => (s.encode)(p.out_slice, p.in_view),
             _ => p.params.clone(),
         };
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;

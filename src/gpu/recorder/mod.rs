@@ -98,11 +98,14 @@ pub struct OutSlice {
     pub c_off: u32,
 }
 
-/// A step that can write its output into a channel slice of a larger tensor (a Concat in place):
-/// its output binding and how to encode its parameters for a slice.
+/// A step whose output can go into a channel slice of a larger tensor (a Concat written in place)
+/// and, with `in_binding`, whose input can be read from such a slice (a Concat input that other
+/// steps read too): its output binding, its input binding, and how to encode its parameters for
+/// either.
 pub struct Sliceable {
     pub out_binding: usize,
-    pub encode: Box<dyn Fn(OutSlice) -> Vec<u8>>,
+    pub in_binding: Option<usize>,
+    pub encode: Box<dyn Fn(Option<OutSlice>, Option<ChannelView>) -> Vec<u8>>,
 }
 
 /// A Concat's copy of one input: (source tensor, destination tensor, channel offset, same batch).
@@ -125,6 +128,8 @@ struct Pending {
     sliceable: Option<Sliceable>,
     /// Set when the output goes into a Concat's slice (then `params` are re-encoded for it).
     out_slice: Option<OutSlice>,
+    /// Set when the input is read from a Concat's slice instead (`params` re-encoded too).
+    in_view: Option<ChannelView>,
     /// Set when this step is a Concat's copy.
     concat: Option<ConcatCopy>,
     /// The model part it belongs to ([`crate::backend::Backend::scope`]) and its arithmetic and
@@ -261,7 +266,7 @@ impl<'a> Recorder<'a> {
             Bind::Fixed(buf) => buf.size(),
         }).sum();
         let group = self.scope.clone();
-        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, concat: None, group, flops: 0, bytes, shape: None });
+        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, in_view: None, concat: None, group, flops: 0, bytes, shape: None });
         Ok(())
     }
 
