@@ -105,8 +105,11 @@ pub struct OutSlice {
 pub struct Sliceable {
     pub out_binding: usize,
     pub in_binding: Option<usize>,
-    pub encode: Box<dyn Fn(Option<OutSlice>, Option<ChannelView>) -> Vec<u8>>,
+    pub encode: Encode,
 }
+
+/// Parameter bytes of a step for its output slice and input slice (each optional).
+pub type Encode = Box<dyn Fn(Option<OutSlice>, Option<ChannelView>) -> Vec<u8>>;
 
 /// A Concat's copy of one input: (source tensor, destination tensor, channel offset, same batch).
 #[derive(Clone, Copy, Debug)]
