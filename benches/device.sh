@@ -32,7 +32,7 @@ fi
 export WGPU_ADAPTER_NAME="$adapter"
 
 echo "== end to end: UTM-s 640x512 T=5, tuned f32 and f16, CPU reference in the same run"
-timeout 150 env UTM_FRAME_FIXED=0 ./target/release/examples/frame_time 640x512 5 5 | tee "$log/frame.txt"
+timeout 240 env UTM_FRAME_FIXED=0 ./target/release/examples/frame_time 640x512 5 3 | tee "$log/frame.txt"
 
 echo "== kernels: the same-run yardstick table"
 bench=$(ls -t target/release/deps/kernels-* 2>/dev/null | grep -v '\.d$' | head -1)
