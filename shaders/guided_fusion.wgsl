@@ -1,7 +1,7 @@
 // guided_fusion.wgsl: a variance-guided fusion over positions in one pass per channel (one
 // workgroup of 256 per channel c): both branches' mean and unbiased variance over their passes
 // (two-pass, as mean_var.wgsl), the weights w(V) = softmax over the h * w positions of
-// sigmoid(V) (max, then sum of exponentials, by tree reductions in workgroup memory), and F:
+// sigmoid(V) (max, then sum of exponentials, by workgroup reductions), and F:
 //   guidance 0: w(V_m) M_m + w(V_a) M_a    1: w(V_a) M_m + w(V_m) M_a    2: (M_m + M_a) w(V_a)
 // The four statistics maps are written too (they are the frame's uncertainty output).
 
@@ -26,8 +26,6 @@ struct Params {
 @group(0) @binding(5) var<storage, read_write> aux_mean: array<act>;
 @group(0) @binding(6) var<storage, read_write> aux_var: array<act>;
 @group(0) @binding(7) var<storage, read_write> fused: array<act>;
-
-var<workgroup> red: array<vec2<f32>, 256>;
 
 // Mean and unbiased variance (0 for one pass) of element i of the main branch over its passes.
 fn stats_main(i: u32) -> vec2<f32> {
@@ -60,28 +58,11 @@ fn stats_aux(i: u32) -> vec2<f32> {
     return vec2<f32>(m, select(0.0, q / f32(max(params.t_aux, 2u) - 1u), params.t_aux > 1u));
 }
 
-// Tree reduction of red[] with max (op 0) or sum (op 1); every invocation gets red[0].
-fn reduce(li: u32, v: vec2<f32>, op: u32) -> vec2<f32> {
-    red[li] = v;
-    workgroupBarrier();
-    for (var s = 128u; s > 0u; s >>= 1u) {
-        if (li < s) {
-            red[li] = select(red[li] + red[li + s], max(red[li], red[li + s]), op == 0u);
-        }
-        workgroupBarrier();
-    }
-    let r = red[0];
-    workgroupBarrier();
-    return r;
-}
-
-@compute @workgroup_size(256, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let ch = group_index(wid, nwg);
-    if (ch >= params.c) {
-        return;
-    }
+// The fusion of channel `ch` by the 256 invocations of its workgroup (`li`: this one's index).
+// `reduce(li, v, op)` (max for op 0, sum for op 1, every invocation gets the result) is composed
+// after this file with the entry point: reduce_workgroup.wgsl (tree in workgroup memory) or
+// reduce_subgroup.wgsl (subgroup operations, where the adapter has SUBGROUP).
+fn fuse_channel(ch: u32, li: u32) {
     let base = ch * params.plane;
     // Pass 1: statistics, and the largest sigmoid of each variance.
     var mx = vec2<f32>(-3.4028235e38);

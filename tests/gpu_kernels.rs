@@ -42,7 +42,9 @@ fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> Conv2d
 fn every_composed_shader_validates_with_naga() {
     for k in Kernel::ALL {
         let module = naga::front::wgsl::parse_str(&k.source()).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&k.source())));
-        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
+        // Subgroup operations are the one capability a kernel needs (used where the adapter has it).
+        let caps = if k == Kernel::GuidedFusionSubgroup { naga::valid::Capabilities::SUBGROUP } else { naga::valid::Capabilities::empty() };
+        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
         v.validate(&module).unwrap_or_else(|e| panic!("{}: {e:?}", k.name()));
     }
 }
@@ -272,19 +274,22 @@ fn fused_pools_and_guided_fusion_match_cpu() {
     let x = values(&[2, 3, 9, 14], 7);
     let got = run1(&ctx, &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap()]).remove(0);
     assert_close("gpu pool_pyramid", &got, &Cpu::default().pool_pyramid(&x, 5, 3).unwrap(), GPU);
-    for (t_main, t_aux, (h, w)) in [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))] {
+    // Workgroup reductions everywhere, subgroup reductions where the adapter has SUBGROUP.
+    let reductions = if ctx.has_subgroups() { vec![false, true] } else { vec![false] };
+    for (t_main, t_aux, (h, w), subgroups) in [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))].into_iter().flat_map(|c| reductions.iter().map(move |s| (c.0, c.1, c.2, *s))) {
         let main = values(&[t_main, 5, h, w], 8);
         let aux = values(&[t_aux, 5, h, w], 9);
         for guidance in [Guidance::SelfGuided, Guidance::Cross, Guidance::SharedAux] {
             let f = GuidedFusion { axis: SoftmaxAxis::Spatial, guidance };
             let got = run1(&ctx, &[&main, &aux], |r, g| {
+                r.subgroups = subgroups;
                 let m = r.guided_fusion(&g[0], &g[1], f).unwrap();
                 vec![m.main_mean, m.main_var, m.aux_mean, m.aux_var, m.fused]
             });
             let w = Cpu::default().guided_fusion(&main, &aux, f).unwrap();
             let want = [w.main_mean, w.main_var, w.aux_mean, w.aux_var, w.fused];
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_close(&format!("gpu guided fusion {guidance:?} T {t_main}/{t_aux} map {i}"), g, w, GPU);
+                assert_close(&format!("gpu guided fusion {guidance:?} T {t_main}/{t_aux} subgroups {subgroups} map {i}"), g, w, GPU);
             }
         }
     }
@@ -378,13 +383,18 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
         rec.max_pool(&t, 5).unwrap();
         rec.mean_var(&t).unwrap();
         rec.softmax(&t, SoftmaxAxis::Spatial).unwrap();
+        // Both reductions of the guided fusion (the models record the adapter's one).
+        for subgroups in [false, true].into_iter().filter(|s| !s || ctx.has_subgroups()) {
+            rec.subgroups = subgroups;
+            rec.guided_fusion(&t, &t, GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided }).unwrap();
+        }
         let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 4]).unwrap());
         for k in utm::gpu::matmul::KERNELS {
             utm::gpu::matmul::record(&mut rec, &a, &b, k).unwrap();
         }
         layouts.extend(rec.step_layouts());
     }
-    for k in Kernel::ALL {
+    for k in Kernel::ALL.into_iter().filter(|k| *k != Kernel::GuidedFusionSubgroup || ctx.has_subgroups()) {
         let recorded: Vec<_> = layouts.iter().filter(|l| l.0 == k).collect();
         assert!(!recorded.is_empty(), "{}: never recorded", k.name());
         let module = naga::front::wgsl::parse_str(&k.source()).unwrap();

@@ -142,8 +142,10 @@ impl GpuContext {
         let adapter = pick_adapter(&instance)?;
         let limits = required_limits(&adapter)?;
         // Optional features the engine uses where the adapter has them: timestamps for the
-        // profiler and the tuner, the driver's pipeline cache for fast second starts, f16 storage.
-        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE | wgpu::Features::SHADER_F16);
+        // profiler and the tuner, the driver's pipeline cache for fast second starts, f16 storage,
+        // subgroup reductions.
+        let wanted = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE | wgpu::Features::SHADER_F16 | wgpu::Features::SUBGROUP;
+        let features = adapter.features() & wanted;
         let desc = wgpu::DeviceDescriptor {
             label: Some("utm"),
             required_features: features,
@@ -249,6 +251,11 @@ impl GpuContext {
             self.queue.write_buffer(&buf, 0, bytemuck::cast_slice(data));
         }
         Ok(buf)
+    }
+
+    /// Whether kernels can use subgroup operations (the adapter has `SUBGROUP`).
+    pub fn has_subgroups(&self) -> bool {
+        self.device.features().contains(wgpu::Features::SUBGROUP)
     }
 
     /// Whether kernels can store f16 (the adapter has `SHADER_F16`).

@@ -126,8 +126,11 @@ pub enum Kernel {
     SoftmaxChannel,
     /// SPPF's max pools and Concat in one pass.
     PoolPyramid,
-    /// Mean, variance, weights and F of a variance-guided fusion over positions, one pass per channel.
+    /// Mean, variance, weights and F of a variance-guided fusion over positions, one pass per
+    /// channel, reducing in workgroup memory.
     GuidedFusion,
+    /// The same reducing with subgroup operations (adapters with `SUBGROUP`).
+    GuidedFusionSubgroup,
     Decode,
     Compact,
     /// Plain matrix multiply, workgroup-memory tiles: a yardstick of the convolution benchmarks.
@@ -149,7 +152,7 @@ const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
-    pub const ALL: [Kernel; 19] = [
+    pub const ALL: [Kernel; 20] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
         Kernel::Conv1x1,
@@ -164,6 +167,7 @@ impl Kernel {
         Kernel::SoftmaxChannel,
         Kernel::PoolPyramid,
         Kernel::GuidedFusion,
+        Kernel::GuidedFusionSubgroup,
         Kernel::Decode,
         Kernel::Compact,
         Kernel::Matmul,
@@ -187,6 +191,7 @@ impl Kernel {
             Kernel::SoftmaxChannel => "softmax_channel",
             Kernel::PoolPyramid => "pool_pyramid",
             Kernel::GuidedFusion => "guided_fusion",
+            Kernel::GuidedFusionSubgroup => "guided_fusion_subgroup",
             Kernel::Decode => "decode",
             Kernel::Compact => "compact",
             Kernel::Matmul => "matmul",
@@ -214,11 +219,20 @@ impl Kernel {
             Kernel::SoftmaxSpatial => include_str!("../../shaders/softmax_spatial.wgsl"),
             Kernel::SoftmaxChannel => include_str!("../../shaders/softmax_channel.wgsl"),
             Kernel::PoolPyramid => include_str!("../../shaders/pool_pyramid.wgsl"),
-            Kernel::GuidedFusion => include_str!("../../shaders/guided_fusion.wgsl"),
+            Kernel::GuidedFusion | Kernel::GuidedFusionSubgroup => include_str!("../../shaders/guided_fusion.wgsl"),
             Kernel::Decode => include_str!("../../shaders/decode.wgsl"),
             Kernel::Compact => include_str!("../../shaders/compact.wgsl"),
             Kernel::Matmul => include_str!("../../shaders/matmul.wgsl"),
             Kernel::MatmulReg4 | Kernel::MatmulReg8 => include_str!("../../shaders/matmul_reg.wgsl"),
+        }
+    }
+
+    /// What is composed after the kernel's file: the reduction and entry point of the guided fusion.
+    fn suffix(self) -> &'static str {
+        match self {
+            Kernel::GuidedFusion => include_str!("../../shaders/reduce_workgroup.wgsl"),
+            Kernel::GuidedFusionSubgroup => include_str!("../../shaders/reduce_subgroup.wgsl"),
+            _ => "",
         }
     }
 
@@ -249,6 +263,6 @@ impl Kernel {
             Kernel::MatmulReg8 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 8u;\n"),
             _ => String::new(),
         };
-        format!("{}{COMMON}\n{prelude}\n{}\n{entry}", precision.prelude(), self.body())
+        format!("{}{COMMON}\n{prelude}\n{}\n{}\n{entry}", precision.prelude(), self.body(), self.suffix())
     }
 }

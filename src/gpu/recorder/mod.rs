@@ -180,6 +180,8 @@ pub struct Recorder<'a> {
     /// candidates) tensors it leaves in `candidates`.
     pub compact: bool,
     pub candidates: Option<(GpuTensor, GpuTensor)>,
+    /// Reductions use subgroup operations (at first: whether the adapter has `SUBGROUP`).
+    pub subgroups: bool,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -208,7 +210,7 @@ impl<'a> Recorder<'a> {
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, dtypes, fixed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), HashMap::new());
         let conv = ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type));
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32, compact: false, candidates: None })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32, compact: false, candidates: None, subgroups: ctx.has_subgroups() })
     }
 
     /// A new activation tensor of `shape`, stored at the recording's precision (its buffer comes
