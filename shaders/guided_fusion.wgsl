@@ -27,35 +27,30 @@ struct Params {
 @group(0) @binding(6) var<storage, read_write> aux_var: array<act>;
 @group(0) @binding(7) var<storage, read_write> fused: array<act>;
 
-// Mean and unbiased variance (0 for one pass) of element i of the main branch over its passes.
-fn stats_main(i: u32) -> vec2<f32> {
-    let per = params.c * params.plane;
-    var s = 0.0;
-    for (var p = 0u; p < params.t_main; p++) {
-        s += f32(main_in[params.main_origin + p * per + i]);
+// Value `idx` of branch `b`'s input (bindings cannot be indexed).
+fn branch_value(b: u32, idx: u32) -> f32 {
+    if (b == 0u) {
+        return f32(main_in[idx]);
     }
-    let m = s / f32(params.t_main);
-    var q = 0.0;
-    for (var p = 0u; p < params.t_main; p++) {
-        let d = f32(main_in[params.main_origin + p * per + i]) - m;
-        q += d * d;
-    }
-    return vec2<f32>(m, select(0.0, q / f32(max(params.t_main, 2u) - 1u), params.t_main > 1u));
+    return f32(aux_in[idx]);
 }
 
-fn stats_aux(i: u32) -> vec2<f32> {
+// Mean and unbiased variance (0 for one pass) of element i of branch b (0 main, 1 aux) over its passes.
+fn stats(b: u32, i: u32) -> vec2<f32> {
     let per = params.c * params.plane;
+    let t = select(params.t_main, params.t_aux, b == 1u);
+    let at = select(params.main_origin, params.aux_origin, b == 1u) + i;
     var s = 0.0;
-    for (var p = 0u; p < params.t_aux; p++) {
-        s += f32(aux_in[params.aux_origin + p * per + i]);
+    for (var p = 0u; p < t; p++) {
+        s += branch_value(b, at + p * per);
     }
-    let m = s / f32(params.t_aux);
+    let m = s / f32(t);
     var q = 0.0;
-    for (var p = 0u; p < params.t_aux; p++) {
-        let d = f32(aux_in[params.aux_origin + p * per + i]) - m;
+    for (var p = 0u; p < t; p++) {
+        let d = branch_value(b, at + p * per) - m;
         q += d * d;
     }
-    return vec2<f32>(m, select(0.0, q / f32(max(params.t_aux, 2u) - 1u), params.t_aux > 1u));
+    return vec2<f32>(m, select(0.0, q / f32(max(t, 2u) - 1u), t > 1u));
 }
 
 // The fusion of channel `ch` by the 256 invocations of its workgroup (`li`: this one's index).
@@ -68,8 +63,8 @@ fn fuse_channel(ch: u32, li: u32) {
     var mx = vec2<f32>(-3.4028235e38);
     for (var e = li; e < params.plane; e += 256u) {
         let i = base + e;
-        let sm = stats_main(i);
-        let sa = stats_aux(i);
+        let sm = stats(0u, i);
+        let sa = stats(1u, i);
         main_mean[i] = act(sm.x);
         main_var[i] = act(sm.y);
         aux_mean[i] = act(sa.x);

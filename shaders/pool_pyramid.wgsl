@@ -1,7 +1,8 @@
 // pool_pyramid.wgsl: SPPF's pools and Concat in one pass, one invocation per output element:
-// channel block g of the output is g stride-1 max pools of kernel k applied to the input, which is
+// channel block g of the pyramid is g stride-1 max pools of kernel k applied to the input, which is
 // one max pool of radius g * (k / 2) (windows clipped to the image compose exactly), block 0 the
-// input itself. Output (n, blocks * c, h, w).
+// input itself. The output holds blocks first..blocks: (n, (blocks - first) * c, h, w); one max
+// pool (Backend::max_pool) is blocks 1..2.
 
 struct Params {
     len: u32,
@@ -10,8 +11,8 @@ struct Params {
     c: u32,
     blocks: u32,
     r: u32, // k / 2
+    first: u32, // the first block written
     pad0: u32,
-    pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -27,9 +28,10 @@ fn element_count() -> u32 {
 fn element(i: u32) {
     let x = i % params.w;
     let y = (i / params.w) % params.h;
-    let ch = (i / (params.w * params.h)) % (params.blocks * params.c);
-    let n = i / (params.w * params.h * params.blocks * params.c);
-    let g = ch / params.c;
+    let written = (params.blocks - params.first) * params.c;
+    let ch = (i / (params.w * params.h)) % written;
+    let n = i / (params.w * params.h * written);
+    let g = params.first + ch / params.c;
     let base = (n * params.c + ch % params.c) * params.h * params.w;
     let r = g * params.r;
     let y0 = u32(max(i32(y) - i32(r), 0));

@@ -1,6 +1,6 @@
 //! Launchers of the one-invocation-per-element kernels: `eltwise.wgsl` (sigmoid, add, mul),
-//! `copy_channels.wgsl` (channel take and Concat), `maxpool.wgsl`, `pool_pyramid.wgsl` (SPPF's
-//! pools and Concat) and `upsample.wgsl`.
+//! `copy_channels.wgsl` (channel take and Concat), `pool_pyramid.wgsl` (SPPF's pools and Concat,
+//! and a single max pool) and `upsample.wgsl`.
 
 use crate::backend::shapes;
 use crate::error::Result;
@@ -116,23 +116,6 @@ pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct SpatialParams {
-    len: u32,
-    h: u32,
-    w: u32,
-    r: u32,
-}
-
-pub fn max_pool(rec: &mut Recorder, xs: &GpuTensor, k: usize) -> Result<GpuTensor> {
-    let out = rec.tensor(shapes::max_pool(&xs.shape, k)?)?;
-    let (_, _, h, w) = xs.dims4()?;
-    let params = SpatialParams { len: xs.len() as u32, h: h as u32, w: w as u32, r: (k / 2) as u32 };
-    rec.step(Kernel::MaxPool, "maxpool".into(), &params, &[xs.bind(), out.bind()], groups(xs.len()))?;
-    Ok(out)
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct PyramidParams {
     len: u32,
     h: u32,
@@ -140,16 +123,27 @@ struct PyramidParams {
     c: u32,
     blocks: u32,
     r: u32,
-    pad: [u32; 2],
+    first: u32,
+    pad: u32,
 }
 
 /// `concat(x, p(x), p(p(x)), ...)` with `levels` max pools of kernel `k`, in one dispatch.
 pub fn pool_pyramid(rec: &mut Recorder, xs: &GpuTensor, k: usize, levels: usize) -> Result<GpuTensor> {
+    pyramid_blocks(rec, xs, k, 0, levels + 1, "pool pyramid")
+}
+
+/// One max pool of kernel `k`, stride 1 (the pyramid's block 1 alone).
+pub fn max_pool(rec: &mut Recorder, xs: &GpuTensor, k: usize) -> Result<GpuTensor> {
+    pyramid_blocks(rec, xs, k, 1, 2, "maxpool")
+}
+
+/// Blocks `first..blocks` of the pool pyramid of `xs`.
+fn pyramid_blocks(rec: &mut Recorder, xs: &GpuTensor, k: usize, first: usize, blocks: usize, label: &str) -> Result<GpuTensor> {
     shapes::max_pool(&xs.shape, k)?;
     let (n, c, h, w) = xs.dims4()?;
-    let out = rec.tensor(vec![n, (levels + 1) * c, h, w])?;
-    let params = PyramidParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, blocks: (levels + 1) as u32, r: (k / 2) as u32, pad: [0; 2] };
-    rec.step(Kernel::PoolPyramid, "pool pyramid".into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
+    let out = rec.tensor(vec![n, (blocks - first) * c, h, w])?;
+    let params = PyramidParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, blocks: blocks as u32, r: (k / 2) as u32, first: first as u32, pad: 0 };
+    rec.step(Kernel::PoolPyramid, label.into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
     Ok(out)
 }
 

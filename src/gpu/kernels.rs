@@ -119,7 +119,6 @@ pub enum Kernel {
     Conv3x3S2,
     Eltwise,
     CopyChannels,
-    MaxPool,
     Upsample,
     MeanVar,
     SoftmaxSpatial,
@@ -152,7 +151,7 @@ const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
-    pub const ALL: [Kernel; 20] = [
+    pub const ALL: [Kernel; 19] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
         Kernel::Conv1x1,
@@ -160,7 +159,6 @@ impl Kernel {
         Kernel::Conv3x3S2,
         Kernel::Eltwise,
         Kernel::CopyChannels,
-        Kernel::MaxPool,
         Kernel::Upsample,
         Kernel::MeanVar,
         Kernel::SoftmaxSpatial,
@@ -184,7 +182,6 @@ impl Kernel {
             Kernel::Conv3x3S2 => "conv3x3_s2",
             Kernel::Eltwise => "eltwise",
             Kernel::CopyChannels => "copy_channels",
-            Kernel::MaxPool => "maxpool",
             Kernel::Upsample => "upsample",
             Kernel::MeanVar => "mean_var",
             Kernel::SoftmaxSpatial => "softmax_spatial",
@@ -213,7 +210,6 @@ impl Kernel {
             Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => include_str!("../../shaders/conv3x3.wgsl"),
             Kernel::Eltwise => include_str!("../../shaders/eltwise.wgsl"),
             Kernel::CopyChannels => include_str!("../../shaders/copy_channels.wgsl"),
-            Kernel::MaxPool => include_str!("../../shaders/maxpool.wgsl"),
             Kernel::Upsample => include_str!("../../shaders/upsample.wgsl"),
             Kernel::MeanVar => include_str!("../../shaders/mean_var.wgsl"),
             Kernel::SoftmaxSpatial => include_str!("../../shaders/softmax_spatial.wgsl"),
@@ -239,7 +235,7 @@ impl Kernel {
     /// Whether the kernel is one invocation per element (its entry point is generated).
     pub fn is_elementwise(self) -> bool {
         use Kernel::*;
-        matches!(self, Eltwise | CopyChannels | MaxPool | PoolPyramid | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
+        matches!(self, Eltwise | CopyChannels | PoolPyramid | Upsample | MeanVar | SoftmaxChannel | Decode | Compact)
     }
 
     /// The composed WGSL source at f32: see [`Kernel::source_at`].

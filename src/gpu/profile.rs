@@ -55,34 +55,30 @@ impl GroupTime {
 impl Profile {
     /// The steps summed by group, in the order the groups first run.
     pub fn by_group(&self) -> Vec<GroupTime> {
-        let mut out: Vec<GroupTime> = Vec::new();
-        for s in &self.steps {
-            match out.iter_mut().find(|g| g.group == s.group) {
-                Some(g) => g.add(s),
-                None => {
-                    let mut g = GroupTime { group: s.group.clone(), ..Default::default() };
-                    g.add(s);
-                    out.push(g);
-                }
-            }
-        }
-        out
+        self.sum_by(|s| s.group.clone())
     }
 
     /// The steps summed by kernel, slowest first.
     pub fn by_kernel(&self) -> Vec<GroupTime> {
+        let mut out = self.sum_by(|s| s.kernel.to_string());
+        out.sort_by(|a, b| b.seconds.total_cmp(&a.seconds));
+        out
+    }
+
+    /// The steps summed by `key`, in the order the keys first appear.
+    fn sum_by(&self, key: impl Fn(&StepTime) -> String) -> Vec<GroupTime> {
         let mut out: Vec<GroupTime> = Vec::new();
         for s in &self.steps {
-            match out.iter_mut().find(|g| g.group == s.kernel) {
+            let k = key(s);
+            match out.iter_mut().find(|g| g.group == k) {
                 Some(g) => g.add(s),
                 None => {
-                    let mut g = GroupTime { group: s.kernel.to_string(), ..Default::default() };
+                    let mut g = GroupTime { group: k, ..Default::default() };
                     g.add(s);
                     out.push(g);
                 }
             }
         }
-        out.sort_by(|a, b| b.seconds.total_cmp(&a.seconds));
         out
     }
 
