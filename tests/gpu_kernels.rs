@@ -186,11 +186,13 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
     let c = conv(6, 5, 3, 1, 1, 4);
     let c1x1 = conv(6, 5, 1, 1, 0, 6);
     let with_kernels = |c: &Conv2d, npix| Variant::candidates(c, npix).into_iter().map(|k| (k, c.clone())).collect::<Vec<_>>();
-    let pairs = [with_kernels(&c, 7 * 9), with_kernels(&c1x1, 4 * 9)].concat();
+    let c6 = conv(6, 5, 6, 2, 2, 8);
+    let pairs = [with_kernels(&c, 7 * 9), with_kernels(&c1x1, 4 * 9), with_kernels(&c6, 3 * 4)].concat();
     for (kernel, c, (n_in, res_n)) in pairs.iter().flat_map(|(k, c)| [(1, 1), (1, 3), (3, 3)].map(|r| (*k, c, r))) {
         let (h, w) = if c.k == 1 { (4, 9) } else { (7, 9) };
+        let (oh, ow) = c.out_hw(h, w).unwrap();
         let xs = values(&[n_in, 6, h, w], 1);
-        let r = values(&[res_n, 5, h, w], 2);
+        let r = values(&[res_n, 5, oh, ow], 2);
         let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3, then: None };
         let mut rec = Recorder::new(&ctx).unwrap();
         rec.conv = ConvChoice::Kernel(kernel);

@@ -42,6 +42,7 @@ impl Variant {
             ConvFamily::Register if Self::gemm_1x1(c, npix) => Kernel::Conv1x1,
             ConvFamily::Register if c.k == 3 && c.s == 1 => Kernel::Conv3x3S1,
             ConvFamily::Register if c.k == 3 && c.s == 2 => Kernel::Conv3x3S2,
+            ConvFamily::Register if c.k == 6 && c.s == 2 => Kernel::Conv6x6S2,
             ConvFamily::Register => Kernel::Conv2dReg,
         };
         Self::of(kernel)
@@ -56,6 +57,7 @@ impl Variant {
         match (c.k, c.s) {
             (3, 1) => k.push(Kernel::Conv3x3S1),
             (3, 2) => k.push(Kernel::Conv3x3S2),
+            (6, 2) => k.push(Kernel::Conv6x6S2),
             _ => {}
         }
         k
@@ -69,7 +71,7 @@ impl Variant {
     /// Output-pixel tiles of a `oh x ow` plane: `conv2d_reg` tiles each row separately.
     fn pixel_tiles(self, oh: usize, ow: usize) -> usize {
         match self.kernel {
-            Kernel::Conv2dReg | Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => oh * ow.div_ceil(self.tile_n),
+            Kernel::Conv2dReg | Kernel::Conv3x3S1 | Kernel::Conv3x3S2 | Kernel::Conv6x6S2 => oh * ow.div_ceil(self.tile_n),
             _ => (oh * ow).div_ceil(self.tile_n),
         }
     }

@@ -117,6 +117,8 @@ pub enum Kernel {
     Conv3x3S1,
     /// The same kernel at stride 2.
     Conv3x3S2,
+    /// Layer 0's 6x6 stride-2 convolution, the same design with six kernel columns.
+    Conv6x6S2,
     Eltwise,
     CopyChannels,
     Upsample,
@@ -151,12 +153,13 @@ const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
-    pub const ALL: [Kernel; 19] = [
+    pub const ALL: [Kernel; 20] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
         Kernel::Conv1x1,
         Kernel::Conv3x3S1,
         Kernel::Conv3x3S2,
+        Kernel::Conv6x6S2,
         Kernel::Eltwise,
         Kernel::CopyChannels,
         Kernel::Upsample,
@@ -180,6 +183,7 @@ impl Kernel {
             Kernel::Conv1x1 => "conv1x1",
             Kernel::Conv3x3S1 => "conv3x3_s1",
             Kernel::Conv3x3S2 => "conv3x3_s2",
+            Kernel::Conv6x6S2 => "conv6x6_s2",
             Kernel::Eltwise => "eltwise",
             Kernel::CopyChannels => "copy_channels",
             Kernel::Upsample => "upsample",
@@ -208,6 +212,7 @@ impl Kernel {
             Kernel::Conv2dReg => include_str!("../../shaders/conv2d_reg.wgsl"),
             Kernel::Conv1x1 => include_str!("../../shaders/conv1x1.wgsl"),
             Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => include_str!("../../shaders/conv3x3.wgsl"),
+            Kernel::Conv6x6S2 => include_str!("../../shaders/conv6x6.wgsl"),
             Kernel::Eltwise => include_str!("../../shaders/eltwise.wgsl"),
             Kernel::CopyChannels => include_str!("../../shaders/copy_channels.wgsl"),
             Kernel::Upsample => include_str!("../../shaders/upsample.wgsl"),
@@ -252,7 +257,7 @@ impl Kernel {
         let prelude = match self {
             Kernel::Conv2d => CONV_EPILOGUE.to_string(),
             Kernel::Conv1x1 => reg,
-            Kernel::Conv2dReg => format!("{reg}{CONV_ROWS}"),
+            Kernel::Conv2dReg | Kernel::Conv6x6S2 => format!("{reg}{CONV_ROWS}"),
             Kernel::Conv3x3S1 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 1u;\n"),
             Kernel::Conv3x3S2 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 2u;\n"),
             Kernel::MatmulReg4 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 4u;\n"),
