@@ -7,14 +7,18 @@
 #   bash benches/device.sh            (from the repository root)
 #   UTM_DEVICE_OUT=dir bash benches/device.sh   also copies the section and raw logs to dir
 #   UTM_DEVICE_ALLOW_SOFTWARE=1 ...             runs on a software adapter too (to try the script)
+#   UTM_DEVICE_NO_BUILD=1 ...                   uses the binaries already in target/release (a machine
+#                                               that cannot fetch crates: build here, carry target/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${UTM_DEVICE_OUT:-}"
 log=$(mktemp -d)
 export UTM_CACHE_DIR="${UTM_CACHE_DIR:-$log/cache}"
 
-echo "== building (release)"
-timeout 240 cargo build --release --example adapters --example frame_time --bench kernels 2>&1 | tail -3
+if [ "${UTM_DEVICE_NO_BUILD:-0}" != 1 ]; then
+    echo "== building (release)"
+    timeout 240 cargo build --release --example adapters --example frame_time --bench kernels 2>&1 | tail -3
+fi
 
 echo "== adapters"
 if ! timeout 30 ./target/release/examples/adapters > "$log/adapters.txt"; then
