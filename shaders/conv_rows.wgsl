@@ -1,6 +1,6 @@
 // conv_rows.wgsl: composed after conv_epilogue.wgsl before the register-tiled kernels whose
 // invocation computes 8 output channels x 8 consecutive pixels of one output row (conv2d_reg.wgsl,
-// conv3x3.wgsl): their input and weight bindings, where a tile lies, reading an input row with the
+// conv_kxk.wgsl): their input and weight bindings, where a tile lies, reading an input row with the
 // zero padding, and the epilogue of a whole tile. REG_WG, the workgroup size, is composed in front
 // from src/gpu/conv.rs.
 

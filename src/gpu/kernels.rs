@@ -12,9 +12,9 @@
 pub enum ConvFamily {
     /// `conv2d.wgsl`: 64 x 64 tiles staged in workgroup memory.
     Tiled,
-    /// `conv3x3.wgsl` for 3x3 shapes of stride 1 or 2, `conv2d_reg.wgsl` (8 channels x 8 pixels of
-    /// a row per invocation) for other shapes and, for 1x1 stride-1 shapes whose planes hold a
-    /// multiple of 4 pixels, `conv1x1.wgsl` (8 x 8 with vec4 loads).
+    /// `conv_kxk.wgsl` for 3x3 shapes of stride 1 or 2 and 6x6 of stride 2, `conv2d_reg.wgsl`
+    /// (8 channels x 8 pixels of a row per invocation) for other shapes and, for 1x1 stride-1
+    /// shapes whose planes hold a multiple of 4 pixels, `conv1x1.wgsl` (8 x 8 with vec4 loads).
     Register,
 }
 
@@ -211,8 +211,7 @@ impl Kernel {
             Kernel::Conv2d => include_str!("../../shaders/conv2d.wgsl"),
             Kernel::Conv2dReg => include_str!("../../shaders/conv2d_reg.wgsl"),
             Kernel::Conv1x1 => include_str!("../../shaders/conv1x1.wgsl"),
-            Kernel::Conv3x3S1 | Kernel::Conv3x3S2 => include_str!("../../shaders/conv3x3.wgsl"),
-            Kernel::Conv6x6S2 => include_str!("../../shaders/conv6x6.wgsl"),
+            Kernel::Conv3x3S1 | Kernel::Conv3x3S2 | Kernel::Conv6x6S2 => include_str!("../../shaders/conv_kxk.wgsl"),
             Kernel::Eltwise => include_str!("../../shaders/eltwise.wgsl"),
             Kernel::CopyChannels => include_str!("../../shaders/copy_channels.wgsl"),
             Kernel::Upsample => include_str!("../../shaders/upsample.wgsl"),
@@ -257,9 +256,10 @@ impl Kernel {
         let prelude = match self {
             Kernel::Conv2d => CONV_EPILOGUE.to_string(),
             Kernel::Conv1x1 => reg,
-            Kernel::Conv2dReg | Kernel::Conv6x6S2 => format!("{reg}{CONV_ROWS}"),
-            Kernel::Conv3x3S1 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 1u;\n"),
-            Kernel::Conv3x3S2 => format!("{reg}{CONV_ROWS}\nconst S: u32 = 2u;\n"),
+            Kernel::Conv2dReg => format!("{reg}{CONV_ROWS}"),
+            Kernel::Conv3x3S1 => format!("{reg}{CONV_ROWS}\nconst K: u32 = 3u;\nconst S: u32 = 1u;\n"),
+            Kernel::Conv3x3S2 => format!("{reg}{CONV_ROWS}\nconst K: u32 = 3u;\nconst S: u32 = 2u;\n"),
+            Kernel::Conv6x6S2 => format!("{reg}{CONV_ROWS}\nconst K: u32 = 6u;\nconst S: u32 = 2u;\n"),
             Kernel::MatmulReg4 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 4u;\n"),
             Kernel::MatmulReg8 => format!("const REG_WG: u32 = {REG_WG}u;\nconst ROWS: u32 = 8u;\n"),
             _ => String::new(),
