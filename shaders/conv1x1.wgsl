@@ -8,13 +8,8 @@
 @group(0) @binding(2) var<storage, read> xs: array<act4>;
 @group(0) @binding(3) var<storage, read> wt: array<wgt4>;
 
-@compute @workgroup_size(REG_WG, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let t = group_index(wid, nwg) * REG_WG + li;
-    if (t >= params.total) {
-        return;
-    }
+// Tile t of the grid (the generated entry point, src/gpu/kernels.rs, calls it for every tile).
+fn element(t: u32) {
     let g = tile_of(t);
     let tn = g.x;
     let tm = g.y;

@@ -6,13 +6,8 @@
 // does 16 vec4 multiply-adds, written out so that the accumulators keep constant indices (and
 // registers). Bindings, tile placement and the epilogue are conv_rows.wgsl's.
 
-@compute @workgroup_size(REG_WG, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let t = group_index(wid, nwg) * REG_WG + li;
-    if (t >= params.total) {
-        return;
-    }
+// Tile t of the grid (the generated entry point, src/gpu/kernels.rs, calls it for every tile).
+fn element(t: u32) {
     let tile = row_tile(t);
     let tm = tile.tm;
     let b = tile.b;

@@ -28,6 +28,12 @@ struct Params {
     res_n_off: u32, pad1: u32,
 }
 
+// The tiles of a register-tiled kernel's grid, one invocation each (its generated entry point
+// runs `element(t)` for every t below this; the workgroup-tiled conv2d has its own entry).
+fn element_count() -> u32 {
+    return params.total;
+}
+
 // The group of input batch item b and of output pass pass_i.
 fn group_of_item(b: u32) -> u32 {
     return b / params.n_in;

@@ -26,13 +26,8 @@ fn column(lo: ptr<function, array<vec4<f32>, 8>>, hi: ptr<function, array<vec4<f
     (*lo)[7] += wa * (*xr)[7u * S + kx]; (*hi)[7] += wb * (*xr)[7u * S + kx];
 }
 
-@compute @workgroup_size(REG_WG, 1, 1)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
-        @builtin(local_invocation_index) li: u32) {
-    let t = group_index(wid, nwg) * REG_WG + li;
-    if (t >= params.total) {
-        return;
-    }
+// Tile t of the grid (the generated entry point, src/gpu/kernels.rs, calls it for every tile).
+fn element(t: u32) {
     let tile = row_tile(t);
     let tm = tile.tm;
     let b = tile.b;

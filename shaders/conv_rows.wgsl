@@ -1,8 +1,8 @@
 // conv_rows.wgsl: composed after conv_epilogue.wgsl before the register-tiled kernels whose
 // invocation computes 8 output channels x 8 consecutive pixels of one output row (conv2d_reg.wgsl,
 // conv_kxk.wgsl): their input and weight bindings, where a tile lies, reading an input row with the
-// zero padding, and the epilogue of a whole tile. REG_WG, the workgroup size, is composed in front
-// from src/gpu/conv.rs.
+// zero padding, and the epilogue of a whole tile. Their entry point (REG_WG invocations a
+// workgroup, one per tile) is generated in src/gpu/kernels.rs.
 
 @group(0) @binding(2) var<storage, read> xs: array<act>;
 // Transposed weights wt[k][m], m padded with zeros to wt_stride (a multiple of 8), read as vec4.

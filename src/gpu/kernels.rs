@@ -91,11 +91,17 @@ pub const WG: u32 = 64;
 /// The generated entry point of an element kernel: invocation `i` of the (folded) grid runs
 /// `element(i)` when `i` is below `element_count()`.
 pub fn element_entry() -> String {
+    entry(WG)
+}
+
+/// The same entry point with `wg` invocations per workgroup (the register-tiled convolutions
+/// run one invocation per output tile, `REG_WG` to a workgroup).
+fn entry(wg: u32) -> String {
     format!(
-        "@compute @workgroup_size({WG}, 1, 1)
+        "@compute @workgroup_size({wg}, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
         @builtin(local_invocation_index) li: u32) {{
-    let i = group_index(wid, nwg) * {WG}u + li;
+    let i = group_index(wid, nwg) * {wg}u + li;
     if (i < element_count()) {{
         element(i);
     }}
@@ -145,11 +151,11 @@ pub enum Kernel {
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
 /// Composed before every convolution variant: shared parameters, bindings and the fused epilogue.
 const CONV_EPILOGUE: &str = include_str!("../../shaders/conv_epilogue.wgsl");
-/// Composed after it before the row-tiled register kernels (conv2d_reg, conv3x3).
+/// Composed after it before the row-tiled register kernels (conv2d_reg, conv_kxk).
 const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 
-/// Invocations per workgroup of the register-tiled convolutions (composed into their source as
-/// `REG_WG`; the launcher divides by it).
+/// Invocations per workgroup of the register-tiled kernels (the convolutions' generated entry
+/// point, the register matmul's `REG_WG`; the launchers divide by it).
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
@@ -251,8 +257,12 @@ impl Kernel {
     /// epilogue for convolutions and the constants composed from Rust, the kernel, and for element
     /// kernels the generated entry point.
     pub fn source_at(self, precision: Precision) -> String {
-        let entry = if self.is_elementwise() { element_entry() } else { String::new() };
-        let reg = format!("{CONV_EPILOGUE}\nconst REG_WG: u32 = {REG_WG}u;\n");
+        let entry = match self {
+            _ if self.is_elementwise() => element_entry(),
+            Kernel::Conv1x1 | Kernel::Conv2dReg | Kernel::Conv3x3S1 | Kernel::Conv3x3S2 | Kernel::Conv6x6S2 => entry(REG_WG),
+            _ => String::new(),
+        };
+        let reg = CONV_EPILOGUE.to_string();
         let prelude = match self {
             Kernel::Conv2d => CONV_EPILOGUE.to_string(),
             Kernel::Conv1x1 => reg,
