@@ -209,6 +209,11 @@ impl Detector {
         Self::from_checkpoint(&Checkpoint::from_file(path)?, device)
     }
 
+    /// The shipped UTM checkpoint ([`crate::shipped::UTM_UGF`]), built into the library.
+    pub fn shipped(device: Device) -> Result<Self> {
+        Self::from_bytes(crate::shipped::UTM_UGF, device)
+    }
+
     /// Load a checkpoint held in memory.
     pub fn from_bytes(bytes: &[u8], device: Device) -> Result<Self> {
         Self::from_checkpoint(&Checkpoint::from_bytes(bytes)?, device)

@@ -9,9 +9,11 @@
 //! - [`post`]: non-maximum suppression;
 //! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]);
 //! - [`eval`]: the paper's metrics over a dataset; [`sim`]: the thermal + radar scene simulator;
-//! - [`synthetic`]: seeded random checkpoints of any size (tests, benchmarks).
+//! - [`synthetic`]: seeded random checkpoints of any size (tests, benchmarks);
+//! - [`shipped`]: the default checkpoint built in; [`capi`]: the C ABI (`include/utm.h`).
 
 pub mod backend;
+pub mod capi;
 pub mod checkpoint;
 pub mod error;
 pub mod eval;
@@ -20,6 +22,7 @@ pub mod model;
 pub mod post;
 pub mod pre;
 pub mod rng;
+pub mod shipped;
 pub mod sim;
 pub mod synthetic;
 pub mod tensor;

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use image::{DynamicImage, GrayImage, Rgb, RgbImage};
+use image::{DynamicImage, GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
 
 use crate::error::{Result, UtmError};
 use crate::pre::calib::Calibration;
@@ -66,6 +66,13 @@ impl Frame {
             *px = Rgb([r, *t, *t]);
         }
         Ok(Frame::Picture(img))
+    }
+
+    /// [`Frame::from_sensors`] with a 16-bit thermal frame (radiometric counts), mapped to 8 bits
+    /// by the calibration's `thermal_range`, else by the frame's own minimum and maximum.
+    pub fn from_sensors16(thermal: &ImageBuffer<Luma<u16>, Vec<u16>>, points: &[[f32; 3]], calib: &Calibration) -> Result<Self> {
+        let gray = thermal::thermal_to_gray(&DynamicImage::ImageLuma16(thermal.clone()), calib.thermal_range);
+        Self::from_sensors(&gray, points, calib)
     }
 
     /// [`Frame::from_sensors`] from files: a thermal PNG/TIFF, a CSV/PCD point cloud, a calibration JSON.

@@ -43,12 +43,7 @@ pub fn conv2d(xs: &Tensor, cb: &Conv2d, epi: &Epilogue<'_, Tensor>, threads: usi
 
 /// Apply dropout, bias, activation and residual to one pass's output `ys` (c2, oh, ow).
 fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize, plane: usize) {
-    let mask = epi.dropout.map(|d: Dropout| {
-        let key = |conv| rng::stream_key(d.seed, pass as u32, d.branch, conv);
-        // A stacked convolution: from channel `split` on, the second convolution's stream.
-        let (split, key2) = d.then.map_or((usize::MAX, 0), |(c, conv)| (c * plane, key(conv)));
-        (key(d.conv), split, key2, rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
-    });
+    let mask = epi.dropout.map(|d| pass_mask(d, pass, plane));
     let residual = epi.residual.map(|r| {
         let per = ys.len();
         let rp = if r.shape()[0] == 1 { 0 } else { pass };
@@ -69,6 +64,19 @@ fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize
         }
         *y = v;
     }
+}
+
+/// One pass's dropout stream: (key, split, key of the stacked second convolution, keep threshold,
+/// scale). A stacked convolution draws from channel `split` on from the second convolution's stream.
+///
+/// Not inlined: inlined, the optimiser computed the threshold's `round` speculatively on the
+/// unset payload of a `None` dropout (harmless, but memory checkers rightly flag a branch on
+/// uninitialised memory, and the C ABI's test runs the library under valgrind).
+#[inline(never)]
+fn pass_mask(d: Dropout, pass: usize, plane: usize) -> (u32, usize, u32, u32, f32) {
+    let key = |conv| rng::stream_key(d.seed, pass as u32, d.branch, conv);
+    let (split, key2) = d.then.map_or((usize::MAX, 0), |(c, conv)| (c * plane, key(conv)));
+    (key(d.conv), split, key2, rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
 }
 
 /// The bias-free convolution of one input `xs` (c1, h, w) into `out` (c2, oh, ow), output channels

@@ -1,0 +1,359 @@
+//! The detector handle of the C ABI: creation from a checkpoint file or the shipped one, the
+//! settings C has no default arguments for (MC dropout, letterbox size, max detections,
+//! precision), and detection on an image file, an RGB buffer or raw sensor buffers.
+
+// The detection calls take the arguments the header promises, in its order.
+#![allow(clippy::too_many_arguments)]
+
+use std::ffi::{c_char, c_int, CString};
+
+use image::{GrayImage, ImageBuffer, Luma, RgbImage};
+
+use super::{args, guard, Failure, UTM_ERR_ARGUMENT, UTM_ERR_CAPACITY, UTM_OK};
+use crate::detector::{DetectParams, Detection, Detector, Device, Uncertainty};
+use crate::gpu::kernels::Precision;
+use crate::post::NmsParams;
+use crate::pre::calib::Calibration;
+use crate::pre::Frame;
+
+/// `utm_detector_set_mc`'s sample count that means "the checkpoint's dropout_T".
+pub const UTM_SAMPLES_CHECKPOINT: u32 = u32::MAX;
+
+/// A loaded model bound to a device, with its detection settings and the last frame's maps.
+/// Opaque to C.
+pub struct UtmDetector {
+    det: Detector,
+    /// Letterbox size (`None`: the checkpoint's training size).
+    size: Option<u32>,
+    max_det: usize,
+    /// MC dropout: (samples, `None` for the checkpoint's T; seed).
+    mc: Option<(Option<usize>, u32)>,
+    precision: Precision,
+    names: Vec<CString>,
+    backend: CString,
+    /// The uncertainty maps of the last detection (UTM checkpoints only).
+    pub(super) maps: Option<Uncertainty>,
+}
+
+/// One detection in the input image's pixels: box corners, score and class index.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UtmDetection {
+    pub x1: f32,
+    pub y1: f32,
+    pub x2: f32,
+    pub y2: f32,
+    pub score: f32,
+    pub class_id: i32,
+}
+
+impl From<&Detection> for UtmDetection {
+    fn from(d: &Detection) -> Self {
+        UtmDetection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class as i32 }
+    }
+}
+
+fn c_string(s: &str) -> CString {
+    CString::new(s.replace('\0', " ")).unwrap_or_default()
+}
+
+impl UtmDetector {
+    fn new(det: Detector) -> Self {
+        let names = det.model().names.iter().map(|n| c_string(n)).collect();
+        let backend = c_string(&det.backend_name());
+        UtmDetector { det, size: None, max_det: NmsParams::DETECT.max_det, mc: None, precision: Precision::F32, names, backend, maps: None }
+    }
+
+    pub(super) fn is_utm(&self) -> bool {
+        self.det.is_utm()
+    }
+
+    fn params(&self, conf: f32, iou: f32) -> Result<DetectParams, Failure> {
+        let mc = match self.mc {
+            Some((samples, seed)) => Some(self.det.mc_options(samples, seed)?),
+            None => None,
+        };
+        let nms = NmsParams { conf, iou, max_det: self.max_det };
+        Ok(DetectParams { nms, size: self.size, mc, precision: self.precision, ..DetectParams::default() })
+    }
+
+    /// Detect on `frame`, keep its maps, copy the detections out.
+    fn run(&mut self, frame: &Frame, conf: f32, iou: f32, out: &mut [UtmDetection], count: &mut usize) -> Result<c_int, Failure> {
+        let params = self.params(conf, iou)?;
+        self.maps = None;
+        let found = self.det.detect(frame, &params)?;
+        self.maps = found.uncertainty;
+        *count = found.detections.len();
+        for (o, d) in out.iter_mut().zip(&found.detections) {
+            *o = d.into();
+        }
+        if found.detections.len() > out.len() {
+            return Err(Failure::new(UTM_ERR_CAPACITY, format!("{} detections, the buffer holds {}", found.detections.len(), out.len())));
+        }
+        Ok(UTM_OK)
+    }
+}
+
+/// Load a detector. `weights_path`: a safetensors checkpoint, or NULL for the shipped UTM
+/// checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
+/// else the CPU reference). Returns NULL on failure (see `utm_last_error`). A detector may be used
+/// from one thread at a time; different detectors from different threads at once.
+///
+/// # Safety
+/// Both arguments are NULL or NUL-terminated strings.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_new(weights_path: *const c_char, device: *const c_char) -> *mut UtmDetector {
+    let mut made = std::ptr::null_mut();
+    guard(|| {
+        let device: Device = unsafe { args::optional_text(device, "device") }?.unwrap_or("auto").parse()?;
+        let det = if weights_path.is_null() {
+            Detector::shipped(device)?
+        } else {
+            Detector::from_file(&unsafe { args::path(weights_path, "weights_path") }?, device)?
+        };
+        made = Box::into_raw(Box::new(UtmDetector::new(det)));
+        Ok(UTM_OK)
+    });
+    made
+}
+
+/// Free a detector and everything it holds (NULL is ignored).
+///
+/// # Safety
+/// `detector` is NULL or from `utm_detector_new`, and is not used afterwards.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_free(detector: *mut UtmDetector) {
+    if !detector.is_null() {
+        // SAFETY: made by Box::into_raw in utm_detector_new, freed once by the caller's contract.
+        let boxed = unsafe { Box::from_raw(detector) };
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| drop(boxed)));
+    }
+}
+
+/// Test-time MC dropout for the following detections (UTM checkpoints): `samples` passes (0: off,
+/// the default; `UTM_SAMPLES_CHECKPOINT`: the checkpoint's dropout_T) with masks from `seed`.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_set_mc(detector: *mut UtmDetector, samples: u32, seed: u32) -> c_int {
+    guard(|| {
+        let d = unsafe { detector_arg(detector) }?;
+        d.mc = match samples {
+            0 => None,
+            UTM_SAMPLES_CHECKPOINT => Some((None, seed)),
+            n => Some((Some(n as usize), seed)),
+        };
+        d.params(NmsParams::DETECT.conf, NmsParams::DETECT.iou).map(|_| UTM_OK).inspect_err(|_| d.mc = None)
+    })
+}
+
+/// The letterbox size of pictures (0: the checkpoint's training size, the default), rounded up to
+/// a multiple of the model's stride.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_set_size(detector: *mut UtmDetector, size: u32) -> c_int {
+    guard(|| {
+        unsafe { detector_arg(detector) }?.size = (size != 0).then_some(size);
+        Ok(UTM_OK)
+    })
+}
+
+/// The most detections NMS keeps (default 300).
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_set_max_det(detector: *mut UtmDetector, max_det: u32) -> c_int {
+    guard(|| {
+        unsafe { detector_arg(detector) }?.max_det = max_det as usize;
+        Ok(UTM_OK)
+    })
+}
+
+/// How a GPU stores activations and weights: "f32" (the default) or "f16".
+///
+/// # Safety
+/// `detector` is NULL or a live detector; `precision` is NULL or a NUL-terminated string.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_set_precision(detector: *mut UtmDetector, precision: *const c_char) -> c_int {
+    guard(|| {
+        let p: Precision = unsafe { args::text(precision, "precision") }?.parse()?;
+        unsafe { detector_arg(detector) }?.precision = p;
+        Ok(UTM_OK)
+    })
+}
+
+/// # Safety
+/// `p` is NULL or a detector from `utm_detector_new` not yet freed.
+pub(super) unsafe fn detector_arg<'a>(p: *mut UtmDetector) -> Result<&'a mut UtmDetector, Failure> {
+    unsafe { args::out(p, "detector") }
+}
+
+/// The name of class `class_id` (NULL when out of range); valid while the detector lives.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_class_name(detector: *const UtmDetector, class_id: i32) -> *const c_char {
+    // SAFETY: the caller's contract; NULL gives NULL.
+    let Some(d) = (unsafe { detector.as_ref() }) else { return std::ptr::null() };
+    usize::try_from(class_id).ok().and_then(|i| d.names.get(i)).map_or(std::ptr::null(), |n| n.as_ptr())
+}
+
+/// The device the detector runs on (e.g. "CPU reference", or the GPU adapter); valid while the
+/// detector lives. NULL for a NULL detector.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_backend(detector: *const UtmDetector) -> *const c_char {
+    // SAFETY: the caller's contract; NULL gives NULL.
+    unsafe { detector.as_ref() }.map_or(std::ptr::null(), |d| d.backend.as_ptr())
+}
+
+/// 1 when the checkpoint is a two-branch UTM model (it has uncertainty maps), 0 for a plain
+/// YOLOv5 detector, `UTM_ERR_ARGUMENT` for a NULL detector.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_is_utm(detector: *const UtmDetector) -> c_int {
+    // SAFETY: the caller's contract; NULL is refused.
+    unsafe { detector.as_ref() }.map_or(UTM_ERR_ARGUMENT, |d| c_int::from(d.det.is_utm()))
+}
+
+/// Detect in an image file (PNG, JPEG, TIFF): a pseudo-RGB frame (R radar depth, G = B thermal)
+/// for UTM, any photo for plain YOLOv5. Up to `capacity` detections, highest score first, are
+/// written to `out`; `*count` receives how many there are, also when they did not fit
+/// (`UTM_ERR_CAPACITY`). `conf` and `iou` are NMS's thresholds (YOLOv5's defaults: 0.25, 0.45).
+///
+/// # Safety
+/// `detector` is NULL or a live detector, `image_path` a NUL-terminated string, `out` NULL or
+/// `capacity` writable detections, `count` NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detect_image(
+    detector: *mut UtmDetector,
+    image_path: *const c_char,
+    conf: f32,
+    iou: f32,
+    out: *mut UtmDetection,
+    capacity: usize,
+    count: *mut usize,
+) -> c_int {
+    guard(|| {
+        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        *count = 0;
+        let frame = Frame::from_path(&unsafe { args::path(image_path, "image_path") }?)?;
+        d.run(&frame, conf, iou, out, count)
+    })
+}
+
+/// Detect in an 8-bit RGB picture in memory (`width * height * 3` bytes, rows top to bottom,
+/// no padding); otherwise as `utm_detect_image`.
+///
+/// # Safety
+/// As `utm_detect_image`, with `rgb` pointing to `width * height * 3` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detect_rgb(
+    detector: *mut UtmDetector,
+    rgb: *const u8,
+    width: u32,
+    height: u32,
+    conf: f32,
+    iou: f32,
+    out: *mut UtmDetection,
+    capacity: usize,
+    count: *mut usize,
+) -> c_int {
+    guard(|| {
+        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        *count = 0;
+        let pixels = unsafe { args::slice(rgb, picture_len(width, height, 3)?, "rgb") }?;
+        let img = RgbImage::from_raw(width, height, pixels.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "rgb buffer size"))?;
+        d.run(&Frame::Picture(img), conf, iou, out, count)
+    })
+}
+
+/// `width * height * channels`, refused when zero or overflowing.
+fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failure> {
+    if width == 0 || height == 0 {
+        return Err(Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is empty")));
+    }
+    (width as usize).checked_mul(height as usize).and_then(|n| n.checked_mul(channels)).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is too large")))
+}
+
+/// The radar cloud `points_xyz` (`n_points` x, y, z triples in the radar's frame, metres; NULL
+/// when `n_points` is 0, an empty radar channel) and the calibration JSON text, checked.
+unsafe fn sensors<'a>(points_xyz: *const f32, n_points: usize, calib_json: *const c_char) -> Result<(&'a [[f32; 3]], Calibration), Failure> {
+    let n = n_points.checked_mul(3).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "n_points is too large"))?;
+    let flat = unsafe { args::slice(points_xyz, n, "points_xyz") }?;
+    let calib = Calibration::from_json(unsafe { args::text(calib_json, "calib_json") }?, "calib_json")?;
+    Ok((bytemuck::cast_slice(flat), calib))
+}
+
+/// Detect on raw sensor data with a UTM checkpoint: a 16-bit thermal frame (`width * height`
+/// radiometric counts, mapped to 8 bits by the calibration's `thermal_range`, else by the frame's
+/// own minimum and maximum), the radar cloud `points_xyz` (`n_points` x, y, z triples, metres, in
+/// the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
+/// text (the format of `--calib`). Otherwise as `utm_detect_image`.
+///
+/// # Safety
+/// As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to
+/// `3 * n_points` floats, `calib_json` a NUL-terminated string.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detect_sensors(
+    detector: *mut UtmDetector,
+    thermal: *const u16,
+    width: u32,
+    height: u32,
+    points_xyz: *const f32,
+    n_points: usize,
+    calib_json: *const c_char,
+    conf: f32,
+    iou: f32,
+    out: *mut UtmDetection,
+    capacity: usize,
+    count: *mut usize,
+) -> c_int {
+    guard(|| {
+        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        *count = 0;
+        let counts = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
+        let (points, calib) = unsafe { sensors(points_xyz, n_points, calib_json) }?;
+        let frame16: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(width, height, counts.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "thermal buffer size"))?;
+        let frame = Frame::from_sensors16(&frame16, points, &calib)?;
+        d.run(&frame, conf, iou, out, count)
+    })
+}
+
+/// `utm_detect_sensors` with an 8-bit thermal frame (`width * height` grey levels, used as they are).
+///
+/// # Safety
+/// As `utm_detect_sensors`, with `thermal` pointing to `width * height` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detect_sensors8(
+    detector: *mut UtmDetector,
+    thermal: *const u8,
+    width: u32,
+    height: u32,
+    points_xyz: *const f32,
+    n_points: usize,
+    calib_json: *const c_char,
+    conf: f32,
+    iou: f32,
+    out: *mut UtmDetection,
+    capacity: usize,
+    count: *mut usize,
+) -> c_int {
+    guard(|| {
+        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        *count = 0;
+        let grey = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
+        let (points, calib) = unsafe { sensors(points_xyz, n_points, calib_json) }?;
+        let gray = GrayImage::from_raw(width, height, grey.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "thermal buffer size"))?;
+        d.run(&Frame::from_sensors(&gray, points, &calib)?, conf, iou, out, count)
+    })
+}
