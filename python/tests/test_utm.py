@@ -1,0 +1,142 @@
+"""The Python package against the CLI on the shipped example frame, and its errors.
+
+Run after installing the built wheel (see .ci/run): `UTM_CLI=target/debug/utm pytest python/tests`.
+UTM_CLI names the `utm` binary to compare with; without it the tests look in target/.
+"""
+
+import ast
+import inspect
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import utm
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "weights" / "example"
+IMAGE = EXAMPLE / "images" / "example.png"
+
+
+def cli() -> str:
+    if os.environ.get("UTM_CLI"):
+        return os.environ["UTM_CLI"]
+    for profile in ("debug", "release"):
+        exe = ROOT / "target" / profile / "utm"
+        if exe.exists():
+            return str(exe)
+    pytest.fail("no utm binary: build it (cargo build) or set UTM_CLI")
+
+
+def cli_detections(*args: str) -> list:
+    out = subprocess.run([cli(), "detect", *args, "--device", "cpu", "--json"], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
+def assert_same(found: "utm.Detections", expected: list) -> None:
+    assert len(expected) > 0, "the example frame has people"
+    assert len(found) == len(expected)
+    for d, e in zip(found, expected):
+        assert d.class_id == e["class"] and d.name == e["name"]
+        assert abs(d.score - e["score"]) < 1e-5
+        for k in ("x1", "y1", "x2", "y2"):
+            assert abs(getattr(d, k) - e[k]) < 1e-3, (k, getattr(d, k), e[k])
+
+
+@pytest.fixture(scope="module")
+def det() -> "utm.Detector":
+    return utm.Detector(device="cpu")
+
+
+def test_shipped_detector_describes_itself(det):
+    assert det.is_utm and det.names == ["person"] and det.default_size == 320
+    assert "CPU" in det.backend
+    assert utm.__version__.count(".") == 2
+
+
+def test_picture_path_and_array_match_the_cli(det):
+    expected = cli_detections("--image", str(IMAGE))
+    assert_same(det.detect(IMAGE), expected)
+    assert_same(det.detect(str(IMAGE)), expected)
+    pixels = np.asarray(Image.open(IMAGE).convert("RGB"))
+    assert pixels.shape == (512, 640, 3) and pixels.dtype == np.uint8
+    assert_same(det.detect(pixels), expected)
+    # A view that is not contiguous in memory gives the same picture.
+    assert_same(det.detect(np.ascontiguousarray(pixels[:, ::-1])[:, ::-1]), expected)
+
+
+def test_sensor_arrays_match_the_cli(det):
+    radar = EXAMPLE / "radar" / "example.csv"
+    calib = EXAMPLE / "calib.json"
+    points = np.loadtxt(radar, delimiter=",", skiprows=1, dtype=np.float32)
+    for folder in ("thermal", "thermal8"):
+        path = EXAMPLE / folder / "example.png"
+        frame = np.asarray(Image.open(path))
+        expected = cli_detections("--thermal", str(path), "--radar", str(radar), "--calib", str(calib))
+        assert_same(det.detect_sensors(frame.astype(np.uint16 if folder == "thermal" else np.uint8), points, calib), expected)
+        assert_same(det.detect_sensors(frame, points.astype(np.float64), json.loads(calib.read_text())), expected)
+    # No radar: the same frame still runs, with an empty radar channel.
+    assert isinstance(det.detect_sensors(frame, None, calib).detections, list)
+
+
+def test_mc_dropout_gives_uncertainty_maps(det):
+    plain = det.detect(IMAGE)
+    assert plain.thermal_variance.shape == (64, 32, 40) and not plain.thermal_variance.any()
+    mc = det.detect(IMAGE, mc=True, samples=3, seed=7)
+    assert mc.thermal_variance.dtype == np.float32 and mc.thermal_variance.max() > 0
+    assert mc.radar_variance.shape == mc.fused.shape == (64, 32, 40)
+    again = det.detect(IMAGE, mc=True, samples=3, seed=7)
+    assert np.array_equal(mc.thermal_variance, again.thermal_variance), "seeded passes repeat"
+
+
+def test_bad_checkpoint_raises_a_clear_error(tmp_path):
+    junk = tmp_path / "junk.safetensors"
+    junk.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00not json")
+    with pytest.raises(utm.UtmError, match="safetensors"):
+        utm.Detector(junk, device="cpu")
+    with pytest.raises(utm.UtmError, match="missing.safetensors"):
+        utm.Detector(tmp_path / "missing.safetensors", device="cpu")
+    with pytest.raises(utm.UtmError, match="tpu"):
+        utm.Detector(device="tpu")
+
+
+def test_bad_inputs_raise(det, tmp_path):
+    with pytest.raises(TypeError, match="uint8"):
+        det.detect(np.zeros((8, 8, 3), np.float32))
+    with pytest.raises(ValueError, match="H, W, 3"):
+        det.detect(np.zeros((8, 8, 4), np.uint8))
+    with pytest.raises(utm.UtmError, match="nothing.png"):
+        det.detect(tmp_path / "nothing.png")
+    with pytest.raises(utm.UtmError, match="conf"):
+        det.detect(IMAGE, conf=2.0)
+    with pytest.raises(ValueError, match="mc=True"):
+        det.detect(IMAGE, samples=3)
+    with pytest.raises(utm.UtmError, match="640x512"):
+        det.detect_sensors(np.zeros((256, 320), np.uint8), None, EXAMPLE / "calib.json")
+    with pytest.raises(ValueError, match="N, 3"):
+        det.detect_sensors(np.zeros((512, 640), np.uint8), np.zeros((5, 2), np.float32), EXAMPLE / "calib.json")
+    with pytest.raises(utm.UtmError, match="calib"):
+        det.detect_sensors(np.zeros((512, 640), np.uint8), None, {"K": 1})
+
+
+def stub_defaults(method: str) -> dict:
+    tree = ast.parse((Path(utm.__file__).parent / "_utm.pyi").read_text())
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Detector")
+    fn = next(n for n in cls.body if isinstance(n, ast.FunctionDef) and n.name == method)
+    return {a.arg: ast.literal_eval(d) for a, d in zip(fn.args.kwonlyargs, fn.args.kw_defaults)}
+
+
+def test_defaults_agree_with_the_stubs_and_the_cli():
+    help_text = subprocess.run([cli(), "detect", "--help"], check=True, capture_output=True, text=True).stdout
+    for method in ("detect", "detect_sensors"):
+        runtime = {k: p.default for k, p in inspect.signature(getattr(utm.Detector, method)).parameters.items() if p.kind == p.KEYWORD_ONLY}
+        assert runtime == stub_defaults(method), method
+        for flag, key in (("--conf", "conf"), ("--iou", "iou"), ("--max-det", "max_det"), ("--seed", "seed"), ("--precision", "precision")):
+            line = next(l for l in help_text.splitlines() if l.strip().startswith(flag + " "))
+            block = help_text[help_text.index(line):]
+            shown = block[block.index("[default: ") + 10 : block.index("]", block.index("[default: "))]
+            assert str(runtime[key]) == shown, (flag, runtime[key], shown)

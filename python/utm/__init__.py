@@ -1,0 +1,14 @@
+"""utm: UTM thermal + mmWave radar human detection with uncertainty (EWSN'23), and plain YOLOv5.
+
+    import utm
+    det = utm.Detector()                      # the shipped UTM checkpoint, device="auto"
+    for d in det.detect("frame.png"):         # a pseudo-RGB frame: R radar depth, G = B thermal
+        print(d.name, d.score, d.x1, d.y1, d.x2, d.y2)
+
+The engine is Rust (the same library as the `utm` command line and the C ABI); see the project's
+README for the model, the devices and the file formats.
+"""
+
+from ._utm import Detection, Detections, Detector, UtmError, __version__
+
+__all__ = ["Detection", "Detections", "Detector", "UtmError", "__version__"]
