@@ -225,6 +225,27 @@ pub unsafe extern "C" fn utm_detector_is_utm(detector: *const UtmDetector) -> c_
     unsafe { detector.as_ref() }.map_or(UTM_ERR_ARGUMENT, |d| c_int::from(d.det.is_utm()))
 }
 
+/// The body every detection entry point shares: check the detector and the output arguments,
+/// make the frame, detect, copy out.
+///
+/// # Safety
+/// As `utm_detect_image` for `detector`, `out`, `capacity` and `count`.
+unsafe fn detect_into(
+    detector: *mut UtmDetector,
+    conf: f32,
+    iou: f32,
+    out: *mut UtmDetection,
+    capacity: usize,
+    count: *mut usize,
+    frame: impl FnOnce() -> Result<Frame, Failure>,
+) -> c_int {
+    guard(|| {
+        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        *count = 0;
+        d.run(&frame()?, conf, iou, out, count)
+    })
+}
+
 /// Detect in an image file (PNG, JPEG, TIFF): a pseudo-RGB frame (R radar depth, G = B thermal)
 /// for UTM, any photo for plain YOLOv5. Up to `capacity` detections, highest score first, are
 /// written to `out`; `*count` receives how many there are, also when they did not fit
@@ -243,12 +264,7 @@ pub unsafe extern "C" fn utm_detect_image(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    guard(|| {
-        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
-        *count = 0;
-        let frame = Frame::from_path(&unsafe { args::path(image_path, "image_path") }?)?;
-        d.run(&frame, conf, iou, out, count)
-    })
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::from_path(&args::path(image_path, "image_path")?)?)) }
 }
 
 /// Detect in an 8-bit RGB picture in memory (`width * height * 3` bytes, rows top to bottom,
@@ -268,13 +284,11 @@ pub unsafe extern "C" fn utm_detect_rgb(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    guard(|| {
-        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
-        *count = 0;
+    let frame = || {
         let pixels = unsafe { args::slice(rgb, picture_len(width, height, 3)?, "rgb") }?;
-        let img = RgbImage::from_raw(width, height, pixels.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "rgb buffer size"))?;
-        d.run(&Frame::Picture(img), conf, iou, out, count)
-    })
+        Ok(Frame::Picture(RgbImage::from_raw(width, height, pixels.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "rgb buffer size"))?))
+    };
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }
 
 /// `width * height * channels`, refused when zero or overflowing.
@@ -285,13 +299,26 @@ fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failur
     (width as usize).checked_mul(height as usize).and_then(|n| n.checked_mul(channels)).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is too large")))
 }
 
-/// The radar cloud `points_xyz` (`n_points` x, y, z triples in the radar's frame, metres; NULL
-/// when `n_points` is 0, an empty radar channel) and the calibration JSON text, checked.
-unsafe fn sensors<'a>(points_xyz: *const f32, n_points: usize, calib_json: *const c_char) -> Result<(&'a [[f32; 3]], Calibration), Failure> {
+/// The frame of raw sensor buffers: the thermal plane (`width * height` values, made a grey
+/// frame by `make`), the radar cloud (`n_points` x, y, z triples; NULL with 0 points: an empty
+/// radar channel) and the calibration JSON text, every pointer and size checked.
+///
+/// # Safety
+/// As `utm_detect_sensors`.
+unsafe fn sensor_frame<T: Copy>(
+    thermal: *const T,
+    width: u32,
+    height: u32,
+    points_xyz: *const f32,
+    n_points: usize,
+    calib_json: *const c_char,
+    make: impl FnOnce(Vec<T>, &[[f32; 3]], &Calibration) -> crate::Result<Frame>,
+) -> Result<Frame, Failure> {
+    let plane = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
     let n = n_points.checked_mul(3).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "n_points is too large"))?;
     let flat = unsafe { args::slice(points_xyz, n, "points_xyz") }?;
     let calib = Calibration::from_json(unsafe { args::text(calib_json, "calib_json") }?, "calib_json")?;
-    Ok((bytemuck::cast_slice(flat), calib))
+    Ok(make(plane.to_vec(), bytemuck::cast_slice(flat), &calib)?)
 }
 
 /// Detect on raw sensor data with a UTM checkpoint: a 16-bit thermal frame (`width * height`
@@ -318,15 +345,13 @@ pub unsafe extern "C" fn utm_detect_sensors(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    guard(|| {
-        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
-        *count = 0;
-        let counts = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
-        let (points, calib) = unsafe { sensors(points_xyz, n_points, calib_json) }?;
-        let frame16: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(width, height, counts.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "thermal buffer size"))?;
-        let frame = Frame::from_sensors16(&frame16, points, &calib)?;
-        d.run(&frame, conf, iou, out, count)
-    })
+    let frame = || unsafe {
+        sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {
+            let counts: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(width, height, plane).expect("width * height values");
+            Frame::from_sensors16(&counts, points, calib)
+        })
+    };
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }
 
 /// `utm_detect_sensors` with an 8-bit thermal frame (`width * height` grey levels, used as they are).
@@ -348,12 +373,11 @@ pub unsafe extern "C" fn utm_detect_sensors8(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    guard(|| {
-        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
-        *count = 0;
-        let grey = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
-        let (points, calib) = unsafe { sensors(points_xyz, n_points, calib_json) }?;
-        let gray = GrayImage::from_raw(width, height, grey.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "thermal buffer size"))?;
-        d.run(&Frame::from_sensors(&gray, points, &calib)?, conf, iou, out, count)
-    })
+    let frame = || unsafe {
+        sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {
+            let grey = GrayImage::from_raw(width, height, plane).expect("width * height values");
+            Frame::from_sensors(&grey, points, calib)
+        })
+    };
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }
