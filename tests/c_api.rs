@@ -4,7 +4,8 @@
 //! arguments with codes and messages, raw sensor buffers give the CLI's detections, and the maps
 //! copied out equal the Rust API's.
 //!
-//! A missing C compiler or valgrind skips those tests with a printed reason, and fails them with
+//! The C example links the release shared library, which the tests build (`cargo build --release
+//! --lib`) the first time they need it. A missing C compiler or valgrind skips those tests with a printed reason, and fails them with
 //! `UTM_REQUIRE_TOOLS=1` (as `.ci/run` sets).
 
 use std::ffi::{CStr, CString};
@@ -61,11 +62,25 @@ fn cc() -> String {
     std::env::var("CC").unwrap_or_else(|_| "cc".into())
 }
 
-/// The folder of the built libraries (beside the CLI binary cargo built for these tests).
-fn lib_dir() -> PathBuf {
-    let dir = Path::new(env!("CARGO_BIN_EXE_utm")).parent().expect("target dir").to_path_buf();
-    assert!(dir.join("libutm.so").exists() || dir.join("libutm.dylib").exists(), "no shared library in {}", dir.display());
-    dir
+/// The folder of the release libraries, built once per test run: `cargo test` builds only the
+/// rlib of the crate, and the C example's valgrind run wants optimised code.
+fn lib_dir() -> &'static Path {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let target = Path::new(env!("CARGO_BIN_EXE_utm")).parent().and_then(Path::parent).expect("target dir");
+        eprintln!("building the release libraries for the C example (cargo build --release --lib)");
+        let out = Command::new(env!("CARGO"))
+            .args(["build", "--release", "--lib", "-p", "utm", "--manifest-path"])
+            .arg(root().join("Cargo.toml"))
+            .arg("--target-dir")
+            .arg(target)
+            .output()
+            .expect("running cargo");
+        assert!(out.status.success(), "cargo build --lib failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        let dir = target.join("release");
+        assert!(dir.join("libutm.so").exists() || dir.join("libutm.dylib").exists(), "no shared library in {}", dir.display());
+        dir
+    })
 }
 
 /// examples/c/detect.c compiled (once per test run) against include/utm.h and the shared library.
