@@ -22,7 +22,7 @@ use crate::checkpoint::Checkpoint;
 use crate::error::{Result, UtmError};
 use crate::model::{ForwardOptions, McOptions, Model, UtmMaps};
 use crate::post::{nms, NmsParams};
-use crate::pre::{Frame, Letterbox};
+use crate::pre::{Frame, InputSpec, Letterbox, Prepared};
 use crate::tensor::Tensor;
 
 /// Which compute device to run on.
@@ -162,9 +162,7 @@ impl<P> PlanCache<P> {
     }
 }
 
-/// The largest letterbox size accepted: far beyond any thermal camera (the paper's is 640x512), and
-/// small enough that the letterboxed picture of a frame fits in memory.
-pub const MAX_SIZE: u32 = 8192;
+pub use crate::pre::MAX_SIZE;
 
 /// The working memory a CPU frame may take unless told otherwise: `UTM_MEMORY_BUDGET` (bytes, or
 /// with a K, M or G suffix), else half the machine's memory where it can be read, else 8 GiB.
@@ -303,16 +301,12 @@ impl Detector {
         })
     }
 
-    /// Check a frame's size and working memory before anything is allocated for it.
-    fn check_request(&mut self, frame: &Frame, size: u32, params: &DetectParams) -> Result<()> {
-        let stride = self.model.max_stride() as u32;
-        if matches!(frame, Frame::Picture(_)) && !(stride..=MAX_SIZE).contains(&size) {
-            return Err(UtmError::Input(format!("size {size} is outside {stride}..={MAX_SIZE} (the model's stride to the largest size utm accepts)")));
-        }
+    /// Check that a CPU frame of a `w x h` input fits the working-memory budget (a GPU plan checks
+    /// its tensors against the device's limits when it is built).
+    fn check_memory(&mut self, h: usize, w: usize, params: &DetectParams) -> Result<()> {
         if !matches!(self.engine, Engine::Cpu(_)) {
-            return Ok(()); // a GPU plan checks its tensors against the device's limits when it is built
+            return Ok(());
         }
-        let (h, w) = frame.input_hw(size, stride);
         let key = (h, w, params.mc.map(|m| m.samples));
         if self.fits_budget == Some(key) {
             return Ok(());
@@ -330,6 +324,20 @@ impl Detector {
         Ok(())
     }
 
+    /// What making this model's network input needs ([`InputSpec::prepare`]), for other threads.
+    pub fn input_spec(&self) -> InputSpec {
+        InputSpec { default_size: self.default_size(), stride: self.model.max_stride() as u32, channels: self.model.input_channels }
+    }
+
+    /// The checks of `params` every call makes before any work.
+    fn check_params(&self, params: &DetectParams) -> Result<()> {
+        params.nms.validate()?;
+        if params.mc.is_some() && self.model.utm.is_none() {
+            return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
+        }
+        Ok(())
+    }
+
     /// MC options with the checkpoint's T when `samples` is None; an error for a plain model.
     pub fn mc_options(&self, samples: Option<usize>, seed: u32) -> Result<McOptions> {
         let utm = self.model.utm.as_ref().ok_or_else(|| {
@@ -344,11 +352,22 @@ impl Detector {
 
     /// Run the model on a frame.
     pub fn detect(&mut self, frame: &Frame, params: &DetectParams) -> Result<Detections> {
-        params.nms.validate()?;
-        if params.mc.is_some() && self.model.utm.is_none() {
-            return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
-        }
-        let (input, letterbox) = self.network_input(frame, params)?;
+        let prepared = self.network_input(frame, params)?;
+        self.run_prepared(prepared, params)
+    }
+
+    /// Run the model on a network input made by [`InputSpec::prepare`] (with this detector's
+    /// [`Detector::input_spec`] and `params.size`).
+    pub fn detect_prepared(&mut self, prepared: Prepared, params: &DetectParams) -> Result<Detections> {
+        self.check_params(params)?;
+        self.model.check_input(prepared.input.shape())?;
+        let (h, w) = (prepared.input.shape()[2], prepared.input.shape()[3]);
+        self.check_memory(h, w, params)?;
+        self.run_prepared(prepared, params)
+    }
+
+    fn run_prepared(&mut self, prepared: Prepared, params: &DetectParams) -> Result<Detections> {
+        let Prepared { input, letterbox } = prepared;
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
             Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
@@ -366,37 +385,28 @@ impl Detector {
 }
 
 impl Detector {
-    /// The letterboxed network input of `frame` (channels remapped where the checkpoint says so).
-    fn network_input(&mut self, frame: &Frame, params: &DetectParams) -> Result<(Tensor, Letterbox)> {
-        let size = params.size.unwrap_or_else(|| self.default_size());
-        self.check_request(frame, size, params)?;
-        let (input, letterbox) = frame.to_input(size, self.model.max_stride() as u32)?;
-        let input = match self.model.input_channels {
-            Some(map) => remap_channels(&input, map),
-            None => input,
-        };
-        Ok((input, letterbox))
+    /// The checked network input of `frame`: sizes and working memory are checked before the
+    /// letterboxed picture is allocated.
+    fn network_input(&mut self, frame: &Frame, params: &DetectParams) -> Result<Prepared> {
+        self.check_params(params)?;
+        let spec = self.input_spec();
+        let size = spec.size(params.size);
+        spec.check_size(frame, size)?;
+        let (h, w) = spec.input_hw(frame, size);
+        self.check_memory(h, w, params)?;
+        spec.prepare(frame, params.size)
     }
 
     /// GPU time of every dispatch of `frame`'s plan with `params` ([`Plan::profile`], `reps` runs
     /// each): an input error on the CPU reference, which has no dispatches to time.
     pub fn profile(&mut self, frame: &Frame, params: &DetectParams, reps: usize) -> Result<Profile> {
-        params.nms.validate()?;
-        let (input, _) = self.network_input(frame, params)?;
+        let input = self.network_input(frame, params)?.input;
         let Engine::Gpu { ctx, weights, plans } = &mut self.engine else {
             return Err(UtmError::Input("the profiler times GPU dispatches; this detector runs on the CPU reference".into()));
         };
         let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params)?;
         plan.profile(ctx, &input, params.mc.map_or(0, |m| m.seed), params.nms.conf, reps)
     }
-}
-
-/// The input with its channels taken from `map` (a thermal-only detector reads `[2, 2, 2]`).
-fn remap_channels(input: &Tensor, map: [usize; 3]) -> Tensor {
-    let plane = input.shape()[2] * input.shape()[3];
-    let d = input.data();
-    let data = map.iter().flat_map(|&c| d[c * plane..(c + 1) * plane].iter().copied()).collect();
-    Tensor::new(input.shape().to_vec(), data).expect("same shape")
 }
 
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);

@@ -9,6 +9,7 @@
 //! - [`post`]: non-maximum suppression;
 //! - [`detector`]: the small embedding API ([`Detector`], [`Frame`], [`Detections`]);
 //! - [`eval`]: the paper's metrics over a dataset; [`sim`]: the thermal + radar scene simulator;
+//! - [`seq`]: recorded sequences from folders; [`stream`]: pipelined detection over them;
 //! - [`synthetic`]: seeded random checkpoints of any size (tests, benchmarks);
 //! - [`shipped`]: the default checkpoint built in; [`capi`]: the C ABI (`include/utm.h`).
 
@@ -22,8 +23,10 @@ pub mod model;
 pub mod post;
 pub mod pre;
 pub mod rng;
+pub mod seq;
 pub mod shipped;
 pub mod sim;
+pub mod stream;
 pub mod synthetic;
 pub mod tensor;
 
@@ -38,3 +41,4 @@ pub use gpu::kernels::Precision;
 pub use model::McOptions;
 pub use post::NmsParams;
 pub use pre::Frame;
+pub use stream::{Stream, StreamFrame};

@@ -4,6 +4,7 @@
 
 pub mod calib;
 pub mod frame;
+pub mod input;
 pub mod jpeg;
 pub mod letterbox;
 pub mod pointcloud;
@@ -12,4 +13,5 @@ pub mod thermal;
 
 pub use calib::Calibration;
 pub use frame::Frame;
+pub use input::{InputSpec, Prepared, MAX_SIZE};
 pub use letterbox::{letterbox, Letterbox};

@@ -9,7 +9,8 @@ use clap::Args;
 use utm::eval::{files, PredBox};
 use utm::{draw, dump, DetectParams, Device, Frame, NmsParams};
 
-use crate::output::emit;
+use crate::output::{detection_json, detection_lines, emit};
+use crate::sequence::{self, SeqOutputs};
 use crate::weights;
 
 #[derive(Args)]
@@ -26,9 +27,32 @@ pub struct DetectArgs {
     /// Radar point cloud (CSV x,y,z[,...] or PCD).
     #[arg(long, requires_all = ["thermal", "calib"])]
     radar: Option<PathBuf>,
-    /// Calibration JSON (K, T, image_size, max_range).
-    #[arg(long, requires_all = ["thermal", "radar"])]
+    /// Calibration JSON (K, T, image_size, max_range), with --thermal or --thermal-dir.
+    #[arg(long)]
     calib: Option<PathBuf>,
+    /// A folder of pictures, run in name order (a sequence: --json prints JSON Lines).
+    #[arg(long, conflicts_with_all = ["image", "thermal", "radar", "thermal_dir"])]
+    source: Option<PathBuf>,
+    /// A folder of thermal frames, each paired with the --radar-dir cloud nearest in time (stamps
+    /// from index.csv or the file names; see the README).
+    #[arg(long, requires_all = ["radar_dir", "calib"], conflicts_with_all = ["image", "thermal", "radar"])]
+    thermal_dir: Option<PathBuf>,
+    /// A folder of radar clouds (CSV or PCD) for --thermal-dir.
+    #[arg(long, requires = "thermal_dir")]
+    radar_dir: Option<PathBuf>,
+    /// The largest time difference, in milliseconds, at which a cloud pairs with a thermal frame
+    /// (frames without one run with an empty radar channel).
+    #[arg(long, default_value_t = 50.0)]
+    max_skew: f64,
+    /// Sequences: write each frame's annotated picture into this folder (NAME.png).
+    #[arg(long)]
+    save_dir: Option<PathBuf>,
+    /// Sequences: write each frame's detections as YOLO txt into this folder (NAME.txt).
+    #[arg(long)]
+    save_txt_dir: Option<PathBuf>,
+    /// Sequences: go on past a frame that cannot be read (reported and counted) instead of stopping.
+    #[arg(long)]
+    skip_bad: bool,
     /// Confidence threshold.
     #[arg(long, default_value_t = NmsParams::DETECT.conf)]
     conf: f32,
@@ -90,6 +114,24 @@ fn frame(a: &DetectArgs) -> Result<Frame> {
     })
 }
 
+/// `--source` or `--thermal-dir`: the sequence, pipelined.
+fn run_sequence(det: &mut utm::Detector, a: &DetectArgs, params: &DetectParams) -> Result<()> {
+    let single = [("--save", a.save.is_some()), ("--save-uncertainty", a.save_uncertainty.is_some()), ("--save-txt", a.save_txt.is_some()), ("--dump", a.dump.is_some()), ("--profile", a.profile)];
+    if let Some((flag, _)) = single.iter().find(|(_, set)| *set) {
+        bail!("{flag} is for one frame; a sequence takes --save-dir and --save-txt-dir");
+    }
+    if !(a.max_skew >= 0.0 && a.max_skew.is_finite()) {
+        bail!("--max-skew must be a number of milliseconds >= 0");
+    }
+    let (items, calib) = match (&a.source, &a.thermal_dir, &a.radar_dir, &a.calib) {
+        (Some(dir), ..) => (utm::seq::pictures(dir)?, None),
+        (None, Some(t), Some(r), Some(c)) => (utm::seq::sensor_pairs(t, r, (a.max_skew * 1e6).round() as u64)?, Some(utm::pre::Calibration::from_file(c)?)),
+        _ => bail!("give --source, or --thermal-dir with --radar-dir and --calib"),
+    };
+    let outputs = SeqOutputs { json: a.json, save_dir: a.save_dir.clone(), save_txt_dir: a.save_txt_dir.clone(), skip_bad: a.skip_bad, paired: calib.is_some() };
+    sequence::run(det, items, calib, params, outputs)
+}
+
 pub fn run(a: DetectArgs) -> Result<()> {
     let device: Device = a.device.parse()?;
     let t0 = Instant::now();
@@ -100,10 +142,20 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(w) = det.size_warning(a.size) {
         eprintln!("utm: warning: {w}");
     }
-    let frame = frame(&a)?;
     let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: a.dump.is_some(), precision: a.precision.parse()? };
+    if a.source.is_some() || a.thermal_dir.is_some() {
+        return run_sequence(&mut det, &a, &params);
+    }
+    let for_sequences = [("--save-dir", a.save_dir.is_some()), ("--save-txt-dir", a.save_txt_dir.is_some()), ("--skip-bad", a.skip_bad)];
+    if let Some((flag, _)) = for_sequences.iter().find(|(_, set)| *set) {
+        bail!("{flag} is for sequences (--source or --thermal-dir)");
+    }
+    if a.image.is_some() && a.calib.is_some() {
+        bail!("--calib goes with --thermal or --thermal-dir, not with --image");
+    }
+    let frame = frame(&a)?;
     let t1 = Instant::now();
     let out = det.detect(&frame, &params)?;
     if a.verbose {
@@ -156,20 +208,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
 
 fn print_detections(dets: &[utm::Detection], json: bool) -> Result<()> {
     if json {
-        let rows: Vec<serde_json::Value> = dets
-            .iter()
-            .map(|d| {
-                serde_json::json!({
-                    "x1": d.x1, "y1": d.y1, "x2": d.x2, "y2": d.y2,
-                    "score": d.score, "class": d.class, "name": d.name,
-                })
-            })
-            .collect();
+        let rows: Vec<serde_json::Value> = dets.iter().map(detection_json).collect();
         return emit(&format!("{}\n", serde_json::to_string_pretty(&rows)?));
     }
-    let mut text = format!("{} detection{}\n", dets.len(), if dets.len() == 1 { "" } else { "s" });
-    for d in dets {
-        text += &format!("{:<14} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]\n", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
-    }
-    emit(&text)
+    emit(&detection_lines(dets))
 }

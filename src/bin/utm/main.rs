@@ -6,6 +6,7 @@ mod detect;
 mod eval;
 mod info;
 mod output;
+mod sequence;
 mod simulate;
 mod weights;
 
@@ -22,7 +23,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Detect people (or any class of the checkpoint) in one frame.
+    /// Detect people (or any class of the checkpoint) in one frame or a recorded sequence.
     Detect(detect::DetectArgs),
     /// Describe a checkpoint: architecture, parameters, GFLOPs, unused keys.
     Info(info::InfoArgs),

@@ -22,3 +22,20 @@ pub fn emit(text: &str) -> Result<()> {
         _ => Ok(()),
     }
 }
+
+/// One detection as `--json` prints it.
+pub fn detection_json(d: &utm::Detection) -> serde_json::Value {
+    serde_json::json!({
+        "x1": d.x1, "y1": d.y1, "x2": d.x2, "y2": d.y2,
+        "score": d.score, "class": d.class, "name": d.name,
+    })
+}
+
+/// The detections as text: a count line, then one line each.
+pub fn detection_lines(dets: &[utm::Detection]) -> String {
+    let mut text = format!("{} detection{}\n", dets.len(), if dets.len() == 1 { "" } else { "s" });
+    for d in dets {
+        text += &format!("{:<14} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]\n", d.name, d.score, d.x1, d.y1, d.x2, d.y2);
+    }
+    text
+}
