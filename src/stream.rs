@@ -12,8 +12,10 @@ use crate::detector::{DetectParams, Detections, Detector};
 use crate::error::{Result, UtmError};
 use crate::pre::{Frame, Prepared};
 
-/// Frames prepared ahead of the one the detector runs (double buffering: one ready, one in the making).
-pub const AHEAD: usize = 2;
+/// Frames prepared ahead of the one the detector runs: one (double buffering: the next frame is
+/// made while the current one runs, and handed over when it is done). More would only add
+/// latency when the source is faster than the detector.
+pub const AHEAD: usize = 1;
 
 /// One frame's result in a stream.
 #[derive(Debug)]
@@ -60,6 +62,7 @@ impl Detector {
     {
         let spec = self.input_spec();
         let size = params.size;
+        // A rendezvous channel: the prepared frame waits in the thread's hand, no queue behind it.
         let (tx, rx) = sync_channel::<Ready<T>>(AHEAD - 1);
         let mut source = frames.into_iter();
         let worker = std::thread::Builder::new().name("utm-prepare".into()).spawn(move || {

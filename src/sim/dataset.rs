@@ -8,6 +8,8 @@
 //! DIR/radar/NAME.csv     radar points `x,y,z` (metres, radar frame; f32 values written exactly)
 //! DIR/meta/NAME.json     the scene: room, people, poses, distances, visibility, radar points
 //! DIR/calib.json         the rig's calibration (one rig per dataset)
+//! DIR/*/index.csv        `stamp,path` of each sensor folder, as a recording: thermal frames (and
+//!                        images, thermal8) at 9 Hz, each radar cloud within 15 ms of its frame
 //! ```
 
 use std::fmt::Write as _;
@@ -135,8 +137,38 @@ pub fn write_dataset(dir: &Path, count: u64, seed: u64, threads: usize, progress
             });
         }
     });
-    match failure.into_inner() {
-        Ok(Some(e)) => Err(e),
-        _ => Ok(()),
+    if let Ok(Some(e)) = failure.into_inner() {
+        return Err(e);
     }
+    write_indexes(dir, count, seed)
+}
+
+/// The first thermal stamp of a simulated recording (nanoseconds since the Unix epoch).
+pub const FIRST_STAMP_NS: u64 = 1_700_000_000_000_000_000;
+/// The thermal camera's frame period: 9 Hz, as the paper's FLIR Boson.
+pub const THERMAL_PERIOD_NS: u64 = 111_111_111;
+/// The most a radar cloud's stamp differs from its frame's (sensor clocks and trigger jitter).
+pub const RADAR_JITTER_NS: u64 = 15_000_000;
+
+/// The stamps of frame `index` of dataset `seed`: (thermal, radar).
+pub fn frame_stamps(seed: u64, index: u64) -> (u64, u64) {
+    let thermal = FIRST_STAMP_NS + index * THERMAL_PERIOD_NS;
+    // A stream apart from the frames' own (they use indexes from 0 up, the rig u64::MAX).
+    let jitter = Rng::for_frame(seed, u64::MAX - 1 - index).next_u64() % (2 * RADAR_JITTER_NS + 1);
+    (thermal, thermal + jitter - RADAR_JITTER_NS)
+}
+
+/// `index.csv` of the sensor folders (see the module's layout).
+fn write_indexes(dir: &Path, count: u64, seed: u64) -> Result<()> {
+    let (mut frames, mut clouds) = (String::from("stamp,path\n"), String::from("stamp,path\n"));
+    for i in 0..count {
+        let (t, r) = frame_stamps(seed, i);
+        let name = frame_name(seed, i);
+        let _ = writeln!(frames, "{t},{name}.png");
+        let _ = writeln!(clouds, "{r},{name}.csv");
+    }
+    for f in ["images", "thermal", "thermal8"] {
+        write(dir.join(f).join("index.csv"), frames.as_bytes())?;
+    }
+    write(dir.join("radar").join("index.csv"), clouds.as_bytes())
 }

@@ -94,10 +94,10 @@ fn write_all(rx: Receiver<Done>, out: &SeqOutputs, is_utm: bool, bar: &indicatif
         };
         let text = frame_text(&item, &done, out.json);
         let written = bar.suspend(|| stdout.lock().write_all(text.as_bytes()).and_then(|()| stdout.lock().flush()));
-        if let Err(e) = written {
-            if e.kind() != std::io::ErrorKind::BrokenPipe {
-                return Err(e.into());
-            }
+        if let Err(e) = written
+            && e.kind() != std::io::ErrorKind::BrokenPipe
+        {
+            return Err(e.into());
         }
         save_files(&item, &done, out, is_utm)?;
         tally.frames += 1;
