@@ -24,13 +24,9 @@ fn recording(frames: u64) -> (Vec<SeqItem>, Calibration, PathBuf) {
     let dir = std::env::temp_dir().join(format!("utm-bench-stream-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     utm::sim::dataset::write_dataset(&dir, frames, 99, 2, &|| {}).expect("simulated recording");
-    let mut names: Vec<String> = std::fs::read_dir(dir.join("thermal")).unwrap().map(|e| e.unwrap().path().file_stem().unwrap().to_string_lossy().into_owned()).collect();
-    names.sort();
-    let items = names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| SeqItem { name: n.clone(), stamp_ns: Some(i as u64), path: dir.join(format!("thermal/{n}.png")), radar: Some((dir.join(format!("radar/{n}.csv")), i as u64)) })
-        .collect();
+    // The simulator's stamps pair each frame with its own cloud.
+    let items = utm::seq::sensor_pairs(&dir.join("thermal"), &dir.join("radar"), 50_000_000).unwrap();
+    assert!(items.iter().all(|i| i.radar.is_some()));
     let calib = Calibration::from_file(&dir.join("calib.json")).unwrap();
     (items, calib, dir)
 }

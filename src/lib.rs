@@ -14,6 +14,7 @@
 //! - [`shipped`]: the default checkpoint built in; [`capi`]: the C ABI (`include/utm.h`).
 
 pub mod backend;
+pub mod bag;
 pub mod capi;
 pub mod checkpoint;
 pub mod error;

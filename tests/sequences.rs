@@ -18,8 +18,9 @@ const T0: u64 = 1_700_000_000_000_000_000;
 /// The frame whose cloud is missing from the recording.
 const NO_CLOUD: usize = 5;
 
-/// 20 simulated frames, stamped: thermal/index.csv at 9 Hz, radar/index.csv with each cloud
-/// 0-18 ms from its frame (jitter), frame NO_CLOUD's cloud left out.
+/// 20 simulated frames, restamped: thermal/index.csv at 9 Hz from T0, radar/index.csv with each
+/// cloud 0-18 ms from its frame, frame NO_CLOUD's cloud left out (the simulator's own index.csv
+/// files are overwritten).
 fn recording(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("utm-seq-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -41,7 +42,8 @@ fn recording(tag: &str) -> PathBuf {
 
 /// The frame names of a simulated dataset, in order.
 fn names(dir: &Path) -> Vec<String> {
-    let mut n: Vec<String> = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path().file_stem().unwrap().to_string_lossy().into_owned()).collect();
+    let paths = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path());
+    let mut n: Vec<String> = paths.filter(|p| p.extension().is_some_and(|x| x == "png")).map(|p| p.file_stem().unwrap().to_string_lossy().into_owned()).collect();
     n.sort();
     n
 }

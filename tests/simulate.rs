@@ -43,9 +43,18 @@ fn same_seed_same_bytes_whatever_the_thread_count() {
     dataset::write_dataset(&b, 4, 11, 1, &|| ()).unwrap();
     dataset::write_dataset(&c, 4, 12, 2, &|| ()).unwrap();
     let (fa, fb, fc) = (files_under(&a), files_under(&b), files_under(&c));
-    assert_eq!(fa.len(), 1 + 4 * 6, "calib.json and six files per frame");
+    assert_eq!(fa.len(), 1 + 4 * 6 + 4, "calib.json, six files per frame, index.csv of four sensor folders");
     assert!(fa == fb, "same seed, different bytes");
     assert!(fa.iter().zip(&fc).any(|(x, y)| x.1 != y.1), "another seed gave the same dataset");
+    // The stamps: thermal at 9 Hz, each cloud within the jitter of its frame, in both indexes.
+    let index = std::fs::read_to_string(a.join("radar/index.csv")).unwrap();
+    for (i, line) in index.lines().skip(1).enumerate() {
+        let (stamp, file) = line.split_once(',').unwrap();
+        let (t, r) = dataset::frame_stamps(11, i as u64);
+        assert_eq!((stamp.parse::<u64>().unwrap(), file), (r, format!("{}.csv", dataset::frame_name(11, i as u64)).as_str()));
+        assert_eq!(t, dataset::FIRST_STAMP_NS + i as u64 * dataset::THERMAL_PERIOD_NS);
+        assert!(r.abs_diff(t) <= dataset::RADAR_JITTER_NS);
+    }
     for d in [a, b, c] {
         std::fs::remove_dir_all(d).ok();
     }
