@@ -103,6 +103,15 @@ impl<'a> CdrReader<'a> {
     }
 }
 
+macro_rules! write_num {
+    ($name:ident, $t:ty) => {
+        pub fn $name(&mut self, v: $t) {
+            self.align(size_of::<$t>());
+            self.buf.extend(v.to_le_bytes());
+        }
+    };
+}
+
 /// A CDR message being written, little endian.
 pub struct CdrWriter {
     buf: Vec<u8>,
@@ -126,26 +135,11 @@ impl CdrWriter {
     pub fn bool(&mut self, v: bool) {
         self.buf.push(u8::from(v));
     }
-    pub fn u16(&mut self, v: u16) {
-        self.align(2);
-        self.buf.extend(v.to_le_bytes());
-    }
-    pub fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.buf.extend(v.to_le_bytes());
-    }
-    pub fn i32(&mut self, v: i32) {
-        self.align(4);
-        self.buf.extend(v.to_le_bytes());
-    }
-    pub fn f32(&mut self, v: f32) {
-        self.align(4);
-        self.buf.extend(v.to_le_bytes());
-    }
-    pub fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.buf.extend(v.to_le_bytes());
-    }
+    write_num!(u16, u16);
+    write_num!(u32, u32);
+    write_num!(i32, i32);
+    write_num!(f32, f32);
+    write_num!(f64, f64);
     pub fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
         self.buf.extend(s.as_bytes());
