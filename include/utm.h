@@ -14,6 +14,24 @@
 #include <stddef.h>
 #include <stdint.h>
 
+// `utm_detector_set_mc`'s sample count that means "the checkpoint's dropout_T".
+#define UTM_SAMPLES_CHECKPOINT UINT32_MAX
+
+// The thermal branch's unbiased variance over the MC passes (the thermal uncertainty).
+#define UTM_MAP_THERMAL_VARIANCE 0
+
+// The radar branch's unbiased variance over the MC passes (the radar uncertainty).
+#define UTM_MAP_RADAR_VARIANCE 1
+
+// The thermal branch's mean features.
+#define UTM_MAP_THERMAL_MEAN 2
+
+// The radar branch's mean features.
+#define UTM_MAP_RADAR_MEAN 3
+
+// The fused features.
+#define UTM_MAP_FUSED 4
+
 // Success.
 #define UTM_OK 0
 
@@ -50,24 +68,6 @@
 // A bug in utm (a caught panic): the detector should be freed and not used again.
 #define UTM_ERR_INTERNAL -11
 
-// `utm_detector_set_mc`'s sample count that means "the checkpoint's dropout_T".
-#define UTM_SAMPLES_CHECKPOINT UINT32_MAX
-
-// The thermal branch's unbiased variance over the MC passes (the thermal uncertainty).
-#define UTM_MAP_THERMAL_VARIANCE 0
-
-// The radar branch's unbiased variance over the MC passes (the radar uncertainty).
-#define UTM_MAP_RADAR_VARIANCE 1
-
-// The thermal branch's mean features.
-#define UTM_MAP_THERMAL_MEAN 2
-
-// The radar branch's mean features.
-#define UTM_MAP_RADAR_MEAN 3
-
-// The fused features.
-#define UTM_MAP_FUSED 4
-
 // A loaded model bound to a device, with its detection settings and the last frame's maps.
 // Opaque to C.
 typedef struct UtmDetector UtmDetector;
@@ -85,13 +85,6 @@ typedef struct UtmDetection {
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
-
-// The message of this thread's last failed utm call, or NULL when the last call succeeded. The
-// text stays valid until the next utm call on this thread.
-const char *utm_last_error(void);
-
-// The library's version, e.g. "0.1.0" (static text).
-const char *utm_version(void);
 
 // Load a detector. `weights_path`: a safetensors checkpoint, or NULL for the shipped UTM
 // checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
@@ -252,6 +245,13 @@ int utm_map_copy(struct UtmDetector *detector,
                  uint32_t which,
                  float *out,
                  size_t capacity);
+
+// The message of this thread's last failed utm call, or NULL when the last call succeeded. The
+// text stays valid until the next utm call on this thread.
+const char *utm_last_error(void);
+
+// The library's version, e.g. "0.1.0" (static text).
+const char *utm_version(void);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -4,7 +4,7 @@
 use std::ffi::{c_char, CStr};
 use std::path::PathBuf;
 
-use super::{Failure, UTM_ERR_ARGUMENT};
+use super::status::{Failure, UTM_ERR_ARGUMENT};
 
 fn null(what: &str) -> Failure {
     Failure::new(UTM_ERR_ARGUMENT, format!("`{what}` is NULL"))

@@ -9,7 +9,8 @@ use std::ffi::{c_char, c_int, CString};
 
 use image::{GrayImage, ImageBuffer, Luma, RgbImage};
 
-use super::{args, guard, Failure, UTM_ERR_ARGUMENT, UTM_ERR_CAPACITY, UTM_OK};
+use super::args;
+use super::status::{guard, Failure, UTM_ERR_ARGUMENT, UTM_ERR_CAPACITY, UTM_OK};
 use crate::detector::{DetectParams, Detection, Detector, Device, Uncertainty};
 use crate::gpu::kernels::Precision;
 use crate::post::NmsParams;

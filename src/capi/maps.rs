@@ -4,7 +4,8 @@
 use std::ffi::c_int;
 
 use super::detector::{detector_arg, UtmDetector};
-use super::{args, guard, Failure, UTM_ERR_CAPACITY, UTM_ERR_INPUT, UTM_OK};
+use super::args;
+use super::status::{guard, Failure, UTM_ERR_CAPACITY, UTM_ERR_INPUT, UTM_OK};
 use crate::tensor::Tensor;
 
 /// The thermal branch's unbiased variance over the MC passes (the thermal uncertainty).
