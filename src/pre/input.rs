@@ -4,7 +4,8 @@
 //! while the model runs ([`crate::Detector::run_stream`]).
 
 use crate::error::{Result, UtmError};
-use crate::pre::{Frame, Letterbox};
+use crate::pre::frame::Frame;
+use crate::pre::letterbox::Letterbox;
 use crate::tensor::Tensor;
 
 /// The largest letterbox size accepted: far beyond any thermal camera (the paper's is 640x512), and
