@@ -112,7 +112,7 @@ fn picture(image: &Bound<'_, PyAny>) -> PyResult<Frame> {
         if c != 3 || h == 0 || w == 0 {
             return Err(PyValueError::new_err(format!("an image array must be (H, W, 3) uint8, got shape {:?}", arr.shape())));
         }
-        let data = arr.as_slice().map_or_else(|_| arr.as_array().iter().copied().collect(), <[u8]>::to_vec);
+        let data = values(&arr);
         let img = RgbImage::from_raw(w as u32, h as u32, data).ok_or_else(|| PyValueError::new_err("image array size"))?;
         return Ok(Frame::Picture(img));
     }
@@ -120,6 +120,11 @@ fn picture(image: &Bound<'_, PyAny>) -> PyResult<Frame> {
         return Frame::from_path(&path).map_err(utm_err);
     }
     Err(PyTypeError::new_err(format!("image must be a path or an (H, W, 3) uint8 array, not {}", describe(image))))
+}
+
+/// An array's values in logical (C) order: one copy when contiguous, element by element otherwise.
+fn values<T: numpy::Element + Copy, D: numpy::ndarray::Dimension>(arr: &numpy::PyReadonlyArray<'_, T, D>) -> Vec<T> {
+    arr.as_slice().map_or_else(|_| arr.as_array().iter().copied().collect(), <[T]>::to_vec)
 }
 
 /// `type` (and dtype and shape for arrays) of a rejected argument.
@@ -142,8 +147,7 @@ fn plane<T: numpy::Element + Copy>(arr: &PyReadonlyArray2<'_, T>) -> PyResult<(u
     if h == 0 || w == 0 {
         return Err(PyValueError::new_err("the thermal frame is empty"));
     }
-    let data = arr.as_slice().map_or_else(|_| arr.as_array().iter().copied().collect(), <[T]>::to_vec);
-    Ok((w as u32, h as u32, data))
+    Ok((w as u32, h as u32, values(arr)))
 }
 
 fn thermal(x: &Bound<'_, PyAny>) -> PyResult<Thermal> {
@@ -161,18 +165,21 @@ fn thermal(x: &Bound<'_, PyAny>) -> PyResult<Thermal> {
 /// Radar points: an (N, 3) float array of x, y, z in metres (None: an empty radar channel).
 fn points(x: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<[f32; 3]>> {
     let Some(x) = x.filter(|x| !x.is_none()) else { return Ok(Vec::new()) };
-    let rows: Vec<[f32; 3]> = if let Ok(a) = x.extract::<PyReadonlyArray2<'_, f32>>() {
-        a.as_array().rows().into_iter().filter(|r| r.len() == 3).map(|r| [r[0], r[1], r[2]]).collect()
-    } else if let Ok(a) = x.extract::<PyReadonlyArray2<'_, f64>>() {
-        a.as_array().rows().into_iter().filter(|r| r.len() == 3).map(|r| [r[0] as f32, r[1] as f32, r[2] as f32]).collect()
-    } else {
-        return Err(PyTypeError::new_err(format!("points must be an (N, 3) float32 or float64 array, not {}", describe(x))));
-    };
-    let shape: Vec<usize> = x.getattr("shape")?.extract()?;
-    if shape.len() != 2 || shape[1] != 3 {
-        return Err(PyValueError::new_err(format!("points must be (N, 3), got shape {shape:?}")));
+    if let Ok(a) = x.extract::<PyReadonlyArray2<'_, f32>>() {
+        return xyz_rows(&a, |v| v);
     }
-    Ok(rows)
+    if let Ok(a) = x.extract::<PyReadonlyArray2<'_, f64>>() {
+        return xyz_rows(&a, |v| v as f32);
+    }
+    Err(PyTypeError::new_err(format!("points must be an (N, 3) float32 or float64 array, not {}", describe(x))))
+}
+
+/// The rows of an (N, 3) array as points, converted by `f`.
+fn xyz_rows<T: numpy::Element + Copy>(a: &PyReadonlyArray2<'_, T>, f: impl Fn(T) -> f32) -> PyResult<Vec<[f32; 3]>> {
+    if a.shape()[1] != 3 {
+        return Err(PyValueError::new_err(format!("points must be (N, 3), got shape {:?}", a.shape())));
+    }
+    Ok(a.as_array().rows().into_iter().map(|r| [f(r[0]), f(r[1]), f(r[2])]).collect())
 }
 
 /// A calibration: a dict of the calibration JSON's fields, or a path to the JSON file.

@@ -71,8 +71,7 @@ impl Frame {
     /// [`Frame::from_sensors`] with a 16-bit thermal frame (radiometric counts), mapped to 8 bits
     /// by the calibration's `thermal_range`, else by the frame's own minimum and maximum.
     pub fn from_sensors16(thermal: &ImageBuffer<Luma<u16>, Vec<u16>>, points: &[[f32; 3]], calib: &Calibration) -> Result<Self> {
-        let gray = thermal::thermal_to_gray(&DynamicImage::ImageLuma16(thermal.clone()), calib.thermal_range);
-        Self::from_sensors(&gray, points, calib)
+        Self::from_sensors(&thermal::scale16(thermal, calib.thermal_range), points, calib)
     }
 
     /// [`Frame::from_sensors`] from files: a thermal PNG/TIFF, a CSV/PCD point cloud, a calibration JSON.

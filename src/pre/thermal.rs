@@ -25,7 +25,8 @@ pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>) -> GrayIma
     }
 }
 
-fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option<(f64, f64)>) -> GrayImage {
+/// 16-bit counts as 8-bit grey: linear from `range`, else from the frame's own minimum and maximum.
+pub fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option<(f64, f64)>) -> GrayImage {
     let (lo, hi) = range.unwrap_or_else(|| {
         let lo = g.as_raw().iter().copied().min().unwrap_or(0);
         let hi = g.as_raw().iter().copied().max().unwrap_or(0);

@@ -54,25 +54,15 @@ pub fn run(det: &mut Detector, items: Vec<SeqItem>, calib: Option<Calibration>, 
     let is_utm = det.is_utm();
     let writer_bar = bar.clone();
     let writer = std::thread::spawn(move || write_all(rx, &out, is_utm, &writer_bar));
-    let mut failed = None;
     for (item, result) in det.run_stream(source, params)? {
         if tx.send((item, result)).is_err() {
             break; // the writer stopped on an error: it is reported below
         }
     }
     drop(tx);
-    let tally = match writer.join() {
-        Ok(Ok(t)) => t,
-        Ok(Err(e)) => {
-            failed = Some(e);
-            Tally::default()
-        }
-        Err(_) => anyhow::bail!("the writing thread panicked"),
-    };
+    let written = writer.join();
     bar.finish_and_clear();
-    if let Some(e) = failed {
-        return Err(e);
-    }
+    let tally = written.map_err(|_| anyhow::anyhow!("the writing thread panicked"))??;
     eprintln!("utm: {}", summary(&tally, t0.elapsed()));
     Ok(())
 }
