@@ -37,7 +37,7 @@ fn in_turn(det: &mut Detector, items: &[SeqItem], calib: &Calibration, params: &
     let mut lat = Vec::new();
     for item in items {
         let t = Instant::now();
-        let frame = item.frame(Some(calib)).unwrap();
+        let frame = item.frame(Some(calib), Default::default()).unwrap();
         det.detect(&frame, params).unwrap();
         lat.push(t.elapsed());
     }
@@ -49,7 +49,7 @@ fn pipelined(det: &mut Detector, items: &[SeqItem], calib: &Calibration, params:
     let t0 = Instant::now();
     let (items, calib) = (items.to_vec(), calib.clone());
     let source = items.into_iter().map(move |it| {
-        let f = it.frame(Some(&calib));
+        let f = it.frame(Some(&calib), Default::default());
         (it.name, f)
     });
     let lat = det.run_stream(source, params).unwrap().map(|(_, r)| r.unwrap().started.elapsed()).collect();

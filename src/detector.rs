@@ -326,7 +326,12 @@ impl Detector {
 
     /// What making this model's network input needs ([`InputSpec::prepare`]), for other threads.
     pub fn input_spec(&self) -> InputSpec {
-        InputSpec { default_size: self.default_size(), stride: self.model.max_stride() as u32, channels: self.model.input_channels }
+        InputSpec {
+            default_size: self.default_size(),
+            stride: self.model.max_stride() as u32,
+            channels: self.model.input_channels,
+            radar: self.model.radar_resize,
+        }
     }
 
     /// The checks of `params` every call makes before any work.

@@ -42,5 +42,5 @@ pub use detector::{DetectParams, Detection, Detections, Detector, Device, Uncert
 pub use gpu::kernels::Precision;
 pub use model::McOptions;
 pub use post::NmsParams;
-pub use pre::Frame;
+pub use pre::{Frame, Palette};
 pub use stream::{Stream, StreamFrame};

@@ -68,4 +68,49 @@ fn bad_extension_values_are_named() {
     meta.insert("input_channels".into(), "[2, 2, 2]".into());
     let e = random_checkpoint(meta, Some(5), 1).expect_err("rejected for UTM").to_string();
     assert!(e.contains("plain detectors only"), "{e}");
+    let mut meta = utm_meta(1, "vanilla_addition");
+    meta.insert("radar_resize".into(), "nearest".into());
+    let e = random_checkpoint(meta, Some(5), 1).expect_err("an unknown rule").to_string();
+    assert!(e.contains("radar_resize") && e.contains("nearest_depth"), "{e}");
+    let mut meta = plain_meta(1);
+    meta.insert("radar_resize".into(), "nearest_depth".into());
+    let e = random_checkpoint(meta, None, 1).expect_err("rejected for a plain detector").to_string();
+    assert!(e.contains("UTM checkpoints only"), "{e}");
+}
+
+/// A 640x512 pseudo-RGB frame: thermal ramps in G and B, radar points in R at `dots`.
+fn radar_frame(dots: &[(u32, u32, u8)]) -> Frame {
+    let mut img = image::RgbImage::from_fn(640, 512, |x, y| image::Rgb([0, (x / 3) as u8, (y / 2) as u8]));
+    for &(x, y, v) in dots {
+        img.get_pixel_mut(x, y).0[0] = v;
+    }
+    Frame::from_image(&image::DynamicImage::ImageRgb8(img))
+}
+
+#[test]
+fn radar_resize_nearest_depth_keeps_each_point_one_pixel_of_its_depth() {
+    // (101, 51) and (100, 50) share the 320x256 pixel (50, 25): the nearer (smaller) depth wins.
+    let dots = [(101, 51, 200), (100, 50, 90), (7, 500, 255), (639, 0, 12)];
+    let input = |rule: Option<&str>, size: u32| {
+        let mut meta = utm_meta(1, "vanilla_addition");
+        if let Some(r) = rule {
+            meta.insert("radar_resize".into(), r.into());
+        }
+        let mut det = Detector::from_bytes(&random_checkpoint(meta, Some(5), 1).unwrap(), Device::Cpu).unwrap();
+        det.detect(&radar_frame(&dots), &DetectParams { size: Some(size), ..Default::default() }).unwrap().input
+    };
+    let near = input(Some("nearest_depth"), 320);
+    let (h, w) = (near.shape()[2], near.shape()[3]);
+    assert_eq!((h, w), (256, 320));
+    let radar: Vec<(usize, usize, u8)> = (0..h * w)
+        .filter(|&i| near.data()[i] > 0.0)
+        .map(|i| (i % w, i / w, (near.data()[i] * 255.0).round() as u8))
+        .collect();
+    assert_eq!(radar, vec![(319, 0, 12), (50, 25, 90), (3, 250, 255)], "one pixel a point, its own depth");
+    let bilinear = input(None, 320);
+    assert_eq!(bilinear.data()[h * w..], near.data()[h * w..], "the thermal channels are resized as before");
+    let spread = bilinear.data()[..h * w].iter().filter(|v| **v > 0.0).count();
+    assert!(spread > 0 && bilinear.data()[..h * w].iter().all(|v| *v < 200.0 / 255.0), "bilinear fades the points");
+    // At the frame's own size both rules leave the frame as it is.
+    assert_eq!(input(Some("nearest_depth"), 640).data(), input(None, 640).data());
 }

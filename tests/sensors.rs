@@ -71,8 +71,8 @@ fn pcd_ascii_and_binary() {
 fn sixteen_bit_thermal_scaling() {
     let raw: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_fn(3, 1, |x, _| Luma([[1000, 1500, 2000][x as usize]]));
     let img = image::DynamicImage::ImageLuma16(raw);
-    assert_eq!(thermal_to_gray(&img, None).as_raw(), &[0, 128, 255], "frame min-max");
-    assert_eq!(thermal_to_gray(&img, Some((0.0, 4000.0))).as_raw(), &[64, 96, 128], "calibrated range");
+    assert_eq!(thermal_to_gray(&img, None, utm::Palette::Auto).as_raw(), &[0, 128, 255], "frame min-max");
+    assert_eq!(thermal_to_gray(&img, Some((0.0, 4000.0)), utm::Palette::Auto).as_raw(), &[64, 96, 128], "calibrated range");
 }
 
 #[test]
@@ -135,11 +135,27 @@ fn thermal_frames_from_png_and_tiff_files() {
     for ext in ["png", "tiff"] {
         let path = dir.join(format!("t16.{ext}"));
         raw.save(&path).unwrap();
-        let g = utm::pre::thermal::read_thermal(&path, None).unwrap();
+        let g = utm::pre::thermal::read_thermal(&path, None, utm::Palette::Auto).unwrap();
         assert_eq!((g.width(), g.height()), (4, 2));
         assert_eq!((g.as_raw()[0], g.as_raw()[7]), (0, 255), "{ext}: min-max scaled");
         let path8 = dir.join(format!("t8.{ext}"));
         GrayImage::from_fn(4, 2, |x, _| Luma([x as u8 * 10])).save(&path8).unwrap();
-        assert_eq!(utm::pre::thermal::read_thermal(&path8, None).unwrap().as_raw()[..4], [0, 10, 20, 30], "{ext}: 8-bit as stored");
+        assert_eq!(utm::pre::thermal::read_thermal(&path8, None, utm::Palette::Auto).unwrap().as_raw()[..4], [0, 10, 20, 30], "{ext}: 8-bit as stored");
     }
+}
+
+#[test]
+fn thermal_only_frames_have_an_empty_radar_channel_and_read_false_colour_through_the_palette() {
+    let grey = GrayImage::from_fn(40, 30, |x, y| Luma([(x * 6 + y) as u8]));
+    let Frame::Picture(p) = Frame::from_thermal(&grey) else { panic!("a picture") };
+    assert!(p.pixels().zip(grey.pixels()).all(|(c, g)| c.0 == [0, g.0[0], g.0[0]]));
+    // A Spectra picture: cold blue to warm red reads as a rising grey, where luma would dip at red.
+    let spectra = [[2u8, 18, 116], [2, 157, 6], [251, 234, 6], [248, 40, 6], [252, 252, 250]];
+    let img = image::DynamicImage::ImageRgb8(RgbImage::from_fn(5, 1, |x, _| image::Rgb(spectra[x as usize])));
+    let g = thermal_to_gray(&img, None, utm::Palette::Auto).into_raw();
+    assert!(g.windows(2).all(|w| w[1] > w[0]), "{g:?}");
+    let luma = thermal_to_gray(&img, None, utm::Palette::WhiteHot).into_raw();
+    assert!(luma[3] < luma[2], "luma is not monotonic in this palette: {luma:?}");
+    let black_hot = thermal_to_gray(&image::DynamicImage::ImageLuma8(grey.clone()), None, utm::Palette::BlackHot);
+    assert_eq!(black_hot.get_pixel(0, 0).0[0], 255);
 }

@@ -80,7 +80,7 @@ fn sensor_folders_pair_by_stamp_and_run_without_radar_when_none_is_near() {
     for (i, (line, name)) in lines.iter().zip(names(&dir)).enumerate() {
         let t = T0 + i as u64 * PERIOD_NS;
         assert_eq!(line["stamp_ns"].as_u64(), Some(t));
-        let gray = utm::pre::thermal::read_thermal(&dir.join(format!("thermal/{name}.png")), calib.thermal_range).unwrap();
+        let gray = utm::pre::thermal::read_thermal(&dir.join(format!("thermal/{name}.png")), calib.thermal_range, utm::Palette::Auto).unwrap();
         let points = if i == NO_CLOUD {
             assert!(line["radar_stamp_ns"].is_null(), "frame {i}: the nearest cloud is a period away");
             vec![]

@@ -59,7 +59,7 @@ fn readme_example_frame_is_detected_from_either_input() {
     let labels = read_labels(&ex.join("labels/example.txt"), 640.0, 512.0);
     let mut det = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
     let picture = Frame::from_path(&ex.join("images/example.png")).unwrap();
-    let sensors = Frame::from_sensor_files(&ex.join("thermal/example.png"), &ex.join("radar/example.csv"), &ex.join("calib.json")).unwrap();
+    let sensors = Frame::from_sensor_files(&ex.join("thermal/example.png"), &ex.join("radar/example.csv"), &ex.join("calib.json"), utm::Palette::Auto).unwrap();
     for frame in [picture, sensors] {
         let out = det.detect(&frame, &DetectParams::default()).unwrap();
         for l in &labels {

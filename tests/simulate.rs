@@ -155,7 +155,7 @@ fn dataset_image_is_what_detect_builds_from_the_raw_files() {
     dataset::write_dataset(&dir, 2, 3, &utm::sim::Mix::default(), 2, &|| ()).unwrap();
     let from_files = |thermal: &str, name: &str| {
         let t = dir.join(thermal).join(format!("{name}.png"));
-        Frame::from_sensor_files(&t, &dir.join("radar").join(format!("{name}.csv")), &dir.join("calib.json")).unwrap().picture()
+        Frame::from_sensor_files(&t, &dir.join("radar").join(format!("{name}.csv")), &dir.join("calib.json"), utm::Palette::Auto).unwrap().picture()
     };
     for i in 0..2 {
         let name = dataset::frame_name(3, i);

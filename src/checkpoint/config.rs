@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use serde_json::Value;
 
 use crate::error::{Result, UtmError};
+use crate::pre::letterbox::RadarResize;
 
 /// One row `[from, number, module, args]` of `backbone + head`.
 #[derive(Clone, Debug)]
@@ -56,6 +57,9 @@ pub struct Metadata {
     /// `input_channels` (a utm extension, plain detectors only): which channels of the pseudo-RGB
     /// frame feed the network's three inputs, e.g. `[2, 2, 2]` for a thermal-only detector (TOD).
     pub input_channels: Option<[usize; 3]>,
+    /// `radar_resize` (a utm extension, UTM only): how the letterbox resized the radar channel in
+    /// training, `bilinear` (MODEL.md, the default) or `nearest_depth`.
+    pub radar_resize: RadarResize,
 }
 
 fn bad(key: &str, reason: impl Into<String>) -> UtmError {
@@ -106,7 +110,15 @@ impl Metadata {
         if input_channels.is_some() && utm.is_some() {
             return Err(bad("input_channels", "applies to plain detectors only; UTM reads channels 0 and 2 itself"));
         }
-        Ok(Metadata { config, stride, names, utm, imgsz, input_channels })
+        let radar_resize = match meta.get("radar_resize").map(String::as_str) {
+            None | Some("bilinear") => RadarResize::Bilinear,
+            Some("nearest_depth") => RadarResize::NearestDepth,
+            Some(v) => return Err(bad("radar_resize", format!("`{v}` is not bilinear or nearest_depth"))),
+        };
+        if radar_resize != RadarResize::Bilinear && utm.is_none() {
+            return Err(bad("radar_resize", "applies to UTM checkpoints only (those with fusion_method)"));
+        }
+        Ok(Metadata { config, stride, names, utm, imgsz, input_channels, radar_resize })
     }
 }
 

@@ -97,6 +97,36 @@ pub fn dataset_images(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>> {
     Ok(images.into_iter().map(|(stem, p)| (p, dir.join("labels").join(format!("{stem}.txt")))).collect())
 }
 
+/// The class index of `person` in a YOLO dataset's `DIR/data.yaml` (`names: [...]` as a flow list
+/// or a block list, or a `{index: name}` map); None without a data.yaml. A data.yaml whose names
+/// lack `person` is an error: its labels are of something else.
+pub fn person_class(dir: &Path) -> Result<Option<usize>> {
+    let path = dir.join("data.yaml");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
+    let names = yaml_names(&text).ok_or_else(|| bad(&path, 0, "no `names:` list"))?;
+    match names.iter().position(|n| n == "person") {
+        Some(i) => Ok(Some(i)),
+        None => Err(bad(&path, 0, format!("no `person` among the names {names:?}"))),
+    }
+}
+
+/// The `names` of a data.yaml, without a YAML parser: `names: [a, 'b']`, a block list of
+/// `- a` lines, or a block map of `0: a` lines.
+fn yaml_names(text: &str) -> Option<Vec<String>> {
+    let unquote = |s: &str| s.trim().trim_matches(|c| c == '\'' || c == '"').to_string();
+    let mut lines = text.lines();
+    while let Some(line) = lines.next() {
+        let Some(rest) = line.trim_start().strip_prefix("names:") else { continue };
+        let rest = rest.trim();
+        if let Some(list) = rest.strip_prefix('[') {
+            return Some(list.trim_end_matches(']').split(',').map(unquote).filter(|s| !s.is_empty()).collect());
+        }
+        let block = lines.take_while(|l| l.starts_with([' ', '\t', '-'])).map(str::trim);
+        return Some(block.map(|l| l.strip_prefix('-').map(unquote).unwrap_or_else(|| unquote(l.split_once(':').map_or(l, |(_, v)| v)))).collect());
+    }
+    None
+}
+
 /// The conditions `utm simulate` recorded for an image of a dataset folder
 /// (`DIR/meta/STEM.json`, its `"conditions"` list); None where the image has no meta file or
 /// the file no such list (datasets from elsewhere).

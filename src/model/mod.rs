@@ -21,6 +21,7 @@ use crate::backend::cost::{Cost, CostCounter};
 use crate::backend::Backend;
 use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
+use crate::pre::letterbox::RadarResize;
 use crate::tensor::Tensor;
 use graph::{build_layer, run_branch_pair, run_layers, BuildCtx};
 
@@ -59,6 +60,8 @@ pub struct Model {
     pub imgsz: Option<u32>,
     /// The pseudo-RGB channels feeding a plain detector's inputs (`input_channels` metadata).
     pub input_channels: Option<[usize; 3]>,
+    /// How the letterbox resizes the radar channel (`radar_resize` metadata, UTM only).
+    pub radar_resize: RadarResize,
     /// Checkpoint keys no module used.
     pub unused_keys: Vec<String>,
 }
@@ -103,10 +106,10 @@ impl Model {
             Some(split) => Some(build_utm(&cfg, &meta, &root, &layers, split)?),
         };
         let names = class_names(&meta, cfg.nc)?;
-        let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
+        let (imgsz, input_channels, radar_resize) = (meta.imgsz, meta.input_channels, meta.radar_resize);
         static NEXT_UID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let uid = NEXT_UID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Ok(Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, unused_keys: ckpt.unused_keys() })
+        Ok(Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, radar_resize, unused_keys: ckpt.unused_keys() })
     }
 
     /// The Detect head (the last layer).

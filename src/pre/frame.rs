@@ -7,7 +7,8 @@ use image::{DynamicImage, GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
 
 use crate::error::{Result, UtmError};
 use crate::pre::calib::Calibration;
-use crate::pre::letterbox::{letterbox, letterbox_geometry, Letterbox};
+use crate::pre::letterbox::{letterbox_geometry, letterbox_with, Letterbox, RadarResize};
+use crate::pre::palette::Palette;
 use crate::pre::{jpeg, pointcloud, thermal};
 use crate::tensor::Tensor;
 
@@ -68,16 +69,33 @@ impl Frame {
         Ok(Frame::Picture(img))
     }
 
+    /// A thermal-only frame: G = B = `thermal`, the radar channel empty (what UTM sees when the
+    /// radar returns nothing; a thermal-only detector reads the same frame).
+    pub fn from_thermal(thermal: &GrayImage) -> Self {
+        let mut img = RgbImage::new(thermal.width(), thermal.height());
+        for (px, t) in img.pixels_mut().zip(thermal.as_raw()) {
+            *px = Rgb([0, *t, *t]);
+        }
+        Frame::Picture(img)
+    }
+
+    /// [`Frame::from_thermal`] from a thermal picture file (grey or 16-bit PNG/TIFF, or a
+    /// false-colour picture read through `palette`).
+    pub fn from_thermal_path(path: &Path, palette: Palette) -> Result<Self> {
+        Ok(Self::from_thermal(&thermal::read_thermal(path, None, palette)?))
+    }
+
     /// [`Frame::from_sensors`] with a 16-bit thermal frame (radiometric counts), mapped to 8 bits
     /// by the calibration's `thermal_range`, else by the frame's own minimum and maximum.
     pub fn from_sensors16(thermal: &ImageBuffer<Luma<u16>, Vec<u16>>, points: &[[f32; 3]], calib: &Calibration) -> Result<Self> {
         Self::from_sensors(&thermal::scale16(thermal, calib.thermal_range), points, calib)
     }
 
-    /// [`Frame::from_sensors`] from files: a thermal PNG/TIFF, a CSV/PCD point cloud, a calibration JSON.
-    pub fn from_sensor_files(thermal_path: &Path, radar_path: &Path, calib_path: &Path) -> Result<Self> {
+    /// [`Frame::from_sensors`] from files: a thermal picture (its colours read through `palette`),
+    /// a CSV/PCD point cloud, a calibration JSON.
+    pub fn from_sensor_files(thermal_path: &Path, radar_path: &Path, calib_path: &Path, palette: Palette) -> Result<Self> {
         let calib = Calibration::from_file(calib_path)?;
-        let gray = thermal::read_thermal(thermal_path, calib.thermal_range)?;
+        let gray = thermal::read_thermal(thermal_path, calib.thermal_range, palette)?;
         let points = pointcloud::read_points(radar_path)?;
         Self::from_sensors(&gray, &points, &calib)
     }
@@ -96,14 +114,15 @@ impl Frame {
 
     /// The network input for a model of largest stride `stride` at nominal size `size`, with the
     /// letterbox that maps its boxes back to this frame's pixels.
-    pub fn to_input(&self, size: u32, stride: u32) -> Result<(Tensor, Letterbox)> {
+    /// `radar`: how channel 0 is resized (UTM checkpoints say which in their metadata).
+    pub fn to_input(&self, size: u32, stride: u32, radar: RadarResize) -> Result<(Tensor, Letterbox)> {
         match self {
             Frame::Tensor(t) => {
                 let (h, w) = (t.shape()[2] as u32, t.shape()[3] as u32);
                 Ok((t.clone(), Letterbox::identity(w, h)))
             }
             Frame::Picture(img) => {
-                let (boxed, lb) = letterbox(img, size, stride);
+                let (boxed, lb) = letterbox_with(img, size, stride, radar);
                 Ok((image_to_tensor(&boxed), lb))
             }
         }

@@ -5,7 +5,7 @@
 
 use crate::error::{Result, UtmError};
 use crate::pre::frame::Frame;
-use crate::pre::letterbox::Letterbox;
+use crate::pre::letterbox::{Letterbox, RadarResize};
 use crate::tensor::Tensor;
 
 /// The largest letterbox size accepted: far beyond any thermal camera (the paper's is 640x512), and
@@ -21,6 +21,8 @@ pub struct InputSpec {
     pub stride: u32,
     /// Channels read from the frame's (a thermal-only detector reads `[2, 2, 2]`).
     pub channels: Option<[usize; 3]>,
+    /// How the letterbox resizes channel 0 (the radar depth image of a UTM frame).
+    pub radar: RadarResize,
 }
 
 /// A frame's network input (1, 3, H, W) and the letterbox that maps its boxes back.
@@ -54,7 +56,7 @@ impl InputSpec {
     pub fn prepare(&self, frame: &Frame, size: Option<u32>) -> Result<Prepared> {
         let size = self.size(size);
         self.check_size(frame, size)?;
-        let (input, letterbox) = frame.to_input(size, self.stride)?;
+        let (input, letterbox) = frame.to_input(size, self.stride, self.radar)?;
         let input = match self.channels {
             Some(map) => remap_channels(&input, map),
             None => input,

@@ -72,6 +72,61 @@ pub fn letterbox_geometry(w: u32, h: u32, size: u32, stride: u32) -> Letterbox {
     Letterbox { orig: (w, h), input: (nw + left + right, nh + top + bottom), resized: (nw, nh), left, top }
 }
 
+/// How the letterbox resizes a UTM frame's radar channel (0), a sparse image of point depths.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum RadarResize {
+    /// Bilinear, as the other channels (MODEL.md section 5): a point's value is spread over and
+    /// averaged with its empty neighbours, so it fades as the input shrinks.
+    #[default]
+    Bilinear,
+    /// Each non-empty pixel `(x, y)` of a `w x h` frame moves to the resized pixel
+    /// `(floor((x + 0.5) nw / w), floor((y + 0.5) nh / h))`, the nearest depth (smallest non-zero
+    /// value) winning: a radar point stays one pixel of its own depth at every input size.
+    NearestDepth,
+}
+
+impl RadarResize {
+    /// The checkpoint metadata value (`radar_resize`).
+    pub fn name(self) -> &'static str {
+        match self {
+            RadarResize::Bilinear => "bilinear",
+            RadarResize::NearestDepth => "nearest_depth",
+        }
+    }
+}
+
+/// [`letterbox`] with the radar channel resized by `radar`.
+pub fn letterbox_with(img: &RgbImage, size: u32, stride: u32, radar: RadarResize) -> (RgbImage, Letterbox) {
+    let (mut out, lb) = letterbox(img, size, stride);
+    if radar == RadarResize::NearestDepth && lb.resized != lb.orig {
+        pool_radar(img, &mut out, &lb);
+    }
+    (out, lb)
+}
+
+/// Channel 0 of the letterboxed `out` by [`RadarResize::NearestDepth`] from `img`.
+fn pool_radar(img: &RgbImage, out: &mut RgbImage, lb: &Letterbox) {
+    let (w, h) = (u64::from(img.width()), u64::from(img.height()));
+    let (nw, nh) = (u64::from(lb.resized.0), u64::from(lb.resized.1));
+    let mut nearest = vec![0u8; (nw * nh) as usize];
+    for (x, y, px) in img.enumerate_pixels() {
+        let v = px.0[0];
+        if v == 0 {
+            continue;
+        }
+        let tx = (2 * u64::from(x) + 1) * nw / (2 * w);
+        let ty = (2 * u64::from(y) + 1) * nh / (2 * h);
+        let cell = &mut nearest[(ty * nw + tx) as usize];
+        if *cell == 0 || v < *cell {
+            *cell = v;
+        }
+    }
+    for (i, v) in nearest.into_iter().enumerate() {
+        let (tx, ty) = (i as u64 % nw, i as u64 / nw);
+        out.get_pixel_mut(lb.left + tx as u32, lb.top + ty as u32).0[0] = v;
+    }
+}
+
 /// Letterbox `img` (see [`letterbox_geometry`]): bilinear resize, then padding with [`PAD_VALUE`].
 pub fn letterbox(img: &RgbImage, size: u32, stride: u32) -> (RgbImage, Letterbox) {
     let lb = letterbox_geometry(img.width(), img.height(), size, stride);

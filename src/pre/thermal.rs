@@ -1,12 +1,16 @@
-//! Thermal frames: 8-bit frames are used as stored; 16-bit frames (radiometric counts) are mapped
-//! to 8 bits linearly, from the calibration's `thermal_range` when given, else from the frame's own
-//! minimum and maximum (what the camera's automatic gain does for its 8-bit output).
+//! Thermal frames: 8-bit grey frames are used as stored; 16-bit frames (radiometric counts) are
+//! mapped to 8 bits linearly, from the calibration's `thermal_range` when given, else from the
+//! frame's own minimum and maximum (what the camera's automatic gain does for its 8-bit output);
+//! colour pictures (a camera's false-colour palette) are turned back into grey through their
+//! [`Palette`]. JPEGs decode as libjpeg-turbo does, as for every other picture.
 
 use std::path::Path;
 
 use image::{DynamicImage, GrayImage};
 
 use crate::error::{Result, UtmError};
+use crate::pre::jpeg;
+use crate::pre::palette::Palette;
 
 /// Decode an image file, naming the file in errors.
 pub fn open_image(path: &Path) -> Result<DynamicImage> {
@@ -16,12 +20,19 @@ pub fn open_image(path: &Path) -> Result<DynamicImage> {
     reader.decode().map_err(|e| bad(e.to_string()))
 }
 
-/// A thermal frame as 8-bit grey.
-pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>) -> GrayImage {
-    match img {
+/// A thermal frame as 8-bit grey, hotter brighter: colour pictures through `palette`, grey ones
+/// inverted when `palette` is black-hot.
+pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>, palette: Palette) -> GrayImage {
+    let grey = match img {
         DynamicImage::ImageLuma8(g) => g.clone(),
-        DynamicImage::ImageRgb8(_) | DynamicImage::ImageRgba8(_) | DynamicImage::ImageLumaA8(_) => img.to_luma8(),
+        DynamicImage::ImageLumaA8(_) => img.to_luma8(),
+        DynamicImage::ImageRgb8(c) => return palette.to_grey(c),
+        DynamicImage::ImageRgba8(_) => return palette.to_grey(&img.to_rgb8()),
         _ => scale16(&img.to_luma16(), range),
+    };
+    match palette {
+        Palette::BlackHot => Palette::BlackHot.to_grey(&DynamicImage::ImageLuma8(grey).to_rgb8()),
+        _ => grey,
     }
 }
 
@@ -37,7 +48,12 @@ pub fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option
     GrayImage::from_raw(g.width(), g.height(), data).expect("same size")
 }
 
-/// Read a thermal frame (8- or 16-bit PNG or TIFF) as 8-bit grey.
-pub fn read_thermal(path: &Path, range: Option<(f64, f64)>) -> Result<GrayImage> {
-    Ok(thermal_to_gray(&open_image(path)?, range))
+/// Read a thermal frame (8- or 16-bit PNG or TIFF, or a JPEG) as 8-bit grey.
+pub fn read_thermal(path: &Path, range: Option<(f64, f64)>, palette: Palette) -> Result<GrayImage> {
+    let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
+    if jpeg::is_jpeg(&bytes) {
+        let rgb = jpeg::decode_jpeg(&bytes, &path.display().to_string())?;
+        return Ok(thermal_to_gray(&DynamicImage::ImageRgb8(rgb), range, palette));
+    }
+    Ok(thermal_to_gray(&open_image(path)?, range, palette))
 }

@@ -8,7 +8,7 @@ pub mod stamp;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Result, UtmError};
-use crate::pre::{pointcloud, thermal, Calibration, Frame};
+use crate::pre::{pointcloud, thermal, Calibration, Frame, Palette};
 
 /// Extensions of pictures and thermal frames.
 const PICTURES: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
@@ -108,12 +108,24 @@ pub(crate) fn nearest<T>(sorted: &[(u64, T)], t: u64) -> Option<&(u64, T)> {
     }
 }
 
+/// How a sequence's pictures become frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Reading {
+    /// The thermal pictures' palette (colour pictures are turned back into grey through it).
+    pub palette: Palette,
+    /// Pictures without radar partners are thermal frames ([`Frame::from_thermal`]), not pseudo-RGB.
+    pub thermal_only: bool,
+}
+
 impl SeqItem {
-    /// This item's frame: the picture, or the thermal frame with its paired cloud (none: an empty
+    /// This item's frame: the picture (pseudo-RGB, or with `read.thermal_only` a thermal frame
+    /// with an empty radar channel), or the thermal frame with its paired cloud (none: an empty
     /// radar channel) projected through `calib`.
-    pub fn frame(&self, calib: Option<&Calibration>) -> Result<Frame> {
-        let Some(calib) = calib else { return Frame::from_path(&self.path) };
-        let gray = thermal::read_thermal(&self.path, calib.thermal_range)?;
+    pub fn frame(&self, calib: Option<&Calibration>, read: Reading) -> Result<Frame> {
+        let Some(calib) = calib else {
+            return if read.thermal_only { Frame::from_thermal_path(&self.path, read.palette) } else { Frame::from_path(&self.path) };
+        };
+        let gray = thermal::read_thermal(&self.path, calib.thermal_range, read.palette)?;
         let points = match &self.radar {
             Some((p, _)) => pointcloud::read_points(p)?,
             None => Vec::new(),

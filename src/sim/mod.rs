@@ -20,7 +20,7 @@ pub mod scene;
 
 use image::{DynamicImage, GrayImage, ImageBuffer, Luma, RgbImage};
 
-use crate::pre::{thermal::thermal_to_gray, Frame};
+use crate::pre::{thermal::thermal_to_gray, Frame, Palette};
 use body::Pose;
 use geom::{HEIGHT, WIDTH};
 pub use mix::Mix;
@@ -136,7 +136,7 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     let (frame, boxes) = settle(&mut scene);
     let counts = render::sensor(&frame.temp, &mut noise_rng);
     let thermal16 = ImageBuffer::from_raw(WIDTH, HEIGHT, counts).expect("sized");
-    let thermal8 = thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None);
+    let thermal8 = thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None, Palette::WhiteHot);
     let cloud = radar::point_cloud(&scene, rig, &mut radar_rng);
     let calib = rig.calibration();
     let pseudo_rgb = match Frame::from_sensors(&thermal8, &cloud.points, &calib) {

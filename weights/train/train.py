@@ -11,8 +11,13 @@ the CPU or GPUs, resumably, and export the checkpoint format of MODEL.md section
 to their weights. A folder `utm simulate` wrote (it has `meta/` or `calib.json`) is read as
 pseudo-RGB; any other YOLO folder (`images/`, `labels/`, optionally `data.yaml` naming a `person`
 class, whose boxes are the ones kept) as real thermal-only frames: converted to grey, entering UTM
-with an empty radar channel as a deployed UTM sees a frame when the radar has nothing. Every dataset
-is letterboxed into the first one's padded shape. `--radar-dropout P` empties the radar channel of
+with an empty radar channel as a deployed UTM sees a frame when the radar has nothing; a
+false-colour picture is turned back into grey through its palette (palette.py, the engine's rule). Every dataset
+is letterboxed as the engine letterboxes it (the radar channel by nearest depth, so a point stays
+one pixel of its depth at every size: the `radar_resize` metadata `nearest_depth` the export
+writes) and padded into one canvas. Frames are augmented (augment.py: flip, scale and shift, the
+thermal camera's gain, gamma, blur and noise; `--no-augment` flips only). `--radar-dropout P`
+empties the radar channel of
 a frame with probability P (modality dropout, so UTM keeps working without radar). `--init`
 fine-tunes from an exported checkpoint of the same model (its anchors and weights). Under
 `torchrun` each process takes its share of every batch (DistributedDataParallel; NCCL on GPUs, Gloo
@@ -35,6 +40,8 @@ import cv2
 import numpy as np
 import torch
 
+import palette
+from augment import augment
 from loss import YoloLoss
 from model import UTM, YOLOv5, yolov5_config
 
@@ -76,53 +83,63 @@ def person_class(folder):
     return 0
 
 
-def thermal_grey(rgb):
-    """A frame as the engine's --thermal reads a colour picture: luma with sRGB weights."""
-    grey = rgb.astype(np.float32) @ np.array([0.2126, 0.7152, 0.0722], np.float32)
-    return np.clip(np.round(grey), 0, 255).astype(np.uint8)
-
-
 PICTURES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
-def load_dataset(folder, size, shape=None, cache_dir=None):
-    """All images letterboxed as the engine does (cv2 INTER_LINEAR, pad 114), uint8 (N, 3, H, W),
-    the labels (image, class, cx, cy, w, h) normalised to the letterboxed frame, the names and each
-    frame's content rectangle (top, left, height, width). Simulated folders are pseudo-RGB; others
-    are thermal-only (grey into G and B, R empty) with their `person` boxes as class 0. `shape`
-    (H, W): letterbox into this padded shape instead of the frame's own. Cached as .npz in
-    `cache_dir` (default: the dataset folder)."""
+def pool_radar(depth, nw, nh):
+    """The radar channel at the letterboxed size as the engine makes it (src/pre/letterbox.rs): each
+    non-empty pixel (x, y) moves to (floor((x + 0.5) nw / w), floor((y + 0.5) nh / h)) and the
+    nearest depth (the smallest non-zero value) wins, so a radar point stays one pixel of its own
+    depth at every input size."""
+    h, w = depth.shape
+    ys, xs = np.nonzero(depth)
+    out = np.full((nh, nw), 256, np.int32)
+    np.minimum.at(out, (((2 * ys + 1) * nh) // (2 * h), ((2 * xs + 1) * nw) // (2 * w)), depth[ys, xs].astype(np.int32))
+    out[out == 256] = 0
+    return out.astype(np.uint8)
+
+
+def letterbox(im, size, radar):
+    """The engine's letterbox of an (H, W, 3) frame: cv2 INTER_LINEAR resize, the radar channel
+    (R) pooled by `pool_radar` when `radar`, padding 114; with the content rectangle."""
+    h, w = im.shape[:2]
+    _, (nw, nh), (pw, ph) = letterbox_size(w, h, size)
+    small = cv2.resize(im, (nw, nh), interpolation=cv2.INTER_LINEAR) if (nw, nh) != (w, h) else im.copy()
+    if radar:
+        small[:, :, 0] = pool_radar(im[:, :, 0], nw, nh)
+    out = np.full((ph, pw, 3), 114, np.uint8)
+    top, left = round((ph - nh) / 2 - 0.1), round((pw - nw) / 2 - 0.1)
+    out[top:top + nh, left:left + nw] = small
+    return out, (top, left, nh, nw)
+
+
+def load_dataset(folder, size, cache_dir=None):
+    """All images letterboxed as the engine does, uint8 (N, 3, H, W), the labels (image, class, cx,
+    cy, w, h) normalised to the letterboxed frame, the names and each frame's content rectangle
+    (top, left, height, width). Simulated folders are pseudo-RGB (R radar); others are thermal-only:
+    a false-colour picture turned back into grey through its palette (palette.py), into G and B, R
+    empty, their `person` boxes as class 0. Cached as .npz in `cache_dir` (default: the folder)."""
     sim = is_simulated(folder)
-    tag = f"{shape[0]}x{shape[1]}" if shape else "own"
     key = f"{os.path.basename(os.path.normpath(folder))}-{hashlib.sha1(os.path.abspath(folder).encode()).hexdigest()[:8]}-" if cache_dir else ""
-    cache = os.path.join(cache_dir or folder, f"{key}cache_{size}_{tag}_{'sim' if sim else 'thermal'}.npz")
+    cache = os.path.join(cache_dir or folder, f"{key}cache2_{size}_{'sim' if sim else 'thermal'}.npz")
     if os.path.exists(cache):
         z = np.load(cache)
         return z["images"], z["labels"], list(z["names"]), z["rects"]
     person = 0 if sim else person_class(folder)
     files = sorted(f for f in os.listdir(os.path.join(folder, "images")) if f.lower().endswith(PICTURES))
     names = [os.path.splitext(f)[0] for f in files]
-    images, labels, rects = None, [], np.zeros((len(files), 4), np.int32)
+    images, labels, rects = [], [], np.zeros((len(files), 4), np.int32)
     for i, (f, n) in enumerate(zip(files, names)):
         im = cv2.imread(os.path.join(folder, "images", f), cv2.IMREAD_COLOR)[:, :, ::-1]
         if not sim:
-            g = thermal_grey(im)
+            g = palette.to_grey(np.ascontiguousarray(im))
             im = np.stack([np.zeros_like(g), g, g], 2)
-        h, w = im.shape[:2]
-        r, (nw, nh), (pw, ph) = letterbox_size(w, h, size)
-        if shape:
-            ph, pw = shape
-            r = min(ph / h, pw / w)
-            nw, nh = round(w * r), round(h * r)
-        if (nw, nh) != (w, h):
-            im = cv2.resize(im, (nw, nh), interpolation=cv2.INTER_LINEAR)
-        out = np.full((ph, pw, 3), 114, np.uint8)
-        top, left = round((ph - nh) / 2 - 0.1), round((pw - nw) / 2 - 0.1)
-        out[top:top + nh, left:left + nw] = im
-        if images is None:
-            images = np.zeros((len(names), 3, ph, pw), np.uint8)
-        images[i] = out.transpose(2, 0, 1)
+        out, (top, left, nh, nw) = letterbox(np.ascontiguousarray(im), size, sim)
+        if images and out.shape[:2] != images[0].shape[1:]:
+            raise SystemExit(f"{folder}: {f} letterboxes to {out.shape[:2]}, the folder's first frame to {images[0].shape[1:]}")
+        images.append(out.transpose(2, 0, 1))
         rects[i] = (top, left, nh, nw)
+        ph, pw = out.shape[:2]
         path = os.path.join(folder, "labels", n + ".txt")
         for line in open(path).read().split("\n") if os.path.exists(path) else []:
             if line.strip():
@@ -132,6 +149,7 @@ def load_dataset(folder, size, shape=None, cache_dir=None):
                 labels.append([i, 0, (cx * nw + left) / pw, (cy * nh + top) / ph, bw * nw / pw, bh * nh / ph])
         if i % 500 == 0:
             print(f"loaded {i}/{len(names)}", flush=True)
+    images = np.stack(images)
     labels = np.array(labels, np.float32).reshape(-1, 6)
     tmp = f"{cache}.{os.getpid()}.tmp.npz"
     np.savez(tmp, images=images, labels=labels, names=np.array(names), rects=rects)
@@ -139,19 +157,39 @@ def load_dataset(folder, size, shape=None, cache_dir=None):
     return images, labels, names, rects
 
 
+def to_canvas(images, labels, rects, shape):
+    """Frames padded (114, content centred) into the larger `shape` (H, W), labels and rectangles
+    moved with them: datasets of several sizes share batches, each at the engine's own scale."""
+    n, _, h, w = images.shape
+    H, W = shape
+    if (h, w) == (H, W):
+        return images, labels, rects
+    dy, dx = (H - h) // 2, (W - w) // 2
+    out = np.full((n, 3, H, W), 114, np.uint8)
+    out[:, :, dy:dy + h, dx:dx + w] = images
+    labels = labels.copy()
+    labels[:, 2] = (labels[:, 2] * w + dx) / W
+    labels[:, 3] = (labels[:, 3] * h + dy) / H
+    labels[:, 4] *= w / W
+    labels[:, 5] *= h / H
+    rects = rects + np.array([dy, dx, 0, 0], np.int32)
+    return out, labels, rects
+
+
 class Datasets:
-    """The training datasets, letterboxed into the first one's shape, and how batches draw them."""
+    """The training datasets, each letterboxed as the engine does, padded into one canvas, and how
+    batches draw them."""
 
     def __init__(self, specs, size, seed, cache_dir):
         self.parts, self.weights = [], []
-        shape = None
         for spec in specs:
             path, weight = parse_data(spec)
-            images, labels, _, rects = load_dataset(path, size, shape, cache_dir)
-            shape = images.shape[2:]
+            images, labels, _, rects = load_dataset(path, size, cache_dir)
             self.parts.append((images, labels, rects))
             self.weights.append(weight)
-            print(f"{path}: {len(images)} frames, {len(labels)} people, weight {weight}", flush=True)
+            print(f"{path}: {len(images)} frames {images.shape[3]}x{images.shape[2]}, {len(labels)} people, weight {weight}", flush=True)
+        shape = tuple(max(p[0].shape[k] for p in self.parts) for k in (2, 3))
+        self.parts = [to_canvas(*p, shape) for p in self.parts]
         self.shape, self.seed = shape, seed
         self.n = sum(len(p[0]) for p in self.parts)
         self.labels = np.concatenate([p[1] for p in self.parts])
@@ -260,13 +298,13 @@ def export(run, path):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a[k] for k in ("model", "epochs", "batch", "imgsz", "seed", "lr")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "data", "init")} | {
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3)}),
     }
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
     else:
-        meta.update({"fusion_method": model.fusion, "dropout_rate": str(model.p),
+        meta.update({"fusion_method": model.fusion, "radar_resize": "nearest_depth", "dropout_rate": str(model.p),
                      "dropout_on_layer": json.dumps(list(model.drop_layers)), "dropout_T": str(model.T)})
     save_file(tensors, path, metadata=meta)
     print(f"exported {path}: {sum(v.numel() for v in tensors.values())} values, step {ck['step']}")
@@ -350,15 +388,18 @@ def train(a):
         batch = batch.copy()
         if a.radar_dropout > 0 and a.model != "tod":
             drop_radar(batch, rects, a.radar_dropout, np.random.default_rng([a.seed, step, 1]))
-        flip = np.random.default_rng(a.seed * 7919 + step).random(len(batch)) < 0.5
-        batch[flip] = batch[flip][..., ::-1]
+        if a.augment:
+            augment(batch, sel, rects, np.random.default_rng([a.seed, step, 2]))
+        else:
+            flip = np.random.default_rng(a.seed * 7919 + step).random(len(batch)) < 0.5
+            batch[flip] = batch[flip][..., ::-1]
+            for bi in np.nonzero(flip)[0]:
+                sel[bi][:, 2] = 1.0 - sel[bi][:, 2]
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
-        batch, sel, flip = batch[share], sel[share], flip[share]
+        batch, sel = batch[share], sel[share]
         for bi, t in enumerate(sel):
             t[:, 0] = bi
-            if flip[bi]:
-                t[:, 2] = 1.0 - t[:, 2]
         targets = (torch.from_numpy(np.concatenate(sel)) if sel else torch.zeros((0, 6))).to(device)
         lr = a.lr * (step + 1) / warmup if step < warmup else \
             a.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * (step - warmup) / max(1, total - warmup))))
@@ -401,6 +442,8 @@ def main():
     p.add_argument("--save-every", type=int, default=50)
     p.add_argument("--init", help="start from this exported checkpoint of the same model (fine-tuning)")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
+    p.add_argument("--no-augment", dest="augment", action="store_false",
+                   help="only flip frames (the recipe before augment.py): no scale, shift or thermal look")
     p.add_argument("--export", help="write the run's EMA weights to this .safetensors and exit")
     a = p.parse_args()
     if a.export:

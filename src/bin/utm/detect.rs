@@ -21,8 +21,9 @@ pub struct DetectArgs {
     /// A picture: pseudo-RGB (R radar, G = B thermal) for UTM, any photo for plain YOLOv5.
     #[arg(long, conflicts_with_all = ["thermal", "radar", "calib"])]
     image: Option<PathBuf>,
-    /// Thermal frame (8- or 16-bit PNG or TIFF).
-    #[arg(long, requires_all = ["radar", "calib"])]
+    /// Thermal frame (8- or 16-bit PNG or TIFF, or a false-colour picture: see --palette); alone,
+    /// without --radar and --calib, it runs with an empty radar channel.
+    #[arg(long)]
     thermal: Option<PathBuf>,
     /// Radar point cloud (CSV x,y,z[,...] or PCD).
     #[arg(long, requires_all = ["thermal", "calib"])]
@@ -33,6 +34,14 @@ pub struct DetectArgs {
     /// A folder of pictures, run in name order (a sequence: --json prints JSON Lines).
     #[arg(long, conflicts_with_all = ["image", "thermal", "radar", "thermal_dir", "bag"])]
     source: Option<PathBuf>,
+    /// --source: the pictures are thermal frames (read as --thermal is), run with an empty radar
+    /// channel, instead of pseudo-RGB.
+    #[arg(long, requires = "source")]
+    thermal_only: bool,
+    /// How thermal pictures' colours encode temperature: auto (a known false-colour palette when
+    /// the colours fit one, else grey), white-hot, black-hot, spectra (Seek) or iron (FLIR).
+    #[arg(long, default_value = "auto")]
+    palette: String,
     /// A ROS 2 bag (an .mcap file or a rosbag2 folder): each thermal image paired with the radar
     /// cloud nearest by header stamp (calibration from its CameraInfo and /tf_static, or --calib).
     #[arg(long, conflicts_with_all = ["image", "thermal", "radar", "thermal_dir"])]
@@ -130,10 +139,13 @@ pub struct DetectArgs {
 }
 
 fn frame(a: &DetectArgs) -> Result<Frame> {
+    let palette: utm::Palette = a.palette.parse()?;
     Ok(match (&a.image, &a.thermal, &a.radar, &a.calib) {
         (Some(img), ..) => Frame::from_path(img)?,
-        (None, Some(t), Some(r), Some(c)) => Frame::from_sensor_files(t, r, c)?,
-        _ => bail!("give --image, or --thermal with --radar and --calib"),
+        (None, Some(t), Some(r), Some(c)) => Frame::from_sensor_files(t, r, c, palette)?,
+        (None, Some(t), None, None) => Frame::from_thermal_path(t, palette)?,
+        (None, Some(_), ..) => bail!("--radar and --calib go together with --thermal (or leave both out: no radar)"),
+        _ => bail!("give --image, or --thermal (with --radar and --calib, or alone)"),
     })
 }
 
@@ -146,9 +158,10 @@ fn run_sequence(det: &mut utm::Detector, a: &DetectArgs, params: &DetectParams) 
         _ => bail!("give --source, or --thermal-dir with --radar-dir and --calib"),
     };
     let outputs = outputs(a, calib.is_some(), None, 0);
+    let read = utm::seq::Reading { palette: a.palette.parse()?, thermal_only: a.thermal_only };
     let len = items.len();
     let source = items.into_iter().map(move |item| {
-        let frame = item.frame(calib.as_ref());
+        let frame = item.frame(calib.as_ref(), read);
         let tag = Tag { frame: FrameId::Name(item.name), stamp_ns: item.stamp_ns, radar_stamp_ns: item.radar.map(|(_, s)| s), bag: None };
         (tag, frame)
     });

@@ -13,7 +13,8 @@ use crate::weights;
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Dataset folder with images/ and labels/ (as `utm simulate` writes it).
+    /// Dataset folder with images/ and labels/ (as `utm simulate` writes it, or real frames in
+    /// YOLO layout; a data.yaml naming a `person` class keeps only its boxes, as class 0).
     #[arg(long, conflicts_with_all = ["labels", "predictions"], required_unless_present = "labels")]
     data: Option<PathBuf>,
     /// Label folder (YOLO txt) to evaluate saved predictions against.
@@ -62,6 +63,13 @@ pub struct EvalArgs {
     /// Write the precision-recall curve (PNG).
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// --data: the images are thermal frames (grey, 16-bit, or false colour: see --palette), run
+    /// with an empty radar channel, instead of pseudo-RGB.
+    #[arg(long, requires = "data")]
+    thermal_only: bool,
+    /// --thermal-only: the pictures' palette (auto, white-hot, black-hot, spectra or iron).
+    #[arg(long, default_value = "auto", requires = "thermal_only")]
+    palette: String,
     /// Also write each image's predictions (YOLO txt with confidence) into this folder.
     #[arg(long, requires = "data")]
     save_txt: Option<PathBuf>,
@@ -97,6 +105,8 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
     let list = files::dataset_images(dir)?;
+    let person = files::person_class(dir)?;
+    let palette: utm::Palette = a.palette.parse()?;
     if let Some(out) = &a.save_txt {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
@@ -105,7 +115,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
     let mut conditions = Vec::with_capacity(list.len());
     for (image, label) in &list {
         conditions.push(files::read_conditions(dir, image)?);
-        let frame = Frame::from_path(image)?;
+        let frame = if a.thermal_only { Frame::from_thermal_path(image, palette)? } else { Frame::from_path(image)? };
         let out = det.detect(&frame, &params)?;
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
         let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
@@ -115,7 +125,12 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
             std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
         }
         let preds = pixels.iter().map(|p| PredBox { bbox: [p.bbox[0] / w, p.bbox[1] / h, p.bbox[2] / w, p.bbox[3] / h], ..*p }).collect();
-        results.push(ImageResult { labels: files::read_labels(label)?, preds });
+        let labels = files::read_labels(label)?;
+        let labels = match person {
+            Some(c) => labels.into_iter().filter(|l| l.class == c).map(|l| eval::GtBox { class: 0, ..l }).collect(),
+            None => labels,
+        };
+        results.push(ImageResult { labels, preds });
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -123,13 +138,14 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
         Some(p) => p.display().to_string(),
         None => weights::DEFAULT_NAME.to_string(),
     };
+    let read = if a.thermal_only { format!(", thermal only, palette {palette}") } else { String::new() };
     let mode = match mc {
         Some(m) => format!("MC dropout T={} seed {}", m.samples, m.seed),
         None => "dropout off".to_string(),
     };
     // Split by condition only where every image records its conditions.
     let conditions = conditions.into_iter().collect::<Option<Vec<_>>>();
-    Ok(Evaluated { results, conditions, what: format!("{what} on {} ({mode}, {})", dir.display(), det.backend_name()) })
+    Ok(Evaluated { results, conditions, what: format!("{what} on {} ({mode}, {}{read})", dir.display(), det.backend_name()) })
 }
 
 fn run_saved(labels: &std::path::Path, predictions: &std::path::Path) -> Result<Evaluated> {
