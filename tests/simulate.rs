@@ -203,3 +203,42 @@ fn added_conditions_change_what_they_say_and_nothing_else() {
     assert!(people >= 8 && warmer * 10 >= people * 8, "insulated people stand out less: {warmer} of {people}");
     assert!(behind >= 3, "some people are behind glass: {behind}");
 }
+
+/// `--conditions reflection`: the same scene, the floor below people warmer (their heat mirrored),
+/// nothing else moved; `--conditions agc`: the same counts, another 8-bit curve, recorded.
+#[test]
+fn reflections_warm_the_floor_below_people_and_agc_curves_are_recorded() {
+    let rig = dataset::rig(78);
+    let plain = utm::sim::Mix::default();
+    let glossy = utm::sim::Mix { reflection: 1.0, ..plain };
+    let agc = utm::sim::Mix { agc: 1.0, ..plain };
+    let (mut below, mut warmer, mut curves) = (0, 0, std::collections::BTreeSet::new());
+    for i in 0..12 {
+        let a = simulate_frame(78, i, &rig, &plain);
+        let b = simulate_frame(78, i, &rig, &glossy);
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        assert_eq!(a.agc, "linear");
+        let c = utm::sim::conditions::conditions(&b);
+        assert_eq!(c.contains(&"reflection"), !b.labels.is_empty(), "frame {i}: {c:?}");
+        // The strip of floor just under each standing person's feet, in counts (centikelvin).
+        for l in b.labels.iter().filter(|l| l.pose == utm::sim::body::Pose::Standing && l.visible > 0.9) {
+            let [x1, _, x2, y2] = l.bbox.map(|v| v as u32);
+            if y2 + 6 >= utm::sim::geom::HEIGHT {
+                continue;
+            }
+            let mean = |f: &utm::sim::SimFrame| {
+                let px: Vec<f64> = (x1..x2).flat_map(|x| (y2 + 2..y2 + 6).map(move |y| (x, y))).map(|(x, y)| f64::from(f.thermal16.get_pixel(x, y).0[0])).collect();
+                px.iter().sum::<f64>() / px.len() as f64
+            };
+            below += 1;
+            warmer += usize::from(mean(&b) > mean(&a) + 20.0);
+        }
+        let g = simulate_frame(78, i, &rig, &agc);
+        assert_eq!(g.thermal16.as_raw(), a.thermal16.as_raw(), "frame {i}: the counts are the same");
+        assert_ne!(g.agc, "linear");
+        assert!(utm::sim::conditions::conditions(&g).contains(&"camera_agc"));
+        curves.insert(g.agc);
+    }
+    assert!(below >= 3 && warmer * 10 >= below * 7, "the floor under people is warmer: {warmer} of {below}");
+    assert!(curves.len() >= 2, "several curves drawn: {curves:?}");
+}

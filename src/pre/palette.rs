@@ -69,6 +69,19 @@ impl Palette {
         };
         GrayImage::from_raw(img.width(), img.height(), data).expect("one value a pixel")
     }
+
+    /// A grey frame as the camera would show it in this palette (white-hot and [`Palette::Auto`]:
+    /// grey as RGB; black-hot: inverted).
+    pub fn to_colour(self, g: &GrayImage) -> RgbImage {
+        RgbImage::from_fn(g.width(), g.height(), |x, y| {
+            let v = g.get_pixel(x, y).0[0];
+            image::Rgb(match self {
+                Palette::Auto | Palette::WhiteHot => [v; 3],
+                Palette::BlackHot => [255 - v; 3],
+                p => table(p).colours[usize::from(v)],
+            })
+        })
+    }
 }
 
 impl FromStr for Palette {
@@ -106,6 +119,8 @@ fn key(c: &[u8]) -> usize {
 struct Table {
     grey: Vec<u8>,
     dist: Vec<f32>,
+    /// The palette's colour at each of the 256 positions.
+    colours: Vec<[u8; 3]>,
 }
 
 fn table(p: Palette) -> &'static Table {
@@ -146,7 +161,8 @@ impl Table {
             *g = best as u8;
             *d = d2min.sqrt() as f32;
         }
-        Table { grey, dist }
+        let colours = samples.iter().map(|s| s.map(|v| v.round().clamp(0.0, 255.0) as u8)).collect();
+        Table { grey, dist, colours }
     }
 }
 

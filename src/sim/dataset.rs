@@ -80,6 +80,7 @@ fn scene_json(frame: &SimFrame) -> String {
     let v = serde_json::json!({
         "room": s.kind.name(), "ambient": s.ambient, "camera_height": s.camera.centre.y,
         "spotlight": !s.hotspots.is_empty(), "radar_points": frame.points.len(), "people": people,
+        "agc": frame.agc,
         "conditions": super::conditions::conditions(frame),
     });
     v.to_string() + "\n"

@@ -1,8 +1,10 @@
 //! Which of the paper's thermal failures `utm simulate --conditions` adds to scenes, and how
 //! often: `glass` (a glass partition or plastic sheet in front of someone: opaque in LWIR,
-//! transparent to the radar) and `insulated` (people under blankets or in thick clothing, their
-//! surfaces near room temperature). Each is a probability per frame; with none the simulator
-//! writes the frames it always wrote (the mix draws from its own random stream).
+//! transparent to the radar), `insulated` (people under blankets or in thick clothing, their
+//! surfaces near room temperature), `reflection` (a glossy floor mirroring people's heat) and
+//! `agc` (a real camera's gain curve instead of linear min-max: `super::agc`). Each is a
+//! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
+//! from its own random stream).
 
 use super::rand::Rng;
 use super::scene::Scene;
@@ -13,10 +15,12 @@ use crate::error::{Result, UtmError};
 pub struct Mix {
     pub glass: f64,
     pub insulated: f64,
+    pub reflection: f64,
+    pub agc: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 2] = ["glass", "insulated"];
+pub const NAMES: [&str; 4] = ["glass", "insulated", "reflection", "agc"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -32,6 +36,8 @@ impl Mix {
             match name.trim() {
                 "glass" => mix.glass = p,
                 "insulated" => mix.insulated = p,
+                "reflection" => mix.reflection = p,
+                "agc" => mix.agc = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
             }
         }
@@ -56,6 +62,15 @@ impl Mix {
             let i = rng.int(0, scene.people.len() - 1);
             scene.add_glass(i, rng);
         }
+        if self.reflection > 0.0 && rng.chance(self.reflection) {
+            scene.floor_reflectance = rng.range(0.15, 0.4);
+        }
+    }
+
+    /// The AGC curve of this frame (an index into [`super::agc::CURVES`]; 0, linear, unless the
+    /// mix draws another), drawn after [`Mix::apply`].
+    pub fn agc_curve(&self, rng: &mut Rng) -> usize {
+        if self.agc > 0.0 && rng.chance(self.agc) { rng.int(1, super::agc::CURVES.len() - 1) } else { 0 }
     }
 }
 
@@ -65,9 +80,10 @@ mod tests {
 
     #[test]
     fn mixes_parse_or_say_why_not() {
-        assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0 });
+        assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0, ..Mix::default() });
+        assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, reflection, agc"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

@@ -7,6 +7,7 @@
 //! - [`radar`]: the radar rig, its calibration and its point cloud;
 //! - [`dataset`]: the files a dataset is made of.
 
+pub mod agc;
 pub mod bag;
 pub mod body;
 pub mod conditions;
@@ -60,6 +61,8 @@ pub struct SimFrame {
     pub scene: Scene,
     pub thermal16: ImageBuffer<Luma<u16>, Vec<u16>>,
     pub thermal8: GrayImage,
+    /// The camera's gain curve that made `thermal8` (one of [`agc::CURVES`]).
+    pub agc: &'static str,
     pub points: Vec<[f32; 3]>,
     pub pseudo_rgb: RgbImage,
     pub labels: Vec<Label>,
@@ -136,7 +139,11 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     let (frame, boxes) = settle(&mut scene);
     let counts = render::sensor(&frame.temp, &mut noise_rng);
     let thermal16 = ImageBuffer::from_raw(WIDTH, HEIGHT, counts).expect("sized");
-    let thermal8 = thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None, Palette::WhiteHot);
+    let curve = mix.agc_curve(&mut mix_rng);
+    let thermal8 = match curve {
+        0 => thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None, Palette::WhiteHot),
+        c => agc::apply(&thermal16, c, &mut mix_rng),
+    };
     let cloud = radar::point_cloud(&scene, rig, &mut radar_rng);
     let calib = rig.calibration();
     let pseudo_rgb = match Frame::from_sensors(&thermal8, &cloud.points, &calib) {
@@ -159,5 +166,5 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, points: cloud.points, pseudo_rgb, labels }
+    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], points: cloud.points, pseudo_rgb, labels }
 }

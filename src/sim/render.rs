@@ -81,7 +81,20 @@ fn heat(s: &Scene, p: &V3) -> f64 {
 
 /// Cast one ray: what it hits, at what distance, and that surface's apparent temperature.
 /// Only the people whose bit is set in `people` are tested (the others cannot be on this ray).
+/// A glossy floor (`floor_reflectance` > 0) adds that share of what the mirrored ray sees, every
+/// person tested: the reflection of someone's heat on the floor, which is not a person.
 pub fn cast(s: &Scene, o: &V3, d: &V3, people: u64) -> (Hit, f64, f64) {
+    let (hit, t, temp, wall) = cast_once(s, o, d, people);
+    if hit != Hit::Room || wall != Wall::Floor || s.floor_reflectance <= 0.0 {
+        return (hit, t, temp);
+    }
+    let p = o + d * t;
+    let mirrored = V3::new(d.x, -d.y, d.z);
+    let (_, _, seen, _) = cast_once(s, &(p + mirrored * 1e-6), &mirrored, u64::MAX);
+    (hit, t, temp + s.floor_reflectance * (seen - temp))
+}
+
+fn cast_once(s: &Scene, o: &V3, d: &V3, people: u64) -> (Hit, f64, f64, Wall) {
     let (mut t, wall) = room_hit(s, o, d);
     let mut hit = Hit::Room;
     let mut temp = None;
@@ -125,7 +138,7 @@ pub fn cast(s: &Scene, o: &V3, d: &V3, people: u64) -> (Hit, f64, f64) {
         }
     }
     let temp = temp.unwrap_or_else(|| surface_temp(s, wall, &(o + d * t)));
-    (hit, t, temp)
+    (hit, t, temp, wall)
 }
 
 /// Render the scene's temperatures and hit map (no sensor effects); `boxes` are the people's

@@ -99,6 +99,8 @@ pub struct Scene {
     pub hotspots: Vec<Hotspot>,
     pub lamps: Vec<Lamp>,
     pub people: Vec<Person>,
+    /// How much of the heat above it a glossy floor mirrors (0: matte; `--conditions reflection`).
+    pub floor_reflectance: f64,
 }
 
 impl Scene {
@@ -135,6 +137,7 @@ impl Scene {
             hotspots: Vec::new(),
             lamps: Vec::new(),
             people: Vec::new(),
+            floor_reflectance: 0.0,
         };
         scene.furnish(rng);
         scene.heat_sources(rng);
