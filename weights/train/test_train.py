@@ -54,9 +54,10 @@ def test_real_frames_enter_as_grey_with_an_empty_radar_and_only_people(tmp_path:
     assert (inside[:, 0] == 0).all(), "the radar channel is empty"
     assert (inside[:, 1] == inside[:, 2]).all() and inside[:, 1].max() > 100, "thermal in G and B"
     assert len(labels) == 2 and (labels[:, 1] == 0).all(), "the person boxes only, as class 0"
-    # Into another dataset's shape: letterboxed to fit it.
-    fitted, _, _, rects = train.load_dataset(str(folder), 160, shape=(128, 160), cache_dir=str(tmp_path))
-    assert fitted.shape[2:] == (128, 160) and tuple(rects[0][2:]) == (96, 160)
+    # Into a larger canvas: padded around, content and boxes moved with it.
+    canvas, moved, rects2 = train.to_canvas(images, labels, rects, (128, 160))
+    assert canvas.shape[2:] == (128, 160) and tuple(rects2[0]) == (top + 16, left, h, w)
+    assert (canvas[:, :, 16:112] == images).all() and np.allclose(moved[:, 3] * 128, labels[:, 3] * 96 + 16)
 
 
 def test_radar_dropout_empties_only_the_frame_content() -> None:

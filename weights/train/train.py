@@ -42,19 +42,12 @@ import torch
 
 import palette
 from augment import augment
+from frames import letterbox
 from loss import YoloLoss
 from model import UTM, YOLOv5, yolov5_config
 
 # The thermal channel the TOD baseline reads (the pseudo-RGB's channel 2, as UTM's main branch).
 TOD_INPUT = [2, 2, 2]
-
-
-def letterbox_size(w, h, size, stride=32):
-    """The engine's letterbox (MODEL.md 5): resized size and padded size."""
-    r = min(size / h, size / w)
-    nw, nh = round(w * r), round(h * r)
-    pw, ph = math.ceil(nw / stride) * stride, math.ceil(nh / stride) * stride
-    return r, (nw, nh), (pw, ph)
 
 
 def parse_data(spec):
@@ -84,33 +77,6 @@ def person_class(folder):
 
 
 PICTURES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
-
-
-def pool_radar(depth, nw, nh):
-    """The radar channel at the letterboxed size as the engine makes it (src/pre/letterbox.rs): each
-    non-empty pixel (x, y) moves to (floor((x + 0.5) nw / w), floor((y + 0.5) nh / h)) and the
-    nearest depth (the smallest non-zero value) wins, so a radar point stays one pixel of its own
-    depth at every input size."""
-    h, w = depth.shape
-    ys, xs = np.nonzero(depth)
-    out = np.full((nh, nw), 256, np.int32)
-    np.minimum.at(out, (((2 * ys + 1) * nh) // (2 * h), ((2 * xs + 1) * nw) // (2 * w)), depth[ys, xs].astype(np.int32))
-    out[out == 256] = 0
-    return out.astype(np.uint8)
-
-
-def letterbox(im, size, radar):
-    """The engine's letterbox of an (H, W, 3) frame: cv2 INTER_LINEAR resize, the radar channel
-    (R) pooled by `pool_radar` when `radar`, padding 114; with the content rectangle."""
-    h, w = im.shape[:2]
-    _, (nw, nh), (pw, ph) = letterbox_size(w, h, size)
-    small = cv2.resize(im, (nw, nh), interpolation=cv2.INTER_LINEAR) if (nw, nh) != (w, h) else im.copy()
-    if radar:
-        small[:, :, 0] = pool_radar(im[:, :, 0], nw, nh)
-    out = np.full((ph, pw, 3), 114, np.uint8)
-    top, left = round((ph - nh) / 2 - 0.1), round((pw - nw) / 2 - 0.1)
-    out[top:top + nh, left:left + nw] = small
-    return out, (top, left, nh, nw)
 
 
 def load_dataset(folder, size, cache_dir=None):
