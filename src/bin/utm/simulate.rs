@@ -27,8 +27,10 @@ pub struct SimulateArgs {
     seed: u64,
     /// Add the paper's thermal failures to scenes, each with a probability per frame:
     /// `glass:P` (a glass or plastic sheet in front of someone, opaque to the camera, transparent
-    /// to the radar), `insulated:P` (people under blankets or in thick clothing); e.g.
-    /// `glass:0.3,insulated:0.2`. Without it the frames are those the seed always gave.
+    /// to the radar), `insulated:P` (people under blankets or in thick clothing), `reflection:P`
+    /// (a glossy floor mirroring people's heat), `agc:P` (a real camera's gain curve: plateau
+    /// equalisation, clipped linear, or a false-colour palette read back); e.g.
+    /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
     #[arg(long, default_value = "")]
     conditions: String,
     /// Worker threads (default: all cores); the output does not depend on it.
