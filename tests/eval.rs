@@ -192,3 +192,53 @@ fn eval_splits_the_table_by_the_conditions_in_meta() {
     assert!(!bad.status.success() && err.contains(first.file_name().unwrap().to_str().unwrap()), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--thermal-only`: false-colour pictures in YOLO layout score as the grey pseudo-RGB frames the
+/// palette turns them into, and data.yaml's `person` class is the one scored.
+#[test]
+fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
+    let base = std::env::temp_dir().join(format!("utm-eval-thermal-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let sim = base.join("sim");
+    utm::sim::dataset::write_dataset(&sim, 4, 56, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let (real, grey) = (base.join("real"), base.join("grey"));
+    for d in [&real, &grey] {
+        std::fs::create_dir_all(d.join("images")).unwrap();
+        std::fs::create_dir_all(d.join("labels")).unwrap();
+    }
+    std::fs::write(real.join("data.yaml"), "nc: 2\nnames: ['dog', 'person']\n").unwrap();
+    for (image, label) in files::dataset_images(&sim).unwrap() {
+        let name = image.file_name().unwrap();
+        let thermal = image::open(sim.join("thermal8").join(name)).unwrap().to_luma8();
+        let colour = utm::Palette::Spectra.to_colour(&thermal);
+        colour.save(real.join("images").join(name)).unwrap();
+        let utm::Frame::Picture(p) = utm::Frame::from_thermal(&utm::Palette::Spectra.to_grey(&colour)) else { unreachable!() };
+        p.save(grey.join("images").join(name)).unwrap();
+        // Each person as class 1, plus a "dog" (class 0) that must not count.
+        let rows = std::fs::read_to_string(&label).unwrap();
+        let people: String = rows.lines().map(|l| format!("1 {}\n", l.split_once(' ').unwrap().1)).collect();
+        std::fs::write(real.join("labels").join(label.file_name().unwrap()), format!("0 0.1 0.1 0.05 0.05\n{people}")).unwrap();
+        std::fs::write(grey.join("labels").join(label.file_name().unwrap()), rows).unwrap();
+    }
+    let weights = concat!(env!("CARGO_MANIFEST_DIR"), "/weights/tod.safetensors");
+    let eval = |dir: &std::path::Path, extra: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
+            .args(["eval", "--device", "cpu", "--json", "--weights", weights, "--data", dir.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (ok, real_json, err) = eval(&real, &["--thermal-only"]);
+    assert!(ok, "{err}");
+    let (ok, grey_json, err) = eval(&grey, &[]);
+    assert!(ok, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&real_json).unwrap();
+    let g: serde_json::Value = serde_json::from_str(&grey_json).unwrap();
+    assert_eq!(r["report"], g["report"], "the same frames, the same people, the same scores");
+    assert!(r["evaluated"].as_str().unwrap().contains("thermal only, palette auto"), "{r}");
+    std::fs::write(real.join("data.yaml"), "names: [dog, cat]\n").unwrap();
+    let (ok, _, err) = eval(&real, &["--thermal-only"]);
+    assert!(!ok && err.contains("data.yaml") && err.contains("person"), "{err}");
+    let _ = std::fs::remove_dir_all(&base);
+}

@@ -149,3 +149,17 @@ pub fn paired_files(labels: &Path, predictions: &Path) -> Result<Vec<(String, Pa
     }
     Ok(names.into_iter().map(|n| (n.clone(), labels.join(format!("{n}.txt")), predictions.join(format!("{n}.txt")))).collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::yaml_names;
+
+    #[test]
+    fn data_yaml_names_in_each_layout() {
+        let want = Some(vec!["dog".to_string(), "person".to_string()]);
+        assert_eq!(yaml_names("nc: 2\nnames: ['dog', 'person']\n"), want);
+        assert_eq!(yaml_names("names:\n  - dog\n  - \"person\"\ntrain: x\n"), want);
+        assert_eq!(yaml_names("names:\n  0: dog\n  1: person\n"), want);
+        assert_eq!(yaml_names("train: ../images\n"), None);
+    }
+}
