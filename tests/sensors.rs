@@ -156,6 +156,12 @@ fn thermal_only_frames_have_an_empty_radar_channel_and_read_false_colour_through
     assert!(g.windows(2).all(|w| w[1] > w[0]), "{g:?}");
     let luma = thermal_to_gray(&img, None, utm::Palette::WhiteHot).into_raw();
     assert!(luma[3] < luma[2], "luma is not monotonic in this palette: {luma:?}");
+    // A sensor frame with its radar emptied is the thermal-only frame.
+    let small = CALIB.replace("[640, 512]", "[40, 30]").replace("320], [0, 400, 256]", "20], [0, 400, 15]");
+    let calib = Calibration::from_json(&small, "c.json").unwrap();
+    let with_radar = Frame::from_sensors(&grey, &[[4.0, 0.0, 0.0], [3.0, 0.01, 0.0]], &calib).unwrap();
+    assert_ne!(with_radar.picture(), p, "the points land in the frame");
+    assert_eq!(with_radar.without_radar().picture(), p);
     let black_hot = thermal_to_gray(&image::DynamicImage::ImageLuma8(grey.clone()), None, utm::Palette::BlackHot);
     assert_eq!(black_hot.get_pixel(0, 0).0[0], 255);
 }

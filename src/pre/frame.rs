@@ -128,6 +128,22 @@ impl Frame {
         }
     }
 
+    /// This frame with its radar channel (0) emptied: what UTM sees when the radar returns nothing.
+    pub fn without_radar(self) -> Self {
+        match self {
+            Frame::Picture(mut img) => {
+                img.pixels_mut().for_each(|p| p.0[0] = 0);
+                Frame::Picture(img)
+            }
+            Frame::Tensor(t) => {
+                let plane = t.shape()[2] * t.shape()[3];
+                let (shape, mut data) = (t.shape().to_vec(), t.data().to_vec());
+                data[..plane].iter_mut().for_each(|v| *v = 0.0);
+                Frame::Tensor(Tensor::new(shape, data).expect("same shape"))
+            }
+        }
+    }
+
     /// The frame as a picture (a tensor frame is rendered back to 8 bits).
     pub fn picture(&self) -> RgbImage {
         match self {

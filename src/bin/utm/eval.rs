@@ -67,6 +67,9 @@ pub struct EvalArgs {
     /// with an empty radar channel, instead of pseudo-RGB.
     #[arg(long, requires = "data")]
     thermal_only: bool,
+    /// --data: empty every frame's radar channel (how UTM does when the radar returns nothing).
+    #[arg(long, requires = "data")]
+    no_radar: bool,
     /// --thermal-only: the pictures' palette (auto, white-hot, black-hot, spectra or iron).
     #[arg(long, default_value = "auto", requires = "thermal_only")]
     palette: String,
@@ -116,6 +119,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
     for (image, label) in &list {
         conditions.push(files::read_conditions(dir, image)?);
         let frame = if a.thermal_only { Frame::from_thermal_path(image, palette)? } else { Frame::from_path(image)? };
+        let frame = if a.no_radar { frame.without_radar() } else { frame };
         let out = det.detect(&frame, &params)?;
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
         let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
@@ -138,7 +142,11 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
         Some(p) => p.display().to_string(),
         None => weights::DEFAULT_NAME.to_string(),
     };
-    let read = if a.thermal_only { format!(", thermal only, palette {palette}") } else { String::new() };
+    let read = match (a.thermal_only, a.no_radar) {
+        (true, _) => format!(", thermal only, palette {palette}"),
+        (false, true) => ", radar channel emptied".to_string(),
+        _ => String::new(),
+    };
     let mode = match mc {
         Some(m) => format!("MC dropout T={} seed {}", m.samples, m.seed),
         None => "dropout off".to_string(),
