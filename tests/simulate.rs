@@ -197,7 +197,7 @@ fn added_conditions_change_what_they_say_and_nothing_else() {
         for l in g.labels.iter().filter(|l| l.behind_glass >= 0.9) {
             behind += 1;
             assert!(l.visible < 0.1 && l.radar_points > 0, "frame {i}: hidden from the camera, seen by the radar: {l:?}");
-            assert!(g.scene.objects.iter().any(|o| o.glass));
+            assert!(g.scene.objects.iter().any(|o| o.sheet == Some(utm::sim::scene::Sheet::Glass)));
         }
     }
     assert!(people >= 8 && warmer * 10 >= people * 8, "insulated people stand out less: {warmer} of {people}");
@@ -241,4 +241,30 @@ fn reflections_warm_the_floor_below_people_and_agc_curves_are_recorded() {
     }
     assert!(below >= 3 && warmer * 10 >= below * 7, "the floor under people is warmer: {warmer} of {below}");
     assert!(curves.len() >= 2, "several curves drawn: {curves:?}");
+}
+
+/// `--conditions curtain`: a curtain hides part of someone from the camera, not from the radar;
+/// the person keeps their box and label.
+#[test]
+fn curtains_hide_part_of_someone_from_the_camera_only() {
+    let rig = dataset::rig(79);
+    let plain = utm::sim::Mix::default();
+    let curtain = utm::sim::Mix { curtain: 1.0, ..plain };
+    let mut hidden = 0;
+    for i in 0..16 {
+        let a = simulate_frame(79, i, &rig, &plain);
+        let b = simulate_frame(79, i, &rig, &curtain);
+        for l in b.labels.iter().filter(|l| l.behind_curtain >= 0.2) {
+            hidden += 1;
+            assert!(l.radar_points > 0, "frame {i}: the radar sees through: {l:?}");
+            assert!(b.scene.objects.iter().any(|o| o.sheet == Some(utm::sim::scene::Sheet::Curtain)));
+            assert!(utm::sim::conditions::conditions(&b).contains(&"curtain"));
+        }
+        if b.labels.len() == a.labels.len() {
+            for (la, lb) in a.labels.iter().zip(&b.labels) {
+                assert!(lb.visible <= la.visible + 1e-9, "frame {i}: a curtain reveals nobody");
+            }
+        }
+    }
+    assert!(hidden >= 4, "some people are partly behind curtains: {hidden}");
 }

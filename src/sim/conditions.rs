@@ -8,7 +8,7 @@ use image::GrayImage;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 11] = [
+pub const CONDITIONS: [(&str, &str); 12] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -18,6 +18,7 @@ pub const CONDITIONS: [(&str, &str); 11] = [
     ("sparse_radar", "a person with fewer than 5 radar returns"),
     ("glass", "a person at least half hidden from the camera by a glass or plastic sheet (utm simulate --conditions glass)"),
     ("insulated", "a person under a blanket or in thick clothing (utm simulate --conditions insulated)"),
+    ("curtain", "a person at least 20% hidden from the camera by a curtain the radar sees through (utm simulate --conditions curtain)"),
     ("reflection", "a glossy floor mirrors the heat of the people in the room (utm simulate --conditions reflection)"),
     ("camera_agc", "the 8-bit frame comes from a real camera's gain curve, not linear min-max (utm simulate --conditions agc)"),
 ];
@@ -46,6 +47,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         people.iter().any(|l| l.radar_points < SPARSE_RADAR),
         people.iter().any(|l| l.behind_glass >= 0.5),
         people.iter().any(|l| l.insulated),
+        people.iter().any(|l| l.behind_curtain >= 0.2),
         !people.is_empty() && s.floor_reflectance > 0.0,
         frame.agc != super::agc::CURVES[0],
     ];

@@ -71,7 +71,7 @@ fn scene_json(frame: &SimFrame) -> String {
         .map(|l| {
             serde_json::json!({
                 "pose": l.pose.name(), "box": l.bbox, "distance": l.distance,
-                "visible": l.visible, "behind_glass": l.behind_glass, "insulated": l.insulated,
+                "visible": l.visible, "behind_glass": l.behind_glass, "behind_curtain": l.behind_curtain, "insulated": l.insulated,
                 "radar_points": l.radar_points,
             })
         })

@@ -1,7 +1,8 @@
 //! Which of the paper's thermal failures `utm simulate --conditions` adds to scenes, and how
 //! often: `glass` (a glass partition or plastic sheet in front of someone: opaque in LWIR,
 //! transparent to the radar), `insulated` (people under blankets or in thick clothing, their
-//! surfaces near room temperature), `reflection` (a glossy floor mirroring people's heat) and
+//! surfaces near room temperature), `curtain` (a curtain over part of someone, which the radar
+//! sees through), `reflection` (a glossy floor mirroring people's heat) and
 //! `agc` (a real camera's gain curve instead of linear min-max: `super::agc`). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
 //! from its own random stream).
@@ -15,12 +16,13 @@ use crate::error::{Result, UtmError};
 pub struct Mix {
     pub glass: f64,
     pub insulated: f64,
+    pub curtain: f64,
     pub reflection: f64,
     pub agc: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 4] = ["glass", "insulated", "reflection", "agc"];
+pub const NAMES: [&str; 5] = ["glass", "insulated", "curtain", "reflection", "agc"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -36,6 +38,7 @@ impl Mix {
             match name.trim() {
                 "glass" => mix.glass = p,
                 "insulated" => mix.insulated = p,
+                "curtain" => mix.curtain = p,
                 "reflection" => mix.reflection = p,
                 "agc" => mix.agc = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
@@ -62,6 +65,10 @@ impl Mix {
             let i = rng.int(0, scene.people.len() - 1);
             scene.add_glass(i, rng);
         }
+        if self.curtain > 0.0 && rng.chance(self.curtain) {
+            let i = rng.int(0, scene.people.len() - 1);
+            scene.add_curtain(i, rng);
+        }
         if self.reflection > 0.0 && rng.chance(self.reflection) {
             scene.floor_reflectance = rng.range(0.15, 0.4);
         }
@@ -83,7 +90,7 @@ mod tests {
         assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0, ..Mix::default() });
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, reflection, agc"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

@@ -28,7 +28,7 @@ pub use mix::Mix;
 use radar::Rig;
 use rand::Rng;
 use render::Hit;
-use scene::Scene;
+use scene::{Scene, Sheet};
 
 /// Share of frames without anyone in them.
 pub const EMPTY_SHARE: f64 = 0.08;
@@ -50,6 +50,8 @@ pub struct Label {
     pub visible: f64,
     /// Share of the body's pixels hidden by a glass sheet (seen by the radar, not the camera).
     pub behind_glass: f64,
+    /// Share of the body's pixels hidden by a curtain (seen by the radar, not the camera).
+    pub behind_curtain: f64,
     /// Under a blanket or in thick clothing.
     pub insulated: bool,
     /// Radar points returned by this body (in the radar's field of view, ghosts excluded).
@@ -73,8 +75,8 @@ fn people_count(rng: &mut Rng) -> usize {
 }
 
 /// The pixels of person `i`'s box where the camera sees a glass sheet with the body behind it.
-fn behind_glass(scene: &Scene, frame: &render::Render, i: usize, b: &[f64; 4]) -> usize {
-    let glass = |h: &Hit| matches!(h, Hit::Object(k) if scene.objects[*k].glass);
+fn behind_sheet(scene: &Scene, frame: &render::Render, i: usize, b: &[f64; 4], sheet: Sheet) -> usize {
+    let glass = |h: &Hit| matches!(h, Hit::Object(k) if scene.objects[*k].sheet == Some(sheet));
     let o = scene.camera.centre;
     let w = WIDTH as usize;
     let mut n = 0;
@@ -88,9 +90,9 @@ fn behind_glass(scene: &Scene, frame: &render::Render, i: usize, b: &[f64; 4]) -
     n
 }
 
-/// A kept person's box and the shares of their pixels the camera sees and that a glass sheet
-/// hides.
-type Kept = ([f64; 4], f64, f64);
+/// A kept person's box and the shares of their pixels the camera sees, that a glass sheet hides
+/// and that a curtain hides.
+type Kept = ([f64; 4], f64, f64, f64);
 
 /// Drop the people who are too small or too hidden to label (a body behind glass counts as seen:
 /// the radar sees it); returns the render of what is left and the people kept.
@@ -104,22 +106,23 @@ fn settle(scene: &mut Scene) -> (render::Render, Vec<Kept>) {
         }
         let plain: Vec<Option<[f64; 4]>> = boxes.iter().map(|b| b.map(|(b, _)| b)).collect();
         let frame = render::render(scene, &plain);
-        let has_glass = scene.objects.iter().any(|o| o.glass);
-        let shares: Vec<(f64, f64)> = boxes
+        let has = |s: Sheet| scene.objects.iter().any(|o| o.sheet == Some(s));
+        let (glass, curtain) = (has(Sheet::Glass), has(Sheet::Curtain));
+        let shares: Vec<(f64, f64, f64)> = boxes
             .iter()
             .enumerate()
             .map(|(i, b)| {
                 let (b, n) = b.expect("kept");
                 let seen = frame.hits.iter().filter(|h| **h == Hit::Person(i)).count();
-                let hidden = if has_glass { behind_glass(scene, &frame, i, &b) } else { 0 };
-                (seen as f64 / n as f64, hidden as f64 / n as f64)
+                let hidden = |on: bool, s: Sheet| if on { behind_sheet(scene, &frame, i, &b, s) as f64 / n as f64 } else { 0.0 };
+                (seen as f64 / n as f64, hidden(glass, Sheet::Glass), hidden(curtain, Sheet::Curtain))
             })
             .collect();
-        if let Some(i) = shares.iter().position(|(v, g)| v + g < MIN_VISIBLE) {
+        if let Some(i) = shares.iter().position(|(v, g, c)| v + g + c < MIN_VISIBLE) {
             scene.people.remove(i);
             continue;
         }
-        let kept = boxes.into_iter().zip(shares).map(|(b, (v, g))| (b.expect("kept").0, v, g)).collect();
+        let kept = boxes.into_iter().zip(shares).map(|(b, (v, g, c))| (b.expect("kept").0, v, g, c)).collect();
         return (frame, kept);
     }
 }
@@ -155,13 +158,14 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
         .iter()
         .zip(&boxes)
         .zip(&cloud.body_points)
-        .map(|((p, (bbox, visible, glass)), pts)| Label {
+        .map(|((p, (bbox, visible, glass, curtain)), pts)| Label {
             class: 0,
             bbox: *bbox,
             pose: p.pose,
             distance: p.x.hypot(p.z),
             visible: *visible,
             behind_glass: *glass,
+            behind_curtain: *curtain,
             insulated: p.insulated,
             radar_points: *pts,
         })

@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Matrix3x4, Rotation3};
 use super::body::Pose;
 use super::geom::{intrinsics, HEIGHT, V3, WIDTH};
 use super::rand::Rng;
-use super::scene::Scene;
+use super::scene::{Scene, Sheet};
 use crate::pre::calib::Calibration;
 
 /// Largest range the radar reports, metres; also the calibration's `max_range`.
@@ -98,7 +98,12 @@ fn clutter_point(scene: &Scene, rng: &mut Rng) -> V3 {
     let mut weights = vec![side, side, if scene.depth < MAX_RANGE { back } else { 0.0 }, 0.3 * side];
     for o in &scene.objects {
         let e = o.shape.hi - o.shape.lo;
-        weights.push((e.x * e.y + e.z * e.y + e.x * e.z) * if o.metal { 8.0 } else if o.glass { 0.5 } else { 3.0 });
+        weights.push((e.x * e.y + e.z * e.y + e.x * e.z) * match (o.metal, o.sheet) {
+            (true, _) => 8.0,
+            (false, Some(Sheet::Glass)) => 0.5,
+            (false, Some(Sheet::Curtain)) => 0.2,
+            (false, None) => 3.0,
+        });
     }
     let y = rng.range(0.0, scene.ceiling.min(3.0));
     match rng.weighted(&weights) {

@@ -37,9 +37,18 @@ pub struct Object {
     pub front_temp: Option<f64>,
     /// Strong radar reflector (metal): more clutter points.
     pub metal: bool,
-    /// A glass or plastic sheet: opaque in LWIR (the camera sees the sheet, not what is behind
-    /// it), nearly transparent to the radar (fewer clutter returns, bodies behind still seen).
-    pub glass: bool,
+    /// A sheet opaque in LWIR (the camera sees the sheet, not what is behind it) and nearly
+    /// transparent to the radar (fewer clutter returns, bodies behind still seen).
+    pub sheet: Option<Sheet>,
+}
+
+/// What a radar-transparent sheet is made of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sheet {
+    /// A glass partition or plastic sheet.
+    Glass,
+    /// A curtain: thin fabric at room temperature, hung over part of the view.
+    Curtain,
 }
 
 /// A rectangle on a wall plane (a radiator, a window, a door), in that wall's (along, Y) coordinates.
@@ -162,7 +171,29 @@ impl Scene {
         }
         let temp = self.ambient + rng.range(-0.5, 1.5);
         let shape = Cuboid { lo: V3::new(x - half, 0.0, z), hi: V3::new(x + half, 2.2_f64.min(self.ceiling), z + 0.02) };
-        self.objects.push(Object { shape, temp, front_temp: None, metal: false, glass: true });
+        self.objects.push(Object { shape, temp, front_temp: None, metal: false, sheet: Some(Sheet::Glass) });
+        true
+    }
+
+    /// Hang a curtain between the camera and person `i`, over one side of them (30 to 80% of
+    /// their width, from the floor or knee height up), 0.3 to 1 m in front; false (nothing added)
+    /// when it would cut through someone.
+    pub fn add_curtain(&mut self, i: usize, rng: &mut Rng) -> bool {
+        let p = &self.people[i];
+        let (px, pz) = (p.x, p.z);
+        let z = pz - rng.range(0.3, 1.0);
+        // Over 30 to 80% of a body about 0.5 m wide, from its left or its right.
+        let reach = 0.5 * rng.range(0.3, 0.8);
+        let width = rng.range(0.8, 1.6);
+        let (x0, x1) = if rng.chance(0.5) { (px - 0.25 - width, px - 0.25 + reach) } else { (px + 0.25 - reach, px + 0.25 + width) };
+        let cuts = |q: &Person| (q.z - z).abs() < 0.45 && q.x > x0 - 0.45 && q.x < x1 + 0.45;
+        if z < 0.9 || self.people.iter().any(cuts) {
+            return false;
+        }
+        let bottom = if rng.chance(0.5) { 0.0 } else { rng.range(0.3, 0.6) };
+        let temp = self.ambient + rng.range(-0.3, 0.8);
+        let shape = Cuboid { lo: V3::new(x0, bottom, z), hi: V3::new(x1, 2.2_f64.min(self.ceiling), z + 0.01) };
+        self.objects.push(Object { shape, temp, front_temp: None, metal: false, sheet: Some(Sheet::Curtain) });
         true
     }
 
@@ -176,7 +207,7 @@ impl Scene {
     }
 
     fn add_box(&mut self, lo: V3, hi: V3, temp: f64, front_temp: Option<f64>, metal: bool) {
-        self.objects.push(Object { shape: Cuboid { lo, hi }, temp, front_temp, metal, glass: false });
+        self.objects.push(Object { shape: Cuboid { lo, hi }, temp, front_temp, metal, sheet: None });
     }
 
     /// Furniture along the walls, leaving the middle of the room free for people.

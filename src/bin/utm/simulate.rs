@@ -27,7 +27,8 @@ pub struct SimulateArgs {
     seed: u64,
     /// Add the paper's thermal failures to scenes, each with a probability per frame:
     /// `glass:P` (a glass or plastic sheet in front of someone, opaque to the camera, transparent
-    /// to the radar), `insulated:P` (people under blankets or in thick clothing), `reflection:P`
+    /// to the radar), `insulated:P` (people under blankets or in thick clothing), `curtain:P` (a
+    /// curtain over part of someone, which the radar sees through), `reflection:P`
     /// (a glossy floor mirroring people's heat), `agc:P` (a real camera's gain curve: plateau
     /// equalisation, clipped linear, or a false-colour palette read back); e.g.
     /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
