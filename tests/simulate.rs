@@ -268,3 +268,33 @@ fn curtains_hide_part_of_someone_from_the_camera_only() {
     }
     assert!(hidden >= 4, "some people are partly behind curtains: {hidden}");
 }
+
+/// `--conditions still`: the radar returns far fewer points from people keeping still;
+/// `--conditions multipath`: narrow rooms gain radar points between the people and the side walls.
+#[test]
+fn still_people_return_few_points_and_multipath_smears_them_into_walls() {
+    let rig = dataset::rig(80);
+    let plain = utm::sim::Mix::default();
+    let still = utm::sim::Mix { still: 1.0, ..plain };
+    let multipath = utm::sim::Mix { multipath: 1.0, ..plain };
+    let (mut before, mut after, mut smeared) = (0, 0, 0);
+    for i in 0..24 {
+        let a = simulate_frame(80, i, &rig, &plain);
+        let b = simulate_frame(80, i, &rig, &still);
+        for ((la, lb), p) in a.labels.iter().zip(&b.labels).zip(&b.scene.people) {
+            if p.still {
+                before += la.radar_points;
+                after += lb.radar_points;
+            }
+        }
+        let m = simulate_frame(80, i, &rig, &multipath);
+        if m.scene.multipath > 0.0 {
+            assert!(m.scene.right - m.scene.left < 4.0, "frame {i}: only narrow rooms");
+            assert!(utm::sim::conditions::conditions(&m).contains(&"multipath"));
+            assert_eq!(m.points[..a.points.len()], a.points[..], "frame {i}: the same points first");
+            smeared += usize::from(m.points.len() > a.points.len() + 5);
+        }
+    }
+    assert!(before > 100 && after * 5 < before, "still people return few points: {after} of {before}");
+    assert!(smeared >= 2, "narrow rooms gain smeared points: {smeared}");
+}

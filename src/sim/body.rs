@@ -56,6 +56,9 @@ pub struct Person {
     pub parts: Vec<Part>,
     /// Under a blanket or in thick clothing ([`Person::insulate`]).
     pub insulated: bool,
+    /// Keeping still: a radar that removes static clutter returns little of them
+    /// (`--conditions still`).
+    pub still: bool,
 }
 
 /// Temperatures of one person's surfaces.
@@ -174,7 +177,7 @@ impl Person {
             parts.push(part(s.hips[i], s.knees[i], 0.075 * girth, c.legs, PartKind::Leg));
             parts.push(part(s.knees[i], s.feet[i], 0.055 * girth, c.legs - 0.5, PartKind::Leg));
         }
-        Person { pose, x, z, facing, height, parts, insulated: false }
+        Person { pose, x, z, facing, height, parts, insulated: false, still: false }
     }
 
     /// Thick clothing or a blanket: the covered surfaces settle within a degree or two of the

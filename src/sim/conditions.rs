@@ -8,7 +8,7 @@ use image::GrayImage;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 12] = [
+pub const CONDITIONS: [(&str, &str); 14] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -20,6 +20,8 @@ pub const CONDITIONS: [(&str, &str); 12] = [
     ("insulated", "a person under a blanket or in thick clothing (utm simulate --conditions insulated)"),
     ("curtain", "a person at least 20% hidden from the camera by a curtain the radar sees through (utm simulate --conditions curtain)"),
     ("reflection", "a glossy floor mirrors the heat of the people in the room (utm simulate --conditions reflection)"),
+    ("still", "someone keeping still, whom a radar with static clutter removal barely sees (utm simulate --conditions still)"),
+    ("multipath", "a narrow room smearing the people's radar returns into its side walls (utm simulate --conditions multipath)"),
     ("camera_agc", "the 8-bit frame comes from a real camera's gain curve, not linear min-max (utm simulate --conditions agc)"),
 ];
 
@@ -49,6 +51,8 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         people.iter().any(|l| l.insulated),
         people.iter().any(|l| l.behind_curtain >= 0.2),
         !people.is_empty() && s.floor_reflectance > 0.0,
+        s.people.iter().any(|p| p.still),
+        !people.is_empty() && s.multipath > 0.0,
         frame.agc != super::agc::CURVES[0],
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()

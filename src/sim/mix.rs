@@ -2,12 +2,15 @@
 //! often: `glass` (a glass partition or plastic sheet in front of someone: opaque in LWIR,
 //! transparent to the radar), `insulated` (people under blankets or in thick clothing, their
 //! surfaces near room temperature), `curtain` (a curtain over part of someone, which the radar
-//! sees through), `reflection` (a glossy floor mirroring people's heat) and
-//! `agc` (a real camera's gain curve instead of linear min-max: `super::agc`). Each is a
+//! sees through), `reflection` (a glossy floor mirroring people's heat), `agc`
+//! (a real camera's gain curve instead of linear min-max: `super::agc`), and for the radar `still`
+//! (people keeping still, whom a radar with static clutter removal barely sees) and `multipath`
+//! (in rooms under 4 m wide, bodies smeared into the side walls). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
 //! from its own random stream).
 
 use super::rand::Rng;
+use super::body::Pose;
 use super::scene::Scene;
 use crate::error::{Result, UtmError};
 
@@ -19,10 +22,12 @@ pub struct Mix {
     pub curtain: f64,
     pub reflection: f64,
     pub agc: f64,
+    pub still: f64,
+    pub multipath: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 5] = ["glass", "insulated", "curtain", "reflection", "agc"];
+pub const NAMES: [&str; 7] = ["glass", "insulated", "curtain", "reflection", "agc", "still", "multipath"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -41,6 +46,8 @@ impl Mix {
                 "curtain" => mix.curtain = p,
                 "reflection" => mix.reflection = p,
                 "agc" => mix.agc = p,
+                "still" => mix.still = p,
+                "multipath" => mix.multipath = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
             }
         }
@@ -72,6 +79,15 @@ impl Mix {
         if self.reflection > 0.0 && rng.chance(self.reflection) {
             scene.floor_reflectance = rng.range(0.15, 0.4);
         }
+        if self.still > 0.0 && rng.chance(self.still) {
+            for p in scene.people.iter_mut().filter(|p| p.pose != Pose::Walking) {
+                p.still = true;
+            }
+        }
+        // Multipath smears people into the walls of narrow rooms (under 4 m wide).
+        if self.multipath > 0.0 && scene.right - scene.left < 4.0 && rng.chance(self.multipath) {
+            scene.multipath = rng.range(0.15, 0.4);
+        }
     }
 
     /// The AGC curve of this frame (an index into [`super::agc::CURVES`]; 0, linear, unless the
@@ -90,7 +106,7 @@ mod tests {
         assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0, ..Mix::default() });
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, still, multipath"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

@@ -1,7 +1,9 @@
 //! The radar: a single-chip 60-69 GHz sensor beside the camera. Its point cloud holds returns from
 //! the people's bodies (more for moving people, fewer with distance), static clutter on walls and
 //! furniture, multipath ghosts of the bodies mirrored through walls and the floor, and a little
-//! uniform noise; every point carries range and (coarser in elevation) angle noise.
+//! uniform noise; every point carries range and (coarser in elevation) angle noise. With the
+//! `still` and `multipath` conditions, people keeping still return few points (static clutter
+//! removal) and bodies smear into the side walls of narrow rooms.
 //!
 //! Radar frame: x right, y forward (boresight), z up, metres.
 
@@ -131,11 +133,27 @@ fn mirror(scene: &Scene, p: &V3, which: usize) -> V3 {
     }
 }
 
+/// Corridor multipath: a share of the body's returns arrive by a side wall, so the radar places
+/// them on the way to the wall, on it, or behind it (the person smeared into the wall).
+fn smear(scene: &Scene, rig: &Rig, body: &[V3], rng: &mut Rng, points: &mut Vec<[f32; 3]>) {
+    for p in body {
+        if !rng.chance(scene.multipath) {
+            continue;
+        }
+        let wall = if p.x - scene.left < scene.right - p.x { scene.left } else { scene.right };
+        let x = p.x + (wall - p.x) * rng.range(0.3, 1.6);
+        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), rng) {
+            points.push(q);
+        }
+    }
+}
+
 /// The radar point cloud of a scene.
 pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
     let radar = rig.origin(scene);
     let mut points = Vec::new();
     let mut body_points = Vec::new();
+    let mut bodies = Vec::new();
     let sensitivity = rng.range(60.0, 220.0);
     for (i, person) in scene.people.iter().enumerate() {
         let dist = (V3::new(person.x, 1.0, person.z) - radar).norm();
@@ -144,7 +162,7 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
             Pose::Standing => 1.0,
             Pose::Sitting => 0.7,
             Pose::Lying => 0.5,
-        };
+        } * if person.still { rng.range(0.02, 0.12) } else { 1.0 };
         let n = rng.poisson(sensitivity * motion * (4.0 / dist).clamp(0.4, 2.5));
         let mut kept = 0;
         let mut body = Vec::new();
@@ -166,6 +184,7 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
                 }
             }
         }
+        bodies.push(body);
     }
     for _ in 0..rng.int(80, 1200) {
         let p = clutter_point(scene, rng);
@@ -178,6 +197,12 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
         let p = V3::new(r * rng.range(-0.8, 0.8), r, r * rng.range(-0.4, 0.4));
         if let Some(q) = observe(&p, rng) {
             points.push(q);
+        }
+    }
+    // Last, so a frame's other points are those it has without multipath.
+    if scene.multipath > 0.0 {
+        for body in &bodies {
+            smear(scene, rig, body, rng, &mut points);
         }
     }
     Cloud { points, body_points }

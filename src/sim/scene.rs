@@ -110,6 +110,9 @@ pub struct Scene {
     pub people: Vec<Person>,
     /// How much of the heat above it a glossy floor mirrors (0: matte; `--conditions reflection`).
     pub floor_reflectance: f64,
+    /// Share of body returns smeared along the path to the side walls and through them (0: none;
+    /// `--conditions multipath`, in narrow rooms).
+    pub multipath: f64,
 }
 
 impl Scene {
@@ -147,6 +150,7 @@ impl Scene {
             lamps: Vec::new(),
             people: Vec::new(),
             floor_reflectance: 0.0,
+            multipath: 0.0,
         };
         scene.furnish(rng);
         scene.heat_sources(rng);
