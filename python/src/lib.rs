@@ -122,6 +122,24 @@ fn picture(image: &Bound<'_, PyAny>) -> PyResult<Frame> {
     Err(PyTypeError::new_err(format!("image must be a path or an (H, W, 3) uint8 array, not {}", describe(image))))
 }
 
+/// A thermal frame alone as 8-bit grey: a path, an (H, W) uint8 or uint16 array, or an (H, W, 3)
+/// uint8 array in a false-colour palette (read back through `palette`).
+fn thermal_grey(x: &Bound<'_, PyAny>, palette: utm::Palette) -> PyResult<GrayImage> {
+    use image::DynamicImage;
+    use utm::pre::thermal::thermal_to_gray;
+    if x.extract::<PyReadonlyArray3<'_, u8>>().is_ok() {
+        let Frame::Picture(rgb) = picture(x)? else { unreachable!("an array is a picture") };
+        return Ok(palette.to_grey(&rgb));
+    }
+    if let Ok(path) = x.extract::<PathBuf>() {
+        return utm::pre::thermal::read_thermal(&path, None, palette).map_err(utm_err);
+    }
+    Ok(match thermal(x)? {
+        Thermal::Grey(g) => thermal_to_gray(&DynamicImage::ImageLuma8(g), None, palette),
+        Thermal::Counts(c) => thermal_to_gray(&DynamicImage::ImageLuma16(c), None, palette),
+    })
+}
+
 /// An array's values in logical (C) order: one copy when contiguous, element by element otherwise.
 fn values<T: numpy::Element + Copy, D: numpy::ndarray::Dimension>(arr: &numpy::PyReadonlyArray<'_, T, D>) -> Vec<T> {
     arr.as_slice().map_or_else(|_| arr.as_array().iter().copied().collect(), <[T]>::to_vec)
@@ -303,6 +321,17 @@ impl Detector {
             Thermal::Counts(c) => Frame::from_sensors16(c, &pts, &cal),
         };
         self.run(py, frame.map_err(utm_err)?, opts)
+    }
+
+    /// Detect on a thermal frame alone, with an empty radar channel (what UTM sees when the radar
+    /// returns nothing): a path, an (H, W) uint8 or uint16 array, or an (H, W, 3) uint8 picture in
+    /// a false-colour palette (`palette`: auto, white-hot, black-hot, spectra or iron).
+    #[pyo3(signature = (thermal, *, palette = "auto", conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
+    fn detect_thermal(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, palette: &str, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
+        let opts = Opts::new(conf, iou, max_det, size, mc, samples, seed, precision)?;
+        let palette: utm::Palette = palette.parse().map_err(utm_err)?;
+        let grey = thermal_grey(thermal, palette)?;
+        self.run(py, Frame::from_thermal(&grey), opts)
     }
 
     /// Whether the checkpoint is a two-branch UTM model (it has uncertainty maps).

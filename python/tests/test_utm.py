@@ -9,6 +9,7 @@ import inspect
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,24 @@ def test_sensor_arrays_match_the_cli(det):
     assert isinstance(det.detect_sensors(frame, None, calib).detections, list)
 
 
+def test_thermal_alone_matches_the_cli_in_grey_and_in_false_colour(det, tmp_path):
+    path = EXAMPLE / "thermal8" / "example.png"
+    grey = np.asarray(Image.open(path))
+    assert_same(det.detect_thermal(grey), cli_detections("--thermal", str(path)))
+    # The frame as a Seek camera would save it, in the Spectra palette: read back through it.
+    sys.path.insert(0, str(ROOT / "weights" / "train"))
+    import palette  # the training recipe's palette tables (numpy only)
+
+    spectra = json.loads(Path(palette.PALETTES).read_text())["palettes"]["spectra"]["colours"]
+    colour = np.round(palette.samples(spectra)).astype(np.uint8)[grey]
+    Image.fromarray(colour).save(tmp_path / "spectra.png")
+    expected = cli_detections("--thermal", str(tmp_path / "spectra.png"))
+    assert_same(det.detect_thermal(colour), expected)
+    assert_same(det.detect_thermal(tmp_path / "spectra.png", palette="spectra"), expected)
+    with pytest.raises(utm.UtmError, match="spectra"):
+        det.detect_thermal(grey, palette="rainbow")
+
+
 def test_mc_dropout_gives_uncertainty_maps(det):
     plain = det.detect(IMAGE)
     assert plain.thermal_variance.shape == (64, 32, 40) and not plain.thermal_variance.any()
@@ -132,7 +151,7 @@ def stub_defaults(method: str) -> dict:
 
 def test_defaults_agree_with_the_stubs_and_the_cli():
     help_text = subprocess.run([cli(), "detect", "--help"], check=True, capture_output=True, text=True).stdout
-    for method in ("detect", "detect_sensors"):
+    for method in ("detect", "detect_sensors", "detect_thermal"):
         runtime = {k: p.default for k, p in inspect.signature(getattr(utm.Detector, method)).parameters.items() if p.kind == p.KEYWORD_ONLY}
         assert runtime == stub_defaults(method), method
         for flag, key in (("--conf", "conf"), ("--iou", "iou"), ("--max-det", "max_det"), ("--seed", "seed"), ("--precision", "precision")):

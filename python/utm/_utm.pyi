@@ -99,6 +99,24 @@ class Detector:
         """Detect on raw sensor data with a UTM checkpoint: an (H, W) uint8 or uint16 thermal
         frame, an (N, 3) array of radar points (x, y, z in metres, the radar's frame; None: an
         empty radar channel) and the calibration (a dict of its JSON fields, or a path to it)."""
+    def detect_thermal(
+        self,
+        thermal: Union[npt.NDArray[np.uint8], npt.NDArray[np.uint16], _Path],
+        *,
+        palette: str = "auto",
+        conf: float = 0.25,
+        iou: float = 0.45,
+        max_det: int = 300,
+        size: Optional[int] = None,
+        mc: bool = False,
+        samples: Optional[int] = None,
+        seed: int = 0,
+        precision: str = "f32",
+    ) -> Detections:
+        """Detect on a thermal frame alone, with an empty radar channel (what UTM sees when the
+        radar returns nothing): a path, an (H, W) uint8 or uint16 array, or an (H, W, 3) uint8
+        picture in a false-colour palette (`palette`: "auto", "white-hot", "black-hot",
+        "spectra" or "iron")."""
     @property
     def is_utm(self) -> bool: ...
     @property
