@@ -298,3 +298,25 @@ fn still_people_return_few_points_and_multipath_smears_them_into_walls() {
     assert!(before > 100 && after * 5 < before, "still people return few points: {after} of {before}");
     assert!(smeared >= 2, "narrow rooms gain smeared points: {smeared}");
 }
+
+/// `--conditions sensor`: the same scene through a worn camera: counts changed (blur, offsets,
+/// dead pixels at the frame's extremes), labels and radar untouched, the condition recorded.
+#[test]
+fn sensor_defects_change_the_counts_only() {
+    let rig = dataset::rig(81);
+    let plain = utm::sim::Mix::default();
+    let worn = utm::sim::Mix { sensor: 1.0, ..plain };
+    for i in 0..4 {
+        let a = simulate_frame(81, i, &rig, &plain);
+        let b = simulate_frame(81, i, &rig, &worn);
+        assert!(b.sensor_defects && !a.sensor_defects);
+        assert_eq!(a.points, b.points);
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        let changed = a.thermal16.as_raw().iter().zip(b.thermal16.as_raw()).filter(|(x, y)| x != y).count();
+        assert!(changed > a.thermal16.as_raw().len() / 2, "frame {i}: {changed} counts changed");
+        let (lo, hi) = (b.thermal16.as_raw().iter().min().unwrap(), b.thermal16.as_raw().iter().max().unwrap());
+        let stuck = b.thermal16.as_raw().iter().filter(|c| *c == lo || *c == hi).count();
+        assert!(stuck >= 50, "frame {i}: dead pixels sit at the extremes ({stuck})");
+        assert!(utm::sim::conditions::conditions(&b).contains(&"sensor_defects"));
+    }
+}

@@ -8,7 +8,7 @@ use image::GrayImage;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 14] = [
+pub const CONDITIONS: [(&str, &str); 15] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -23,6 +23,7 @@ pub const CONDITIONS: [(&str, &str); 14] = [
     ("still", "someone keeping still, whom a radar with static clutter removal barely sees (utm simulate --conditions still)"),
     ("multipath", "a narrow room smearing the people's radar returns into its side walls (utm simulate --conditions multipath)"),
     ("camera_agc", "the 8-bit frame comes from a real camera's gain curve, not linear min-max (utm simulate --conditions agc)"),
+    ("sensor_defects", "fixed-pattern noise drift, dead pixels and motion blur (utm simulate --conditions sensor)"),
 ];
 
 const WARM_WALLS_C: f64 = 27.0;
@@ -54,6 +55,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         s.people.iter().any(|p| p.still),
         !people.is_empty() && s.multipath > 0.0,
         frame.agc != super::agc::CURVES[0],
+        frame.sensor_defects,
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()
 }

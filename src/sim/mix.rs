@@ -3,7 +3,8 @@
 //! transparent to the radar), `insulated` (people under blankets or in thick clothing, their
 //! surfaces near room temperature), `curtain` (a curtain over part of someone, which the radar
 //! sees through), `reflection` (a glossy floor mirroring people's heat), `agc`
-//! (a real camera's gain curve instead of linear min-max: `super::agc`), and for the radar `still`
+//! (a real camera's gain curve instead of linear min-max: `super::agc`), `sensor` (fixed-pattern
+//! noise drift, dead pixels, motion blur: `super::render::sensor_defects`), and for the radar `still`
 //! (people keeping still, whom a radar with static clutter removal barely sees) and `multipath`
 //! (in rooms under 4 m wide, bodies smeared into the side walls). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
@@ -24,10 +25,11 @@ pub struct Mix {
     pub agc: f64,
     pub still: f64,
     pub multipath: f64,
+    pub sensor: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 7] = ["glass", "insulated", "curtain", "reflection", "agc", "still", "multipath"];
+pub const NAMES: [&str; 8] = ["glass", "insulated", "curtain", "reflection", "agc", "sensor", "still", "multipath"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -46,6 +48,7 @@ impl Mix {
                 "curtain" => mix.curtain = p,
                 "reflection" => mix.reflection = p,
                 "agc" => mix.agc = p,
+                "sensor" => mix.sensor = p,
                 "still" => mix.still = p,
                 "multipath" => mix.multipath = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
@@ -106,7 +109,7 @@ mod tests {
         assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0, ..Mix::default() });
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, still, multipath"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, sensor, still, multipath"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

@@ -65,6 +65,8 @@ pub struct SimFrame {
     pub thermal8: GrayImage,
     /// The camera's gain curve that made `thermal8` (one of [`agc::CURVES`]).
     pub agc: &'static str,
+    /// Whether the camera's defects were added ([`render::sensor_defects`]).
+    pub sensor_defects: bool,
     pub points: Vec<[f32; 3]>,
     pub pseudo_rgb: RgbImage,
     pub labels: Vec<Label>,
@@ -140,7 +142,11 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     scene.populate(&mut scene_rng, n);
     mix.apply(&mut scene, &mut mix_rng);
     let (frame, boxes) = settle(&mut scene);
-    let counts = render::sensor(&frame.temp, &mut noise_rng);
+    let mut counts = render::sensor(&frame.temp, &mut noise_rng);
+    let defects = mix.sensor > 0.0 && mix_rng.chance(mix.sensor);
+    if defects {
+        render::sensor_defects(&mut counts, &mut mix_rng);
+    }
     let thermal16 = ImageBuffer::from_raw(WIDTH, HEIGHT, counts).expect("sized");
     let curve = mix.agc_curve(&mut mix_rng);
     let thermal8 = match curve {
@@ -170,5 +176,5 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], points: cloud.points, pseudo_rgb, labels }
+    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, points: cloud.points, pseudo_rgb, labels }
 }

@@ -208,6 +208,33 @@ pub fn sensor(temp: &[f64], rng: &mut Rng) -> Vec<u16> {
         .collect()
 }
 
+/// A worn or moving camera's defects on its counts (`--conditions sensor`): fixed-pattern noise
+/// drifted since the last flat-field correction (row and column offsets up to about 0.3 K), dead
+/// and stuck pixels (0.02-0.2% of them, at the frame's extremes), and horizontal motion blur of 3 to
+/// 7 pixels, the 9 Hz camera panning.
+pub fn sensor_defects(counts: &mut [u16], rng: &mut Rng) {
+    let (w, h) = (WIDTH as usize, HEIGHT as usize);
+    let drift = rng.range(5.0, 30.0);
+    let cols: Vec<f64> = (0..w).map(|_| drift * rng.normal()).collect();
+    let rows: Vec<f64> = (0..h).map(|_| 0.5 * drift * rng.normal()).collect();
+    let taps = 2 * rng.int(1, 3) + 1;
+    let half = taps / 2;
+    let src: Vec<f64> = counts.iter().map(|c| f64::from(*c)).collect();
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (x.saturating_sub(half), (x + half).min(w - 1));
+            let mean = src[y * w + a..=y * w + b].iter().sum::<f64>() / (b - a + 1) as f64;
+            counts[y * w + x] = (mean + cols[x] + rows[y]).round().clamp(0.0, 65535.0) as u16;
+        }
+    }
+    let (lo, hi) = (counts.iter().copied().min().unwrap_or(0), counts.iter().copied().max().unwrap_or(0));
+    let dead = (w * h) as f64 * rng.range(0.0002, 0.002);
+    for _ in 0..dead as usize {
+        let i = rng.int(0, w * h - 1);
+        counts[i] = if rng.chance(0.5) { lo } else { hi };
+    }
+}
+
 /// The amodal mask bounding box of person `i`: cast rays against that body alone over the pixels
 /// its bounding sphere covers. Returns (x1, y1, x2, y2) in pixel-edge coordinates (pixel `u` spans
 /// [u, u + 1)) and the number of pixels the body covers, or None when it covers none.
