@@ -142,7 +142,9 @@ fn c_example_finds_what_the_cli_finds() {
         return;
     }
     let image = example("images/example.png");
-    let out = Command::new(c_example()).arg(&image).args(["--device", "cpu"]).output().expect("running the C example");
+    // Without cargo's LD_LIBRARY_PATH, which can name another profile's older libutm.so: the
+    // example loads the release library it was linked against (its rpath).
+    let out = Command::new(c_example()).arg(&image).args(["--device", "cpu"]).env_remove("LD_LIBRARY_PATH").output().expect("running the C example");
     assert!(out.status.success(), "C example: {}", String::from_utf8_lossy(&out.stderr));
     let from_c = c_rows(&String::from_utf8_lossy(&out.stdout));
     assert_same(&from_c, &cli_rows(&["--image", image.to_str().unwrap()]), "C example vs CLI");
@@ -159,6 +161,7 @@ fn c_example_is_clean_under_valgrind() {
         .arg(c_example())
         .arg(&image)
         .args(["--device", "cpu", "--mc", "2"])
+        .env_remove("LD_LIBRARY_PATH")
         .output()
         .expect("running valgrind");
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -249,6 +249,12 @@ def model_input(kind, batch):
     return x[:, TOD_INPUT] if kind == "tod" else x
 
 
+def short(spec):
+    """A `--data` spec as the checkpoint records it: the folder's name and weight, not its path."""
+    path, weight = parse_data(spec)
+    return f"{os.path.basename(os.path.normpath(path))}:{weight:g}"
+
+
 def export(run, path):
     """The EMA weights as F16 safetensors, state_dict keys unchanged, MODEL.md metadata added."""
     from safetensors.torch import save_file
@@ -264,7 +270,8 @@ def export(run, path):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "data", "init")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout")} | {
+            "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3)}),
     }
     if a["model"] == "tod":
