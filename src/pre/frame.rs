@@ -9,7 +9,7 @@ use crate::error::{Result, UtmError};
 use crate::pre::calib::Calibration;
 use crate::pre::letterbox::{letterbox_geometry, letterbox_with, Letterbox, RadarResize};
 use crate::pre::palette::Palette;
-use crate::pre::{jpeg, pointcloud, thermal};
+use crate::pre::{pointcloud, thermal};
 use crate::tensor::Tensor;
 
 /// The input of one detection.
@@ -29,10 +29,6 @@ impl Frame {
 
     /// A frame from an image file (PNG, JPEG, TIFF); JPEGs decode exactly as libjpeg-turbo does.
     pub fn from_path(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-        if jpeg::is_jpeg(&bytes) {
-            return Ok(Frame::Picture(jpeg::decode_jpeg(&bytes, &path.display().to_string())?));
-        }
         Ok(Self::from_image(&thermal::open_image(path)?))
     }
 
@@ -61,22 +57,13 @@ impl Frame {
             )));
         }
         let depth = calib.depth_image(points);
-        let mut img = RgbImage::new(calib.width, calib.height);
-        for (i, (px, t)) in img.pixels_mut().zip(thermal.as_raw()).enumerate() {
-            let r = (depth[i] * 255.0).round().clamp(0.0, 255.0) as u8;
-            *px = Rgb([r, *t, *t]);
-        }
-        Ok(Frame::Picture(img))
+        Ok(pseudo_rgb(thermal, |i| (depth[i] * 255.0).round().clamp(0.0, 255.0) as u8))
     }
 
     /// A thermal-only frame: G = B = `thermal`, the radar channel empty (what UTM sees when the
     /// radar returns nothing; a thermal-only detector reads the same frame).
     pub fn from_thermal(thermal: &GrayImage) -> Self {
-        let mut img = RgbImage::new(thermal.width(), thermal.height());
-        for (px, t) in img.pixels_mut().zip(thermal.as_raw()) {
-            *px = Rgb([0, *t, *t]);
-        }
-        Frame::Picture(img)
+        pseudo_rgb(thermal, |_| 0)
     }
 
     /// [`Frame::from_thermal`] from a thermal picture file (grey or 16-bit PNG/TIFF, or a
@@ -151,6 +138,15 @@ impl Frame {
             Frame::Tensor(t) => tensor_to_image(t),
         }
     }
+}
+
+/// The pseudo-RGB picture: R = `radar(pixel index)`, G = B = `thermal`.
+fn pseudo_rgb(thermal: &GrayImage, radar: impl Fn(usize) -> u8) -> Frame {
+    let mut img = RgbImage::new(thermal.width(), thermal.height());
+    for (i, (px, t)) in img.pixels_mut().zip(thermal.as_raw()).enumerate() {
+        *px = Rgb([radar(i), *t, *t]);
+    }
+    Frame::Picture(img)
 }
 
 /// (1, 3, H, W) with `v / 255`, channels in R, G, B order.

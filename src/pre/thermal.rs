@@ -12,11 +12,15 @@ use crate::error::{Result, UtmError};
 use crate::pre::jpeg;
 use crate::pre::palette::Palette;
 
-/// Decode an image file, naming the file in errors.
+/// Decode an image file (read once), naming the file in errors; JPEGs decode exactly as
+/// libjpeg-turbo does.
 pub fn open_image(path: &Path) -> Result<DynamicImage> {
+    let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
+    if jpeg::is_jpeg(&bytes) {
+        return Ok(DynamicImage::ImageRgb8(jpeg::decode_jpeg(&bytes, &path.display().to_string())?));
+    }
     let bad = |reason: String| UtmError::Image { path: path.display().to_string(), reason };
-    let reader = image::ImageReader::open(path).map_err(|e| UtmError::io(path, e))?;
-    let reader = reader.with_guessed_format().map_err(|e| bad(e.to_string()))?;
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| bad(e.to_string()))?;
     reader.decode().map_err(|e| bad(e.to_string()))
 }
 
@@ -31,7 +35,7 @@ pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>, palette: P
         _ => scale16(&img.to_luma16(), range),
     };
     match palette {
-        Palette::BlackHot => Palette::BlackHot.to_grey(&DynamicImage::ImageLuma8(grey).to_rgb8()),
+        Palette::BlackHot => GrayImage::from_fn(grey.width(), grey.height(), |x, y| image::Luma([255 - grey.get_pixel(x, y).0[0]])),
         _ => grey,
     }
 }
@@ -50,10 +54,5 @@ pub fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option
 
 /// Read a thermal frame (8- or 16-bit PNG or TIFF, or a JPEG) as 8-bit grey.
 pub fn read_thermal(path: &Path, range: Option<(f64, f64)>, palette: Palette) -> Result<GrayImage> {
-    let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-    if jpeg::is_jpeg(&bytes) {
-        let rgb = jpeg::decode_jpeg(&bytes, &path.display().to_string())?;
-        return Ok(thermal_to_gray(&DynamicImage::ImageRgb8(rgb), range, palette));
-    }
     Ok(thermal_to_gray(&open_image(path)?, range, palette))
 }
