@@ -253,6 +253,56 @@ const char *utm_last_error(void);
 // The library's version, e.g. "0.1.0" (static text).
 const char *utm_version(void);
 
+// Detect on a thermal picture file alone, with an empty radar channel: an 8-bit grey or
+// 16-bit PNG/TIFF/JPEG (16-bit counts mapped by the frame's own minimum and maximum), or a
+// false-colour picture turned back into grey through `palette` ("auto", "white-hot",
+// "black-hot", "spectra" or "iron"; NULL: "auto", which recognises the palette or falls back to
+// luma). Otherwise as `utm_detect_image`.
+//
+// # Safety
+// As `utm_detect_image`, with `thermal_path` a NUL-terminated string and `palette` NULL or one.
+int utm_detect_thermal(struct UtmDetector *detector,
+                       const char *thermal_path,
+                       const char *palette,
+                       float conf,
+                       float iou,
+                       struct UtmDetection *out,
+                       size_t capacity,
+                       size_t *count);
+
+// Detect on an 8-bit grey thermal frame in memory (`width * height` levels, white hot, rows top
+// to bottom, no padding), with an empty radar channel. Otherwise as `utm_detect_image`.
+//
+// # Safety
+// As `utm_detect_image`, with `grey` pointing to `width * height` bytes.
+int utm_detect_thermal8(struct UtmDetector *detector,
+                        const uint8_t *grey,
+                        uint32_t width,
+                        uint32_t height,
+                        float conf,
+                        float iou,
+                        struct UtmDetection *out,
+                        size_t capacity,
+                        size_t *count);
+
+// Detect on a false-colour thermal picture in memory (`width * height * 3` RGB bytes, as a
+// camera's video output shows it), turned back into grey through `palette` (as in
+// `utm_detect_thermal`), with an empty radar channel. Otherwise as `utm_detect_image`.
+//
+// # Safety
+// As `utm_detect_image`, with `rgb` pointing to `width * height * 3` bytes and `palette` NULL
+// or a NUL-terminated string.
+int utm_detect_thermal_rgb(struct UtmDetector *detector,
+                           const uint8_t *rgb,
+                           uint32_t width,
+                           uint32_t height,
+                           const char *palette,
+                           float conf,
+                           float iou,
+                           struct UtmDetection *out,
+                           size_t capacity,
+                           size_t *count);
+
 #ifdef __cplusplus
 }  // extern "C"
 #endif  // __cplusplus

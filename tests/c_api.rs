@@ -1,8 +1,8 @@
 //! The C ABI end to end: include/utm.h is exactly what cbindgen makes of src/capi; the C example
 //! compiles against it and the built shared library and finds what the CLI finds on the example
 //! frame; it runs clean under valgrind; and the entry points called directly answer bad
-//! arguments with codes and messages, raw sensor buffers give the CLI's detections, and the maps
-//! copied out equal the Rust API's.
+//! arguments with codes and messages, raw sensor buffers and thermal-only input give the CLI's
+//! detections, and the maps copied out equal the Rust API's.
 //!
 //! The C example links the release shared library, which the tests build (`cargo build --release
 //! --lib`) the first time they need it. A missing C compiler or valgrind skips those tests with a printed reason, and fails them with
@@ -43,7 +43,7 @@ fn header_matches_the_rust_side() {
     }
     let checked_in = std::fs::read_to_string(&path).unwrap_or_default();
     assert!(checked_in == generated, "include/utm.h differs from what src/capi declares: regenerate it with `UTM_BLESS=1 cargo test --test c_api header`");
-    for f in ["utm_detector_new", "utm_detect_image", "utm_detect_sensors", "utm_last_error", "utm_detector_free", "utm_map_copy"] {
+    for f in ["utm_detector_new", "utm_detect_image", "utm_detect_sensors", "utm_detect_thermal", "utm_last_error", "utm_detector_free", "utm_map_copy"] {
         assert!(generated.contains(f), "{f} missing from the header");
     }
 }
@@ -279,6 +279,38 @@ fn sensor_buffers_give_the_clis_detections() {
     let from_file = detect_rows(|out, cap, count| unsafe { utm_detect_image(det, path.as_ptr(), 0.25, 0.45, out, cap, count) });
     assert_eq!(from_rgb, from_file);
     unsafe { utm_detector_free(det) };
+}
+
+#[test]
+fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
+    let det = cpu_detector();
+    let path = example("thermal8/example.png");
+    let want = cli_rows(&["--thermal", path.to_str().unwrap()]);
+    let c = c_path(&path);
+    let from_file = detect_rows(|out, cap, count| unsafe { utm_detect_thermal(det, c.as_ptr(), std::ptr::null(), 0.25, 0.45, out, cap, count) });
+    assert_same(&from_file, &want, "thermal file vs CLI");
+    let grey = image::open(&path).unwrap().into_luma8();
+    let from_grey = detect_rows(|out, cap, count| unsafe { utm_detect_thermal8(det, grey.as_raw().as_ptr(), grey.width(), grey.height(), 0.25, 0.45, out, cap, count) });
+    assert_same(&from_grey, &want, "grey buffer vs CLI");
+    // The same frame in the Spectra palette, as the camera's video shows it: read back through it,
+    // by name and recognised, it detects what its grey detects through the palette's lookup.
+    let colour = utm::Palette::Spectra.to_colour(&grey);
+    let back = utm::Frame::from_thermal(&utm::Palette::Spectra.to_grey(&colour));
+    let mut rust = utm::Detector::shipped(utm::Device::Cpu).unwrap();
+    let found = rust.detect(&back, &utm::DetectParams::default()).unwrap().detections;
+    let rust_rows: Rows = found.iter().map(|d| (d.class as i64, f64::from(d.score), [d.x1, d.y1, d.x2, d.y2].map(f64::from))).collect();
+    for palette in [c"spectra".as_ptr(), std::ptr::null()] {
+        let rows = detect_rows(|out, cap, count| unsafe { utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), colour.width(), colour.height(), palette, 0.25, 0.45, out, cap, count) });
+        assert_same(&rows, &rust_rows, "false-colour buffer vs the Rust API");
+    }
+    unsafe {
+        let mut count = 0usize;
+        assert_eq!(utm_detect_thermal(det, c.as_ptr(), c"rainbow".as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_INPUT);
+        assert!(last_error().contains("rainbow") && last_error().contains("spectra"), "{}", last_error());
+        assert_eq!(utm_detect_thermal8(det, std::ptr::null(), 4, 4, 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
+        assert_eq!(utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), 0, 4, std::ptr::null(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
+        utm_detector_free(det);
+    }
 }
 
 #[test]

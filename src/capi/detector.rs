@@ -1,6 +1,7 @@
 //! The detector handle of the C ABI: creation from a checkpoint file or the shipped one, the
 //! settings C has no default arguments for (MC dropout, letterbox size, max detections,
-//! precision), and detection on an image file, an RGB buffer or raw sensor buffers.
+//! precision), and detection on an image file, an RGB buffer or raw sensor buffers (thermal-only
+//! input: `thermal.rs`).
 
 // The detection calls take the arguments the header promises, in its order.
 #![allow(clippy::too_many_arguments)]
@@ -231,7 +232,7 @@ pub unsafe extern "C" fn utm_detector_is_utm(detector: *const UtmDetector) -> c_
 ///
 /// # Safety
 /// As `utm_detect_image` for `detector`, `out`, `capacity` and `count`.
-unsafe fn detect_into(
+pub(super) unsafe fn detect_into(
     detector: *mut UtmDetector,
     conf: f32,
     iou: f32,
@@ -293,7 +294,7 @@ pub unsafe extern "C" fn utm_detect_rgb(
 }
 
 /// `width * height * channels`, refused when zero or overflowing.
-fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failure> {
+pub(super) fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failure> {
     if width == 0 || height == 0 {
         return Err(Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is empty")));
     }

@@ -8,7 +8,9 @@ mod args;
 mod detector;
 mod maps;
 mod status;
+mod thermal;
 
 pub use detector::*;
 pub use maps::*;
 pub use status::*;
+pub use thermal::*;

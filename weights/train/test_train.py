@@ -54,10 +54,20 @@ def test_real_frames_enter_as_grey_with_an_empty_radar_and_only_people(tmp_path:
     assert (inside[:, 0] == 0).all(), "the radar channel is empty"
     assert (inside[:, 1] == inside[:, 2]).all() and inside[:, 1].max() > 100, "thermal in G and B"
     assert len(labels) == 2 and (labels[:, 1] == 0).all(), "the person boxes only, as class 0"
-    # Into a larger canvas: padded around, content and boxes moved with it.
-    canvas, moved, rects2 = train.to_canvas(images, labels, rects, (128, 160))
-    assert canvas.shape[2:] == (128, 160) and tuple(rects2[0]) == (top + 16, left, h, w)
-    assert (canvas[:, :, 16:112] == images).all() and np.allclose(moved[:, 3] * 128, labels[:, 3] * 96 + 16)
+
+
+def test_a_batch_holds_one_letterbox_shape_and_the_shapes_share_batches_by_weight() -> None:
+    """UGF's softmax over positions makes padding change the fused feature: never mix shapes."""
+    data = train.Datasets.__new__(train.Datasets)
+    wide = (np.zeros((5, 3, 96, 160), np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(5)], np.float32), np.zeros((5, 4), np.int32))
+    square = (np.ones((3, 3, 160, 160), np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(3)], np.float32), np.zeros((3, 4), np.int32))
+    data.arrange([wide, wide, square], [0.3, 0.3, 0.4], seed=0)
+    assert [(g[0], g[1]) for g in data.groups] == [((96, 160), [0, 1]), ((160, 160), [2])]
+    shapes = [data.batch(step, 0, 0, 4, 3)[0].shape[2:] for step in range(400)]
+    assert set(shapes) == {(96, 160), (160, 160)}
+    assert 0.33 < shapes.count((160, 160)) / len(shapes) < 0.47
+    sizes = data.label_sizes()
+    assert np.allclose(sizes[:10], [16, 19.2]) and np.allclose(sizes[10:], [16, 32])
 
 
 def test_radar_dropout_empties_only_the_frame_content() -> None:

@@ -15,7 +15,8 @@ with an empty radar channel as a deployed UTM sees a frame when the radar has no
 false-colour picture is turned back into grey through its palette (palette.py, the engine's rule). Every dataset
 is letterboxed as the engine letterboxes it (the radar channel by nearest depth, so a point stays
 one pixel of its depth at every size: the `radar_resize` metadata `nearest_depth` the export
-writes) and padded into one canvas. Frames are augmented (augment.py: flip, scale and shift, the
+writes); a batch holds frames of one letterbox shape, since UGF's fusion normalises over every
+position of the feature map and padding would change what it computes. Frames are augmented (augment.py: flip, scale and shift, the
 thermal camera's gain, gamma, blur and noise; `--no-augment` flips only). `--radar-dropout P`
 empties the radar channel of
 a frame with probability P (modality dropout, so UTM keeps working without radar). `--init`
@@ -123,54 +124,52 @@ def load_dataset(folder, size, cache_dir=None):
     return images, labels, names, rects
 
 
-def to_canvas(images, labels, rects, shape):
-    """Frames padded (114, content centred) into the larger `shape` (H, W), labels and rectangles
-    moved with them: datasets of several sizes share batches, each at the engine's own scale."""
-    n, _, h, w = images.shape
-    H, W = shape
-    if (h, w) == (H, W):
-        return images, labels, rects
-    dy, dx = (H - h) // 2, (W - w) // 2
-    out = np.full((n, 3, H, W), 114, np.uint8)
-    out[:, :, dy:dy + h, dx:dx + w] = images
-    labels = labels.copy()
-    labels[:, 2] = (labels[:, 2] * w + dx) / W
-    labels[:, 3] = (labels[:, 3] * h + dy) / H
-    labels[:, 4] *= w / W
-    labels[:, 5] *= h / H
-    rects = rects + np.array([dy, dx, 0, 0], np.int32)
-    return out, labels, rects
-
-
 class Datasets:
-    """The training datasets, each letterboxed as the engine does, padded into one canvas, and how
-    batches draw them."""
+    """The training datasets, each letterboxed as the engine does, and how batches draw them. A
+    batch never mixes letterbox shapes: UGF's fusion normalises its weights over every position
+    of the feature map (MODEL.md section 3's softmax over h x w), so a frame padded into a larger
+    canvas would reach the fusion scaled down against what the engine computes for it."""
 
     def __init__(self, specs, size, seed, cache_dir):
-        self.parts, self.weights = [], []
+        parts, weights = [], []
         for spec in specs:
             path, weight = parse_data(spec)
             images, labels, _, rects = load_dataset(path, size, cache_dir)
-            self.parts.append((images, labels, rects))
-            self.weights.append(weight)
+            parts.append((images, labels, rects))
+            weights.append(weight)
             print(f"{path}: {len(images)} frames {images.shape[3]}x{images.shape[2]}, {len(labels)} people, weight {weight}", flush=True)
-        shape = tuple(max(p[0].shape[k] for p in self.parts) for k in (2, 3))
-        self.parts = [to_canvas(*p, shape) for p in self.parts]
-        self.shape, self.seed = shape, seed
-        self.n = sum(len(p[0]) for p in self.parts)
-        self.labels = np.concatenate([p[1] for p in self.parts])
+        self.arrange(parts, weights, seed)
+
+    def arrange(self, parts, weights, seed):
+        """Hold loaded datasets `parts` ((images, labels, rects) each) with their weights, grouped
+        by letterbox shape: (shape, dataset indices, the group's share of batches)."""
+        self.parts, self.weights, self.seed = parts, weights, seed
+        self.groups = []
+        for shape in sorted({p[0].shape[2:] for p in parts}):
+            members = [d for d, p in enumerate(parts) if p[0].shape[2:] == shape]
+            self.groups.append((shape, members, sum(weights[d] for d in members)))
+        self.n = sum(len(p[0]) for p in parts)
+
+    def label_sizes(self):
+        """Every box's width and height in pixels of its own letterboxed frame."""
+        return np.concatenate([p[1][:, 4:6] * np.array([p[0].shape[3], p[0].shape[2]], np.float32) for p in self.parts])
 
     def batch(self, step, epoch, k, size, steps_per_epoch):
         """Frames, per-frame labels and content rectangles of one batch. One dataset: an epoch's
-        seeded permutation, as before datasets could be mixed; several: each frame drawn from a
-        dataset chosen by weight, then uniformly, seeded by the step."""
+        seeded permutation, as before datasets could be mixed; several: a letterbox shape chosen
+        by its datasets' total weight (when they differ), then each frame drawn from one of that
+        shape's datasets chosen by weight, then uniformly, seeded by the step."""
         if len(self.parts) == 1:
             images, labels, rects = self.parts[0]
             idx = np.random.default_rng(self.seed * 1000 + epoch).permutation(len(images))[k * size:(k + 1) * size]
             return images[idx], [labels[labels[:, 0] == j].copy() for j in idx], rects[idx]
         rng = np.random.default_rng([self.seed, step])
-        p = np.array(self.weights) / sum(self.weights)
-        picks = [(d, rng.integers(len(self.parts[d][0]))) for d in rng.choice(len(self.parts), size, p=p)]
+        members = self.groups[0][1]
+        if len(self.groups) > 1:
+            share = np.array([g[2] for g in self.groups])
+            members = self.groups[rng.choice(len(self.groups), p=share / share.sum())][1]
+        p = np.array([self.weights[d] for d in members])
+        picks = [(members[d], rng.integers(len(self.parts[members[d]][0]))) for d in rng.choice(len(members), size, p=p / p.sum())]
         images = np.stack([self.parts[d][0][j] for d, j in picks])
         labels = [self.parts[d][1][self.parts[d][1][:, 0] == j].copy() for d, j in picks]
         rects = np.stack([self.parts[d][2][j] for d, j in picks])
@@ -198,9 +197,9 @@ def init_from(path, kind):
     return anchors, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
 
 
-def kmeans_anchors(labels, shape, k=9, iters=50, seed=0):
-    """Anchors (pixels of the training input) by k-means on the label sizes with 1 - IoU distance."""
-    wh = labels[:, 4:6] * np.array([shape[1], shape[0]], np.float32)
+def kmeans_anchors(wh, k=9, iters=50, seed=0):
+    """Anchors (pixels of the training input) by k-means on the boxes' pixel sizes `wh` with
+    1 - IoU distance."""
     rng = np.random.default_rng(seed)
     centres = wh[rng.choice(len(wh), k, replace=False)]
     for _ in range(iters):
@@ -307,11 +306,11 @@ def train(a):
     cache_dir = os.path.join(a.out, "cache")
     os.makedirs(cache_dir, exist_ok=True)
     data = Datasets(a.data, a.imgsz, a.seed, cache_dir)
-    n, shape, labels = data.n, data.shape, data.labels
+    n = data.n
     last = os.path.join(a.out, "last.pt")
     ck = torch.load(last, weights_only=False) if os.path.exists(last) else None
     init = init_from(a.init, a.model) if a.init and not ck else None
-    anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(labels, shape, seed=a.seed)
+    anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
     model = make_model(a.model, anchors)
     if init:
