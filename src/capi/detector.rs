@@ -8,7 +8,7 @@
 
 use std::ffi::{c_char, c_int, CString};
 
-use image::{GrayImage, ImageBuffer, Luma, RgbImage};
+use image::{GrayImage, ImageBuffer, Luma, Pixel};
 
 use super::args;
 use super::status::{guard, Failure, UTM_ERR_ARGUMENT, UTM_ERR_CAPACITY, UTM_OK};
@@ -286,15 +286,21 @@ pub unsafe extern "C" fn utm_detect_rgb(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    let frame = || {
-        let pixels = unsafe { args::slice(rgb, picture_len(width, height, 3)?, "rgb") }?;
-        Ok(Frame::Picture(RgbImage::from_raw(width, height, pixels.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "rgb buffer size"))?))
-    };
-    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::Picture(picture(rgb, width, height, "rgb")?))) }
+}
+
+/// A caller's 8-bit picture buffer (`width * height` pixels of `P`, rows top to bottom, no
+/// padding), its pointer and size checked, copied into an image.
+///
+/// # Safety
+/// `p` is NULL or points to `width * height * P::CHANNEL_COUNT` bytes.
+pub(super) unsafe fn picture<P: Pixel<Subpixel = u8>>(p: *const u8, width: u32, height: u32, what: &str) -> Result<ImageBuffer<P, Vec<u8>>, Failure> {
+    let bytes = unsafe { args::slice(p, picture_len(width, height, usize::from(P::CHANNEL_COUNT))?, what) }?;
+    ImageBuffer::from_raw(width, height, bytes.to_vec()).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, format!("`{what}` buffer size")))
 }
 
 /// `width * height * channels`, refused when zero or overflowing.
-pub(super) fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failure> {
+fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failure> {
     if width == 0 || height == 0 {
         return Err(Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is empty")));
     }

@@ -8,10 +8,10 @@
 
 use std::ffi::{c_char, c_int};
 
-use image::{GrayImage, RgbImage};
+use image::{Luma, Rgb};
 
 use super::args;
-use super::detector::{detect_into, picture_len, UtmDetection, UtmDetector};
+use super::detector::{detect_into, picture, UtmDetection, UtmDetector};
 use super::status::Failure;
 use crate::pre::Frame;
 use crate::Palette;
@@ -64,12 +64,7 @@ pub unsafe extern "C" fn utm_detect_thermal8(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    let frame = || {
-        let pixels = unsafe { args::slice(grey, picture_len(width, height, 1)?, "grey") }?;
-        let image = GrayImage::from_raw(width, height, pixels.to_vec()).expect("width * height bytes");
-        Ok(Frame::from_thermal(&image))
-    };
-    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::from_thermal(&picture::<Luma<u8>>(grey, width, height, "grey")?))) }
 }
 
 /// Detect on a false-colour thermal picture in memory (`width * height * 3` RGB bytes, as a
@@ -94,8 +89,7 @@ pub unsafe extern "C" fn utm_detect_thermal_rgb(
 ) -> c_int {
     let frame = || {
         let palette = unsafe { palette_arg(palette) }?;
-        let pixels = unsafe { args::slice(rgb, picture_len(width, height, 3)?, "rgb") }?;
-        let image = RgbImage::from_raw(width, height, pixels.to_vec()).expect("width * height * 3 bytes");
+        let image = unsafe { picture::<Rgb<u8>>(rgb, width, height, "rgb") }?;
         Ok(Frame::from_thermal(&palette.to_grey(&image)))
     };
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
