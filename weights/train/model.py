@@ -237,7 +237,10 @@ class UTM(nn.Module):
         var = ((y - mean) ** 2).sum(0) / (T - 1) if T > 1 else torch.zeros_like(mean)
         return mean, var
 
-    def forward(self, x, return_maps=False):
+    def forward(self, x, return_maps=False, valid=None):
+        """`valid` (bs, 1, h, w) bool at the fused feature's resolution (stride 8), or None: the
+        positions of each frame's own letterbox inside a larger batch canvas, so that UGF's
+        softmax over positions runs over the frame alone, as the engine computes it."""
         main_in = x[:, 2:3].expand(-1, 3, -1, -1)
         aux_in = x[:, 0:1].expand(-1, 3, -1, -1)
         mm, vm = self.branch(self.model, main_in)
@@ -245,14 +248,20 @@ class UTM(nn.Module):
         if self.fusion == "vanilla_addition":
             fused = mm + ma
         else:
-            def wsoft(v):
-                s = torch.sigmoid(v)
-                b, c, h, w = s.shape
-                return torch.softmax(s.view(b, c, h * w), -1).view(b, c, h, w)
-            fused = wsoft(vm) * mm + wsoft(va) * ma
+            fused = softmax_hw(vm, valid) * mm + softmax_hw(va, valid) * ma
         outputs = {4: fused}
         out = run_layers(self.model, self.froms, fused, start=5, outputs=outputs)
         return (out, {"main_var": vm, "aux_var": va}) if return_maps else out
+
+
+def softmax_hw(v, valid=None):
+    """UGF's weights: softmax over the h x w positions of each channel of sigmoid(v); with `valid`
+    (bs, 1, h, w) bool, over the valid positions only, the others weighted 0."""
+    s = torch.sigmoid(v)
+    if valid is not None:
+        s = s.masked_fill(~valid, float("-inf"))
+    b, c, h, w = s.shape
+    return torch.softmax(s.view(b, c, h * w), -1).view(b, c, h, w)
 
 
 def yolov5_config(nc=1, depth=0.33, width_mult=0.25, anchors=None):

@@ -56,18 +56,29 @@ def test_real_frames_enter_as_grey_with_an_empty_radar_and_only_people(tmp_path:
     assert len(labels) == 2 and (labels[:, 1] == 0).all(), "the person boxes only, as class 0"
 
 
-def test_a_batch_holds_one_letterbox_shape_and_the_shapes_share_batches_by_weight() -> None:
-    """UGF's softmax over positions makes padding change the fused feature: never mix shapes."""
+def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_area() -> None:
+    """UGF's softmax over positions, run over a frame's area in a padded canvas, is the softmax
+    over the frame alone (what the engine computes); padding without the mask would change it."""
+    from model import softmax_hw
+    wide = (np.full((5, 3, 96, 160), 7, np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(5)], np.float32), np.zeros((5, 4), np.int32))
+    square = (np.full((3, 3, 160, 160), 9, np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(3)], np.float32), np.zeros((3, 4), np.int32))
     data = train.Datasets.__new__(train.Datasets)
-    wide = (np.zeros((5, 3, 96, 160), np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(5)], np.float32), np.zeros((5, 4), np.int32))
-    square = (np.ones((3, 3, 160, 160), np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(3)], np.float32), np.zeros((3, 4), np.int32))
-    data.arrange([wide, wide, square], [0.3, 0.3, 0.4], seed=0)
-    assert [(g[0], g[1]) for g in data.groups] == [((96, 160), [0, 1]), ((160, 160), [2])]
-    shapes = [data.batch(step, 0, 0, 4, 3)[0].shape[2:] for step in range(400)]
-    assert set(shapes) == {(96, 160), (160, 160)}
-    assert 0.33 < shapes.count((160, 160)) / len(shapes) < 0.47
-    sizes = data.label_sizes()
-    assert np.allclose(sizes[:10], [16, 19.2]) and np.allclose(sizes[10:], [16, 32])
+    data.arrange([wide, square], [0.5, 0.5], seed=0)
+    assert data.shape == (160, 160)
+    seen = []
+    images, labels, rects, area = data.batch([(0, 1), (1, 2), (0, 4)], lambda im, lab, rc: seen.append(im.shape) or rc)
+    assert sorted(seen) == [(1, 3, 160, 160), (2, 3, 96, 160)], "each shape prepared apart, before padding"
+    assert images.shape == (3, 3, 160, 160) and (images[0, :, 32:128] == 7).all() and (images[0, :, :32] == 114).all()
+    assert area.tolist() == [[32, 0, 96, 160], [0, 0, 160, 160], [32, 0, 96, 160]] and rects[0].tolist() == [32, 0, 0, 0]
+    assert np.isclose(labels[0][0, 3] * 160, 0.5 * 96 + 32) and np.isclose(labels[0][0, 5] * 160, 0.2 * 96)
+    assert np.allclose(data.label_sizes(), [[16, 19.2]] * 5 + [[16, 32]] * 3)
+    valid = train.valid_positions(area, data.shape)
+    assert valid.shape == (3, 1, 20, 20) and valid[0, 0, 4:16].all() and not valid[0, 0, :4].any() and valid[1].all()
+    v = torch.randn(3, 4, 20, 20)
+    masked = softmax_hw(v, torch.from_numpy(valid))
+    alone = softmax_hw(v[:1, :, 4:16])
+    assert torch.allclose(masked[:1, :, 4:16], alone, atol=1e-6) and (masked[0, :, :4] == 0).all()
+    assert not torch.allclose(softmax_hw(v)[:1, :, 4:16], alone, atol=1e-3), "the plain softmax differs on a padded frame"
 
 
 def test_radar_dropout_empties_only_the_frame_content() -> None:

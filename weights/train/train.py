@@ -15,8 +15,8 @@ with an empty radar channel as a deployed UTM sees a frame when the radar has no
 false-colour picture is turned back into grey through its palette (palette.py, the engine's rule). Every dataset
 is letterboxed as the engine letterboxes it (the radar channel by nearest depth, so a point stays
 one pixel of its depth at every size: the `radar_resize` metadata `nearest_depth` the export
-writes); a batch holds frames of one letterbox shape, since UGF's fusion normalises over every
-position of the feature map and padding would change what it computes. Frames are augmented (augment.py: flip, scale and shift, the
+writes); datasets of different shapes share batches, each frame padded into the largest shape,
+and UGF's fusion (a softmax over positions) runs over each frame's own area. Frames are augmented (augment.py: flip, scale and shift, the
 thermal camera's gain, gamma, blur and noise; `--no-augment` flips only). `--radar-dropout P`
 empties the radar channel of
 a frame with probability P (modality dropout, so UTM keeps working without radar). `--init`
@@ -43,7 +43,7 @@ import torch
 
 import palette
 from augment import augment
-from frames import letterbox
+from frames import PAD, letterbox
 from loss import YoloLoss
 from model import UTM, YOLOv5, yolov5_config
 
@@ -124,11 +124,43 @@ def load_dataset(folder, size, cache_dir=None):
     return images, labels, names, rects
 
 
+def pad_into(images, labels, rects, shape):
+    """Frames (N, 3, h, w) padded (114, centred) into the larger canvas `shape` (H, W), their
+    per-frame labels and content rectangles moved with them; with each frame's own area (top,
+    left, h, w) in the canvas."""
+    n, _, h, w = images.shape
+    H, W = shape
+    dy, dx = (H - h) // 2, (W - w) // 2
+    area = np.tile(np.array([dy, dx, h, w], np.int32), (n, 1))
+    if (h, w) == (H, W):
+        return images, labels, rects, area
+    out = np.full((n, 3, H, W), PAD, np.uint8)
+    out[:, :, dy:dy + h, dx:dx + w] = images
+    moved = []
+    for t in labels:
+        t = t.copy()
+        t[:, 2], t[:, 3] = (t[:, 2] * w + dx) / W, (t[:, 3] * h + dy) / H
+        t[:, 4], t[:, 5] = t[:, 4] * w / W, t[:, 5] * h / H
+        moved.append(t)
+    return out, moved, rects + np.array([dy, dx, 0, 0], np.int32), area
+
+
+def valid_positions(area, shape, stride=8):
+    """(N, 1, H/stride, W/stride) bool: each frame's own letterbox area in the canvas, at the
+    resolution of UGF's fusion (letterbox sizes are multiples of 32, so the area falls on cells)."""
+    H, W = shape
+    valid = np.zeros((len(area), 1, H // stride, W // stride), bool)
+    for bi, (top, left, h, w) in enumerate(area):
+        valid[bi, 0, top // stride:(top + h) // stride, left // stride:(left + w) // stride] = True
+    return valid
+
+
 class Datasets:
-    """The training datasets, each letterboxed as the engine does, and how batches draw them. A
-    batch never mixes letterbox shapes: UGF's fusion normalises its weights over every position
-    of the feature map (MODEL.md section 3's softmax over h x w), so a frame padded into a larger
-    canvas would reach the fusion scaled down against what the engine computes for it."""
+    """The training datasets, each letterboxed as the engine does, and how batches draw them.
+    Datasets of different letterbox shapes share batches, each frame padded into the largest
+    shape (the canvas) after its augmentation; the batch records each frame's own area so that
+    UGF's fusion, a softmax over every position of the feature map (MODEL.md section 3), runs over
+    the frame alone, as the engine computes it (`valid_positions`)."""
 
     def __init__(self, specs, size, seed, cache_dir):
         parts, weights = [], []
@@ -141,39 +173,44 @@ class Datasets:
         self.arrange(parts, weights, seed)
 
     def arrange(self, parts, weights, seed):
-        """Hold loaded datasets `parts` ((images, labels, rects) each) with their weights, grouped
-        by letterbox shape: (shape, dataset indices, the group's share of batches)."""
+        """Hold loaded datasets `parts` ((images, labels, rects) each) with their weights."""
         self.parts, self.weights, self.seed = parts, weights, seed
-        self.groups = []
-        for shape in sorted({p[0].shape[2:] for p in parts}):
-            members = [d for d, p in enumerate(parts) if p[0].shape[2:] == shape]
-            self.groups.append((shape, members, sum(weights[d] for d in members)))
+        self.shape = tuple(max(p[0].shape[k] for p in parts) for k in (2, 3))
         self.n = sum(len(p[0]) for p in parts)
 
     def label_sizes(self):
         """Every box's width and height in pixels of its own letterboxed frame."""
         return np.concatenate([p[1][:, 4:6] * np.array([p[0].shape[3], p[0].shape[2]], np.float32) for p in self.parts])
 
-    def batch(self, step, epoch, k, size, steps_per_epoch):
-        """Frames, per-frame labels and content rectangles of one batch. One dataset: an epoch's
-        seeded permutation, as before datasets could be mixed; several: a letterbox shape chosen
-        by its datasets' total weight (when they differ), then each frame drawn from one of that
-        shape's datasets chosen by weight, then uniformly, seeded by the step."""
+    def picks(self, step, epoch, k, size):
+        """(dataset, frame) of each frame of a batch. One dataset: an epoch's seeded permutation,
+        as before datasets could be mixed; several: a dataset chosen by weight, then a frame
+        uniformly, seeded by the step."""
         if len(self.parts) == 1:
-            images, labels, rects = self.parts[0]
-            idx = np.random.default_rng(self.seed * 1000 + epoch).permutation(len(images))[k * size:(k + 1) * size]
-            return images[idx], [labels[labels[:, 0] == j].copy() for j in idx], rects[idx]
+            idx = np.random.default_rng(self.seed * 1000 + epoch).permutation(len(self.parts[0][0]))[k * size:(k + 1) * size]
+            return [(0, j) for j in idx]
         rng = np.random.default_rng([self.seed, step])
-        members = self.groups[0][1]
-        if len(self.groups) > 1:
-            share = np.array([g[2] for g in self.groups])
-            members = self.groups[rng.choice(len(self.groups), p=share / share.sum())][1]
-        p = np.array([self.weights[d] for d in members])
-        picks = [(members[d], rng.integers(len(self.parts[members[d]][0]))) for d in rng.choice(len(members), size, p=p / p.sum())]
-        images = np.stack([self.parts[d][0][j] for d, j in picks])
-        labels = [self.parts[d][1][self.parts[d][1][:, 0] == j].copy() for d, j in picks]
-        rects = np.stack([self.parts[d][2][j] for d, j in picks])
-        return images, labels, rects
+        p = np.array(self.weights) / sum(self.weights)
+        return [(d, rng.integers(len(self.parts[d][0]))) for d in rng.choice(len(self.parts), size, p=p)]
+
+    def batch(self, picks, prepare):
+        """The frames of `picks` in the canvas: images, per-frame labels, content rectangles and
+        each frame's own area. `prepare(images, labels, rects)` (modality dropout, augmentation)
+        runs on the frames of each shape before they are padded, and returns their rectangles."""
+        n = len(picks)
+        images = np.full((n, 3, *self.shape), PAD, np.uint8)
+        labels, rects, area = [None] * n, np.zeros((n, 4), np.int32), np.zeros((n, 4), np.int32)
+        shapes = [self.parts[d][0].shape[2:] for d, _ in picks]
+        for shape in sorted(set(shapes)):
+            idx = [i for i in range(n) if shapes[i] == shape]
+            im = np.stack([self.parts[picks[i][0]][0][picks[i][1]] for i in idx])
+            lab = [self.parts[d][1][self.parts[d][1][:, 0] == j].copy() for d, j in (picks[i] for i in idx)]
+            rc = prepare(im, lab, np.stack([self.parts[picks[i][0]][2][picks[i][1]] for i in idx]))
+            im, lab, rc, ar = pad_into(im, lab, rc, self.shape)
+            images[idx], rects[idx], area[idx] = im, rc, ar
+            for i, t in zip(idx, lab):
+                labels[i] = t
+        return images, labels, rects, area
 
 
 def drop_radar(batch, rects, p, rng):
@@ -356,20 +393,28 @@ def train(a):
     running = None
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
-        batch, sel, rects = data.batch(step, epoch, k, a.batch, steps_per_epoch)
-        batch = batch.copy()
-        if a.radar_dropout > 0 and a.model != "tod":
-            drop_radar(batch, rects, a.radar_dropout, np.random.default_rng([a.seed, step, 1]))
-        if a.augment:
-            augment(batch, sel, rects, np.random.default_rng([a.seed, step, 2]))
-        else:
-            flip = np.random.default_rng(a.seed * 7919 + step).random(len(batch)) < 0.5
-            batch[flip] = batch[flip][..., ::-1]
+        rng_drop, rng_aug = np.random.default_rng([a.seed, step, 1]), np.random.default_rng([a.seed, step, 2])
+        rng_flip = np.random.default_rng(a.seed * 7919 + step)
+
+        def prepare(images, labels, rects):
+            """Modality dropout and augmentation (else flips) of frames of one shape."""
+            if a.radar_dropout > 0 and a.model != "tod":
+                drop_radar(images, rects, a.radar_dropout, rng_drop)
+            if a.augment:
+                return augment(images, labels, rects, rng_aug)
+            flip = rng_flip.random(len(images)) < 0.5
+            images[flip] = images[flip][..., ::-1]
             for bi in np.nonzero(flip)[0]:
-                sel[bi][:, 2] = 1.0 - sel[bi][:, 2]
+                labels[bi][:, 2] = 1.0 - labels[bi][:, 2]
+            return rects
+
+        batch, sel, rects, area = data.batch(data.picks(step, epoch, k, a.batch), prepare)
+        valid = valid_positions(area, data.shape) if a.model == "ugf" else None
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel = batch[share], sel[share]
+        if valid is not None:
+            valid = None if valid.all() else torch.from_numpy(valid[share]).to(device)
         for bi, t in enumerate(sel):
             t[:, 0] = bi
         targets = (torch.from_numpy(np.concatenate(sel)) if sel else torch.zeros((0, 6))).to(device)
@@ -377,7 +422,8 @@ def train(a):
             a.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * (step - warmup) / max(1, total - warmup))))
         for g in opt.param_groups:
             g["lr"] = lr
-        out = net(model_input(a.model, batch).to(device))
+        x = model_input(a.model, batch).to(device)
+        out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
         opt.zero_grad(set_to_none=True)
         loss.backward()
