@@ -244,7 +244,11 @@ fn detect_rows(f: impl FnOnce(*mut UtmDetection, usize, *mut usize) -> i32) -> R
     let mut count = 0usize;
     let rc = f(out.as_mut_ptr(), out.len(), &mut count);
     assert_eq!(rc, UTM_OK, "{}", last_error());
-    out[..count].iter().map(|d| (i64::from(d.class_id), f64::from(d.score), [d.x1, d.y1, d.x2, d.y2].map(f64::from))).collect()
+    rows(&out[..count])
+}
+
+fn rows(found: &[UtmDetection]) -> Rows {
+    found.iter().map(|d| (i64::from(d.class_id), f64::from(d.score), [d.x1, d.y1, d.x2, d.y2].map(f64::from))).collect()
 }
 
 #[test]
@@ -298,7 +302,7 @@ fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
     let back = utm::Frame::from_thermal(&utm::Palette::Spectra.to_grey(&colour));
     let mut rust = utm::Detector::shipped(utm::Device::Cpu).unwrap();
     let found = rust.detect(&back, &utm::DetectParams::default()).unwrap().detections;
-    let rust_rows: Rows = found.iter().map(|d| (d.class as i64, f64::from(d.score), [d.x1, d.y1, d.x2, d.y2].map(f64::from))).collect();
+    let rust_rows = rows(&found.iter().map(UtmDetection::from).collect::<Vec<_>>());
     for palette in [c"spectra".as_ptr(), std::ptr::null()] {
         let rows = detect_rows(|out, cap, count| unsafe { utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), colour.width(), colour.height(), palette, 0.25, 0.45, out, cap, count) });
         assert_same(&rows, &rust_rows, "false-colour buffer vs the Rust API");

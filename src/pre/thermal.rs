@@ -34,10 +34,11 @@ pub fn thermal_to_gray(img: &DynamicImage, range: Option<(f64, f64)>, palette: P
         DynamicImage::ImageRgba8(_) => return palette.to_grey(&img.to_rgb8()),
         _ => scale16(&img.to_luma16(), range),
     };
-    match palette {
-        Palette::BlackHot => GrayImage::from_fn(grey.width(), grey.height(), |x, y| image::Luma([255 - grey.get_pixel(x, y).0[0]])),
-        _ => grey,
+    let mut grey = grey;
+    if palette == Palette::BlackHot {
+        image::imageops::invert(&mut grey);
     }
+    grey
 }
 
 /// 16-bit counts as 8-bit grey: linear from `range`, else from the frame's own minimum and maximum.

@@ -124,25 +124,21 @@ def load_dataset(folder, size, cache_dir=None):
     return images, labels, names, rects
 
 
-def pad_into(images, labels, rects, shape):
-    """Frames (N, 3, h, w) padded (114, centred) into the larger canvas `shape` (H, W), their
-    per-frame labels and content rectangles moved with them; with each frame's own area (top,
-    left, h, w) in the canvas."""
+def pad_into(canvas, slots, images, labels, rects):
+    """Frames (N, 3, h, w) written centred into `canvas` (B, 3, H, W, already padding) at batch
+    positions `slots`; their per-frame labels and content rectangles moved with them, and each
+    frame's own area (top, left, h, w) in the canvas."""
     n, _, h, w = images.shape
-    H, W = shape
+    H, W = canvas.shape[2:]
     dy, dx = (H - h) // 2, (W - w) // 2
-    area = np.tile(np.array([dy, dx, h, w], np.int32), (n, 1))
-    if (h, w) == (H, W):
-        return images, labels, rects, area
-    out = np.full((n, 3, H, W), PAD, np.uint8)
-    out[:, :, dy:dy + h, dx:dx + w] = images
+    canvas[slots, :, dy:dy + h, dx:dx + w] = images
     moved = []
     for t in labels:
         t = t.copy()
         t[:, 2], t[:, 3] = (t[:, 2] * w + dx) / W, (t[:, 3] * h + dy) / H
         t[:, 4], t[:, 5] = t[:, 4] * w / W, t[:, 5] * h / H
         moved.append(t)
-    return out, moved, rects + np.array([dy, dx, 0, 0], np.int32), area
+    return moved, rects + np.array([dy, dx, 0, 0], np.int32), np.tile(np.array([dy, dx, h, w], np.int32), (n, 1))
 
 
 def valid_positions(area, shape, stride=8):
@@ -206,8 +202,7 @@ class Datasets:
             im = np.stack([self.parts[picks[i][0]][0][picks[i][1]] for i in idx])
             lab = [self.parts[d][1][self.parts[d][1][:, 0] == j].copy() for d, j in (picks[i] for i in idx)]
             rc = prepare(im, lab, np.stack([self.parts[picks[i][0]][2][picks[i][1]] for i in idx]))
-            im, lab, rc, ar = pad_into(im, lab, rc, self.shape)
-            images[idx], rects[idx], area[idx] = im, rc, ar
+            lab, rects[idx], area[idx] = pad_into(images, idx, im, lab, rc)
             for i, t in zip(idx, lab):
                 labels[i] = t
         return images, labels, rects, area
