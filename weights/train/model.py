@@ -204,8 +204,9 @@ class UTM(nn.Module):
         super().__init__()
         assert fusion in self.FUSIONS, fusion
         self.cfg, self.fusion, self.p, self.drop_layers, self.T = cfg, fusion, p, tuple(layers), T
-        self.model, self.froms, _ = build_layers(cfg)
+        self.model, self.froms, self.chs = build_layers(cfg)
         self.aux_encoder, _, _ = build_layers(cfg, upto=5)
+        self.fused_gain = 1.0  # training only: see `fused_readers`
         for seq in (self.model, self.aux_encoder):
             for i in self.drop_layers:
                 for m in seq[i].modules():
@@ -249,9 +250,66 @@ class UTM(nn.Module):
             fused = mm + ma
         else:
             fused = softmax_hw(vm, valid) * mm + softmax_hw(va, valid) * ma
+            if self.fused_gain != 1.0:
+                fused = fused * self.fused_gain
         outputs = {4: fused}
         out = run_layers(self.model, self.froms, fused, start=5, outputs=outputs)
         return (out, {"main_var": vm, "aux_var": va}) if return_maps else out
+
+
+def fused_readers(utm):
+    """(Conv, input channels) of every convolution that reads UTM's fused feature F, the output of
+    layer 4: the next layer's conv, and cv1 and cv2 of the C3 after each Concat that takes layer 4
+    (in the v6.0 graph layer 5, and layer 17 on the last channels of layer 16's Concat).
+
+    UGF's F is a softmax over the h*w positions times the features, about 1/(h*w) of them (1/1280
+    for a 320x256 frame). Trained as is, layer 5's conv output falls far below BatchNorm's eps and
+    the skip into the stride-8 head is nearly unused: the weights that read F would have to be about
+    h*w times their neighbours. Training therefore runs F times a constant `fused_gain` and the
+    export multiplies these readers' weights by it: the engine's graph (MODEL.md section 3) is
+    unchanged and computes what was trained."""
+    readers = []
+    for i in range(5, len(utm.model)):
+        f = utm.froms[i]
+        srcs = [i - 1 if j == -1 else j for j in (f if isinstance(f, list) else [f])]
+        if 4 not in srcs:
+            continue
+        layer = utm.model[i]
+        if isinstance(layer, Conv):
+            readers.append((layer, slice(None)))
+        elif isinstance(layer, Concat) and isinstance(utm.model[i + 1], C3) and utm.froms[i + 1] == -1:
+            start = sum(utm.chs[j] for j in srcs[:srcs.index(4)])
+            part = slice(start, start + utm.chs[4])
+            readers += [(utm.model[i + 1].cv1, part), (utm.model[i + 1].cv2, part)]
+        else:
+            raise ValueError(f"layer {i} reads the fused feature and is neither a Conv nor a Concat before a C3")
+    return readers
+
+
+@torch.no_grad()
+def scale_fused_readers(utm, factor):
+    """Multiply the weights that read F (`fused_readers`) by `factor`: with F divided by `factor`,
+    the network computes the same."""
+    for conv, part in fused_readers(utm):
+        conv.conv.weight[:, part] *= factor
+
+
+@torch.no_grad()
+def adopt_fused_gain(utm, gain):
+    """Make a UGF trained with F unscaled compute the same with F times `gain`: a reader of all of
+    F keeps its weights (they are at their natural size) and its BatchNorm takes the larger output
+    (statistics scaled, its scale corrected for eps); a reader of part of its input has the
+    weights on F divided by `gain`."""
+    for conv, part in fused_readers(utm):
+        if part == slice(None):
+            bn = conv.bn
+            v = bn.running_var.clone()
+            bn.weight *= torch.sqrt((gain * gain * v + bn.eps) / (gain * gain * (v + bn.eps)))
+            bn.running_mean *= gain
+            bn.running_var *= gain * gain
+        else:
+            conv.conv.weight[:, part] /= gain
+    utm.fused_gain = gain
 
 
 def softmax_hw(v, valid=None):

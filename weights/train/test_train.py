@@ -81,6 +81,89 @@ def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_are
     assert not torch.allclose(softmax_hw(v)[:1, :, 4:16], alone, atol=1e-3), "the plain softmax differs on a padded frame"
 
 
+def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
+    """`recalibrate` leaves every BatchNorm with the mean and unbiased variance of its input over
+    the batches, measured with MC dropout off; with dropout on they would differ."""
+    import argparse
+    import copy
+    rng = np.random.default_rng(1)
+    frames = (rng.integers(0, 255, (8, 3, 64, 96), dtype=np.uint8), np.zeros((0, 6), np.float32), np.zeros((8, 4), np.int32))
+    data = train.Datasets.__new__(train.Datasets)
+    data.arrange([frames], [1.0], seed=0)
+    a = {"batch": 4, "seed": 0, "radar_dropout": 0.5, "augment": False, "model": "ugf"}
+    torch.manual_seed(0)
+    model = train.make_model("ugf", None)
+    clean, noisy = copy.deepcopy(model), copy.deepcopy(model)
+    train.recalibrate(model, "ugf", data, a, 2)
+    assert not model.training and not model.mc_on()
+
+    def measured(net, mc):
+        net.set_mc(mc)
+        net.train()
+        seen = {}
+        norms = {m: name for name, m in net.named_modules() if isinstance(m, torch.nn.BatchNorm2d)}
+        hooks = [m.register_forward_hook(lambda m, i, o: seen.setdefault(norms[m], []).append(
+            (i[0].mean((0, 2, 3)), i[0].transpose(0, 1).flatten(1).var(1)))) for m in norms]
+        with torch.no_grad():
+            for step in range(2):
+                batch, _, _, _ = data.batch(data.picks(step, 0, step, 4), train.preparer(argparse.Namespace(**a), step))
+                net(train.model_input("ugf", batch))
+        for h in hooks:
+            h.remove()
+        return {n: [torch.stack(v).mean(0) for v in zip(*stats)] for n, stats in seen.items()}
+
+    got = {name: (m.running_mean, m.running_var) for name, m in model.named_modules() if isinstance(m, torch.nn.BatchNorm2d)}
+    want, dropped = measured(clean, False), measured(noisy, True)
+    assert got.keys() == want.keys() and len(got) > 50
+    for name, (mean, var) in got.items():
+        assert torch.allclose(mean, want[name][0], rtol=1e-4, atol=1e-5), name
+        assert torch.allclose(var, want[name][1], rtol=1e-4, atol=1e-5), name
+    assert any(not torch.allclose(got[n][1], dropped[n][1], rtol=1e-2) for n in got if ".4." in n), "dropout on measures otherwise"
+
+
+def test_ugf_trains_with_a_gain_on_its_fused_feature_that_the_export_folds_into_the_weights() -> None:
+    """A UGF computes the same with F times a gain once the weights reading F are divided by it
+    (`scale_fused_readers`, the export's fold) or, for a network trained without one, once the gain
+    is adopted (`adopt_fused_gain`); the readers are layer 5's conv and the first convs of layer 17."""
+    import copy
+    from model import adopt_fused_gain, fused_readers, scale_fused_readers
+    torch.manual_seed(0)
+    plain = train.make_model("ugf", None)
+    plain.set_mc(False)
+    with torch.no_grad():  # running statistics that are not the defaults, as a trained network has
+        for m in plain.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.1, 0.1)
+                m.running_var.uniform_(1e-6, 1e-5 if m is plain.model[5].bn else 2.0)
+    plain.eval()
+    readers = fused_readers(plain)
+    expected = [(plain.model[5], slice(None)), (plain.model[17].cv1, slice(64, 128)), (plain.model[17].cv2, slice(64, 128))]
+    assert len(readers) == 3 and all(c is e and p == q for (c, p), (e, q) in zip(readers, expected))
+    x = torch.rand(2, 3, 64, 96)
+
+    def run(net):
+        """The detection maps and the outputs of layers 5 and 17, the readers' layers."""
+        seen = []
+        hooks = [net.model[i].register_forward_hook(lambda m, i, o: seen.append(o.flatten())) for i in (5, 17)]
+        with torch.no_grad():
+            out = torch.cat([t.flatten() for t in net(x)] + seen)
+        for h in hooks:
+            h.remove()
+        return out
+
+    want = run(plain)
+    adopted = copy.deepcopy(plain)
+    adopt_fused_gain(adopted, 1600.0)
+    assert torch.allclose(run(adopted), want, rtol=1e-4, atol=1e-4)
+    folded = copy.deepcopy(adopted)
+    scale_fused_readers(folded, folded.fused_gain)
+    folded.fused_gain = 1.0
+    assert torch.allclose(run(folded), want, rtol=1e-4, atol=1e-4)
+    unfolded = copy.deepcopy(adopted)
+    unfolded.fused_gain = 1.0
+    assert (run(unfolded) - want).abs().max() > 1e-2, "the gain matters"
+
+
 def test_radar_dropout_empties_only_the_frame_content() -> None:
     batch = np.full((4, 3, 8, 8), 200, np.uint8)
     rects = np.array([[2, 1, 4, 6]] * 4)
@@ -105,6 +188,13 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(run), "--export", str(out)], check=True, capture_output=True)
     info = subprocess.run([cli(), "info", "--weights", str(out)], check=True, capture_output=True, text=True)
     assert "trained at letterbox size 160" in info.stdout
+    again = tmp_path / "again.safetensors"
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(out), "--data", str(sim), "--recalibrate-bn", "3",
+                    "--export", str(again)], check=True, capture_output=True)
+    from safetensors.torch import load_file
+    before, after = load_file(str(out)), load_file(str(again))
+    assert before.keys() == after.keys() and torch.equal(before["model.0.conv.weight"], after["model.0.conv.weight"])
+    assert not torch.equal(before["model.4.cv1.bn.running_var"], after["model.4.cv1.bn.running_var"]), "measured on other batches"
     tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out)], capture_output=True, text=True)
     assert tuned.returncode == 0 and "initialised from" in tuned.stdout
     wrong = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "wrong"), "--init", str(out)], capture_output=True, text=True)

@@ -6,6 +6,7 @@ the CPU or GPUs, resumably, and export the checkpoint format of MODEL.md section
         --init weights/utm-ugf.safetensors --out runs/ugf-tuned
     torchrun --nproc_per_node 4 weights/train/train.py --data DATA/train --out runs/utm-ugf
     python3 weights/train/train.py --out runs/utm-ugf --export weights/utm-ugf.safetensors
+    python3 weights/train/train.py --init old-ugf.safetensors --data DATA/train --export ugf.safetensors
 
 `--data PATH[:WEIGHT]` may be repeated: each batch draws its frames from the datasets in proportion
 to their weights. A folder `utm simulate` wrote (it has `meta/` or `calib.json`) is read as
@@ -26,7 +27,10 @@ on CPUs); only rank 0 writes the run folder. A plain run is unchanged.
 
 Models: `ugf` (UTM, the paper's uncertainty-guided fusion), `va` (UTM with vanilla addition),
 `tod` (plain YOLOv5 on the thermal channel only). MC dropout as in the paper: p 0.2 on layers 3
-and 4, T 5 passes in training. The run folder holds `last.pt` (written every `--save-every`
+and 4, T 5 passes in training. UGF's fused feature is trained times a constant gain that the
+export folds into the weights reading it (model.py `fused_readers` says why); `--export` also
+measures a UTM's BatchNorm statistics again with dropout off on its training data
+(`recalibrate`), as the engine runs it by default. The run folder holds `last.pt` (written every `--save-every`
 steps and at each epoch's end; a rerun of the same command resumes from it) and `log.csv`.
 """
 import argparse
@@ -45,7 +49,7 @@ import palette
 from augment import augment
 from frames import PAD, letterbox
 from loss import YoloLoss
-from model import UTM, YOLOv5, yolov5_config
+from model import BN_MOMENTUM, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
 
 # The thermal channel the TOD baseline reads (the pseudo-RGB's channel 2, as UTM's main branch).
 TOD_INPUT = [2, 2, 2]
@@ -215,18 +219,69 @@ def drop_radar(batch, rects, p, rng):
         batch[bi, 0, top:top + h, left:left + w] = 0
 
 
+def preparer(a, step):
+    """What a training step does to the frames of one shape before they are padded (see
+    `Datasets.batch`): modality dropout, then augmentation (else flips), seeded by the step."""
+    rng_drop, rng_aug = np.random.default_rng([a.seed, step, 1]), np.random.default_rng([a.seed, step, 2])
+    rng_flip = np.random.default_rng(a.seed * 7919 + step)
+
+    def prepare(images, labels, rects):
+        if a.radar_dropout > 0 and a.model != "tod":
+            drop_radar(images, rects, a.radar_dropout, rng_drop)
+        if a.augment:
+            return augment(images, labels, rects, rng_aug)
+        flip = rng_flip.random(len(images)) < 0.5
+        images[flip] = images[flip][..., ::-1]
+        for bi in np.nonzero(flip)[0]:
+            labels[bi][:, 2] = 1.0 - labels[bi][:, 2]
+        return rects
+    return prepare
+
+
+def recalibrate(model, kind, data, a, batches):
+    """BatchNorm's running statistics measured again with MC dropout off, over `batches` training
+    batches prepared as in training (their cumulative mean). In training the convolutions of the
+    dropout layers are followed by inverted dropout before their BatchNorm, so the running variance
+    there, and UGF's fusion weights (uniform without dropout), describe the dropout-on network; the
+    engine runs dropout off by default (MODEL.md section 3), and the statistics are then measured on
+    that network. Weights are unchanged."""
+    model.set_mc(False)
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # a cumulative mean over the batches
+    model.train()
+    with torch.no_grad():
+        per_epoch = max(1, data.n // a["batch"])
+        for step in range(batches):
+            picks = data.picks(step, *divmod(step, per_epoch), a["batch"])
+            batch, _, _, area = data.batch(picks, preparer(argparse.Namespace(**a), step))
+            valid = valid_positions(area, data.shape) if kind == "ugf" else None
+            x = model_input(kind, batch)
+            model(x) if valid is None or valid.all() else model(x, valid=torch.from_numpy(valid))
+    for m in norms:
+        m.momentum = BN_MOMENTUM
+    model.eval()
+
+
+def checkpoint_kind(meta):
+    """`ugf`, `va` or `tod` from an exported checkpoint's metadata (else `another model`)."""
+    fusion = {"spatial_variance_self_guidence": "ugf", "vanilla_addition": "va"}
+    return "tod" if "input_channels" in meta else fusion.get(meta.get("fusion_method"), "another model")
+
+
 def init_from(path, kind):
     """Anchors and float weights of an exported checkpoint, which must be a `kind` model."""
     from safetensors import safe_open
     with safe_open(path, "pt") as f:
         meta = f.metadata() or {}
         state = {k: f.get_tensor(k) for k in f.keys()}
-    fusion = {"spatial_variance_self_guidence": "ugf", "vanilla_addition": "va"}
-    found = "tod" if "input_channels" in meta else fusion.get(meta.get("fusion_method"), "another model")
+    found = checkpoint_kind(meta)
     if found != kind:
         raise SystemExit(f"--init {path} is a {found} checkpoint, not {kind}")
     anchors = json.loads(meta["config"])["anchors"]
-    return anchors, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
+    trained = json.loads(meta.get("training", "{}"))
+    return anchors, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}, trained
 
 
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
@@ -268,6 +323,22 @@ class EMA:
                     v.copy_(msd[k])
 
 
+def set_fused_gain(model, imgsz, trained):
+    """Train UGF with its fused feature times the positions of a square frame at the training size
+    (model.py `fused_readers` says why). From a checkpoint that folded a gain into its weights,
+    that gain is unfolded; from one trained without a gain, the gain is adopted in a way that leaves
+    what the network computes unchanged (`trained`: the checkpoint's training metadata; None for a
+    network trained from scratch)."""
+    gain = float((imgsz // 8) ** 2)
+    if trained is None:
+        model.fused_gain = gain
+    elif trained.get("fused_gain"):
+        scale_fused_readers(model, 1.0 / trained["fused_gain"])
+        model.fused_gain = float(trained["fused_gain"])
+    else:
+        adopt_fused_gain(model, gain)
+
+
 def make_model(kind, anchors):
     cfg = yolov5_config(nc=1, anchors=anchors)
     if kind == "tod":
@@ -286,16 +357,37 @@ def short(spec):
     return f"{os.path.basename(os.path.normpath(path))}:{weight:g}"
 
 
-def export(run, path):
-    """The EMA weights as F16 safetensors, state_dict keys unchanged, MODEL.md metadata added."""
+def recalibrate_on(model, a, specs, batches, cache_dir):
+    """`recalibrate` on the datasets `specs`, which must exist."""
+    for spec in specs:
+        if not os.path.isdir(parse_data(spec)[0]):
+            raise SystemExit(f"measuring BatchNorm again needs the training data, and {parse_data(spec)[0]} is not "
+                             "there: give the data with --data, or --recalibrate-bn 0")
+    recalibrate(model, a["model"], Datasets(specs, a["imgsz"], a["seed"], cache_dir), a, batches)
+    print(f"BatchNorm statistics measured with dropout off over {batches} batches")
+
+
+def f16_state(model):
+    return {k: v.detach().half().contiguous() if v.dtype.is_floating_point else v.detach().clone().contiguous()
+            for k, v in model.state_dict().items()}
+
+
+def export(run, path, recal_batches=100, data_specs=None):
+    """The EMA weights as F16 safetensors, state_dict keys unchanged, MODEL.md metadata added. A UTM
+    (dropout inside) has its BatchNorm statistics measured again with dropout off over
+    `recal_batches` batches of its training data (`recalibrate`), or of `data_specs` if given."""
     from safetensors.torch import save_file
     ck = torch.load(os.path.join(run, "last.pt"), weights_only=False)
     a = ck["args"]
     model = make_model(a["model"], ck["anchors"])
     model.load_state_dict(ck["ema"])
-    tensors = {}
-    for k, v in model.state_dict().items():
-        tensors[k] = v.detach().clone().contiguous() if not v.dtype.is_floating_point else v.detach().half().contiguous()
+    gain = model.fused_gain = ck.get("fused_gain", 1.0) if a["model"] == "ugf" else 1.0
+    recal_batches = recal_batches if a["model"] != "tod" else 0
+    if recal_batches:
+        recalibrate_on(model, a, data_specs or a["data"], recal_batches, os.path.join(run, "cache"))
+    if gain != 1.0:  # fold the training gain of UGF's fused feature into the weights that read it
+        scale_fused_readers(model, gain)
+        model.fused_gain = 1.0
     meta = {
         "config": json.dumps(model.cfg),
         "stride": "[8, 16, 32]",
@@ -303,15 +395,46 @@ def export(run, path):
         "imgsz": str(a["imgsz"]),
         "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
-            "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3)}),
+            "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
+            "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})),
     }
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
     else:
         meta.update({"fusion_method": model.fusion, "radar_resize": "nearest_depth", "dropout_rate": str(model.p),
                      "dropout_on_layer": json.dumps(list(model.drop_layers)), "dropout_T": str(model.T)})
+    tensors = f16_state(model)
     save_file(tensors, path, metadata=meta)
     print(f"exported {path}: {sum(v.numel() for v in tensors.values())} values, step {ck['step']}")
+
+
+def reexport(src, path, recal_batches, data_specs):
+    """An exported UTM checkpoint `src` written to `path` with its BatchNorm statistics measured
+    again with dropout off on `data_specs` (its training data), prepared with the batch size,
+    seed, radar dropout and augmentation its `training` metadata records. Weights are unchanged."""
+    import tempfile
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+    with safe_open(src, "pt") as f:
+        meta = dict(f.metadata() or {})
+    kind = checkpoint_kind(meta)
+    if kind == "tod":
+        raise SystemExit(f"{src} is a TOD checkpoint: it has no dropout, and its BatchNorm statistics need no new measurement")
+    if not data_specs or recal_batches <= 0:
+        raise SystemExit("--init CHECKPOINT --export OUT measures BatchNorm again: give the checkpoint's training data "
+                         "with --data and a positive --recalibrate-bn")
+    trained = json.loads(meta.get("training", "{}"))
+    a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
+         "radar_dropout": trained.get("radar_dropout", 0.0), "augment": trained.get("augment", True)}
+    anchors, state, _ = init_from(src, kind)
+    model = make_model(kind, anchors)
+    model.load_state_dict(state)
+    with tempfile.TemporaryDirectory() as cache:
+        recalibrate_on(model, a, data_specs, recal_batches, cache)
+    meta["training"] = json.dumps(trained | {"bn_recalibrated_batches": recal_batches,
+                                             "bn_recalibrated_on": [short(d) for d in data_specs]})
+    save_file(f16_state(model), path, metadata=meta)
+    print(f"wrote {path}: {src} with BatchNorm measured again")
 
 
 def distributed():
@@ -329,7 +452,6 @@ def distributed():
 
 
 def train(a):
-    torch.set_num_threads(a.threads)
     rank, world, device = distributed()
     if a.batch % world:
         raise SystemExit(f"--batch {a.batch} does not split over {world} processes")
@@ -348,6 +470,8 @@ def train(a):
     if init:
         model.load_state_dict(init[1])
         print(f"initialised from {a.init}")
+    if a.model == "ugf" and not ck:
+        set_fused_gain(model, a.imgsz, init[2] if init else None)
     model.to(device)
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)
@@ -363,6 +487,7 @@ def train(a):
     if ck:
         model.load_state_dict(ck["model"])
         ema.ema.load_state_dict(ck["ema"])
+        model.fused_gain = ema.ema.fused_gain = ck.get("fused_gain", 1.0)
         ema.updates = ck["step"]
         opt.load_state_dict(ck["opt"])
         step, elapsed = ck["step"], ck["elapsed"]
@@ -378,6 +503,7 @@ def train(a):
         if rank != 0:
             return
         state = {"model": model.state_dict(), "ema": ema.ema.state_dict(), "opt": opt.state_dict(), "step": step,
+                 "fused_gain": getattr(model, "fused_gain", 1.0),
                  "elapsed": elapsed, "anchors": anchors, "args": vars(a), "n_images": n}
         torch.save(state, last + ".tmp")
         os.replace(last + ".tmp", last)
@@ -388,22 +514,7 @@ def train(a):
     running = None
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
-        rng_drop, rng_aug = np.random.default_rng([a.seed, step, 1]), np.random.default_rng([a.seed, step, 2])
-        rng_flip = np.random.default_rng(a.seed * 7919 + step)
-
-        def prepare(images, labels, rects):
-            """Modality dropout and augmentation (else flips) of frames of one shape."""
-            if a.radar_dropout > 0 and a.model != "tod":
-                drop_radar(images, rects, a.radar_dropout, rng_drop)
-            if a.augment:
-                return augment(images, labels, rects, rng_aug)
-            flip = rng_flip.random(len(images)) < 0.5
-            images[flip] = images[flip][..., ::-1]
-            for bi in np.nonzero(flip)[0]:
-                labels[bi][:, 2] = 1.0 - labels[bi][:, 2]
-            return rects
-
-        batch, sel, rects, area = data.batch(data.picks(step, epoch, k, a.batch), prepare)
+        batch, sel, rects, area = data.batch(data.picks(step, epoch, k, a.batch), preparer(a, step))
         valid = valid_positions(area, data.shape) if a.model == "ugf" else None
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
@@ -444,7 +555,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", action="append", default=[],
                    help="PATH[:WEIGHT], repeatable: a folder `utm simulate` wrote, or real thermal frames in YOLO layout")
-    p.add_argument("--out", required=True, help="run folder (checkpoints, log)")
+    p.add_argument("--out", help="run folder (checkpoints, log)")
     p.add_argument("--model", choices=["ugf", "va", "tod"], default="ugf")
     p.add_argument("--epochs", type=int, default=6)
     p.add_argument("--batch", type=int, default=16)
@@ -457,12 +568,21 @@ def main():
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
     p.add_argument("--no-augment", dest="augment", action="store_false",
                    help="only flip frames (the recipe before augment.py): no scale, shift or thermal look")
-    p.add_argument("--export", help="write the run's EMA weights to this .safetensors and exit")
+    p.add_argument("--export", help="write the run's EMA weights to this .safetensors and exit; with --init, that "
+                   "checkpoint with its BatchNorm statistics measured again on --data")
+    p.add_argument("--recalibrate-bn", type=int, default=100, metavar="BATCHES",
+                   help="with --export, a UTM's BatchNorm statistics measured again with dropout off over this many "
+                        "batches of its training data (or of --data); 0 keeps the training statistics")
     a = p.parse_args()
-    if a.export:
-        export(a.out, a.export)
-    elif not a.data:
-        p.error("give --data (or --export)")
+    torch.set_num_threads(a.threads)
+    if a.export and a.init:
+        reexport(a.init, a.export, a.recalibrate_bn, a.data)
+    elif a.export:
+        if not a.out:
+            p.error("--export needs the run folder (--out), or an exported checkpoint (--init)")
+        export(a.out, a.export, a.recalibrate_bn, a.data)
+    elif not a.data or not a.out:
+        p.error("give --data and --out (or --export)")
     else:
         train(a)
 
