@@ -41,10 +41,11 @@ fn score(det: &mut Detector, frames: u64) -> (usize, usize, usize) {
 fn shipped_utm_finds_people_in_unseen_frames() {
     let mut det = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
     assert!(det.is_utm());
-    let frames = 12;
+    // 48 frames (82 people): over 12 (19 people) one person moved the recall by 0.05.
+    let frames = 48;
     let (found, labels, spurious) = score(&mut det, frames);
     println!("shipped UTM: found {found} of {labels} people in {frames} frames, {spurious} unmatched detections");
-    assert!(labels >= 12, "{labels} people in the test frames");
+    assert!(labels >= 48, "{labels} people in the test frames");
     assert!(found as f64 >= MIN_RECALL * labels as f64, "found {found} of {labels}");
     assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
 }
