@@ -420,12 +420,17 @@ def reexport(src, path, recal_batches, data_specs):
     kind = checkpoint_kind(meta)
     if kind == "tod":
         raise SystemExit(f"{src} is a TOD checkpoint: it has no dropout, and its BatchNorm statistics need no new measurement")
+    if meta.get("radar_resize") != "nearest_depth":
+        raise SystemExit(f"{src} was trained with its radar channel resized as `{meta.get('radar_resize', 'bilinear')}`, "
+                         "and this recipe prepares frames with `nearest_depth`: measuring its BatchNorm on them would "
+                         "describe inputs it never sees")
     if not data_specs or recal_batches <= 0:
         raise SystemExit("--init CHECKPOINT --export OUT measures BatchNorm again: give the checkpoint's training data "
                          "with --data and a positive --recalibrate-bn")
     trained = json.loads(meta.get("training", "{}"))
     a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
-         "radar_dropout": trained.get("radar_dropout", 0.0), "augment": trained.get("augment", True)}
+         "radar_dropout": trained.get("radar_dropout", 0.0),
+         "augment": trained.get("augment", False)}  # a run that did not record it predates augment.py
     anchors, state, _ = init_from(src, kind)
     model = make_model(kind, anchors)
     model.load_state_dict(state)
