@@ -94,7 +94,7 @@ def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
     torch.manual_seed(0)
     model = train.make_model("ugf", None)
     clean, noisy = copy.deepcopy(model), copy.deepcopy(model)
-    train.recalibrate(model, "ugf", data, a, 2)
+    train.recalibrate(model, data, a, 2)
     assert not model.training and not model.mc_on()
 
     def measured(net, mc):

@@ -145,6 +145,15 @@ def pad_into(canvas, slots, images, labels, rects):
     return moved, rects + np.array([dy, dx, 0, 0], np.int32), np.tile(np.array([dy, dx, h, w], np.int32), (n, 1))
 
 
+def fusion_mask(kind, area, shape):
+    """UGF's `valid` mask for a batch (`valid_positions`), or None where the model has no softmax
+    over positions or every frame fills the canvas."""
+    if kind != "ugf":
+        return None
+    valid = valid_positions(area, shape)
+    return None if valid.all() else valid
+
+
 def valid_positions(area, shape, stride=8):
     """(N, 1, H/stride, W/stride) bool: each frame's own letterbox area in the canvas, at the
     resolution of UGF's fusion (letterbox sizes are multiples of 32, so the area falls on cells)."""
@@ -238,7 +247,7 @@ def preparer(a, step):
     return prepare
 
 
-def recalibrate(model, kind, data, a, batches):
+def recalibrate(model, data, a, batches):
     """BatchNorm's running statistics measured again with MC dropout off, over `batches` training
     batches prepared as in training (their cumulative mean). In training the convolutions of the
     dropout layers are followed by inverted dropout before their BatchNorm, so the running variance
@@ -251,14 +260,14 @@ def recalibrate(model, kind, data, a, batches):
         m.reset_running_stats()
         m.momentum = None  # a cumulative mean over the batches
     model.train()
+    args, per_epoch = argparse.Namespace(**a), max(1, data.n // a["batch"])
     with torch.no_grad():
-        per_epoch = max(1, data.n // a["batch"])
         for step in range(batches):
             picks = data.picks(step, *divmod(step, per_epoch), a["batch"])
-            batch, _, _, area = data.batch(picks, preparer(argparse.Namespace(**a), step))
-            valid = valid_positions(area, data.shape) if kind == "ugf" else None
-            x = model_input(kind, batch)
-            model(x) if valid is None or valid.all() else model(x, valid=torch.from_numpy(valid))
+            batch, _, _, area = data.batch(picks, preparer(args, step))
+            valid = fusion_mask(a["model"], area, data.shape)
+            x = model_input(a["model"], batch)
+            model(x) if valid is None else model(x, valid=torch.from_numpy(valid))
     for m in norms:
         m.momentum = BN_MOMENTUM
     model.eval()
@@ -270,18 +279,23 @@ def checkpoint_kind(meta):
     return "tod" if "input_channels" in meta else fusion.get(meta.get("fusion_method"), "another model")
 
 
-def init_from(path, kind):
-    """Anchors and float weights of an exported checkpoint, which must be a `kind` model."""
+def read_checkpoint(path):
+    """An exported checkpoint's metadata and float weights."""
     from safetensors import safe_open
     with safe_open(path, "pt") as f:
-        meta = f.metadata() or {}
+        meta = dict(f.metadata() or {})
         state = {k: f.get_tensor(k) for k in f.keys()}
+    return meta, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
+
+
+def init_from(path, kind):
+    """Anchors and float weights of an exported checkpoint, which must be a `kind` model."""
+    meta, state = read_checkpoint(path)
     found = checkpoint_kind(meta)
     if found != kind:
         raise SystemExit(f"--init {path} is a {found} checkpoint, not {kind}")
     anchors = json.loads(meta["config"])["anchors"]
-    trained = json.loads(meta.get("training", "{}"))
-    return anchors, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}, trained
+    return anchors, state, json.loads(meta.get("training", "{}"))
 
 
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
@@ -363,7 +377,7 @@ def recalibrate_on(model, a, specs, batches, cache_dir):
         if not os.path.isdir(parse_data(spec)[0]):
             raise SystemExit(f"measuring BatchNorm again needs the training data, and {parse_data(spec)[0]} is not "
                              "there: give the data with --data, or --recalibrate-bn 0")
-    recalibrate(model, a["model"], Datasets(specs, a["imgsz"], a["seed"], cache_dir), a, batches)
+    recalibrate(model, Datasets(specs, a["imgsz"], a["seed"], cache_dir), a, batches)
     print(f"BatchNorm statistics measured with dropout off over {batches} batches")
 
 
@@ -413,10 +427,8 @@ def reexport(src, path, recal_batches, data_specs):
     again with dropout off on `data_specs` (its training data), prepared with the batch size,
     seed, radar dropout and augmentation its `training` metadata records. Weights are unchanged."""
     import tempfile
-    from safetensors import safe_open
     from safetensors.torch import save_file
-    with safe_open(src, "pt") as f:
-        meta = dict(f.metadata() or {})
+    meta, state = read_checkpoint(src)
     kind = checkpoint_kind(meta)
     if kind == "tod":
         raise SystemExit(f"{src} is a TOD checkpoint: it has no dropout, and its BatchNorm statistics need no new measurement")
@@ -431,8 +443,7 @@ def reexport(src, path, recal_batches, data_specs):
     a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
          "radar_dropout": trained.get("radar_dropout", 0.0),
          "augment": trained.get("augment", False)}  # a run that did not record it predates augment.py
-    anchors, state, _ = init_from(src, kind)
-    model = make_model(kind, anchors)
+    model = make_model(kind, json.loads(meta["config"])["anchors"])
     model.load_state_dict(state)
     with tempfile.TemporaryDirectory() as cache:
         recalibrate_on(model, a, data_specs, recal_batches, cache)
@@ -520,12 +531,12 @@ def train(a):
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
         batch, sel, rects, area = data.batch(data.picks(step, epoch, k, a.batch), preparer(a, step))
-        valid = valid_positions(area, data.shape) if a.model == "ugf" else None
+        valid = fusion_mask(a.model, area, data.shape)
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel = batch[share], sel[share]
         if valid is not None:
-            valid = None if valid.all() else torch.from_numpy(valid[share]).to(device)
+            valid = torch.from_numpy(valid[share]).to(device)
         for bi, t in enumerate(sel):
             t[:, 0] = bi
         targets = (torch.from_numpy(np.concatenate(sel)) if sel else torch.zeros((0, 6))).to(device)
