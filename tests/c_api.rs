@@ -1,6 +1,6 @@
 //! The C ABI end to end: include/utm.h is exactly what cbindgen makes of src/capi; the C example
 //! compiles against it and the built shared library and finds what the CLI finds on the example
-//! frame; it runs clean under valgrind; and the entry points called directly answer bad
+//! frame, pseudo-RGB and thermal alone; it runs clean under valgrind; and the entry points called directly answer bad
 //! arguments with codes and messages, raw sensor buffers and thermal-only input give the CLI's
 //! detections, and the maps copied out equal the Rust API's.
 //!
@@ -148,6 +148,36 @@ fn c_example_finds_what_the_cli_finds() {
     assert!(out.status.success(), "C example: {}", String::from_utf8_lossy(&out.stderr));
     let from_c = c_rows(&String::from_utf8_lossy(&out.stdout));
     assert_same(&from_c, &cli_rows(&["--image", image.to_str().unwrap()]), "C example vs CLI");
+}
+
+#[test]
+fn c_example_on_a_thermal_picture_finds_what_the_cli_finds() {
+    if !have(&cc(), "--version") {
+        return;
+    }
+    // The 16-bit frame (mapped by its own range) and the 8-bit one with the palette named.
+    for (rel, palette) in [("thermal/example.png", "auto"), ("thermal8/example.png", "white-hot")] {
+        let thermal = example(rel);
+        let out = Command::new(c_example())
+            .arg(&thermal)
+            .args(["--thermal", "--palette", palette, "--device", "cpu"])
+            .env_remove("LD_LIBRARY_PATH")
+            .output()
+            .expect("running the C example");
+        assert!(out.status.success(), "C example on {rel}: {}", String::from_utf8_lossy(&out.stderr));
+        let from_c = c_rows(&String::from_utf8_lossy(&out.stdout));
+        let cli = cli_rows(&["--thermal", thermal.to_str().unwrap(), "--palette", palette]);
+        assert_same(&from_c, &cli, &format!("C example --thermal vs CLI on {rel}"));
+    }
+    let out = Command::new(c_example())
+        .arg(example("thermal8/example.png"))
+        .args(["--thermal", "--palette", "rainbow", "--device", "cpu"])
+        .env_remove("LD_LIBRARY_PATH")
+        .output()
+        .expect("running the C example");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "an unknown palette: {stderr}");
+    assert!(stderr.starts_with("utm-detect: ") && stderr.contains("rainbow") && stderr.lines().count() == 1, "{stderr}");
 }
 
 #[test]

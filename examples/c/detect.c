@@ -1,12 +1,16 @@
 /*
  * utm from C: load a detector, detect people in a picture, print them, and with --mc print the
- * size and the largest value of each uncertainty map.
+ * size and the largest value of each uncertainty map. The picture is a pseudo-RGB frame (R radar
+ * depth, G = B thermal), or with --thermal a thermal camera's picture alone (8- or 16-bit grey,
+ * or false colour read back through --palette), run with an empty radar channel.
  *
  *   cargo build --release
  *   cc examples/c/detect.c -Iinclude -Ltarget/release -lutm -Wl,-rpath,"$PWD/target/release" -o utm-detect
  *   ./utm-detect weights/example/images/example.png
+ *   ./utm-detect weights/example/thermal/example.png --thermal
  *
- * Usage: utm-detect IMAGE [--weights W] [--device cpu|gpu|auto] [--conf C] [--iou I] [--mc T]
+ * Usage: utm-detect IMAGE [--thermal] [--palette P] [--weights W] [--device cpu|gpu|auto] [--conf C]
+ *                   [--iou I] [--mc T]
  * Prints one line per detection: class_id name score x1 y1 x2 y2 (the input image's pixels).
  */
 #include <stdio.h>
@@ -21,14 +25,24 @@ static int fail(const char *what) {
     return 1;
 }
 
+#define USAGE "usage: %s IMAGE [--thermal] [--palette P] [--weights W] [--device cpu|gpu|auto] [--conf C] [--iou I] [--mc T]\n"
+
+/* What to detect in and how: a pseudo-RGB frame, or with `palette` set a thermal picture alone. */
+typedef struct {
+    const char *image, *palette;
+    float conf, iou;
+} Request;
+
 /* Detect into a buffer that grows when the library says it was too small. */
-static int detect(UtmDetector *det, const char *image, float conf, float iou, UtmDetection **dets, size_t *count) {
+static int detect(UtmDetector *det, const Request *req, UtmDetection **dets, size_t *count) {
     size_t capacity = 4;
     for (;;) {
         UtmDetection *buf = realloc(*dets, capacity * sizeof **dets);
         if (buf == NULL) return UTM_ERR_ARGUMENT;
         *dets = buf;
-        int rc = utm_detect_image(det, image, conf, iou, *dets, capacity, count);
+        int rc = req->palette != NULL
+                     ? utm_detect_thermal(det, req->image, req->palette, req->conf, req->iou, *dets, capacity, count)
+                     : utm_detect_image(det, req->image, req->conf, req->iou, *dets, capacity, count);
         if (rc != UTM_ERR_CAPACITY) return rc;
         capacity = *count; /* count holds how many there are */
     }
@@ -53,26 +67,30 @@ static int print_map(UtmDetector *det, uint32_t which, const char *name) {
 }
 
 int main(int argc, char **argv) {
-    const char *image = NULL, *weights = NULL, *device = "auto";
-    float conf = 0.25f, iou = 0.45f;
+    const char *weights = NULL, *device = "auto", *palette = "auto";
+    Request req = {NULL, NULL, 0.25f, 0.45f};
+    int thermal = 0;
     unsigned samples = 0;
     for (int i = 1; i < argc; i++) {
         int more = i + 1 < argc;
-        if (more && strcmp(argv[i], "--weights") == 0) weights = argv[++i];
+        if (strcmp(argv[i], "--thermal") == 0) thermal = 1;
+        else if (more && strcmp(argv[i], "--palette") == 0) palette = argv[++i];
+        else if (more && strcmp(argv[i], "--weights") == 0) weights = argv[++i];
         else if (more && strcmp(argv[i], "--device") == 0) device = argv[++i];
-        else if (more && strcmp(argv[i], "--conf") == 0) conf = strtof(argv[++i], NULL);
-        else if (more && strcmp(argv[i], "--iou") == 0) iou = strtof(argv[++i], NULL);
+        else if (more && strcmp(argv[i], "--conf") == 0) req.conf = strtof(argv[++i], NULL);
+        else if (more && strcmp(argv[i], "--iou") == 0) req.iou = strtof(argv[++i], NULL);
         else if (more && strcmp(argv[i], "--mc") == 0) samples = (unsigned)strtoul(argv[++i], NULL, 10);
-        else if (image == NULL && argv[i][0] != '-') image = argv[i];
+        else if (req.image == NULL && argv[i][0] != '-') req.image = argv[i];
         else {
-            fprintf(stderr, "usage: %s IMAGE [--weights W] [--device cpu|gpu|auto] [--conf C] [--iou I] [--mc T]\n", argv[0]);
+            fprintf(stderr, USAGE, argv[0]);
             return 2;
         }
     }
-    if (image == NULL) {
-        fprintf(stderr, "usage: %s IMAGE [--weights W] [--device cpu|gpu|auto] [--conf C] [--iou I] [--mc T]\n", argv[0]);
+    if (req.image == NULL) {
+        fprintf(stderr, USAGE, argv[0]);
         return 2;
     }
+    if (thermal) req.palette = palette;
 
     UtmDetector *det = utm_detector_new(weights, device); /* weights NULL: the shipped checkpoint */
     if (det == NULL) return fail("loading the detector");
@@ -84,8 +102,8 @@ int main(int argc, char **argv) {
     UtmDetection *dets = NULL;
     size_t count = 0;
     int status = 0;
-    if (detect(det, image, conf, iou, &dets, &count) != UTM_OK) {
-        status = fail(image);
+    if (detect(det, &req, &dets, &count) != UTM_OK) {
+        status = fail(req.image);
     } else {
         for (size_t i = 0; i < count; i++) {
             const UtmDetection *d = &dets[i];
