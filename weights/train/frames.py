@@ -7,6 +7,8 @@ import math
 import numpy as np
 
 PAD = 114
+# The `radar_resize` metadata value naming what `pool_radar` does (MODEL.md knows only bilinear).
+RADAR_RESIZE = "nearest_depth"
 
 
 def letterbox_size(w, h, size, stride=32):

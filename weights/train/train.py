@@ -47,7 +47,7 @@ import torch
 
 import palette
 from augment import augment
-from frames import PAD, letterbox
+from frames import PAD, RADAR_RESIZE, letterbox
 from loss import YoloLoss
 from model import BN_MOMENTUM, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
 
@@ -415,7 +415,7 @@ def export(run, path, recal_batches=100, data_specs=None):
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
     else:
-        meta.update({"fusion_method": model.fusion, "radar_resize": "nearest_depth", "dropout_rate": str(model.p),
+        meta.update({"fusion_method": model.fusion, "radar_resize": RADAR_RESIZE, "dropout_rate": str(model.p),
                      "dropout_on_layer": json.dumps(list(model.drop_layers)), "dropout_T": str(model.T)})
     tensors = f16_state(model)
     save_file(tensors, path, metadata=meta)
@@ -432,9 +432,9 @@ def reexport(src, path, recal_batches, data_specs):
     kind = checkpoint_kind(meta)
     if kind == "tod":
         raise SystemExit(f"{src} is a TOD checkpoint: it has no dropout, and its BatchNorm statistics need no new measurement")
-    if meta.get("radar_resize") != "nearest_depth":
+    if meta.get("radar_resize") != RADAR_RESIZE:
         raise SystemExit(f"{src} was trained with its radar channel resized as `{meta.get('radar_resize', 'bilinear')}`, "
-                         "and this recipe prepares frames with `nearest_depth`: measuring its BatchNorm on them would "
+                         f"and this recipe prepares frames with `{RADAR_RESIZE}`: measuring its BatchNorm on them would "
                          "describe inputs it never sees")
     if not data_specs or recal_batches <= 0:
         raise SystemExit("--init CHECKPOINT --export OUT measures BatchNorm again: give the checkpoint's training data "
