@@ -195,10 +195,8 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     before, after = load_file(str(out)), load_file(str(again))
     assert before.keys() == after.keys() and torch.equal(before["model.0.conv.weight"], after["model.0.conv.weight"])
     assert not torch.equal(before["model.4.cv1.bn.running_var"], after["model.4.cv1.bn.running_var"]), "measured on other batches"
-    from safetensors import safe_open
     from safetensors.torch import save_file
-    with safe_open(str(out), "pt") as f:
-        meta = {k: v for k, v in f.metadata().items() if k != "radar_resize"}
+    meta = {k: v for k, v in train.read_checkpoint(str(out))[0].items() if k != "radar_resize"}
     bilinear = tmp_path / "bilinear.safetensors"
     save_file(before, str(bilinear), metadata=meta)
     refused = subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(bilinear), "--data", str(sim),
