@@ -1,8 +1,8 @@
 //! The C ABI end to end: include/utm.h is exactly what cbindgen makes of src/capi; the C example
 //! compiles against it and the built shared library and finds what the CLI finds on the example
-//! frame, pseudo-RGB and thermal alone; it runs clean under valgrind; and the entry points called directly answer bad
-//! arguments with codes and messages, raw sensor buffers and thermal-only input give the CLI's
-//! detections, and the maps copied out equal the Rust API's.
+//! frame, pseudo-RGB and thermal alone; it runs clean under valgrind; and the entry points called
+//! directly answer bad arguments with codes and messages, raw sensor buffers and thermal-only
+//! input give the CLI's detections, and the maps copied out equal the Rust API's.
 //!
 //! The C example links the release shared library, which the tests build (`cargo build --release
 //! --lib`) the first time they need it. A missing C compiler or valgrind skips those tests with a printed reason, and fails them with
@@ -105,6 +105,13 @@ fn c_example() -> &'static Path {
     })
 }
 
+/// The C example run on `picture` with `args`. Without cargo's LD_LIBRARY_PATH, which can name
+/// another profile's older libutm.so: the example loads the release library it was linked against
+/// (its rpath).
+fn run_c_example(picture: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(c_example()).arg(picture).args(args).env_remove("LD_LIBRARY_PATH").output().expect("running the C example")
+}
+
 /// (class, score, box) rows.
 type Rows = Vec<(i64, f64, [f64; 4])>;
 
@@ -142,9 +149,7 @@ fn c_example_finds_what_the_cli_finds() {
         return;
     }
     let image = example("images/example.png");
-    // Without cargo's LD_LIBRARY_PATH, which can name another profile's older libutm.so: the
-    // example loads the release library it was linked against (its rpath).
-    let out = Command::new(c_example()).arg(&image).args(["--device", "cpu"]).env_remove("LD_LIBRARY_PATH").output().expect("running the C example");
+    let out = run_c_example(&image, &["--device", "cpu"]);
     assert!(out.status.success(), "C example: {}", String::from_utf8_lossy(&out.stderr));
     let from_c = c_rows(&String::from_utf8_lossy(&out.stdout));
     assert_same(&from_c, &cli_rows(&["--image", image.to_str().unwrap()]), "C example vs CLI");
@@ -158,23 +163,13 @@ fn c_example_on_a_thermal_picture_finds_what_the_cli_finds() {
     // The 16-bit frame (mapped by its own range) and the 8-bit one with the palette named.
     for (rel, palette) in [("thermal/example.png", "auto"), ("thermal8/example.png", "white-hot")] {
         let thermal = example(rel);
-        let out = Command::new(c_example())
-            .arg(&thermal)
-            .args(["--thermal", "--palette", palette, "--device", "cpu"])
-            .env_remove("LD_LIBRARY_PATH")
-            .output()
-            .expect("running the C example");
+        let out = run_c_example(&thermal, &["--thermal", "--palette", palette, "--device", "cpu"]);
         assert!(out.status.success(), "C example on {rel}: {}", String::from_utf8_lossy(&out.stderr));
         let from_c = c_rows(&String::from_utf8_lossy(&out.stdout));
         let cli = cli_rows(&["--thermal", thermal.to_str().unwrap(), "--palette", palette]);
         assert_same(&from_c, &cli, &format!("C example --thermal vs CLI on {rel}"));
     }
-    let out = Command::new(c_example())
-        .arg(example("thermal8/example.png"))
-        .args(["--thermal", "--palette", "rainbow", "--device", "cpu"])
-        .env_remove("LD_LIBRARY_PATH")
-        .output()
-        .expect("running the C example");
+    let out = run_c_example(&example("thermal8/example.png"), &["--thermal", "--palette", "rainbow", "--device", "cpu"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "an unknown palette: {stderr}");
     assert!(stderr.starts_with("utm-detect: ") && stderr.contains("rainbow") && stderr.lines().count() == 1, "{stderr}");
