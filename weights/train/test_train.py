@@ -164,6 +164,45 @@ def test_ugf_trains_with_a_gain_on_its_fused_feature_that_the_export_folds_into_
     assert (run(unfolded) - want).abs().max() > 1e-2, "the gain matters"
 
 
+@pytest.mark.parametrize("kind", ["ugf", "va"])
+def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar_learns(kind: str) -> None:
+    """`start_from_thermal`: the main branch and head take the TOD weights, the radar branch the
+    given ones with its output zeroed, UGF's readers scaled for its gain; with dropout off the
+    detections equal the TOD's on any radar input, and one training step makes the radar count."""
+    torch.manual_seed(0)
+    tod = train.make_model("tod", None)
+    with torch.no_grad():
+        for m in tod.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.1, 0.1)
+                m.running_var.uniform_(0.5, 2.0)
+    tod.eval()
+    donor = train.make_model(kind, None)
+    with torch.no_grad():  # a trained radar branch: its BatchNorm shifts are not zero
+        for m in donor.aux_encoder.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.bias.uniform_(-0.5, 0.5)
+    radar = {k: v for k, v in donor.state_dict().items() if k.startswith("aux_encoder.")}
+    utm = train.make_model(kind, None)
+    train.start_from_thermal(utm, tod.state_dict(), radar, (64, 96), 160)
+    assert torch.equal(utm.aux_encoder[1].conv.weight, donor.aux_encoder[1].conv.weight)
+    assert utm.fused_gain == (1.0 if kind == "va" else 400.0)
+    utm.set_mc(False)
+    utm.eval()
+    x = torch.rand(2, 3, 64, 96)
+    with torch.no_grad():
+        want = torch.cat([t.flatten() for t in tod(x[:, train.TOD_INPUT])])
+        got = torch.cat([t.flatten() for t in utm(x)])
+        other_radar = torch.cat([t.flatten() for t in utm(torch.cat([torch.rand(2, 1, 64, 96), x[:, 1:]], 1))])
+    assert torch.allclose(got, want, rtol=1e-4, atol=1e-5) and torch.allclose(other_radar, want, rtol=1e-4, atol=1e-5)
+    utm.train()
+    sum(t.square().sum() for t in utm(x)).backward()
+    assert utm.aux_encoder[4].cv3.bn.weight.grad.abs().max() > 0, "the radar's part grows from zero"
+    wrong = train.make_model(kind, None)
+    with pytest.raises(SystemExit, match="does not fit"):
+        train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1)} | {"extra": torch.zeros(1)}, None, (64, 96), 160)
+
+
 def test_radar_dropout_empties_only_the_frame_content() -> None:
     batch = np.full((4, 3, 8, 8), 200, np.uint8)
     rects = np.array([[2, 1, 4, 6]] * 4)
@@ -206,3 +245,12 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert tuned.returncode == 0 and "initialised from" in tuned.stdout
     wrong = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "wrong"), "--init", str(out)], capture_output=True, text=True)
     assert wrong.returncode != 0 and "is a ugf checkpoint, not tod" in wrong.stderr
+    tod_run, tod_out = tmp_path / "tod", tmp_path / "tod.safetensors"
+    subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tod_run)], check=True, capture_output=True)
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(tod_run), "--export", str(tod_out)], check=True, capture_output=True)
+    started = subprocess.run(args + ["--out", str(tmp_path / "started"), "--init", str(tod_out), "--init-radar", str(out)],
+                             capture_output=True, text=True)
+    assert started.returncode == 0 and f"initialised from thermal-only {tod_out}, radar branch from {out}" in started.stdout
+    radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
+                                  capture_output=True, text=True)
+    assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr

@@ -21,7 +21,10 @@ and UGF's fusion (a softmax over positions) runs over each frame's own area. Fra
 thermal camera's gain, gamma, blur and noise; `--no-augment` flips only). `--radar-dropout P`
 empties the radar channel of
 a frame with probability P (modality dropout, so UTM keeps working without radar). `--init`
-fine-tunes from an exported checkpoint of the same model (its anchors and weights). Under
+fine-tunes from an exported checkpoint of the same model (its anchors and weights); a UTM can also
+start from a `tod` checkpoint: its thermal branch and head take the TOD weights and the radar
+branch (fresh, or `--init-radar` a UTM checkpoint's) starts contributing zero, so training begins
+from what the TOD computes and adds what the radar brings. Under
 `torchrun` each process takes its share of every batch (DistributedDataParallel; NCCL on GPUs, Gloo
 on CPUs); only rank 0 writes the run folder. A plain run is unchanged.
 
@@ -289,13 +292,48 @@ def read_checkpoint(path):
 
 
 def init_from(path, kind):
-    """Anchors and float weights of an exported checkpoint, which must be a `kind` model."""
+    """Anchors, float weights, training metadata and kind of an exported checkpoint to start from:
+    a `kind` model, or for a UTM also a thermal-only `tod` one (`start_from_thermal`)."""
     meta, state = read_checkpoint(path)
     found = checkpoint_kind(meta)
-    if found != kind:
+    if found != kind and not (found == "tod" and kind != "tod"):
         raise SystemExit(f"--init {path} is a {found} checkpoint, not {kind}")
     anchors = json.loads(meta["config"])["anchors"]
-    return anchors, state, json.loads(meta.get("training", "{}"))
+    return anchors, state, json.loads(meta.get("training", "{}")), found
+
+
+def radar_branch_of(path, anchors):
+    """The radar branch (`aux_encoder.*`) of the exported UTM checkpoint `path` (`--init-radar`)."""
+    meta, state = read_checkpoint(path)
+    if checkpoint_kind(meta) == "tod":
+        raise SystemExit(f"--init-radar {path} is a tod checkpoint: it has no radar branch")
+    if json.loads(meta["config"])["anchors"] != anchors:
+        raise SystemExit(f"--init-radar {path} has other anchors than the --init checkpoint")
+    return {k: v for k, v in state.items() if k.startswith("aux_encoder.")}
+
+
+@torch.no_grad()
+def start_from_thermal(utm, thermal, radar, canvas, imgsz):
+    """Start a UTM where a thermal-only detector is: its main branch and head take the TOD weights
+    `thermal` (the same keys, `model.*`), its radar branch the weights `radar` (`aux_encoder.*` of
+    a UTM checkpoint, or None for a fresh one), and the radar branch's last BatchNorm (scale and
+    shift) is zeroed so its feature M_a is SiLU(0) = 0. With dropout off the UTM then computes what
+    the TOD computes on frames of the `canvas` shape (H, W); training grows the radar's part from
+    zero. UGF's fused feature with V = 0 is `fused_gain / (h*w)` times M_m, so the readers of F are
+    scaled by the inverse."""
+    own = {k: v for k, v in utm.state_dict().items() if not k.startswith("aux_encoder.")}
+    misfits = [k for k in own if k not in thermal or thermal[k].shape != own[k].shape] + [k for k in thermal if k not in own]
+    if misfits:
+        raise SystemExit(f"the thermal checkpoint does not fit UTM's main branch and head: {', '.join(misfits[:3])}")
+    utm.load_state_dict(thermal, strict=False)
+    if radar is not None:
+        utm.load_state_dict(radar, strict=False)
+    last = utm.aux_encoder[4].cv3.bn
+    last.weight.zero_()
+    last.bias.zero_()
+    if utm.fusion == "spatial_variance_self_guidence":
+        utm.fused_gain = fused_gain_for(imgsz)
+        scale_fused_readers(utm, (canvas[0] // 8) * (canvas[1] // 8) / utm.fused_gain)
 
 
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
@@ -337,13 +375,18 @@ class EMA:
                     v.copy_(msd[k])
 
 
+def fused_gain_for(imgsz):
+    """The constant UGF's fused feature is trained times: (imgsz/8)^2, 1600 at 320."""
+    return float((imgsz // 8) ** 2)
+
+
 def set_fused_gain(model, imgsz, trained):
     """Train UGF with its fused feature times the positions of a square frame at the training size
     (model.py `fused_readers` says why). From a checkpoint that folded a gain into its weights,
     that gain is unfolded; from one trained without a gain, the gain is adopted in a way that leaves
     what the network computes unchanged (`trained`: the checkpoint's training metadata; None for a
     network trained from scratch)."""
-    gain = float((imgsz // 8) ** 2)
+    gain = fused_gain_for(imgsz)
     if trained is None:
         model.fused_gain = gain
     elif trained.get("fused_gain"):
@@ -409,6 +452,7 @@ def export(run, path, recal_batches=100, data_specs=None):
         "imgsz": str(a["imgsz"]),
         "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
+            "init_radar": a.get("init_radar") and os.path.basename(a["init_radar"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})),
     }
@@ -480,13 +524,19 @@ def train(a):
     last = os.path.join(a.out, "last.pt")
     ck = torch.load(last, weights_only=False) if os.path.exists(last) else None
     init = init_from(a.init, a.model) if a.init and not ck else None
+    if a.init_radar and not (init and init[3] == "tod" and a.model != "tod"):
+        raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
     model = make_model(a.model, anchors)
-    if init:
+    if init and init[3] != a.model:
+        radar = radar_branch_of(a.init_radar, anchors) if a.init_radar else None
+        start_from_thermal(model, init[1], radar, data.shape, a.imgsz)
+        print(f"initialised from thermal-only {a.init}" + (f", radar branch from {a.init_radar}" if radar else ""))
+    elif init:
         model.load_state_dict(init[1])
         print(f"initialised from {a.init}")
-    if a.model == "ugf" and not ck:
+    if a.model == "ugf" and not ck and not (init and init[3] != a.model):
         set_fused_gain(model, a.imgsz, init[2] if init else None)
     model.to(device)
     detect = model.model[-1]
@@ -580,7 +630,9 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--save-every", type=int, default=50)
-    p.add_argument("--init", help="start from this exported checkpoint of the same model (fine-tuning)")
+    p.add_argument("--init", help="start from this exported checkpoint of the same model (fine-tuning); for ugf "
+                   "or va also a tod one: the thermal branch and head start from it, the radar's part from zero")
+    p.add_argument("--init-radar", help="with --init of a tod checkpoint: the radar branch from this ugf or va checkpoint")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
     p.add_argument("--no-augment", dest="augment", action="store_false",
                    help="only flip frames (the recipe before augment.py): no scale, shift or thermal look")
