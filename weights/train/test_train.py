@@ -246,7 +246,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     wrong = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "wrong"), "--init", str(out)], capture_output=True, text=True)
     assert wrong.returncode != 0 and "is a ugf checkpoint, not tod" in wrong.stderr
     tod_run, tod_out = tmp_path / "tod", tmp_path / "tod.safetensors"
-    subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tod_run)], check=True, capture_output=True)
+    subprocess.run(["tod" if v == "ugf" else v for v in args] + ["--out", str(tod_run)], check=True, capture_output=True)
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(tod_run), "--export", str(tod_out)], check=True, capture_output=True)
     started = subprocess.run(args + ["--out", str(tmp_path / "started"), "--init", str(tod_out), "--init-radar", str(out)],
                              capture_output=True, text=True)

@@ -452,9 +452,9 @@ def export(run, path, recal_batches=100, data_specs=None):
         "imgsz": str(a["imgsz"]),
         "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
-            "init_radar": a.get("init_radar") and os.path.basename(a["init_radar"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
-            "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})),
+            "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
+            | ({"init_radar": os.path.basename(a["init_radar"])} if a.get("init_radar") else {})),
     }
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
