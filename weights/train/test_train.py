@@ -248,9 +248,11 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     tod_run, tod_out = tmp_path / "tod", tmp_path / "tod.safetensors"
     subprocess.run(["tod" if v == "ugf" else v for v in args] + ["--out", str(tod_run)], check=True, capture_output=True)
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(tod_run), "--export", str(tod_out)], check=True, capture_output=True)
-    started = subprocess.run(args + ["--out", str(tmp_path / "started"), "--init", str(tod_out), "--init-radar", str(out)],
-                             capture_output=True, text=True)
+    start = args + ["--out", str(tmp_path / "started"), "--init", str(tod_out), "--init-radar", str(out)]
+    started = subprocess.run(start, capture_output=True, text=True)
     assert started.returncode == 0 and f"initialised from thermal-only {tod_out}, radar branch from {out}" in started.stdout
+    resumed = subprocess.run(start, capture_output=True, text=True)
+    assert resumed.returncode == 0 and "resumed at step" in resumed.stdout, resumed.stderr
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr

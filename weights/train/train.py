@@ -524,19 +524,20 @@ def train(a):
     last = os.path.join(a.out, "last.pt")
     ck = torch.load(last, weights_only=False) if os.path.exists(last) else None
     init = init_from(a.init, a.model) if a.init and not ck else None
-    if a.init_radar and not (init and init[3] == "tod" and a.model != "tod"):
+    from_thermal = init is not None and init[3] != a.model  # a UTM started from a TOD
+    if a.init_radar and not ck and not from_thermal:
         raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
     model = make_model(a.model, anchors)
-    if init and init[3] != a.model:
+    if from_thermal:
         radar = radar_branch_of(a.init_radar, anchors) if a.init_radar else None
         start_from_thermal(model, init[1], radar, data.shape, a.imgsz)
         print(f"initialised from thermal-only {a.init}" + (f", radar branch from {a.init_radar}" if radar else ""))
     elif init:
         model.load_state_dict(init[1])
         print(f"initialised from {a.init}")
-    if a.model == "ugf" and not ck and not (init and init[3] != a.model):
+    if a.model == "ugf" and not ck and not from_thermal:
         set_fused_gain(model, a.imgsz, init[2] if init else None)
     model.to(device)
     detect = model.model[-1]
