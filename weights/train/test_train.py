@@ -200,7 +200,7 @@ def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar
     assert utm.aux_encoder[4].cv3.bn.weight.grad.abs().max() > 0, "the radar's part grows from zero"
     wrong = train.make_model(kind, None)
     with pytest.raises(SystemExit, match="does not fit"):
-        train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1)} | {"extra": torch.zeros(1)}, None, (64, 96), 160)
+        train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1), "extra": torch.zeros(1)}, None, (64, 96), 160)
 
 
 def test_radar_dropout_empties_only_the_frame_content() -> None:
