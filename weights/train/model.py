@@ -12,6 +12,7 @@ import torch.nn.functional as F
 
 BN_EPS = 1e-3
 BN_MOMENTUM = 0.03
+DROPOUT_RATE = 0.2  # the paper's MC dropout rate p
 
 
 def mc_dropout(y, p):
@@ -200,7 +201,7 @@ class UTM(nn.Module):
 
     FUSIONS = ("spatial_variance_self_guidence", "vanilla_addition")
 
-    def __init__(self, cfg, fusion="spatial_variance_self_guidence", p=0.2, layers=(3, 4), T=5):
+    def __init__(self, cfg, fusion="spatial_variance_self_guidence", p=DROPOUT_RATE, layers=(3, 4), T=5):
         super().__init__()
         assert fusion in self.FUSIONS, fusion
         self.cfg, self.fusion, self.p, self.drop_layers, self.T = cfg, fusion, p, tuple(layers), T

@@ -7,6 +7,7 @@ Needs the recipe's requirements (requirements.txt: torch, numpy, safetensors, op
 (several GB), so run this by hand after changing the recipe.
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -241,8 +242,18 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     refused = subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(bilinear), "--data", str(sim),
                               "--export", str(tmp_path / "no.safetensors")], capture_output=True, text=True)
     assert refused.returncode != 0 and "`bilinear`" in refused.stderr, refused.stderr
-    tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out)], capture_output=True, text=True)
+    assert train.read_checkpoint(str(out))[0]["dropout_rate"] == "0.2"
+    tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out), "--dropout-rate", "0.1"],
+                           capture_output=True, text=True)
     assert tuned.returncode == 0 and "initialised from" in tuned.stdout
+    tuned_out = tmp_path / "tuned.safetensors"
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(tmp_path / "tuned"), "--export", str(tuned_out)],
+                   check=True, capture_output=True)
+    tuned_meta = train.read_checkpoint(str(tuned_out))[0]
+    assert tuned_meta["dropout_rate"] == "0.1" and json.loads(tuned_meta["training"])["dropout_rate"] == 0.1
+    no_dropout = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--dropout-rate", "0.1"],
+                                capture_output=True, text=True)
+    assert no_dropout.returncode != 0 and "tod has no dropout" in no_dropout.stderr
     wrong = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "wrong"), "--init", str(out)], capture_output=True, text=True)
     assert wrong.returncode != 0 and "is a ugf checkpoint, not tod" in wrong.stderr
     tod_run, tod_out = tmp_path / "tod", tmp_path / "tod.safetensors"

@@ -30,7 +30,7 @@ on CPUs); only rank 0 writes the run folder. A plain run is unchanged.
 
 Models: `ugf` (UTM, the paper's uncertainty-guided fusion), `va` (UTM with vanilla addition),
 `tod` (plain YOLOv5 on the thermal channel only). MC dropout as in the paper: p 0.2 on layers 3
-and 4, T 5 passes in training. UGF's fused feature is trained times a constant gain that the
+and 4 (`--dropout-rate` sets p, the paper's ablation ran 0.05 to 0.25), T 5 passes in training. UGF's fused feature is trained times a constant gain that the
 export folds into the weights reading it (model.py `fused_readers` says why); `--export` also
 measures a UTM's BatchNorm statistics again with dropout off on its training data
 (`recalibrate`), as the engine runs it by default. The run folder holds `last.pt` (written every `--save-every`
@@ -52,7 +52,7 @@ import palette
 from augment import augment
 from frames import PAD, RADAR_RESIZE, letterbox
 from loss import YoloLoss
-from model import BN_MOMENTUM, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
+from model import BN_MOMENTUM, DROPOUT_RATE, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
 
 # The thermal channel the TOD baseline reads (the pseudo-RGB's channel 2, as UTM's main branch).
 TOD_INPUT = [2, 2, 2]
@@ -396,11 +396,16 @@ def set_fused_gain(model, imgsz, trained):
         adopt_fused_gain(model, gain)
 
 
-def make_model(kind, anchors):
+def make_model(kind, anchors, dropout_rate=DROPOUT_RATE):
     cfg = yolov5_config(nc=1, anchors=anchors)
     if kind == "tod":
         return YOLOv5(cfg)
-    return UTM(cfg, fusion={"ugf": "spatial_variance_self_guidence", "va": "vanilla_addition"}[kind])
+    return UTM(cfg, fusion={"ugf": "spatial_variance_self_guidence", "va": "vanilla_addition"}[kind], p=dropout_rate)
+
+
+def run_dropout_rate(a):
+    """The MC dropout rate of a run's arguments `a` (a dict; runs before `--dropout-rate` used the paper's)."""
+    return DROPOUT_RATE if a.get("dropout_rate") is None else a["dropout_rate"]
 
 
 def model_input(kind, batch):
@@ -436,7 +441,7 @@ def export(run, path, recal_batches=100, data_specs=None):
     from safetensors.torch import save_file
     ck = torch.load(os.path.join(run, "last.pt"), weights_only=False)
     a = ck["args"]
-    model = make_model(a["model"], ck["anchors"])
+    model = make_model(a["model"], ck["anchors"], run_dropout_rate(a))
     model.load_state_dict(ck["ema"])
     gain = model.fused_gain = ck.get("fused_gain", 1.0) if a["model"] == "ugf" else 1.0
     recal_batches = recal_batches if a["model"] != "tod" else 0
@@ -450,7 +455,7 @@ def export(run, path, recal_batches=100, data_specs=None):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
@@ -487,7 +492,7 @@ def reexport(src, path, recal_batches, data_specs):
     a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
          "radar_dropout": trained.get("radar_dropout", 0.0),
          "augment": trained.get("augment", False)}  # a run that did not record it predates augment.py
-    model = make_model(kind, json.loads(meta["config"])["anchors"])
+    model = make_model(kind, json.loads(meta["config"])["anchors"], float(meta.get("dropout_rate", DROPOUT_RATE)))
     model.load_state_dict(state)
     with tempfile.TemporaryDirectory() as cache:
         recalibrate_on(model, a, data_specs, recal_batches, cache)
@@ -529,7 +534,7 @@ def train(a):
         raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
-    model = make_model(a.model, anchors)
+    model = make_model(a.model, anchors, run_dropout_rate(vars(a)))
     if from_thermal:
         radar = radar_branch_of(a.init_radar, anchors) if a.init_radar else None
         start_from_thermal(model, init[1], radar, data.shape, a.imgsz)
@@ -635,6 +640,8 @@ def main():
                    "or va also a tod one: the thermal branch and head start from it, the radar's part from zero")
     p.add_argument("--init-radar", help="with --init of a tod checkpoint: the radar branch from this ugf or va checkpoint")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
+    p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
+                   "the paper's); the checkpoint records it for the engine's --mc")
     p.add_argument("--no-augment", dest="augment", action="store_false",
                    help="only flip frames (the recipe before augment.py): no scale, shift or thermal look")
     p.add_argument("--export", help="write the run's EMA weights to this .safetensors and exit; with --init, that "
@@ -652,6 +659,9 @@ def main():
         export(a.out, a.export, a.recalibrate_bn, a.data)
     elif not a.data or not a.out:
         p.error("give --data and --out (or --export)")
+    elif a.dropout_rate is not None and (a.model == "tod" or not 0.0 <= a.dropout_rate < 1.0):
+        p.error("--dropout-rate is a ugf or va model's p, at least 0 and below 1" if a.model != "tod" else
+                "--dropout-rate is for ugf or va: tod has no dropout")
     else:
         train(a)
 
