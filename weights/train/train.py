@@ -30,11 +30,12 @@ on CPUs); only rank 0 writes the run folder. A plain run is unchanged.
 
 Models: `ugf` (UTM, the paper's uncertainty-guided fusion), `va` (UTM with vanilla addition),
 `tod` (plain YOLOv5 on the thermal channel only). MC dropout as in the paper: p 0.2 on layers 3
-and 4 (`--dropout-rate` sets p, the paper's ablation ran 0.05 to 0.25), T 5 passes in training. UGF's fused feature is trained times a constant gain that the
-export folds into the weights reading it (model.py `fused_readers` says why); `--export` also
-measures a UTM's BatchNorm statistics again with dropout off on its training data
-(`recalibrate`), as the engine runs it by default. The run folder holds `last.pt` (written every `--save-every`
-steps and at each epoch's end; a rerun of the same command resumes from it) and `log.csv`.
+and 4 (`--dropout-rate` sets p, the paper's ablation ran 0.05 to 0.25), T 5 passes in training.
+UGF's fused feature is trained times a constant gain that the export folds into the weights
+reading it (model.py `fused_readers` says why); `--export` also measures a UTM's BatchNorm
+statistics again with dropout off on its training data (`recalibrate`), as the engine runs it by
+default. The run folder holds `last.pt` (written every `--save-every` steps and at each epoch's
+end; a rerun of the same command resumes from it) and `log.csv`.
 """
 import argparse
 import hashlib
@@ -659,9 +660,10 @@ def main():
         export(a.out, a.export, a.recalibrate_bn, a.data)
     elif not a.data or not a.out:
         p.error("give --data and --out (or --export)")
-    elif a.dropout_rate is not None and (a.model == "tod" or not 0.0 <= a.dropout_rate < 1.0):
-        p.error("--dropout-rate is a ugf or va model's p, at least 0 and below 1" if a.model != "tod" else
-                "--dropout-rate is for ugf or va: tod has no dropout")
+    elif a.dropout_rate is not None and a.model == "tod":
+        p.error("--dropout-rate is for ugf or va: tod has no dropout")
+    elif a.dropout_rate is not None and not 0.0 <= a.dropout_rate < 1.0:
+        p.error("--dropout-rate is a ugf or va model's p, at least 0 and below 1")
     else:
         train(a)
 
