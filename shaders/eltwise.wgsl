@@ -1,9 +1,10 @@
-// eltwise.wgsl: one invocation per element: op 0 sigmoid(a), 1 a + b, 2 a * b.
+// eltwise.wgsl: one invocation per element: op 0 sigmoid(a), 1 a + b, 2 a * b,
+// 3 a * scalar.
 
 struct Params {
     len: u32,
     op: u32,
-    pad0: u32,
+    scalar: f32,
     pad1: u32,
 }
 
@@ -24,7 +25,9 @@ fn element(i: u32) {
         out[i] = act(sigmoid(x));
     } else if (params.op == 1u) {
         out[i] = act(x + f32(b[i]));
-    } else {
+    } else if (params.op == 2u) {
         out[i] = act(x * f32(b[i]));
+    } else {
+        out[i] = act(x * params.scalar);
     }
 }

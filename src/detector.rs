@@ -18,7 +18,7 @@ use crate::backend::Backend;
 use crate::gpu::kernels::Precision;
 use crate::gpu::profile::Profile;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
-use crate::checkpoint::Checkpoint;
+use crate::checkpoint::{Checkpoint, FusedScale};
 use crate::error::{Result, UtmError};
 use crate::model::{ForwardOptions, McOptions, Model, UtmMaps};
 use crate::post::{nms, NmsParams};
@@ -283,9 +283,10 @@ impl Detector {
     }
 
     /// A warning when `size` is not the size this checkpoint was trained at and its fusion rule
-    /// depends on the size (UGF's spatial softmax normalises over the positions), else None.
+    /// depends on the size (UGF's spatial softmax normalises over the positions) without the
+    /// checkpoint scaling F to its training size (`fused_scale`), else None.
     pub fn size_warning(&self, size: Option<u32>) -> Option<String> {
-        let utm = self.model.utm.as_ref().filter(|u| u.fusion.depends_on_size())?;
+        let utm = self.model.utm.as_ref().filter(|u| u.fusion.depends_on_size() && u.fused_scale == FusedScale::None)?;
         let trained = self.model.imgsz?;
         let stride = self.model.max_stride() as u32;
         let size = size.unwrap_or(trained);

@@ -78,6 +78,45 @@ fn bad_extension_values_are_named() {
     assert!(e.contains("UTM checkpoints only"), "{e}");
 }
 
+#[test]
+fn bad_fused_scale_values_are_named() {
+    let ugf = |extra: &[(&str, &str)]| {
+        let mut meta = utm_meta(1, "spatial_variance_self_guidence");
+        meta.extend(extra.iter().map(|(k, v)| (k.to_string(), v.to_string())));
+        meta
+    };
+    let e = random_checkpoint(ugf(&[("fused_scale", "area"), ("imgsz", "64")]), Some(5), 1).expect_err("an unknown rule").to_string();
+    assert!(e.contains("fused_scale") && e.contains("input_area"), "{e}");
+    let e = random_checkpoint(ugf(&[("fused_scale", "input_area")]), Some(5), 1).expect_err("no training size").to_string();
+    assert!(e.contains("fused_scale") && e.contains("imgsz"), "{e}");
+    let mut meta = plain_meta(1);
+    meta.insert("fused_scale".into(), "input_area".into());
+    let e = random_checkpoint(meta, None, 1).expect_err("rejected for a plain detector").to_string();
+    assert!(e.contains("UTM checkpoints only"), "{e}");
+    // VA has no softmax over positions: its F does not shrink with the size.
+    let mut meta = utm_meta(1, "vanilla_addition");
+    meta.extend([("fused_scale".to_string(), "input_area".to_string()), ("imgsz".to_string(), "64".to_string())]);
+    let e = random_checkpoint(meta, Some(5), 1).expect_err("rejected for VA").to_string();
+    assert!(e.contains("fused_scale") && e.contains("VA"), "{e}");
+    // `none` is MODEL.md's graph, written out.
+    assert!(Detector::from_bytes(&random_checkpoint(ugf(&[("fused_scale", "none")]), Some(5), 1).unwrap(), Device::Cpu).is_ok());
+}
+
+#[test]
+fn fused_scale_silences_the_size_warning() {
+    let det = |scale: Option<&str>| {
+        let mut meta = utm_meta(1, "spatial_variance_self_guidence");
+        meta.insert("imgsz".into(), "64".into());
+        if let Some(s) = scale {
+            meta.insert("fused_scale".into(), s.into());
+        }
+        Detector::from_bytes(&random_checkpoint(meta, Some(5), 1).unwrap(), Device::Cpu).unwrap()
+    };
+    assert!(det(None).size_warning(Some(128)).is_some());
+    assert!(det(None).size_warning(Some(64)).is_none());
+    assert!(det(Some("input_area")).size_warning(Some(128)).is_none());
+}
+
 /// A 640x512 pseudo-RGB frame: thermal ramps in G and B, radar points in R at `dots`.
 fn radar_frame(dots: &[(u32, u32, u8)]) -> Frame {
     let mut img = image::RgbImage::from_fn(640, 512, |x, y| image::Rgb([0, (x / 3) as u8, (y / 2) as u8]));

@@ -11,6 +11,7 @@ use common::gpu::gpu;
 use common::synth::*;
 use common::*;
 use utm::backend::cpu::Cpu;
+use utm::backend::Backend;
 use utm::checkpoint::Checkpoint;
 use utm::gpu::{GpuWeights, Plan, PlanRequest};
 use utm::model::{ForwardOptions, McOptions, Model};
@@ -154,6 +155,36 @@ fn every_fusion_rule_matches_the_reference() {
             assert_close(&format!("{} {name} fused", r.name()), &got.maps.unwrap().fused, &want.maps.as_ref().unwrap().fused, r.vs_cpu());
             assert_close(&format!("{} {name} raw", r.name()), &got.raw, &want.raw, RAW);
         }
+    }
+}
+
+/// `fused_scale: input_area` leaves a UGF exactly as it is at its training size (whatever the
+/// aspect) and multiplies F by (s / imgsz)^2 at another, on every backend.
+#[test]
+fn fused_scale_keeps_ugf_at_its_training_size() {
+    let ugf = |scale: bool| {
+        let mut meta = utm_meta(2, "spatial_variance_self_guidence");
+        meta.insert("imgsz".into(), "96".into());
+        if scale {
+            meta.insert("fused_scale".into(), "input_area".into());
+        }
+        Model::load(&Checkpoint::from_bytes(&utm::synthetic::random_checkpoint(meta, Some(5), 31).unwrap()).unwrap()).unwrap()
+    };
+    let (plain, scaled) = (ugf(false), ugf(true));
+    let mc = ForwardOptions { mc: Some(McOptions { samples: 3, seed: 4 }) };
+    let at_training = pattern(&[1, 3, 64, 96]);
+    let a = plain.forward(&mut Cpu::default(), &at_training, &mc).unwrap();
+    let b = scaled.forward(&mut Cpu::default(), &at_training, &mc).unwrap();
+    assert_eq!(a.raw.data(), b.raw.data(), "at the training size the scale is exactly 1");
+    let twice = pattern(&[1, 3, 128, 192]);
+    let a = plain.forward(&mut Cpu::default(), &twice, &mc).unwrap();
+    let four_f = Cpu::default().scale(&a.maps.as_ref().unwrap().fused, 4.0).unwrap();
+    let want = scaled.forward(&mut Cpu::default(), &twice, &mc).unwrap();
+    assert_close("cpu fused_scale at twice the size", &want.maps.as_ref().unwrap().fused, &four_f, FEATURE);
+    for mut r in runners() {
+        let got = r.forward(&scaled, &twice, &mc, &[], 0.0);
+        assert_close(&format!("{} fused_scale fused", r.name()), &got.maps.unwrap().fused, &want.maps.as_ref().unwrap().fused, r.vs_cpu());
+        assert_close(&format!("{} fused_scale raw", r.name()), &got.raw, &want.raw, RAW);
     }
 }
 

@@ -103,6 +103,11 @@ impl Backend for CostCounter {
         Ok(self.out(s))
     }
 
+    fn scale(&mut self, xs: &Shape, _s: f32) -> Result<Shape> {
+        let s = shapes::same4(xs)?;
+        Ok(self.out(s))
+    }
+
     fn decode(&mut self, xs: &[&Shape], spec: &DecodeSpec) -> Result<Shape> {
         let shapes: Vec<&[usize]> = xs.iter().map(|s| s.as_slice()).collect();
         let s = shapes::decode(&shapes, spec)?;

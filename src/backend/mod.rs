@@ -45,6 +45,8 @@ pub trait Backend {
     fn mul(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
     /// Elementwise sum (same shapes).
     fn add(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Every element times the number `s`.
+    fn scale(&mut self, xs: &Self::Tensor, s: f32) -> Result<Self::Tensor>;
     /// Detect decode (MODEL.md section 4) of the per-level head convolution outputs.
     fn decode(&mut self, xs: &[&Self::Tensor], spec: &DecodeSpec) -> Result<Self::Tensor>;
 

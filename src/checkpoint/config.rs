@@ -1,5 +1,6 @@
 //! The checkpoint's `__metadata__`: the model yaml as JSON (`config`), strides, class names and the
-//! UTM settings (`fusion_method`, `dropout_rate`, `dropout_on_layer`, `dropout_T`).
+//! UTM settings (`fusion_method`, `dropout_rate`, `dropout_on_layer`, `dropout_T`, and the utm
+//! extension `fused_scale`).
 
 use std::collections::HashMap;
 
@@ -41,6 +42,42 @@ pub struct UtmMeta {
     pub dropout_rate: f32,
     pub dropout_on_layer: Vec<usize>,
     pub dropout_t: usize,
+    pub fused_scale: FusedScale,
+}
+
+/// How the fused feature F follows the input size (`fused_scale`, a utm extension, UTM only).
+/// UGF's softmax over the h*w positions makes F about 1/(h*w) of the branch features, so a model
+/// trained at one size reads F at a quarter of its trained magnitude at twice that size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FusedScale {
+    /// F as MODEL.md section 3 writes it (`none`, the default).
+    #[default]
+    None,
+    /// `input_area`: F times `(s / imgsz)^2`, `s` the input's long side and `imgsz` the training
+    /// size, so that F of a scene is at every size what it was at the training size (exactly 1 at
+    /// the training size, whatever the aspect).
+    InputArea,
+}
+
+impl FusedScale {
+    /// The metadata value.
+    pub fn name(self) -> &'static str {
+        match self {
+            FusedScale::None => "none",
+            FusedScale::InputArea => "input_area",
+        }
+    }
+
+    /// What F is multiplied by for an `h x w` input of a checkpoint trained at `imgsz`.
+    pub fn factor(self, (h, w): (usize, usize), imgsz: Option<u32>) -> f32 {
+        match (self, imgsz) {
+            (FusedScale::InputArea, Some(trained)) => {
+                let r = h.max(w) as f32 / trained as f32;
+                r * r
+            }
+            _ => 1.0,
+        }
+    }
 }
 
 /// Everything the metadata says.
@@ -118,6 +155,12 @@ impl Metadata {
         if radar_resize != RadarResize::Bilinear && utm.is_none() {
             return Err(bad("radar_resize", "applies to UTM checkpoints only (those with fusion_method)"));
         }
+        if meta.contains_key("fused_scale") && utm.is_none() {
+            return Err(bad("fused_scale", "applies to UTM checkpoints only (those with fusion_method)"));
+        }
+        if utm.as_ref().is_some_and(|u| u.fused_scale == FusedScale::InputArea) && imgsz.is_none() {
+            return Err(bad("fused_scale", "`input_area` scales F to the training size, and the checkpoint has no `imgsz`"));
+        }
         Ok(Metadata { config, stride, names, utm, imgsz, input_channels, radar_resize })
     }
 }
@@ -157,7 +200,12 @@ impl UtmMeta {
         if t == 0 {
             return Err(bad("dropout_T", "must be at least 1"));
         }
-        Ok(UtmMeta { fusion_method: fusion.to_string(), dropout_rate: rate, dropout_on_layer: layers, dropout_t: t })
+        let fused_scale = match meta.get("fused_scale").map(String::as_str) {
+            None | Some("none") => FusedScale::None,
+            Some("input_area") => FusedScale::InputArea,
+            Some(v) => return Err(bad("fused_scale", format!("`{v}` is not none or input_area"))),
+        };
+        Ok(UtmMeta { fusion_method: fusion.to_string(), dropout_rate: rate, dropout_on_layer: layers, dropout_t: t, fused_scale })
     }
 }
 

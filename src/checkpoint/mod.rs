@@ -10,7 +10,7 @@ mod write;
 
 pub use write::{serialize, RawTensor};
 
-pub use config::{LayerSpec, Metadata, ModelConfig, UtmMeta};
+pub use config::{FusedScale, LayerSpec, Metadata, ModelConfig, UtmMeta};
 
 use std::cell::{Cell, RefCell};
 use std::collections::{BTreeSet, HashMap};

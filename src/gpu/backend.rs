@@ -70,6 +70,11 @@ impl Backend for Recorder<'_> {
         elementwise::binary(self, a, b, elementwise::Op::Add)
     }
 
+    fn scale(&mut self, xs: &GpuTensor, s: f32) -> Result<GpuTensor> {
+        let xs = &elementwise::dense(self, xs)?;
+        elementwise::scale(self, xs, s)
+    }
+
     fn decode(&mut self, xs: &[&GpuTensor], spec: &DecodeSpec) -> Result<GpuTensor> {
         let dense = xs.iter().map(|x| elementwise::dense(self, x)).collect::<Result<Vec<_>>>()?;
         let xs: Vec<&GpuTensor> = dense.iter().collect();

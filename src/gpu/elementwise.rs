@@ -1,4 +1,4 @@
-//! Launchers of the one-invocation-per-element kernels: `eltwise.wgsl` (sigmoid, add, mul),
+//! Launchers of the one-invocation-per-element kernels: `eltwise.wgsl` (sigmoid, add, mul, scale),
 //! `copy_channels.wgsl` (channel take and Concat), `pool_pyramid.wgsl` (SPPF's pools and Concat,
 //! and a single max pool) and `upsample.wgsl`.
 
@@ -16,6 +16,7 @@ pub enum Op {
     Sigmoid = 0,
     Add = 1,
     Mul = 2,
+    Scale = 3,
 }
 
 #[repr(C)]
@@ -23,7 +24,9 @@ pub enum Op {
 struct EltParams {
     len: u32,
     op: u32,
-    pad: [u32; 2],
+    /// The number of [`Op::Scale`].
+    scalar: f32,
+    pad: u32,
 }
 
 fn groups(len: usize) -> u32 {
@@ -38,8 +41,18 @@ pub fn unary(rec: &mut Recorder, a: &GpuTensor, op: Op) -> Result<GpuTensor> {
 
 /// `op(a, b)` elementwise (add, mul; sigmoid ignores `b`).
 pub fn binary(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, op: Op) -> Result<GpuTensor> {
+    launch(rec, a, b, op, 0.0)
+}
+
+/// `a` times `s` elementwise.
+pub fn scale(rec: &mut Recorder, a: &GpuTensor, s: f32) -> Result<GpuTensor> {
+    shapes::same4(&a.shape)?;
+    launch(rec, a, a, Op::Scale, s)
+}
+
+fn launch(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, op: Op, scalar: f32) -> Result<GpuTensor> {
     let out = rec.tensor(shapes::binary(&a.shape, &b.shape)?)?;
-    let params = EltParams { len: a.len() as u32, op: op as u32, pad: [0; 2] };
+    let params = EltParams { len: a.len() as u32, op: op as u32, scalar, pad: 0 };
     rec.step(Kernel::Eltwise, format!("{op:?}"), &params, &[a.bind(), b.bind(), out.bind()], groups(a.len()))?;
     Ok(out)
 }

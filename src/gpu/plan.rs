@@ -118,7 +118,7 @@ impl Plan {
         rec.precision = req.precision;
         rec.compact = true;
         let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
-        let out = model.forward_from(&mut rec, input.clone(), opts)?;
+        let out = model.forward_from(&mut rec, input.clone(), (h, w), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
         // The decode compacted the candidates as it wrote the rows.
         let (count, candidates) = rec.candidates.take().ok_or_else(|| UtmError::Gpu("the plan's Detect decode recorded no candidate list".into()))?;

@@ -19,7 +19,7 @@ pub use graph::{Layer, Module, Src};
 
 use crate::backend::cost::{Cost, CostCounter};
 use crate::backend::Backend;
-use crate::checkpoint::{Checkpoint, Metadata, ModelConfig, Vars};
+use crate::checkpoint::{Checkpoint, FusedScale, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
 use crate::pre::letterbox::RadarResize;
 use crate::tensor::Tensor;
@@ -43,6 +43,8 @@ pub struct Utm {
     pub dropout_layers: Vec<usize>,
     /// The checkpoint's number of passes T.
     pub dropout_t: usize,
+    /// How F follows the input size (`fused_scale` metadata).
+    pub fused_scale: FusedScale,
 }
 
 /// A loaded model.
@@ -139,7 +141,7 @@ impl Model {
         self.check_input(&shape)?;
         let mut counter = CostCounter::default();
         let xs = counter.input(shape);
-        self.forward_from(&mut counter, xs, opts)?;
+        self.forward_from(&mut counter, xs, (h, w), opts)?;
         Ok(counter.cost)
     }
 
@@ -159,11 +161,12 @@ impl Model {
     pub fn forward<B: Backend>(&self, b: &mut B, input: &Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         self.check_input(input.shape())?;
         let xs = b.upload(input)?;
-        self.forward_from(b, xs, opts)
+        let s = input.shape();
+        self.forward_from(b, xs, (s[2], s[3]), opts)
     }
 
-    /// The forward pass from an input already on the backend (checked by the caller).
-    pub fn forward_from<B: Backend>(&self, b: &mut B, xs: B::Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
+    /// The forward pass from an `h x w` input already on the backend (checked by the caller).
+    pub fn forward_from<B: Backend>(&self, b: &mut B, xs: B::Tensor, (h, w): (usize, usize), opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         if opts.mc.is_some_and(|m| m.samples == 0) {
             return Err(UtmError::Input("MC dropout needs at least 1 sample".into()));
         }
@@ -200,7 +203,11 @@ impl Model {
         )?;
         let last = utm.split - 1;
         b.scope("fusion");
-        let maps = utm.fusion.fuse(b, outputs[last].as_ref().expect("branch output"), aux_outputs[last].as_ref().expect("branch output"))?;
+        let mut maps = utm.fusion.fuse(b, outputs[last].as_ref().expect("branch output"), aux_outputs[last].as_ref().expect("branch output"))?;
+        let gain = utm.fused_scale.factor((h, w), self.imgsz);
+        if gain != 1.0 {
+            maps.fused = b.scale(&maps.fused, gain)?;
+        }
         outputs[last] = Some(maps.fused.clone());
         run_layers(b, "model", &self.layers[utm.split..], &xs, &mut outputs, &|_| None)?;
         let raw = outputs.last().cloned().flatten().expect("Detect output");
@@ -292,6 +299,12 @@ fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], 
     }
     let aux = build_layers(cfg, split, &root.pp("aux_encoder"), true)?;
     let fusion = Fusion::load(&um.fusion_method, root, layers[split - 1].c2)?;
+    if um.fused_scale != FusedScale::None && !fusion.depends_on_size() {
+        return Err(UtmError::Metadata {
+            key: "fused_scale".into(),
+            reason: format!("`{}` is for fusions with a softmax over positions, not {}", um.fused_scale.name(), fusion.label()),
+        });
+    }
     Ok(Utm {
         aux,
         split,
@@ -300,6 +313,7 @@ fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], 
         dropout_rate: um.dropout_rate,
         dropout_layers: um.dropout_on_layer,
         dropout_t: um.dropout_t,
+        fused_scale: um.fused_scale,
     })
 }
 

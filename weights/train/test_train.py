@@ -227,7 +227,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     subprocess.run(args + ["--out", str(run)], check=True, capture_output=True)
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(run), "--export", str(out)], check=True, capture_output=True)
     info = subprocess.run([cli(), "info", "--weights", str(out)], check=True, capture_output=True, text=True)
-    assert "trained at letterbox size 160" in info.stdout
+    assert "trained at letterbox size 160" in info.stdout and "fused_scale input_area" in info.stdout
     again = tmp_path / "again.safetensors"
     subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(out), "--data", str(sim), "--recalibrate-bn", "3",
                     "--export", str(again)], check=True, capture_output=True)

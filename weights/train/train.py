@@ -44,6 +44,7 @@ import math
 import os
 import re
 import time
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -283,6 +284,11 @@ def checkpoint_kind(meta):
     return "tod" if "input_channels" in meta else fusion.get(meta.get("fusion_method"), "another model")
 
 
+def checkpoint_anchors(meta):
+    """The anchors an exported checkpoint's metadata declares (its `config`)."""
+    return json.loads(meta["config"])["anchors"]
+
+
 def read_checkpoint(path):
     """An exported checkpoint's metadata and float weights."""
     from safetensors import safe_open
@@ -292,15 +298,22 @@ def read_checkpoint(path):
     return meta, {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
 
 
+class Start(NamedTuple):
+    """An exported checkpoint a run starts from (`--init`)."""
+    anchors: list
+    state: dict  # float weights
+    training: dict  # its `training` metadata
+    kind: str  # ugf, va or tod
+
+
 def init_from(path, kind):
-    """Anchors, float weights, training metadata and kind of an exported checkpoint to start from:
-    a `kind` model, or for a UTM also a thermal-only `tod` one (`start_from_thermal`)."""
+    """The exported checkpoint `path` to start from: a `kind` model, or for a UTM also a
+    thermal-only `tod` one (`start_from_thermal`)."""
     meta, state = read_checkpoint(path)
     found = checkpoint_kind(meta)
     if found != kind and not (found == "tod" and kind != "tod"):
         raise SystemExit(f"--init {path} is a {found} checkpoint, not {kind}")
-    anchors = json.loads(meta["config"])["anchors"]
-    return anchors, state, json.loads(meta.get("training", "{}")), found
+    return Start(checkpoint_anchors(meta), state, json.loads(meta.get("training", "{}")), found)
 
 
 def radar_branch_of(path, anchors):
@@ -308,7 +321,7 @@ def radar_branch_of(path, anchors):
     meta, state = read_checkpoint(path)
     if checkpoint_kind(meta) == "tod":
         raise SystemExit(f"--init-radar {path} is a tod checkpoint: it has no radar branch")
-    if json.loads(meta["config"])["anchors"] != anchors:
+    if checkpoint_anchors(meta) != anchors:
         raise SystemExit(f"--init-radar {path} has other anchors than the --init checkpoint")
     return {k: v for k, v in state.items() if k.startswith("aux_encoder.")}
 
@@ -374,6 +387,11 @@ class EMA:
                     v.mul_(d).add_(msd[k].detach(), alpha=1 - d)
                 else:
                     v.copy_(msd[k])
+
+
+# The `fused_scale` metadata UGF exports carry: the engine multiplies F by (s / imgsz)^2 for an
+# input of long side s, so that F of a scene at any size is what training (always at imgsz) saw.
+FUSED_SCALE = "input_area"
 
 
 def fused_gain_for(imgsz):
@@ -467,6 +485,9 @@ def export(run, path, recal_batches=100, data_specs=None):
     else:
         meta.update({"fusion_method": model.fusion, "radar_resize": RADAR_RESIZE, "dropout_rate": str(model.p),
                      "dropout_on_layer": json.dumps(list(model.drop_layers)), "dropout_T": str(model.T)})
+    if a["model"] == "ugf":
+        # Trained at one size, F keeps its trained magnitude at every size (the engine scales it).
+        meta["fused_scale"] = FUSED_SCALE
     tensors = f16_state(model)
     save_file(tensors, path, metadata=meta)
     print(f"exported {path}: {sum(v.numel() for v in tensors.values())} values, step {ck['step']}")
@@ -493,7 +514,7 @@ def reexport(src, path, recal_batches, data_specs):
     a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
          "radar_dropout": trained.get("radar_dropout", 0.0),
          "augment": trained.get("augment", False)}  # a run that did not record it predates augment.py
-    model = make_model(kind, json.loads(meta["config"])["anchors"], float(meta.get("dropout_rate", DROPOUT_RATE)))
+    model = make_model(kind, checkpoint_anchors(meta), float(meta.get("dropout_rate", DROPOUT_RATE)))
     model.load_state_dict(state)
     with tempfile.TemporaryDirectory() as cache:
         recalibrate_on(model, a, data_specs, recal_batches, cache)
@@ -530,21 +551,21 @@ def train(a):
     last = os.path.join(a.out, "last.pt")
     ck = torch.load(last, weights_only=False) if os.path.exists(last) else None
     init = init_from(a.init, a.model) if a.init and not ck else None
-    from_thermal = init is not None and init[3] != a.model  # a UTM started from a TOD
+    from_thermal = init is not None and init.kind != a.model  # a UTM started from a TOD
     if a.init_radar and not ck and not from_thermal:
         raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
-    anchors = ck["anchors"] if ck else init[0] if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
+    anchors = ck["anchors"] if ck else init.anchors if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
     model = make_model(a.model, anchors, run_dropout_rate(vars(a)))
     if from_thermal:
         radar = radar_branch_of(a.init_radar, anchors) if a.init_radar else None
-        start_from_thermal(model, init[1], radar, data.shape, a.imgsz)
+        start_from_thermal(model, init.state, radar, data.shape, a.imgsz)
         print(f"initialised from thermal-only {a.init}" + (f", radar branch from {a.init_radar}" if radar else ""))
     elif init:
-        model.load_state_dict(init[1])
+        model.load_state_dict(init.state)
         print(f"initialised from {a.init}")
     if a.model == "ugf" and not ck and not from_thermal:
-        set_fused_gain(model, a.imgsz, init[2] if init else None)
+        set_fused_gain(model, a.imgsz, init.training if init else None)
     model.to(device)
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)

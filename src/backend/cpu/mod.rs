@@ -79,6 +79,10 @@ impl Backend for Cpu {
         ops::zip(a, b, |x, y| x * y)
     }
 
+    fn scale(&mut self, xs: &Tensor, s: f32) -> Result<Tensor> {
+        ops::map(xs, |x| x * s)
+    }
+
     fn add(&mut self, a: &Tensor, b: &Tensor) -> Result<Tensor> {
         ops::zip(a, b, |x, y| x + y)
     }

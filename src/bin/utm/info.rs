@@ -95,6 +95,9 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
                 "model: UTM, fusion {} ({}), dropout p={} on layers {:?}, T={}",
                 u.fusion_method, u.fusion.label(), u.dropout_rate, u.dropout_layers, u.dropout_t
             )?;
+            if u.fused_scale != utm::checkpoint::FusedScale::None {
+                writeln!(out, "fused feature scaled to the training size at every input size (fused_scale {})", u.fused_scale.name())?;
+            }
             print_layers(out, "thermal branch (model.0-4, reads input channel 2):", &model.layers[..u.split])?;
             print_layers(out, "radar branch (aux_encoder.0-4, reads input channel 0):", &u.aux)?;
             print_layers(out, "neck and head (on the fused feature):", &model.layers[u.split..])?;
