@@ -11,8 +11,9 @@ use utm::{DetectParams, Detector, Device, Frame};
 
 /// A label counts as found by a detection (at the detect default conf 0.25) with at least this IoU.
 const FOUND_IOU: f64 = 0.5;
-/// Share of the labelled people the shipped UTM checkpoint must find (the stage-6 and stage-5 UGF
-/// find 65 of this test's 82 people at conf 0.25, the stage-4 one found 67: 0.79 and 0.82).
+/// Share of the labelled people the shipped UTM checkpoint must find (the stage-7 UGF finds 69 of
+/// this test's 82 people at conf 0.25, the stage-6 and stage-5 ones 65, the stage-4 one 67: 0.84,
+/// 0.79 and 0.82).
 const MIN_RECALL: f64 = 0.75;
 /// Detections matching no person, per frame, at most.
 const MAX_FALSE_PER_FRAME: f64 = 0.5;
