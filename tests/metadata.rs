@@ -1,6 +1,7 @@
 //! The utm metadata extensions: `imgsz` sets the default letterbox size, `input_channels` feeds a
-//! plain detector chosen channels of the pseudo-RGB frame (the thermal-only TOD baseline); bad
-//! values are typed errors naming the key.
+//! plain detector chosen channels of the pseudo-RGB frame (the thermal-only TOD baseline),
+//! `radar_resize` chooses how the radar channel is resized and `fused_scale` keeps UGF's fused
+//! feature at its trained magnitude at other sizes; bad values are typed errors naming the key.
 
 mod common;
 
