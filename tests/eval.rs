@@ -242,3 +242,42 @@ fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
     assert!(!ok && err.contains("data.yaml") && err.contains("person"), "{err}");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// `--bootstrap` and `--baseline`: intervals that hold the table's figure, a baseline scored as its
+/// own evaluation scores it, and a checkpoint against itself differing by exactly nothing.
+#[test]
+fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
+    let dir = std::env::temp_dir().join(format!("utm-eval-paired-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    utm::sim::dataset::write_dataset(&dir, 12, 57, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let weights = |name: &str| format!("{}/weights/{name}.safetensors", env!("CARGO_MANIFEST_DIR"));
+    let eval = |extra: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
+            .args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let json = |extra: &[&str]| -> serde_json::Value { serde_json::from_str(&eval(&[&["--json"], extra].concat())).unwrap() };
+    let (ugf, tod) = (weights("utm-ugf"), weights("tod"));
+    let v = json(&["--weights", &ugf, "--no-radar", "--baseline", &tod, "--bootstrap", "40"]);
+    let alone = json(&["--weights", &tod]);
+    assert_eq!(v["baseline"]["report"], alone["report"], "the baseline is scored as its own evaluation scores it");
+    let (m, b) = (v["report"]["map50_95"].as_f64().unwrap(), alone["report"]["map50_95"].as_f64().unwrap());
+    let d = &v["baseline"]["difference"];
+    assert!((d["map50_95"].as_f64().unwrap() - (m - b)).abs() < 1e-12, "{d}");
+    let (low, high) = (d["map50_95_interval"]["low"].as_f64().unwrap(), d["map50_95_interval"]["high"].as_f64().unwrap());
+    assert!(low <= high && d["resamples"] == 40, "{d}");
+    let s = &v["bootstrap"]["map50_95"];
+    assert!(s["low"].as_f64().unwrap() <= m && m <= s["high"].as_f64().unwrap(), "{s} around {m}");
+    let same = json(&["--weights", &tod, "--baseline", &tod, "--bootstrap", "20"]);
+    let d = &same["baseline"]["difference"];
+    assert_eq!((d["map50_95"].as_f64(), d["share_at_least"].as_f64()), (Some(0.0), Some(1.0)), "{d}");
+    let text = eval(&["--weights", &tod, "--baseline", &tod, "--bootstrap", "20"]);
+    assert!(text.contains("baseline: ") && text.contains("paired over 20 resamples") && text.contains("100.0%"), "{text}");
+    let plain = eval(&["--weights", &tod]);
+    assert!(!plain.contains("resamples") && !plain.contains("baseline"), "nothing extra unless asked: {plain}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -146,13 +146,18 @@ fn envelope(precision: &[f64]) -> Vec<f64> {
 }
 
 /// The envelope's precision at the 101 recall points r = 0, 0.01, ..., 1 (0 beyond the last recall).
+/// `recall` is non-decreasing, so one pass finds each point's first ranked position.
 pub fn interpolated_precision(recall: &[f64], precision: &[f64]) -> [f64; 101] {
     let env = envelope(precision);
     let mut q = [0.0; 101];
+    let mut i = 0;
     for (k, qk) in q.iter_mut().enumerate() {
         let r = k as f64 / 100.0;
         // First ranked position whose recall reaches r (a hair of slack for rounding of k / 100).
-        if let Some(i) = recall.iter().position(|&x| x >= r - 1e-12) {
+        while i < recall.len() && recall[i] < r - 1e-12 {
+            i += 1;
+        }
+        if i < recall.len() {
             *qk = env[i];
         }
     }
@@ -186,20 +191,41 @@ fn ap_yolov5(recall: &[f64], precision: &[f64]) -> f64 {
     y.windows(2).map(|w| (w[0] + w[1]) / 2.0 * 0.01).sum()
 }
 
+/// One image matched once: its predictions as (confidence, class, true positive at each threshold),
+/// highest confidence first, and its labels' classes. Rankings over any set of images (the whole
+/// dataset, a condition, a bootstrap resample) are built from these without matching again.
+#[derive(Clone, Debug, Default)]
+pub struct Matched {
+    pub rows: Vec<(f64, usize, [bool; 10])>,
+    pub label_classes: Vec<usize>,
+}
+
+impl Matched {
+    pub fn new(img: &ImageResult) -> Self {
+        let mut preds = img.preds.clone();
+        preds.sort_by(|a, b| b.conf.total_cmp(&a.conf));
+        let correct = match_image(&img.labels, &preds);
+        let rows = preds.iter().zip(correct).map(|(p, c)| (p.conf, p.class, c)).collect();
+        Matched { rows, label_classes: img.labels.iter().map(|l| l.class).collect() }
+    }
+}
+
 /// Per-class ranked curves over a whole dataset. Predictions are ranked by confidence, highest first;
 /// equal confidences keep dataset order (image order, then each image's own order).
 pub fn class_curves(images: &[ImageResult]) -> Vec<ClassCurve> {
+    let matched: Vec<Matched> = images.iter().map(Matched::new).collect();
+    ranked_curves(matched.iter())
+}
+
+/// [`class_curves`] of images already matched, in the order given (an image may come more than once).
+pub fn ranked_curves<'a>(images: impl Iterator<Item = &'a Matched>) -> Vec<ClassCurve> {
     let mut rows: Vec<(f64, usize, [bool; 10])> = Vec::new();
     let mut counts: std::collections::BTreeMap<usize, usize> = Default::default();
     for img in images {
-        for l in &img.labels {
-            *counts.entry(l.class).or_default() += 1;
+        for &class in &img.label_classes {
+            *counts.entry(class).or_default() += 1;
         }
-        let mut preds = img.preds.clone();
-        preds.sort_by(|a, b| b.conf.total_cmp(&a.conf));
-        for (p, c) in preds.iter().zip(match_image(&img.labels, &preds)) {
-            rows.push((p.conf, p.class, c));
-        }
+        rows.extend_from_slice(&img.rows);
     }
     rows.sort_by(|a, b| b.0.total_cmp(&a.0));
     counts
@@ -242,6 +268,18 @@ pub fn evaluate(images: &[ImageResult], method: ApMethod) -> Report {
     report(&class_curves(images), images, method)
 }
 
+/// AP at each of [`IOU_THRESHOLDS`], the mean over the classes that have labels (0 where none has).
+pub fn mean_ap(curves: &[ClassCurve], method: ApMethod) -> [f64; 10] {
+    let mut ap = [0.0; 10];
+    let n = curves.len() as f64;
+    for c in curves {
+        for (t, a) in ap.iter_mut().enumerate() {
+            *a += c.ap(t, method) / n;
+        }
+    }
+    ap
+}
+
 /// The table from the dataset's [`class_curves`] (computed once, shared with the plot).
 pub fn report(curves: &[ClassCurve], images: &[ImageResult], method: ApMethod) -> Report {
     let mut r = Report {
@@ -254,9 +292,9 @@ pub fn report(curves: &[ClassCurve], images: &[ImageResult], method: ApMethod) -
         return r;
     }
     let n = curves.len() as f64;
+    r.ap = mean_ap(curves, method);
     for c in curves {
         for t in 0..10 {
-            r.ap[t] += c.ap(t, method) / n;
             let (f1, p, rec, conf) = c.best_f1(t);
             r.f1[t] += f1 / n;
             if t == 0 {

@@ -4,11 +4,13 @@
 //! - [`metrics`]: matching, AP, F1, the table;
 //! - [`files`]: YOLO `class cx cy w h [conf]` text files and dataset folders;
 //! - [`plot`]: the precision-recall curve as a PNG;
-//! - [`conditions`]: the table split by the conditions a dataset records per image.
+//! - [`conditions`]: the table split by the conditions a dataset records per image;
+//! - [`bootstrap`]: percentile intervals over images, and paired differences between two models.
 
+pub mod bootstrap;
 pub mod conditions;
 pub mod files;
 pub mod metrics;
 pub mod plot;
 
-pub use metrics::{class_curves, evaluate, report, ApMethod, ClassCurve, GtBox, ImageResult, PredBox, Report, IOU_THRESHOLDS};
+pub use metrics::{class_curves, evaluate, mean_ap, ranked_curves, report, ApMethod, ClassCurve, GtBox, ImageResult, Matched, PredBox, Report, IOU_THRESHOLDS};

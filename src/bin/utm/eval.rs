@@ -1,10 +1,12 @@
 //! `utm eval`: the paper's table for a checkpoint over a dataset folder (`--data`), or for saved
-//! predictions against labels (`--labels` + `--predictions`); optionally the precision-recall plot.
+//! predictions against labels (`--labels` + `--predictions`); optionally the precision-recall plot,
+//! bootstrap intervals (`--bootstrap`) and a paired comparison with a second checkpoint (`--baseline`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use utm::eval::bootstrap::{self, Difference, Interval, Spread};
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
 use utm::{DetectParams, Device, Frame, NmsParams};
 
@@ -76,7 +78,18 @@ pub struct EvalArgs {
     /// Also write each image's predictions (YOLO txt with confidence) into this folder.
     #[arg(long, requires = "data")]
     save_txt: Option<PathBuf>,
+    /// Resample the images this many times for 95% intervals of AP50 and mAP50:95 (percentile
+    /// bootstrap, deterministic; 0: none). With --baseline the two share the resamples.
+    #[arg(long, default_value_t = 0)]
+    bootstrap: usize,
+    /// --data: also run this checkpoint on the same frames, read the same way (dropout off), and
+    /// report the difference of the --weights model from it.
+    #[arg(long, requires = "data")]
+    baseline: Option<PathBuf>,
 }
+
+/// The seed of the bootstrap's draws (fixed, so the intervals of two runs can be compared).
+const BOOTSTRAP_SEED: u32 = 0;
 
 fn ap_method(s: &str) -> Result<ApMethod> {
     match s {
@@ -94,23 +107,32 @@ struct Evaluated {
     what: String,
 }
 
-/// Run the detector over a dataset folder.
-fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
+/// How one checkpoint runs over the dataset: which (`None`: the shipped UTM), with test-time
+/// dropout or not, and where its predictions are saved.
+struct Run<'a> {
+    checkpoint: Option<&'a Path>,
+    mc: bool,
+    save_txt: Option<&'a Path>,
+}
+
+/// Run a checkpoint over a dataset folder, reading the frames as the arguments say.
+fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
+    let Run { checkpoint, mc, save_txt } = run;
     let device: Device = a.device.parse()?;
-    let mut det = weights::detector(a.weights.as_deref(), device)?;
+    let mut det = weights::detector(checkpoint, device)?;
     if let Some(w) = det.size_warning(a.size) {
         eprintln!("utm: warning: {w}");
     }
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }
-    let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
+    let mc = if mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
     let list = files::dataset_images(dir)?;
     let person = files::person_class(dir)?;
     let palette: utm::Palette = a.palette.parse()?;
-    if let Some(out) = &a.save_txt {
+    if let Some(out) = save_txt {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
     let bar = progress(list.len() as u64, "evaluating");
@@ -123,7 +145,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
         let out = det.detect(&frame, &params)?;
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
         let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
-        if let Some(dir) = &a.save_txt {
+        if let Some(dir) = save_txt {
             let stem = image.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
             let path = dir.join(format!("{stem}.txt"));
             std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
@@ -138,7 +160,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let what = match &a.weights {
+    let what = match checkpoint {
         Some(p) => p.display().to_string(),
         None => weights::DEFAULT_NAME.to_string(),
     };
@@ -156,7 +178,7 @@ fn run_dataset(a: &EvalArgs, dir: &std::path::Path) -> Result<Evaluated> {
     Ok(Evaluated { results, conditions, what: format!("{what} on {} ({mode}, {}{read})", dir.display(), det.backend_name()) })
 }
 
-fn run_saved(labels: &std::path::Path, predictions: &std::path::Path) -> Result<Evaluated> {
+fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {
     let pairs = files::paired_files(labels, predictions)?;
     let mut results = Vec::with_capacity(pairs.len());
     for (_, l, p) in &pairs {
@@ -190,16 +212,68 @@ fn condition_table(overall: &Report, split: &[(String, Report)]) -> String {
     out
 }
 
+fn interval(i: &Interval) -> String {
+    format!("[{:.3}, {:.3}]", i.low, i.high)
+}
+
+/// The bootstrap line under a table.
+fn spread_line(s: &Spread) -> String {
+    format!("95% intervals over {} resamples of the images: AP50 {}, mAP50:95 {}\n", s.resamples, interval(&s.ap50), interval(&s.map50_95))
+}
+
+/// The comparison with the baseline.
+fn difference_lines(d: &Option<Difference>, model: &Report, base: &Report) -> String {
+    let mut out = format!(
+        "difference (--weights minus --baseline): AP50 {:+.3}, mAP50:95 {:+.3}\n",
+        model.ap[0] - base.ap[0],
+        model.map50_95 - base.map50_95
+    );
+    if let Some(d) = d {
+        out += &format!(
+            "paired over {} resamples: AP50 {}, mAP50:95 {}; --weights at least as good in {:.1}% of them\n",
+            d.resamples,
+            interval(&d.ap50_interval),
+            interval(&d.map50_95_interval),
+            100.0 * d.share_at_least
+        );
+    }
+    out
+}
+
+/// The baseline's run over the same frames, scored, and the paired comparison.
+struct Baseline {
+    what: String,
+    report: Report,
+    spread: Option<Spread>,
+    difference: Option<Difference>,
+}
+
+fn baseline(a: &EvalArgs, dir: &Path, checkpoint: &Path, model: &[ImageResult], method: ApMethod) -> Result<Baseline> {
+    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: false, save_txt: None })?;
+    let report = eval::evaluate(&base.results, method);
+    Ok(Baseline {
+        what: base.what,
+        report,
+        spread: bootstrap::spread(&base.results, a.bootstrap, BOOTSTRAP_SEED, method),
+        difference: bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method),
+    })
+}
+
 pub fn run(a: EvalArgs) -> Result<()> {
     let method = ap_method(&a.ap_method)?;
     let Evaluated { results, conditions, what } = match (&a.data, &a.labels, &a.predictions) {
-        (Some(d), _, _) => run_dataset(&a, d)?,
+        (Some(d), _, _) => run_dataset(&a, d, Run { checkpoint: a.weights.as_deref(), mc: a.mc, save_txt: a.save_txt.as_deref() })?,
         (None, Some(l), Some(p)) => run_saved(l, p)?,
         _ => bail!("give --data DIR, or --labels DIR with --predictions DIR"),
     };
     let curves = eval::class_curves(&results);
     let report = eval::report(&curves, &results, method);
     let split = conditions.map(|c| eval::conditions::by_condition(&results, &c, method));
+    let spread = bootstrap::spread(&results, a.bootstrap, BOOTSTRAP_SEED, method);
+    let base = match (&a.data, &a.baseline) {
+        (Some(d), Some(b)) => Some(baseline(&a, d, b, &results, method)?),
+        _ => None,
+    };
     if let Some(path) = &a.plot {
         let title = format!("precision-recall, {} images, {} labels", report.images, report.labels);
         eval::plot::pr_curve(&curves, &report, &title).save(path).with_context(|| format!("writing {}", path.display()))?;
@@ -209,12 +283,28 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if let Some(split) = &split {
             v["conditions"] = split.iter().map(|(name, r)| (name.clone(), serde_json::json!(r))).collect::<serde_json::Map<_, _>>().into();
         }
+        if let Some(s) = &spread {
+            v["bootstrap"] = serde_json::json!(s);
+        }
+        if let Some(b) = &base {
+            v["baseline"] = serde_json::json!({ "evaluated": b.what, "report": b.report, "bootstrap": b.spread, "difference": b.difference });
+        }
         emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
     } else {
         let counts = format!("{} images, {} labels, {} predictions", report.images, report.labels, report.predictions);
         emit(&format!("{what}\n{counts}\n{}\n", table(&report)))?;
+        if let Some(s) = &spread {
+            emit(&spread_line(s))?;
+        }
         if let Some(split) = &split {
             emit(&format!("\nby condition (an image counts in each condition it has):\n{}", condition_table(&report, split)))?;
+        }
+        if let Some(b) = &base {
+            emit(&format!("\nbaseline: {}\n{}\n", b.what, table(&b.report)))?;
+            if let Some(s) = &b.spread {
+                emit(&spread_line(s))?;
+            }
+            emit(&difference_lines(&b.difference, &report, &b.report))?;
         }
     }
     Ok(())

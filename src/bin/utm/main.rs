@@ -28,7 +28,7 @@ enum Command {
     /// Describe a checkpoint: architecture, parameters, GFLOPs, unused keys.
     Info(info::InfoArgs),
     /// Evaluate a checkpoint on a dataset, or saved predictions, with the paper's metrics.
-    Eval(eval::EvalArgs),
+    Eval(Box<eval::EvalArgs>),
     /// Write a synthetic thermal + radar dataset with ground truth.
     Simulate(simulate::SimulateArgs),
 }
@@ -51,7 +51,7 @@ fn main() -> ExitCode {
         Command::Detect(a) => detect::run(*a),
         Command::Info(a) => info::run(a),
         Command::Simulate(a) => simulate::run(a),
-        Command::Eval(a) => eval::run(a),
+        Command::Eval(a) => eval::run(*a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
