@@ -236,6 +236,14 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert before.keys() == after.keys() and torch.equal(before["model.0.conv.weight"], after["model.0.conv.weight"])
     assert not torch.equal(before["model.4.cv1.bn.running_var"], after["model.4.cv1.bn.running_var"]), "measured on other batches"
     from safetensors.torch import save_file
+    # A UGF exported before fused_scale existed gets the key on re-export; one that has it keeps it.
+    old = tmp_path / "old.safetensors"
+    save_file(before, str(old), metadata={k: v for k, v in train.read_checkpoint(str(out))[0].items() if k != "fused_scale"})
+    renewed = tmp_path / "renewed.safetensors"
+    said = subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(old), "--data", str(sim), "--recalibrate-bn", "2",
+                           "--export", str(renewed)], check=True, capture_output=True, text=True)
+    assert "had no fused_scale" in said.stdout and train.read_checkpoint(str(renewed))[0]["fused_scale"] == "input_area"
+    assert train.read_checkpoint(str(again))[0]["fused_scale"] == "input_area"
     meta = {k: v for k, v in train.read_checkpoint(str(out))[0].items() if k != "radar_resize"}
     bilinear = tmp_path / "bilinear.safetensors"
     save_file(before, str(bilinear), metadata=meta)

@@ -520,6 +520,11 @@ def reexport(src, path, recal_batches, data_specs):
         recalibrate_on(model, a, data_specs, recal_batches, cache)
     meta["training"] = json.dumps(trained | {"bn_recalibrated_batches": recal_batches,
                                              "bn_recalibrated_on": [short(d) for d in data_specs]})
+    if kind == "ugf" and "fused_scale" not in meta:
+        # Exported before the key existed: the same network, which the engine now keeps at its
+        # trained magnitude at other input sizes too (exactly as before at the training size).
+        meta["fused_scale"] = FUSED_SCALE
+        print(f"{src} had no fused_scale: the re-export declares `{FUSED_SCALE}`, as this recipe's UGF exports do")
     save_file(f16_state(model), path, metadata=meta)
     print(f"wrote {path}: {src} with BatchNorm measured again")
 
