@@ -251,7 +251,8 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
                               "--export", str(tmp_path / "no.safetensors")], capture_output=True, text=True)
     assert refused.returncode != 0 and "`bilinear`" in refused.stderr, refused.stderr
     assert train.read_checkpoint(str(out))[0]["dropout_rate"] == "0.2"
-    tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out), "--dropout-rate", "0.1"],
+    tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out), "--dropout-rate", "0.1",
+                                   "--dropout-off-share", "0.5"],
                            capture_output=True, text=True)
     assert tuned.returncode == 0 and "initialised from" in tuned.stdout
     tuned_out = tmp_path / "tuned.safetensors"
@@ -259,9 +260,13 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
                    check=True, capture_output=True)
     tuned_meta = train.read_checkpoint(str(tuned_out))[0]
     assert tuned_meta["dropout_rate"] == "0.1" and json.loads(tuned_meta["training"])["dropout_rate"] == 0.1
+    assert json.loads(tuned_meta["training"])["dropout_off_share"] == 0.5
     no_dropout = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--dropout-rate", "0.1"],
                                 capture_output=True, text=True)
     assert no_dropout.returncode != 0 and "tod has no dropout" in no_dropout.stderr
+    no_share = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--dropout-off-share", "0.5"],
+                              capture_output=True, text=True)
+    assert no_share.returncode != 0 and "tod has no dropout" in no_share.stderr
     wrong = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "wrong"), "--init", str(out)], capture_output=True, text=True)
     assert wrong.returncode != 0 and "is a ugf checkpoint, not tod" in wrong.stderr
     tod_run, tod_out = tmp_path / "tod", tmp_path / "tod.safetensors"
@@ -275,3 +280,14 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr
+
+
+def test_dropout_off_steps_are_a_share_fixed_by_seed_and_step() -> None:
+    """`--dropout-off-share`: which steps run with MC dropout off depends on the seed and the step
+    only (a resumed run and every torchrun process agree), and about the share asked for do."""
+    steps = [train.dropout_off_step(0, s, 0.3) for s in range(2000)]
+    assert steps == [train.dropout_off_step(0, s, 0.3) for s in range(2000)]
+    assert 0.27 < sum(steps) / len(steps) < 0.33
+    assert steps != [train.dropout_off_step(1, s, 0.3) for s in range(2000)]
+    assert not any(train.dropout_off_step(0, s, 0.0) for s in range(100))
+    assert all(train.dropout_off_step(0, s, 1.0) for s in range(100))

@@ -42,6 +42,7 @@ import hashlib
 import json
 import math
 import os
+import random
 import re
 import time
 from typing import NamedTuple
@@ -474,7 +475,7 @@ def export(run, path, recal_batches=100, data_specs=None):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate", "dropout_off_share")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
@@ -527,6 +528,13 @@ def reexport(src, path, recal_batches, data_specs):
         print(f"{src} had no fused_scale: the re-export declares `{FUSED_SCALE}`, as this recipe's UGF exports do")
     save_file(f16_state(model), path, metadata=meta)
     print(f"wrote {path}: {src} with BatchNorm measured again")
+
+
+def dropout_off_step(seed, step, share):
+    """Whether training step `step` runs a UTM with its MC dropout off, as the engine runs it by
+    default (for UGF: uniform fusion weights), in about `share` of the steps. Decided by the seed
+    and the step alone, so a resumed run and every torchrun process agree."""
+    return random.Random(seed * 1_000_003 + step).random() < share
 
 
 def distributed():
@@ -628,6 +636,8 @@ def train(a):
         for g in opt.param_groups:
             g["lr"] = lr
         x = model_input(a.model, batch).to(device)
+        if a.dropout_off_share:
+            model.set_mc(not dropout_off_step(a.seed, step, a.dropout_off_share))
         out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
         opt.zero_grad(set_to_none=True)
@@ -669,6 +679,9 @@ def main():
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
     p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
                    "the paper's); the checkpoint records it for the engine's --mc")
+    p.add_argument("--dropout-off-share", type=float, default=0.0, metavar="S",
+                   help="run about this share of a UTM's training steps with MC dropout off, the mode utm detect and "
+                        "eval run by default (UGF's fusion weights are uniform there and only there)")
     p.add_argument("--no-augment", dest="augment", action="store_false",
                    help="only flip frames (the recipe before augment.py): no scale, shift or thermal look")
     p.add_argument("--export", help="write the run's EMA weights to this .safetensors and exit; with --init, that "
@@ -688,6 +701,10 @@ def main():
         p.error("give --data and --out (or --export)")
     elif a.dropout_rate is not None and a.model == "tod":
         p.error("--dropout-rate is for ugf or va: tod has no dropout")
+    elif a.dropout_off_share and a.model == "tod":
+        p.error("--dropout-off-share is for ugf or va: tod has no dropout")
+    elif not 0.0 <= a.dropout_off_share <= 1.0:
+        p.error("--dropout-off-share is a share of the steps, from 0 to 1")
     elif a.dropout_rate is not None and not 0.0 <= a.dropout_rate < 1.0:
         p.error("--dropout-rate is a ugf or va model's p, at least 0 and below 1")
     else:
