@@ -216,6 +216,11 @@ fn interval(i: &Interval) -> String {
     format!("[{:.3}, {:.3}]", i.low, i.high)
 }
 
+/// An interval of differences, signed.
+fn signed(i: &Interval) -> String {
+    format!("[{:+.3}, {:+.3}]", i.low, i.high)
+}
+
 /// The bootstrap line under a table.
 fn spread_line(s: &Spread) -> String {
     format!("95% intervals over {} resamples of the images: AP50 {}, mAP50:95 {}\n", s.resamples, interval(&s.ap50), interval(&s.map50_95))
@@ -230,10 +235,10 @@ fn difference_lines(d: &Option<Difference>, model: &Report, base: &Report) -> St
     );
     if let Some(d) = d {
         out += &format!(
-            "paired over {} resamples: AP50 {}, mAP50:95 {}; --weights at least as good in {:.1}% of them\n",
+            "paired over {} resamples: AP50 {}, mAP50:95 {}; --weights' mAP50:95 at least the baseline's in {:.1}% of them\n",
             d.resamples,
-            interval(&d.ap50_interval),
-            interval(&d.map50_95_interval),
+            signed(&d.ap50_interval),
+            signed(&d.map50_95_interval),
             100.0 * d.share_at_least
         );
     }
