@@ -55,16 +55,25 @@ fn interval(mut values: Vec<f64>) -> Interval {
     Interval { low: at(0.025), high: at(0.975) }
 }
 
-/// Each resample's scores for every model in `sets` (all over the same images, in the same order).
-fn resampled(sets: &[&[ImageResult]], resamples: usize, seed: u32, method: ApMethod) -> Vec<Vec<(f64, f64)>> {
+/// Each resample's scores for every model in `sets` (all matched over the same images, in the
+/// same order).
+fn resampled(sets: &[Vec<Matched>], resamples: usize, seed: u32, method: ApMethod) -> Vec<Vec<(f64, f64)>> {
     let n = sets[0].len();
-    let matched: Vec<Vec<Matched>> = sets.iter().map(|s| s.iter().map(Matched::new).collect()).collect();
     (0..resamples)
         .map(|r| {
             let pick = draw(n, r, seed);
-            matched.iter().map(|m| scores(m, &pick, method)).collect()
+            sets.iter().map(|m| scores(m, &pick, method)).collect()
         })
         .collect()
+}
+
+/// The spread of model `k` over the resamples' scores.
+fn spread_of(runs: &[Vec<(f64, f64)>], k: usize) -> Spread {
+    Spread {
+        resamples: runs.len(),
+        ap50: interval(runs.iter().map(|s| s[k].0).collect()),
+        map50_95: interval(runs.iter().map(|s| s[k].1).collect()),
+    }
 }
 
 /// The intervals of one model's AP50 and mAP50:95, or `None` for no images or no resamples.
@@ -72,35 +81,41 @@ pub fn spread(images: &[ImageResult], resamples: usize, seed: u32, method: ApMet
     if images.is_empty() || resamples == 0 {
         return None;
     }
-    let runs = resampled(&[images], resamples, seed, method);
-    Some(Spread {
-        resamples,
-        ap50: interval(runs.iter().map(|s| s[0].0).collect()),
-        map50_95: interval(runs.iter().map(|s| s[0].1).collect()),
-    })
+    let matched = vec![images.iter().map(Matched::new).collect()];
+    Some(spread_of(&resampled(&matched, resamples, seed, method), 0))
+}
+
+/// Two models over the same resamples: each one's [`Spread`] (as [`spread`] gives it for the same
+/// seed) and their [`Difference`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Paired {
+    pub model: Spread,
+    pub baseline: Spread,
+    pub difference: Difference,
 }
 
 /// `model` against `baseline` on the same images. `None` when the two do not cover the same
 /// number of images, or there are no images or no resamples.
-pub fn paired(model: &[ImageResult], baseline: &[ImageResult], resamples: usize, seed: u32, method: ApMethod) -> Option<Difference> {
+pub fn paired(model: &[ImageResult], baseline: &[ImageResult], resamples: usize, seed: u32, method: ApMethod) -> Option<Paired> {
     if model.len() != baseline.len() || model.is_empty() || resamples == 0 {
         return None;
     }
+    let matched: Vec<Vec<Matched>> = [model, baseline].iter().map(|set| set.iter().map(Matched::new).collect()).collect();
     let all: Vec<usize> = (0..model.len()).collect();
-    let whole = |set: &[ImageResult]| scores(&set.iter().map(Matched::new).collect::<Vec<_>>(), &all, method);
-    let (a, b) = (whole(model), whole(baseline));
-    let runs = resampled(&[model, baseline], resamples, seed, method);
+    let (a, b) = (scores(&matched[0], &all, method), scores(&matched[1], &all, method));
+    let runs = resampled(&matched, resamples, seed, method);
     let d50: Vec<f64> = runs.iter().map(|s| s[0].0 - s[1].0).collect();
     let dmap: Vec<f64> = runs.iter().map(|s| s[0].1 - s[1].1).collect();
     let share_at_least = dmap.iter().filter(|&&d| d >= 0.0).count() as f64 / resamples as f64;
-    Some(Difference {
+    let difference = Difference {
         resamples,
         ap50: a.0 - b.0,
         map50_95: a.1 - b.1,
         ap50_interval: interval(d50),
         map50_95_interval: interval(dmap),
         share_at_least,
-    })
+    };
+    Some(Paired { model: spread_of(&runs, 0), baseline: spread_of(&runs, 1), difference })
 }
 
 #[cfg(test)]
@@ -150,7 +165,7 @@ mod tests {
     #[test]
     fn a_model_against_itself_differs_by_nothing() {
         let images = mixed(30, 4);
-        let d = paired(&images, &images, 100, 0, ApMethod::Coco101).expect("same images");
+        let d = paired(&images, &images, 100, 0, ApMethod::Coco101).expect("same images").difference;
         assert_eq!((d.map50_95, d.map50_95_interval.low, d.map50_95_interval.high, d.share_at_least), (0.0, 0.0, 0.0, 1.0));
     }
 
@@ -159,10 +174,12 @@ mod tests {
         // The model finds everyone the baseline finds and more.
         let better = mixed(60, 6);
         let worse = mixed(60, 2);
-        let d = paired(&better, &worse, 200, 0, ApMethod::Coco101).expect("same images");
+        let p = paired(&better, &worse, 200, 0, ApMethod::Coco101).expect("same images");
+        assert_eq!((Some(p.model), Some(p.baseline)), (spread(&better, 200, 0, ApMethod::Coco101), spread(&worse, 200, 0, ApMethod::Coco101)));
+        let d = p.difference;
         assert!(d.map50_95 > 0.1 && d.map50_95_interval.low > 0.0, "{d:?}");
         assert_eq!(d.share_at_least, 1.0);
-        let back = paired(&worse, &better, 200, 0, ApMethod::Coco101).expect("same images");
+        let back = paired(&worse, &better, 200, 0, ApMethod::Coco101).expect("same images").difference;
         assert_eq!(back.share_at_least, 0.0);
         assert!((back.map50_95 + d.map50_95).abs() < 1e-12);
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use utm::eval::bootstrap::{self, Difference, Interval, Spread};
+use utm::eval::bootstrap::{self, Difference, Interval, Paired, Spread};
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
 use utm::{DetectParams, Device, Frame, NmsParams};
 
@@ -227,7 +227,7 @@ fn spread_line(s: &Spread) -> String {
 }
 
 /// The comparison with the baseline.
-fn difference_lines(d: &Option<Difference>, model: &Report, base: &Report) -> String {
+fn difference_lines(d: Option<&Difference>, model: &Report, base: &Report) -> String {
     let mut out = format!(
         "difference (--weights minus --baseline): AP50 {:+.3}, mAP50:95 {:+.3}\n",
         model.ap[0] - base.ap[0],
@@ -245,23 +245,18 @@ fn difference_lines(d: &Option<Difference>, model: &Report, base: &Report) -> St
     out
 }
 
-/// The baseline's run over the same frames, scored, and the paired comparison.
+/// The baseline's run over the same frames, scored, and (with --bootstrap) both models over the
+/// same resamples.
 struct Baseline {
     what: String,
     report: Report,
-    spread: Option<Spread>,
-    difference: Option<Difference>,
+    paired: Option<Paired>,
 }
 
 fn baseline(a: &EvalArgs, dir: &Path, checkpoint: &Path, model: &[ImageResult], method: ApMethod) -> Result<Baseline> {
     let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: false, save_txt: None })?;
     let report = eval::evaluate(&base.results, method);
-    Ok(Baseline {
-        what: base.what,
-        report,
-        spread: bootstrap::spread(&base.results, a.bootstrap, BOOTSTRAP_SEED, method),
-        difference: bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method),
-    })
+    Ok(Baseline { what: base.what, report, paired: bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method) })
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
@@ -274,10 +269,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let curves = eval::class_curves(&results);
     let report = eval::report(&curves, &results, method);
     let split = conditions.map(|c| eval::conditions::by_condition(&results, &c, method));
-    let spread = bootstrap::spread(&results, a.bootstrap, BOOTSTRAP_SEED, method);
     let base = match (&a.data, &a.baseline) {
         (Some(d), Some(b)) => Some(baseline(&a, d, b, &results, method)?),
         _ => None,
+    };
+    // With a baseline the paired resamples give this model's spread too (the same draws).
+    let spread = match base.as_ref() {
+        Some(b) => b.paired.map(|p| p.model),
+        None => bootstrap::spread(&results, a.bootstrap, BOOTSTRAP_SEED, method),
     };
     if let Some(path) = &a.plot {
         let title = format!("precision-recall, {} images, {} labels", report.images, report.labels);
@@ -292,7 +291,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
             v["bootstrap"] = serde_json::json!(s);
         }
         if let Some(b) = &base {
-            v["baseline"] = serde_json::json!({ "evaluated": b.what, "report": b.report, "bootstrap": b.spread, "difference": b.difference });
+            let (spread, difference) = (b.paired.map(|p| p.baseline), b.paired.map(|p| p.difference));
+            v["baseline"] = serde_json::json!({ "evaluated": b.what, "report": b.report, "bootstrap": spread, "difference": difference });
         }
         emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
     } else {
@@ -306,10 +306,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         }
         if let Some(b) = &base {
             emit(&format!("\nbaseline: {}\n{}\n", b.what, table(&b.report)))?;
-            if let Some(s) = &b.spread {
-                emit(&spread_line(s))?;
+            if let Some(p) = &b.paired {
+                emit(&spread_line(&p.baseline))?;
             }
-            emit(&difference_lines(&b.difference, &report, &b.report))?;
+            emit(&difference_lines(b.paired.as_ref().map(|p| &p.difference), &report, &b.report))?;
         }
     }
     Ok(())
