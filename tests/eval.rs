@@ -243,8 +243,9 @@ fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
     let _ = std::fs::remove_dir_all(&base);
 }
 
-/// `--bootstrap` and `--baseline`: intervals that hold the table's figure, a baseline scored as its
-/// own evaluation scores it, and a checkpoint against itself differing by exactly nothing.
+/// `--bootstrap` and `--baseline` (`--baseline-mc`): intervals that hold the table's figure, a
+/// baseline scored as its own evaluation scores it (overall, per condition, and with MC dropout),
+/// and a checkpoint against itself differing by exactly nothing.
 #[test]
 fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
     let dir = std::env::temp_dir().join(format!("utm-eval-paired-{}", std::process::id()));
@@ -272,11 +273,26 @@ fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
     assert!(low <= high && d["resamples"] == 40, "{d}");
     let s = &v["bootstrap"]["map50_95"];
     assert!(s["low"].as_f64().unwrap() <= m && m <= s["high"].as_f64().unwrap(), "{s} around {m}");
+    let ugf_alone = json(&["--weights", &ugf, "--no-radar"]);
+    let (split, base_split) = (ugf_alone["conditions"].as_object().unwrap(), &v["baseline"]["conditions"]);
+    assert!(!split.is_empty() && *base_split == alone["conditions"], "the baseline's conditions are scored as alone: {base_split}");
+    for (name, r) in split {
+        let d = &v["baseline"]["condition_differences"][name];
+        let want = r["map50_95"].as_f64().unwrap() - alone["conditions"][name]["map50_95"].as_f64().unwrap();
+        assert!((d["map50_95"].as_f64().unwrap() - want).abs() < 1e-12 && d["resamples"] == 40, "{name}: {d} against {want}");
+    }
+    let mc = json(&["--weights", &tod, "--baseline", &ugf, "--baseline-mc", "--samples", "2"]);
+    let ugf_mc = json(&["--weights", &ugf, "--mc", "--samples", "2"]);
+    assert_eq!(mc["baseline"]["report"], ugf_mc["report"], "--baseline-mc runs the baseline as --mc runs it");
+    assert!(mc["baseline"]["evaluated"].as_str().unwrap().contains("MC dropout T=2"), "{}", mc["baseline"]["evaluated"]);
+    let lone = std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--data", dir.to_str().unwrap(), "--samples", "2"]).output().unwrap();
+    assert!(!lone.status.success() && String::from_utf8_lossy(&lone.stderr).contains("--samples needs --mc"), "--samples alone is refused");
     let same = json(&["--weights", &tod, "--baseline", &tod, "--bootstrap", "20"]);
     let d = &same["baseline"]["difference"];
     assert_eq!((d["map50_95"].as_f64(), d["share_at_least"].as_f64()), (Some(0.0), Some(1.0)), "{d}");
     let text = eval(&["--weights", &tod, "--baseline", &tod, "--bootstrap", "20"]);
     assert!(text.contains("baseline: ") && text.contains("paired over 20 resamples") && text.contains("100.0%"), "{text}");
+    assert!(text.contains("difference by condition") && text.contains("95% interval"), "{text}");
     let plain = eval(&["--weights", &tod]);
     assert!(!plain.contains("resamples") && !plain.contains("baseline"), "nothing extra unless asked: {plain}");
     let _ = std::fs::remove_dir_all(&dir);

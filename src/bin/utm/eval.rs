@@ -31,8 +31,8 @@ pub struct EvalArgs {
     /// Test-time MC dropout (UTM).
     #[arg(long)]
     mc: bool,
-    /// MC passes T (default: the checkpoint's dropout_T).
-    #[arg(long, requires = "mc")]
+    /// MC passes T (default: the checkpoint's dropout_T); with --mc or --baseline-mc.
+    #[arg(long)]
     samples: Option<usize>,
     /// Seed of the dropout masks.
     #[arg(long, default_value_t = 0)]
@@ -82,10 +82,15 @@ pub struct EvalArgs {
     /// bootstrap, deterministic; 0: none). With --baseline the two share the resamples.
     #[arg(long, default_value_t = 0)]
     bootstrap: usize,
-    /// --data: also run this checkpoint on the same frames, read the same way (dropout off), and
-    /// report the difference of the --weights model from it.
+    /// --data: also run this checkpoint on the same frames, read the same way (dropout off unless
+    /// --baseline-mc), and report the difference of the --weights model from it, overall and per
+    /// condition.
     #[arg(long, requires = "data")]
     baseline: Option<PathBuf>,
+    /// Run the --baseline checkpoint with test-time MC dropout (UTM; --samples and --seed as for
+    /// --weights).
+    #[arg(long, requires = "baseline")]
+    baseline_mc: bool,
 }
 
 /// The seed of the bootstrap's draws (fixed, so the intervals of two runs can be compared).
@@ -245,22 +250,54 @@ fn difference_lines(d: Option<&Difference>, model: &Report, base: &Report) -> St
     out
 }
 
-/// The baseline's run over the same frames, scored, and (with --bootstrap) both models over the
-/// same resamples.
+/// The baseline's run over the same frames, scored overall and per condition (where the dataset
+/// records them), and (with --bootstrap) both models over the same resamples, overall and within
+/// each condition.
 struct Baseline {
     what: String,
     report: Report,
     paired: Option<Paired>,
+    split: Option<Vec<(String, Report)>>,
+    paired_split: Vec<(String, Paired)>,
 }
 
 fn baseline(a: &EvalArgs, dir: &Path, checkpoint: &Path, model: &[ImageResult], method: ApMethod) -> Result<Baseline> {
-    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: false, save_txt: None })?;
+    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: a.baseline_mc, save_txt: None })?;
     let report = eval::evaluate(&base.results, method);
-    Ok(Baseline { what: base.what, report, paired: bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method) })
+    let paired = bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method);
+    let split = base.conditions.as_ref().map(|c| eval::conditions::by_condition(&base.results, c, method));
+    let paired_split = match &base.conditions {
+        Some(c) => eval::conditions::paired_by_condition(model, &base.results, c, a.bootstrap, BOOTSTRAP_SEED, method),
+        None => Vec::new(),
+    };
+    Ok(Baseline { what: base.what, report, paired, split, paired_split })
+}
+
+/// Per condition, the difference of the --weights model from the baseline in AP50 and mAP50:95,
+/// with the paired interval of the latter and the share of resamples where the model is at least
+/// as good (with --bootstrap).
+fn condition_differences(model: &[(String, Report)], base: &Baseline) -> String {
+    let Some(split) = &base.split else { return String::new() };
+    let mut out = format!("\ndifference by condition (--weights minus --baseline):\n{:<18}{:>7}{:>9}{:>10}", "condition", "images", "AP50", "mAP50:95");
+    if !base.paired_split.is_empty() {
+        out += &format!("{:>20}{:>8}", "95% interval", "share");
+    }
+    out += "\n";
+    for ((name, m), (_, b)) in model.iter().zip(split) {
+        out += &format!("{name:<18}{:>7}{:>+9.3}{:>+10.3}", m.images, m.ap[0] - b.ap[0], m.map50_95 - b.map50_95);
+        if let Some((_, p)) = base.paired_split.iter().find(|(n, _)| n == name) {
+            out += &format!("{:>20}{:>7.1}%", signed(&p.difference.map50_95_interval), 100.0 * p.difference.share_at_least);
+        }
+        out += "\n";
+    }
+    out
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
     let method = ap_method(&a.ap_method)?;
+    if a.samples.is_some() && !a.mc && !a.baseline_mc {
+        bail!("--samples needs --mc or --baseline-mc");
+    }
     let Evaluated { results, conditions, what } = match (&a.data, &a.labels, &a.predictions) {
         (Some(d), _, _) => run_dataset(&a, d, Run { checkpoint: a.weights.as_deref(), mc: a.mc, save_txt: a.save_txt.as_deref() })?,
         (None, Some(l), Some(p)) => run_saved(l, p)?,
@@ -293,6 +330,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if let Some(b) = &base {
             let (spread, difference) = (b.paired.map(|p| p.baseline), b.paired.map(|p| p.difference));
             v["baseline"] = serde_json::json!({ "evaluated": b.what, "report": b.report, "bootstrap": spread, "difference": difference });
+            if let Some(split) = &b.split {
+                v["baseline"]["conditions"] = split.iter().map(|(name, r)| (name.clone(), serde_json::json!(r))).collect::<serde_json::Map<_, _>>().into();
+            }
+            if !b.paired_split.is_empty() {
+                v["baseline"]["condition_differences"] = b.paired_split.iter().map(|(name, p)| (name.clone(), serde_json::json!(p.difference))).collect::<serde_json::Map<_, _>>().into();
+            }
         }
         emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
     } else {
@@ -310,6 +353,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 emit(&spread_line(&p.baseline))?;
             }
             emit(&difference_lines(b.paired.as_ref().map(|p| &p.difference), &report, &b.report))?;
+            if let Some(split) = &split {
+                emit(&condition_differences(split, b))?;
+            }
         }
     }
     Ok(())
