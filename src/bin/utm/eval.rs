@@ -293,6 +293,11 @@ fn condition_differences(model: &[(String, Report)], base: &Baseline) -> String 
     out
 }
 
+/// A JSON object of values keyed by condition name, in the given order.
+fn by_name<'a, T: serde::Serialize + 'a>(items: impl Iterator<Item = (&'a String, &'a T)>) -> serde_json::Value {
+    items.map(|(name, value)| (name.clone(), serde_json::json!(value))).collect::<serde_json::Map<_, _>>().into()
+}
+
 pub fn run(a: EvalArgs) -> Result<()> {
     let method = ap_method(&a.ap_method)?;
     if a.samples.is_some() && !a.mc && !a.baseline_mc {
@@ -322,7 +327,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     if a.json {
         let mut v = serde_json::json!({ "evaluated": what, "ap_method": a.ap_method, "iou_thresholds": eval::IOU_THRESHOLDS, "report": report });
         if let Some(split) = &split {
-            v["conditions"] = split.iter().map(|(name, r)| (name.clone(), serde_json::json!(r))).collect::<serde_json::Map<_, _>>().into();
+            v["conditions"] = by_name(split.iter().map(|(name, r)| (name, r)));
         }
         if let Some(s) = &spread {
             v["bootstrap"] = serde_json::json!(s);
@@ -331,10 +336,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
             let (spread, difference) = (b.paired.map(|p| p.baseline), b.paired.map(|p| p.difference));
             v["baseline"] = serde_json::json!({ "evaluated": b.what, "report": b.report, "bootstrap": spread, "difference": difference });
             if let Some(split) = &b.split {
-                v["baseline"]["conditions"] = split.iter().map(|(name, r)| (name.clone(), serde_json::json!(r))).collect::<serde_json::Map<_, _>>().into();
+                v["baseline"]["conditions"] = by_name(split.iter().map(|(name, r)| (name, r)));
             }
             if !b.paired_split.is_empty() {
-                v["baseline"]["condition_differences"] = b.paired_split.iter().map(|(name, p)| (name.clone(), serde_json::json!(p.difference))).collect::<serde_json::Map<_, _>>().into();
+                v["baseline"]["condition_differences"] = by_name(b.paired_split.iter().map(|(name, p)| (name, &p.difference)));
             }
         }
         emit(&format!("{}\n", serde_json::to_string_pretty(&v)?))?;
