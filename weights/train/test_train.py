@@ -204,6 +204,33 @@ def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar
         train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1), "extra": torch.zeros(1)}, None, (64, 96), 160)
 
 
+def test_a_frozen_thermal_path_stays_the_tods_while_the_radar_branch_learns() -> None:
+    """`freeze_thermal`: training steps change the radar branch and nothing of the main branch and
+    head, weights and BatchNorm statistics alike, and the EMA of the held part is the part itself."""
+    torch.manual_seed(1)
+    tod = train.make_model("tod", None)
+    utm = train.make_model("ugf", None)
+    train.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
+    train.freeze_thermal(utm)
+    utm.set_mc(False)
+    before = {k: v.clone() for k, v in utm.state_dict().items()}
+    ema = train.EMA(utm)
+    opt = torch.optim.AdamW([p for p in utm.parameters() if p.requires_grad], lr=0.01)
+    utm.train()
+    train.hold_frozen(utm, True)
+    for _ in range(3):
+        opt.zero_grad()
+        sum(t.square().sum() for t in utm(torch.rand(2, 3, 64, 96))).backward()
+        opt.step()
+        ema.update(utm)
+    after, averaged = utm.state_dict(), ema.ema.state_dict()
+    thermal = [k for k in before if not k.startswith("aux_encoder.")]
+    assert all(torch.equal(before[k], after[k]) and torch.equal(before[k], averaged[k]) for k in thermal)
+    assert not torch.equal(before["aux_encoder.4.cv3.bn.weight"], after["aux_encoder.4.cv3.bn.weight"]), "the radar learns"
+    assert not torch.equal(before["aux_encoder.0.bn.running_mean"], after["aux_encoder.0.bn.running_mean"])
+    assert not torch.equal(before["aux_encoder.4.cv3.bn.weight"], averaged["aux_encoder.4.cv3.bn.weight"])
+
+
 def test_radar_dropout_empties_only_the_frame_content() -> None:
     batch = np.full((4, 3, 8, 8), 200, np.uint8)
     rects = np.array([[2, 1, 4, 6]] * 4)
@@ -277,6 +304,20 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert started.returncode == 0 and f"initialised from thermal-only {tod_out}, radar branch from {out}" in started.stdout
     resumed = subprocess.run(start, capture_output=True, text=True)
     assert resumed.returncode == 0 and "resumed at step" in resumed.stdout, resumed.stderr
+    # The radar branch alone trained on a frozen TOD (VA: no gain is folded into the readers of F,
+    # so the export holds the TOD's own values): nothing of the thermal path moves, export included.
+    frozen_run, frozen_out = tmp_path / "frozen", tmp_path / "frozen.safetensors"
+    frozen = subprocess.run(["va" if v == "ugf" else v for v in args] + ["--out", str(frozen_run), "--init", str(tod_out),
+                                                                         "--freeze-thermal"], capture_output=True, text=True)
+    assert frozen.returncode == 0 and "thermal path frozen" in frozen.stdout, frozen.stderr
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(frozen_run), "--export", str(frozen_out)], check=True,
+                   capture_output=True)
+    tod_state, frozen_state = load_file(str(tod_out)), load_file(str(frozen_out))
+    assert all(torch.equal(frozen_state[k], v) for k, v in tod_state.items()), "the TOD's weights and statistics, unchanged"
+    assert frozen_state["aux_encoder.4.cv3.bn.weight"].abs().max() > 0, "the radar branch learnt from zero"
+    assert json.loads(train.read_checkpoint(str(frozen_out))[0]["training"])["freeze_thermal"] is True
+    unfrozen = subprocess.run(args + ["--out", str(tmp_path / "u"), "--init", str(out), "--freeze-thermal"], capture_output=True, text=True)
+    assert unfrozen.returncode != 0 and "--freeze-thermal goes with --init of a tod checkpoint" in unfrozen.stderr
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr

@@ -259,13 +259,15 @@ def recalibrate(model, data, a, batches):
     dropout layers are followed by inverted dropout before their BatchNorm, so the running variance
     there, and UGF's fusion weights (uniform without dropout), describe the dropout-on network; the
     engine runs dropout off by default (MODEL.md section 3), and the statistics are then measured on
-    that network. Weights are unchanged."""
+    that network. Weights are unchanged; so are the statistics of a thermal path frozen in training
+    (`freeze_thermal`), which are the TOD's."""
     model.set_mc(False)
-    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    norms = [m for m in learnt_part(model, a.get("freeze_thermal", False)).modules() if isinstance(m, torch.nn.BatchNorm2d)]
     for m in norms:
         m.reset_running_stats()
         m.momentum = None  # a cumulative mean over the batches
     model.train()
+    hold_frozen(model, a.get("freeze_thermal", False))
     args, per_epoch = argparse.Namespace(**a), max(1, data.n // a["batch"])
     with torch.no_grad():
         for step in range(batches):
@@ -351,6 +353,29 @@ def start_from_thermal(utm, thermal, radar, canvas, imgsz):
         scale_fused_readers(utm, (canvas[0] // 8) * (canvas[1] // 8) / utm.fused_gain)
 
 
+def learnt_part(model, frozen):
+    """The modules of `model` that training changes: all of it, or with the thermal path frozen
+    (`freeze_thermal`) the radar branch alone."""
+    return model.aux_encoder if frozen else model
+
+
+def freeze_thermal(utm):
+    """Hold a UTM's thermal path (`model.*`: the main branch and the head) where it started: its
+    weights get no gradient and its BatchNorm keeps its running statistics (`hold_frozen`). Started
+    from a TOD (`start_from_thermal`), the UTM with its radar channel empty then computes the TOD
+    plus what the radar branch makes of an empty channel, which training learns along with what
+    it makes of a full one."""
+    for p in utm.model.parameters():
+        p.requires_grad_(False)
+
+
+def hold_frozen(utm, frozen):
+    """After `model.train()`: a frozen thermal path's BatchNorm runs on its running statistics, as
+    at inference, and measures nothing."""
+    if frozen:
+        utm.model.eval()
+
+
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
     """Anchors (pixels of the training input) by k-means on the boxes' pixel sizes `wh` with
     1 - IoU distance."""
@@ -375,6 +400,10 @@ class EMA:
         import copy
         self.ema = copy.deepcopy(model).eval()
         self.decay, self.tau, self.updates = decay, tau, 0
+        # Entries training does not change (a frozen thermal path) are copied, not averaged: an
+        # average of equal values need not round back to the value.
+        frozen = not all(p.requires_grad for p in model.parameters())
+        self.held = {k for k in model.state_dict() if frozen and not k.startswith("aux_encoder.")}
         for p in self.ema.parameters():
             p.requires_grad_(False)
 
@@ -384,7 +413,7 @@ class EMA:
         with torch.no_grad():
             msd = model.state_dict()
             for k, v in self.ema.state_dict().items():
-                if v.dtype.is_floating_point:
+                if v.dtype.is_floating_point and k not in self.held:
                     v.mul_(d).add_(msd[k].detach(), alpha=1 - d)
                 else:
                     v.copy_(msd[k])
@@ -475,7 +504,7 @@ def export(run, path, recal_batches=100, data_specs=None):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate", "dropout_off_share")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate", "dropout_off_share", "freeze_thermal")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
@@ -513,7 +542,7 @@ def reexport(src, path, recal_batches, data_specs):
                          "with --data and a positive --recalibrate-bn")
     trained = json.loads(meta.get("training", "{}"))
     a = {"model": kind, "batch": trained.get("batch", 16), "seed": trained.get("seed", 0), "imgsz": int(meta.get("imgsz", 320)),
-         "radar_dropout": trained.get("radar_dropout", 0.0),
+         "radar_dropout": trained.get("radar_dropout", 0.0), "freeze_thermal": trained.get("freeze_thermal", False),
          "augment": trained.get("augment", False)}  # a run that did not record it predates augment.py
     model = make_model(kind, checkpoint_anchors(meta), float(meta.get("dropout_rate", DROPOUT_RATE)))
     model.load_state_dict(state)
@@ -567,6 +596,10 @@ def train(a):
     from_thermal = init is not None and init.kind != a.model  # a UTM started from a TOD
     if a.init_radar and not ck and not from_thermal:
         raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
+    if ck:  # a resumed run keeps the thermal path as it began: frozen or not
+        a.freeze_thermal = ck["args"].get("freeze_thermal", False)
+    elif a.freeze_thermal and not from_thermal:
+        raise SystemExit("--freeze-thermal goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init.anchors if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
     torch.manual_seed(a.seed)
     model = make_model(a.model, anchors, run_dropout_rate(vars(a)))
@@ -579,12 +612,16 @@ def train(a):
         print(f"initialised from {a.init}")
     if a.model == "ugf" and not ck and not from_thermal:
         set_fused_gain(model, a.imgsz, init.training if init else None)
+    if a.freeze_thermal:
+        freeze_thermal(model)
+        print("thermal path frozen: the radar branch alone is trained")
     model.to(device)
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)
     decay, no_decay = [], []
-    for name, p in model.named_parameters():
-        (decay if p.ndim == 4 else no_decay).append(p)
+    for p in model.parameters():
+        if p.requires_grad:
+            (decay if p.ndim == 4 else no_decay).append(p)
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": 5e-4}, {"params": no_decay, "weight_decay": 0.0}],
                             lr=a.lr, betas=(0.937, 0.999))
     ema = EMA(model)
@@ -616,6 +653,7 @@ def train(a):
         os.replace(last + ".tmp", last)
 
     model.train()
+    hold_frozen(model, a.freeze_thermal)
     warmup = min(300, total // 5)
     t0 = time.time()
     running = None
@@ -676,6 +714,10 @@ def main():
     p.add_argument("--init", help="start from this exported checkpoint of the same model (fine-tuning); for ugf "
                    "or va also a tod one: the thermal branch and head start from it, the radar's part from zero")
     p.add_argument("--init-radar", help="with --init of a tod checkpoint: the radar branch from this ugf or va checkpoint")
+    p.add_argument("--freeze-thermal", action="store_true",
+                   help="with --init of a tod checkpoint: train the radar branch alone; the thermal branch and head "
+                        "stay the TOD's (weights and BatchNorm), so with its radar empty the UTM is the TOD plus what "
+                        "its radar branch learnt to add for an empty channel")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
     p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
                    "the paper's); the checkpoint records it for the engine's --mc")
