@@ -204,6 +204,27 @@ def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar
         train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1), "extra": torch.zeros(1)}, None, (64, 96), 160)
 
 
+def test_a_ugf_started_from_a_tod_reads_a_smaller_frame_of_a_larger_canvas_scaled() -> None:
+    """`start_misreads`: on a 320x256 frame of a 320x320 canvas the started UGF is the TOD with its
+    layer-4 feature times 1600/1280, and exactly the TOD on a frame that fills the canvas."""
+    assert train.start_misreads([(256, 320), (320, 320)], (320, 320)) == {(256, 320): 1.25}
+    assert train.start_misreads([(256, 320)], (256, 320)) == {}
+    torch.manual_seed(2)
+    tod = train.make_model("tod", None).eval()
+    utm = train.make_model("ugf", None)
+    train.start_from_thermal(utm, tod.state_dict(), None, (64, 64), 160)
+    utm.set_mc(False)
+    utm.eval()
+    x = torch.rand(1, 3, 32, 64)
+    from model import run_layers
+    with torch.no_grad():
+        got = torch.cat([t.flatten() for t in utm(x)])
+        f4 = run_layers(tod.model[:5], tod.froms[:5], x[:, train.TOD_INPUT])
+        k = train.start_misreads([(32, 64)], (64, 64))[(32, 64)]
+        want = torch.cat([t.flatten() for t in run_layers(tod.model, tod.froms, f4 * k, start=5, outputs={4: f4 * k})])
+    assert k == 2.0 and torch.allclose(got, want, rtol=1e-4, atol=1e-5)
+
+
 def test_a_frozen_thermal_path_stays_the_tods_while_the_radar_branch_learns() -> None:
     """`freeze_thermal`: training steps change the radar branch and nothing of the main branch and
     head, weights and BatchNorm statistics alike, and the EMA of the held part is the part itself."""

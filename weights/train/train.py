@@ -376,6 +376,16 @@ def hold_frozen(utm, frozen):
         utm.model.eval()
 
 
+def start_misreads(shapes, canvas, stride=8):
+    """{(H, W): factor} for each frame shape in `shapes` on which a UGF started from a TOD for the
+    `canvas` shape (`start_from_thermal`) does not compute the TOD: with V = 0 its fused feature is
+    the branch sum times `fused_gain / n`, n the frame's own positions (the softmax runs over the
+    frame alone), and the readers were scaled for the canvas's, so the head reads the thermal
+    feature times canvas positions / n. Empty when every shape fills the canvas."""
+    cells = lambda hw: (hw[0] // stride) * (hw[1] // stride)
+    return {tuple(hw): cells(canvas) / cells(hw) for hw in shapes if cells(hw) != cells(canvas)}
+
+
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
     """Anchors (pixels of the training input) by k-means on the boxes' pixel sizes `wh` with
     1 - IoU distance."""
@@ -607,6 +617,11 @@ def train(a):
         radar = radar_branch_of(a.init_radar, anchors) if a.init_radar else None
         start_from_thermal(model, init.state, radar, data.shape, a.imgsz)
         print(f"initialised from thermal-only {a.init}" + (f", radar branch from {a.init_radar}" if radar else ""))
+        if a.model == "ugf":
+            for (h, w), k in start_misreads([p[0].shape[2:] for p in data.parts], data.shape).items():
+                print(f"note: on {w}x{h} frames this UGF starts as the TOD with its layer-4 feature times {k:.2f}, not as "
+                      f"the TOD (its fused feature is over each frame's own positions; the start is exact on "
+                      f"{data.shape[1]}x{data.shape[0]} frames)" + (": a frozen thermal path keeps that" if a.freeze_thermal else ""))
     elif init:
         model.load_state_dict(init.state)
         print(f"initialised from {a.init}")
