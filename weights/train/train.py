@@ -262,12 +262,13 @@ def recalibrate(model, data, a, batches):
     that network. Weights are unchanged; so are the statistics of a thermal path frozen in training
     (`freeze_thermal`), which are the TOD's."""
     model.set_mc(False)
-    norms = [m for m in learnt_part(model, a.get("freeze_thermal", False)).modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    frozen = a.get("freeze_thermal", False)
+    norms = [m for m in learnt_part(model, frozen).modules() if isinstance(m, torch.nn.BatchNorm2d)]
     for m in norms:
         m.reset_running_stats()
         m.momentum = None  # a cumulative mean over the batches
     model.train()
-    hold_frozen(model, a.get("freeze_thermal", False))
+    hold_frozen(model, frozen)
     args, per_epoch = argparse.Namespace(**a), max(1, data.n // a["batch"])
     with torch.no_grad():
         for step in range(batches):
@@ -329,6 +330,11 @@ def radar_branch_of(path, anchors):
     return {k: v for k, v in state.items() if k.startswith("aux_encoder.")}
 
 
+def fused_positions(hw, stride=8):
+    """The positions of UTM's fused feature (stride 8) for a frame or canvas of shape `hw` (H, W)."""
+    return (hw[0] // stride) * (hw[1] // stride)
+
+
 @torch.no_grad()
 def start_from_thermal(utm, thermal, radar, canvas, imgsz):
     """Start a UTM where a thermal-only detector is: its main branch and head take the TOD weights
@@ -350,7 +356,7 @@ def start_from_thermal(utm, thermal, radar, canvas, imgsz):
     last.bias.zero_()
     if utm.fusion == "spatial_variance_self_guidence":
         utm.fused_gain = fused_gain_for(imgsz)
-        scale_fused_readers(utm, (canvas[0] // 8) * (canvas[1] // 8) / utm.fused_gain)
+        scale_fused_readers(utm, fused_positions(canvas) / utm.fused_gain)
 
 
 def learnt_part(model, frozen):
@@ -376,14 +382,14 @@ def hold_frozen(utm, frozen):
         utm.model.eval()
 
 
-def start_misreads(shapes, canvas, stride=8):
+def start_misreads(shapes, canvas):
     """{(H, W): factor} for each frame shape in `shapes` on which a UGF started from a TOD for the
     `canvas` shape (`start_from_thermal`) does not compute the TOD: with V = 0 its fused feature is
     the branch sum times `fused_gain / n`, n the frame's own positions (the softmax runs over the
     frame alone), and the readers were scaled for the canvas's, so the head reads the thermal
     feature times canvas positions / n. Empty when every shape fills the canvas."""
-    cells = lambda hw: (hw[0] // stride) * (hw[1] // stride)
-    return {tuple(hw): cells(canvas) / cells(hw) for hw in shapes if cells(hw) != cells(canvas)}
+    return {tuple(hw): fused_positions(canvas) / fused_positions(hw) for hw in shapes
+            if fused_positions(hw) != fused_positions(canvas)}
 
 
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
@@ -413,7 +419,8 @@ class EMA:
         # Entries training does not change (a frozen thermal path) are copied, not averaged: an
         # average of equal values need not round back to the value.
         frozen = not all(p.requires_grad for p in model.parameters())
-        self.held = {k for k in model.state_dict() if frozen and not k.startswith("aux_encoder.")}
+        learnt = {id(t) for t in learnt_part(model, frozen).state_dict(keep_vars=True).values()}
+        self.held = {k for k, t in model.state_dict(keep_vars=True).items() if id(t) not in learnt}
         for p in self.ema.parameters():
             p.requires_grad_(False)
 
@@ -436,7 +443,7 @@ FUSED_SCALE = "input_area"
 
 def fused_gain_for(imgsz):
     """The constant UGF's fused feature is trained times: (imgsz/8)^2, 1600 at 320."""
-    return float((imgsz // 8) ** 2)
+    return float(fused_positions((imgsz, imgsz)))
 
 
 def set_fused_gain(model, imgsz, trained):
