@@ -5,6 +5,7 @@ import math
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 
 def ciou(box1, box2, eps=1e-7):
@@ -24,7 +25,7 @@ def ciou(box1, box2, eps=1e-7):
     rho2 = ((box2[:, 0] - box1[:, 0]) ** 2 + (box2[:, 1] - box1[:, 1]) ** 2)
     v = (4 / math.pi ** 2) * torch.pow(torch.atan(w2 / h2) - torch.atan(w1 / h1), 2)
     with torch.no_grad():
-        alpha = v / (v - iou + (1 + eps))
+        alpha = v / (v - iou + (1 + eps)).clamp(min=eps)  # 0, not 0/0, for two equal boxes
     return iou - (rho2 / c2 + v * alpha)
 
 
@@ -100,3 +101,34 @@ class YoloLoss:
         bs = p[0].shape[0]
         loss = lbox * self.box_gain + lobj * self.obj_gain + lcls * self.cls_gain
         return loss * bs, torch.cat((lbox, lobj, lcls)).detach()
+
+
+def distillation(p, q, yolo, floor=0.01):
+    """How far a student's raw outputs `p` are from a teacher's `q` on the same frames (per level
+    (n, na, ny, nx, no), the same anchors), in the units of `yolo` (a YoloLoss) so that a frame
+    weighs as much here as in the detection loss. Objectness: the binary KL divergence from the
+    teacher's probability at every position (0 where they agree), balanced over the levels as the
+    detection loss; boxes: 1 - CIoU between the two decoded boxes at the positions the teacher
+    gives at least `floor`, weighted by its objectness; classes likewise when there is more than
+    one. Returns the loss times the frames and its (box, obj, cls) parts."""
+    dev = p[0].device
+    lbox, lobj, lcls = torch.zeros(1, device=dev), torch.zeros(1, device=dev), torch.zeros(1, device=dev)
+    for i, (ps, qs) in enumerate(zip(p, q)):
+        t = qs[..., 4].sigmoid()
+        kl = F.binary_cross_entropy_with_logits(ps[..., 4], t) - F.binary_cross_entropy_with_logits(qs[..., 4], t)
+        lobj = lobj + kl * yolo.balance[i]
+        keep = t > floor
+        if not keep.any():
+            continue
+        w = t[keep]
+        anchors = yolo.anchors[i].view(1, -1, 1, 1, 2).expand(*ps.shape[:4], 2)[keep]
+        box = [torch.cat((r[keep][:, :2].sigmoid() * 2 - 0.5, (r[keep][:, 2:4].sigmoid() * 2) ** 2 * anchors), 1)
+               for r in (ps, qs)]
+        lbox = lbox + (w * (1.0 - ciou(*box))).sum() / w.sum()
+        if yolo.nc > 1:
+            tc = qs[keep][:, 5:].sigmoid()
+            cls = F.binary_cross_entropy_with_logits(ps[keep][:, 5:], tc, reduction="none") - \
+                F.binary_cross_entropy_with_logits(qs[keep][:, 5:], tc, reduction="none")
+            lcls = lcls + (w[:, None] * cls).sum() / (w.sum() * yolo.nc)
+    loss = lbox * yolo.box_gain + lobj * yolo.obj_gain + lcls * yolo.cls_gain
+    return loss * p[0].shape[0], torch.cat((lbox, lobj, lcls)).detach()

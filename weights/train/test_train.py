@@ -67,9 +67,11 @@ def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_are
     data.arrange([wide, square], [0.5, 0.5], seed=0)
     assert data.shape == (160, 160)
     seen = []
-    images, labels, rects, area = data.batch([(0, 1), (1, 2), (0, 4)], lambda im, lab, rc: seen.append(im.shape) or rc)
+    images, labels, rects, area, empty = data.batch([(0, 1), (1, 2), (0, 4)],
+                                                    lambda im, lab, rc: seen.append(im.shape) or (rc, im[:, 0, 0, 0] == 9))
     assert sorted(seen) == [(1, 3, 160, 160), (2, 3, 96, 160)], "each shape prepared apart, before padding"
     assert images.shape == (3, 3, 160, 160) and (images[0, :, 32:128] == 7).all() and (images[0, :, :32] == 114).all()
+    assert empty.tolist() == [False, True, False], "what prepare says of each frame, in batch order"
     assert area.tolist() == [[32, 0, 96, 160], [0, 0, 160, 160], [32, 0, 96, 160]] and rects[0].tolist() == [32, 0, 0, 0]
     assert np.isclose(labels[0][0, 3] * 160, 0.5 * 96 + 32) and np.isclose(labels[0][0, 5] * 160, 0.2 * 96)
     assert np.allclose(data.label_sizes(), [[16, 19.2]] * 5 + [[16, 32]] * 3)
@@ -107,7 +109,7 @@ def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
             (i[0].mean((0, 2, 3)), i[0].transpose(0, 1).flatten(1).var(1)))) for m in norms]
         with torch.no_grad():
             for step in range(2):
-                batch, _, _, _ = data.batch(data.picks(step, 0, step, 4), train.preparer(argparse.Namespace(**a), step))
+                batch, _, _, _, _ = data.batch(data.picks(step, 0, step, 4), train.preparer(argparse.Namespace(**a), step))
                 net(train.model_input("ugf", batch))
         for h in hooks:
             h.remove()
@@ -259,6 +261,64 @@ def test_radar_dropout_empties_only_the_frame_content() -> None:
     assert (batch[:, 0, 2:6, 1:7] == 0).all() and (batch[:, 0, 0] == 200).all() and (batch[:, 1:] == 200).all()
 
 
+def test_a_step_knows_which_frames_enter_with_an_empty_radar_channel() -> None:
+    """`preparer` reads emptiness after modality dropout and before augmentation: a real frame
+    (radar 0) and a dropped one are empty, a frame with a return is not, padding (114) aside."""
+    import argparse
+    images = np.full((3, 3, 8, 8), 114, np.uint8)
+    images[:, :, 2:6] = 0
+    images[1, 0, 3, 4] = 40
+    images[2, 0, 3, 4] = 40
+    rects = np.array([[2, 0, 4, 8]] * 3, np.int32)
+    a = argparse.Namespace(seed=0, radar_dropout=0.0, model="ugf", augment=True)
+    _, empty = train.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
+    assert empty.tolist() == [True, False, False]
+    a.radar_dropout = 1.0
+    _, empty = train.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
+    assert empty.tolist() == [True, True, True]
+
+
+def test_distillation_is_nothing_where_the_student_is_the_teacher_and_pulls_it_back_otherwise() -> None:
+    """loss.py `distillation`: a UGF started from a TOD (dropout off, radar empty) computes the TOD,
+    so the loss is zero to rounding; moved away, the loss is positive, its gradient reaches the
+    student alone, and a step along it brings the student back towards the teacher."""
+    from loss import YoloLoss, distillation
+    torch.manual_seed(3)
+    tod = train.make_model("tod", None)
+    with torch.no_grad():
+        for m in tod.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.1, 0.1)
+                m.running_var.uniform_(0.5, 2.0)
+        for m in tod.model[-1].m:  # a teacher that sees people about: objectness near 1/2, not the prior's
+            m.bias.view(tod.model[-1].na, -1)[:, 4] = 0.0
+    teacher = train.fixed_teacher(tod)
+    utm = train.make_model("ugf", None)
+    train.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
+    utm.set_mc(False)
+    utm.eval()
+    yolo = YoloLoss(utm.model[-1], 160)
+    x = torch.rand(2, 3, 64, 96)
+    x[:, 0] = 0
+    with torch.no_grad():
+        q = teacher(x[:, train.TOD_INPUT])
+        same, _ = distillation(utm(x), q, yolo)
+    assert same.abs().item() < 1e-5
+    with torch.no_grad():
+        utm.model[-1].m[0].bias.add_(0.5)
+    far, parts = distillation(utm(x), q, yolo)
+    assert far.item() > 1e-3 and parts[0] > 0 and parts[1] > 0, "objectness and boxes both moved"
+    far.backward()
+    assert utm.model[-1].m[0].bias.grad.abs().max() > 0 and all(p.grad is None for p in teacher.parameters())
+    with torch.no_grad():
+        grads = [p for p in utm.parameters() if p.grad is not None]
+        norm = torch.sqrt(sum(p.grad.square().sum() for p in grads))
+        for p in grads:
+            p.sub_(1e-2 * p.grad / norm)
+        nearer, _ = distillation(utm(x), q, yolo)
+    assert nearer.item() < far.item()
+
+
 def test_data_specs_take_a_weight_after_the_last_colon() -> None:
     assert train.parse_data("data/train:0.8") == ("data/train", 0.8)
     assert train.parse_data("data/train") == ("data/train", 1.0)
@@ -339,6 +399,20 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert json.loads(train.read_checkpoint(str(frozen_out))[0]["training"])["freeze_thermal"] is True
     unfrozen = subprocess.run(args + ["--out", str(tmp_path / "u"), "--init", str(out), "--freeze-thermal"], capture_output=True, text=True)
     assert unfrozen.returncode != 0 and "--freeze-thermal goes with --init of a tod checkpoint" in unfrozen.stderr
+    # Distillation from the TOD on radar-less frames: recorded in the export; a teacher that is not a TOD is refused.
+    held_run, held_out = tmp_path / "held", tmp_path / "held.safetensors"
+    held = subprocess.run(args + ["--out", str(held_run), "--init", str(out), "--distill", str(tod_out)], capture_output=True, text=True)
+    assert held.returncode == 0 and f"distilling from {tod_out}" in held.stdout and " distill box " in held.stdout, held.stderr
+    assert (held_run / "log.csv").read_text().splitlines()[0].endswith(",distill_box,distill_obj")
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(held_run), "--export", str(held_out)], check=True,
+                   capture_output=True)
+    held_meta = json.loads(train.read_checkpoint(str(held_out))[0]["training"])
+    assert held_meta["distill"] == "tod.safetensors" and held_meta["distill_weight"] == 1.0
+    not_tod = subprocess.run(args + ["--out", str(tmp_path / "n"), "--init", str(out), "--distill", str(out)], capture_output=True, text=True)
+    assert not_tod.returncode != 0 and "is a ugf checkpoint, not tod" in not_tod.stderr
+    tod_taught = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--distill", str(tod_out)],
+                                capture_output=True, text=True)
+    assert tod_taught.returncode != 0 and "--distill is for ugf or va" in tod_taught.stderr
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr

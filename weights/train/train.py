@@ -20,7 +20,10 @@ writes); datasets of different shapes share batches, each frame padded into the 
 and UGF's fusion (a softmax over positions) runs over each frame's own area. Frames are augmented (augment.py: flip, scale and shift, the
 thermal camera's gain, gamma, blur and noise; `--no-augment` flips only). `--radar-dropout P`
 empties the radar channel of
-a frame with probability P (modality dropout, so UTM keeps working without radar). `--init`
+a frame with probability P (modality dropout, so UTM keeps working without radar); `--distill TOD`
+adds a loss on every frame whose radar channel is empty (the dropped ones and the real ones) that
+pulls a UTM's outputs towards those of a fixed TOD checkpoint on the same frame (loss.py
+`distillation`), so that without radar it learns to be at least that detector. `--init`
 fine-tunes from an exported checkpoint of the same model (its anchors and weights); a UTM can also
 start from a `tod` checkpoint: its thermal branch and head take the TOD weights and the radar
 branch (fresh, or `--init-radar` a UTM checkpoint's) starts contributing zero, so training begins
@@ -54,7 +57,7 @@ import torch
 import palette
 from augment import augment
 from frames import PAD, RADAR_RESIZE, letterbox
-from loss import YoloLoss
+from loss import YoloLoss, distillation
 from model import BN_MOMENTUM, DROPOUT_RATE, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
 
 # The thermal channel the TOD baseline reads (the pseudo-RGB's channel 2, as UTM's main branch).
@@ -209,22 +212,24 @@ class Datasets:
         return [(d, rng.integers(len(self.parts[d][0]))) for d in rng.choice(len(self.parts), size, p=p)]
 
     def batch(self, picks, prepare):
-        """The frames of `picks` in the canvas: images, per-frame labels, content rectangles and
-        each frame's own area. `prepare(images, labels, rects)` (modality dropout, augmentation)
-        runs on the frames of each shape before they are padded, and returns their rectangles."""
+        """The frames of `picks` in the canvas: images, per-frame labels, content rectangles, each
+        frame's own area, and whether its radar channel is empty. `prepare(images, labels, rects)`
+        (modality dropout, augmentation) runs on the frames of each shape before they are padded,
+        and returns their rectangles and which have an empty radar channel."""
         n = len(picks)
         images = np.full((n, 3, *self.shape), PAD, np.uint8)
         labels, rects, area = [None] * n, np.zeros((n, 4), np.int32), np.zeros((n, 4), np.int32)
+        empty = np.zeros(n, bool)
         shapes = [self.parts[d][0].shape[2:] for d, _ in picks]
         for shape in sorted(set(shapes)):
             idx = [i for i in range(n) if shapes[i] == shape]
             im = np.stack([self.parts[picks[i][0]][0][picks[i][1]] for i in idx])
             lab = [self.parts[d][1][self.parts[d][1][:, 0] == j].copy() for d, j in (picks[i] for i in idx)]
-            rc = prepare(im, lab, np.stack([self.parts[picks[i][0]][2][picks[i][1]] for i in idx]))
+            rc, empty[idx] = prepare(im, lab, np.stack([self.parts[picks[i][0]][2][picks[i][1]] for i in idx]))
             lab, rects[idx], area[idx] = pad_into(images, idx, im, lab, rc)
             for i, t in zip(idx, lab):
                 labels[i] = t
-        return images, labels, rects, area
+        return images, labels, rects, area, empty
 
 
 def drop_radar(batch, rects, p, rng):
@@ -234,22 +239,30 @@ def drop_radar(batch, rects, p, rng):
         batch[bi, 0, top:top + h, left:left + w] = 0
 
 
+def radar_empty(batch, rects):
+    """Whether each frame's radar channel holds no return inside its content rectangle."""
+    return np.array([not batch[bi, 0, top:top + h, left:left + w].any() for bi, (top, left, h, w) in enumerate(rects)], bool)
+
+
 def preparer(a, step):
     """What a training step does to the frames of one shape before they are padded (see
-    `Datasets.batch`): modality dropout, then augmentation (else flips), seeded by the step."""
+    `Datasets.batch`): modality dropout, then augmentation (else flips), seeded by the step. Which
+    frames have an empty radar channel (real ones, and those dropout emptied) is read before the
+    augmentation, which only moves radar returns."""
     rng_drop, rng_aug = np.random.default_rng([a.seed, step, 1]), np.random.default_rng([a.seed, step, 2])
     rng_flip = np.random.default_rng(a.seed * 7919 + step)
 
     def prepare(images, labels, rects):
         if a.radar_dropout > 0 and a.model != "tod":
             drop_radar(images, rects, a.radar_dropout, rng_drop)
+        empty = radar_empty(images, rects)
         if a.augment:
-            return augment(images, labels, rects, rng_aug)
+            return augment(images, labels, rects, rng_aug), empty
         flip = rng_flip.random(len(images)) < 0.5
         images[flip] = images[flip][..., ::-1]
         for bi in np.nonzero(flip)[0]:
             labels[bi][:, 2] = 1.0 - labels[bi][:, 2]
-        return rects
+        return rects, empty
     return prepare
 
 
@@ -273,7 +286,7 @@ def recalibrate(model, data, a, batches):
     with torch.no_grad():
         for step in range(batches):
             picks = data.picks(step, *divmod(step, per_epoch), a["batch"])
-            batch, _, _, area = data.batch(picks, preparer(args, step))
+            batch, _, _, area, _ = data.batch(picks, preparer(args, step))
             valid = fusion_mask(a["model"], area, data.shape)
             x = model_input(a["model"], batch)
             model(x) if valid is None else model(x, valid=torch.from_numpy(valid))
@@ -328,6 +341,39 @@ def radar_branch_of(path, anchors):
     if checkpoint_anchors(meta) != anchors:
         raise SystemExit(f"--init-radar {path} has other anchors than the --init checkpoint")
     return {k: v for k, v in state.items() if k.startswith("aux_encoder.")}
+
+
+def teacher_of(path, anchors):
+    """The tod checkpoint `path` (`--distill`) as a fixed network in inference mode; its anchors
+    must be the student's, so that their raw outputs mean the same at every position."""
+    meta, state = read_checkpoint(path)
+    if checkpoint_kind(meta) != "tod":
+        raise SystemExit(f"--distill {path} is a {checkpoint_kind(meta)} checkpoint, not tod")
+    if checkpoint_anchors(meta) != anchors:
+        raise SystemExit(f"--distill {path} has other anchors than the model it would teach")
+    teacher = make_model("tod", anchors)
+    teacher.load_state_dict(state)
+    return fixed_teacher(teacher)
+
+
+def fixed_teacher(tod):
+    """A TOD that teaches: no gradient, BatchNorm on its running statistics."""
+    for q in tod.parameters():
+        q.requires_grad_(False)
+    return tod.eval()
+
+
+def distilled(out, teacher, batch, empty, yolo, device):
+    """The distillation loss (loss.py `distillation`) of the model outputs `out` on the frames of
+    `batch` whose radar channel is `empty`, towards the `teacher` TOD on their thermal channel; and
+    its parts (zero where no frame is empty)."""
+    idx = np.nonzero(empty)[0]
+    if not len(idx):
+        return None, torch.zeros(3)
+    with torch.no_grad():
+        q = teacher(model_input("tod", batch[idx]).to(device))
+    pick = torch.from_numpy(idx).to(device)
+    return distillation([o.index_select(0, pick) for o in out], q, yolo)
 
 
 def fused_positions(hw, stride=8):
@@ -525,7 +571,8 @@ def export(run, path, recal_batches=100, data_specs=None):
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
-            | ({"init_radar": os.path.basename(a["init_radar"])} if a.get("init_radar") else {})),
+            | ({"init_radar": os.path.basename(a["init_radar"])} if a.get("init_radar") else {})
+            | ({"distill": os.path.basename(a["distill"]), "distill_weight": a.get("distill_weight", 1.0)} if a.get("distill") else {})),
     }
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
@@ -613,8 +660,9 @@ def train(a):
     from_thermal = init is not None and init.kind != a.model  # a UTM started from a TOD
     if a.init_radar and not ck and not from_thermal:
         raise SystemExit("--init-radar goes with --init of a tod checkpoint, for a ugf or va model")
-    if ck:  # a resumed run keeps the thermal path as it began: frozen or not
+    if ck:  # a resumed run keeps the thermal path as it began (frozen or not) and its teacher
         a.freeze_thermal = ck["args"].get("freeze_thermal", False)
+        a.distill, a.distill_weight = ck["args"].get("distill"), ck["args"].get("distill_weight", 1.0)
     elif a.freeze_thermal and not from_thermal:
         raise SystemExit("--freeze-thermal goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init.anchors if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
@@ -638,6 +686,9 @@ def train(a):
         freeze_thermal(model)
         print("thermal path frozen: the radar branch alone is trained")
     model.to(device)
+    teacher = teacher_of(a.distill, anchors).to(device) if a.distill else None
+    if teacher is not None:
+        print(f"distilling from {a.distill} on frames with an empty radar channel, weight {a.distill_weight:g}")
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)
     decay, no_decay = [], []
@@ -660,7 +711,7 @@ def train(a):
         print(f"resumed at step {step}/{total}")
     log = open(os.path.join(a.out, "log.csv"), "a") if rank == 0 else None
     if log and step == 0:
-        log.write("epoch,step,loss,box,obj,lr,seconds\n")
+        log.write("epoch,step,loss,box,obj,lr,seconds" + (",distill_box,distill_obj" if teacher is not None else "") + "\n")
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
@@ -681,11 +732,11 @@ def train(a):
     running = None
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
-        batch, sel, rects, area = data.batch(data.picks(step, epoch, k, a.batch), preparer(a, step))
+        batch, sel, rects, area, empty = data.batch(data.picks(step, epoch, k, a.batch), preparer(a, step))
         valid = fusion_mask(a.model, area, data.shape)
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
-        batch, sel = batch[share], sel[share]
+        batch, sel, empty = batch[share], sel[share], empty[share]
         if valid is not None:
             valid = torch.from_numpy(valid[share]).to(device)
         for bi, t in enumerate(sel):
@@ -700,6 +751,11 @@ def train(a):
             model.set_mc(not dropout_off_step(a.seed, step, a.dropout_off_share))
         out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
+        if teacher is not None:
+            held, held_parts = distilled(out, teacher, batch, empty, loss_fn, device)
+            if held is not None:
+                loss = loss + a.distill_weight * held
+            parts = torch.cat((parts, held_parts[:2].to(parts.device)))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
@@ -711,9 +767,11 @@ def train(a):
         t0 = now
         running = parts if running is None else running * 0.95 + parts * 0.05
         if log and (step % 20 == 0 or step == total):
-            print(f"epoch {epoch} step {step}/{total} box {running[0]:.4f} obj {running[1]:.4f} lr {lr:.5f} "
+            held_text = f" distill box {running[3]:.4f} obj {running[4]:.4f}" if teacher is not None else ""
+            print(f"epoch {epoch} step {step}/{total} box {running[0]:.4f} obj {running[1]:.4f}{held_text} lr {lr:.5f} "
                   f"{elapsed / 60:.1f} min", flush=True)
-            log.write(f"{epoch},{step},{loss.item():.5f},{running[0]:.5f},{running[1]:.5f},{lr:.6f},{elapsed:.1f}\n")
+            held_csv = f",{running[3]:.5f},{running[4]:.5f}" if teacher is not None else ""
+            log.write(f"{epoch},{step},{loss.item():.5f},{running[0]:.5f},{running[1]:.5f},{lr:.6f},{elapsed:.1f}{held_csv}\n")
             log.flush()
         if step % a.save_every == 0 or step % steps_per_epoch == 0 or step == total:
             save()
@@ -741,6 +799,11 @@ def main():
                         "stay the TOD's (weights and BatchNorm), so with its radar empty the UTM is the TOD plus what "
                         "its radar branch learnt to add for an empty channel")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
+    p.add_argument("--distill", metavar="TOD",
+                   help="for ugf or va: on every frame whose radar channel is empty, also pull the outputs towards "
+                        "those of this tod checkpoint on the frame's thermal channel (the same anchors)")
+    p.add_argument("--distill-weight", type=float, default=1.0, metavar="W",
+                   help="with --distill: that loss times W (1: a frame weighs as in the detection loss)")
     p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
                    "the paper's); the checkpoint records it for the engine's --mc")
     p.add_argument("--dropout-off-share", type=float, default=0.0, metavar="S",
@@ -769,6 +832,10 @@ def main():
         p.error("--dropout-off-share is for ugf or va: tod has no dropout")
     elif not 0.0 <= a.dropout_off_share <= 1.0:
         p.error("--dropout-off-share is a share of the steps, from 0 to 1")
+    elif a.distill and a.model == "tod":
+        p.error("--distill is for ugf or va: it holds their radar-less outputs to a tod's")
+    elif a.distill_weight < 0:
+        p.error("--distill-weight is a loss weight, at least 0")
     elif a.dropout_rate is not None and not 0.0 <= a.dropout_rate < 1.0:
         p.error("--dropout-rate is a ugf or va model's p, at least 0 and below 1")
     else:
