@@ -167,19 +167,24 @@ def test_ugf_trains_with_a_gain_on_its_fused_feature_that_the_export_folds_into_
     assert (run(unfolded) - want).abs().max() > 1e-2, "the gain matters"
 
 
-@pytest.mark.parametrize("kind", ["ugf", "va"])
-def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar_learns(kind: str) -> None:
-    """`start_from_thermal`: the main branch and head take the TOD weights, the radar branch the
-    given ones with its output zeroed, UGF's readers scaled for its gain; with dropout off the
-    detections equal the TOD's on any radar input, and one training step makes the radar count."""
-    torch.manual_seed(0)
+def tod_with_statistics(seed: int):
+    """A fresh TOD (seeded) whose BatchNorm running statistics are not the defaults, as a trained one's."""
+    torch.manual_seed(seed)
     tod = train.make_model("tod", None)
     with torch.no_grad():
         for m in tod.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
                 m.running_mean.uniform_(-0.1, 0.1)
                 m.running_var.uniform_(0.5, 2.0)
-    tod.eval()
+    return tod
+
+
+@pytest.mark.parametrize("kind", ["ugf", "va"])
+def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar_learns(kind: str) -> None:
+    """`start_from_thermal`: the main branch and head take the TOD weights, the radar branch the
+    given ones with its output zeroed, UGF's readers scaled for its gain; with dropout off the
+    detections equal the TOD's on any radar input, and one training step makes the radar count."""
+    tod = tod_with_statistics(0).eval()
     donor = train.make_model(kind, None)
     with torch.no_grad():  # a trained radar branch: its BatchNorm shifts are not zero
         for m in donor.aux_encoder.modules():
@@ -283,13 +288,8 @@ def test_distillation_is_nothing_where_the_student_is_the_teacher_and_pulls_it_b
     so the loss is zero to rounding; moved away, the loss is positive, its gradient reaches the
     student alone, and a step along it brings the student back towards the teacher."""
     from loss import YoloLoss, distillation
-    torch.manual_seed(3)
-    tod = train.make_model("tod", None)
+    tod = tod_with_statistics(3)
     with torch.no_grad():
-        for m in tod.modules():
-            if isinstance(m, torch.nn.BatchNorm2d):
-                m.running_mean.uniform_(-0.1, 0.1)
-                m.running_var.uniform_(0.5, 2.0)
         for m in tod.model[-1].m:  # a teacher that sees people about: objectness near 1/2, not the prior's
             m.bias.view(tod.model[-1].na, -1)[:, 4] = 0.0
     teacher = train.fixed_teacher(tod)
