@@ -120,15 +120,14 @@ def distillation(p, q, yolo, floor=0.01):
         keep = t > floor
         if not keep.any():
             continue
-        w = t[keep]
+        w, sp, sq = t[keep], ps[keep], qs[keep]
         anchors = yolo.anchors[i].view(1, -1, 1, 1, 2).expand(*ps.shape[:4], 2)[keep]
-        box = [torch.cat((r[keep][:, :2].sigmoid() * 2 - 0.5, (r[keep][:, 2:4].sigmoid() * 2) ** 2 * anchors), 1)
-               for r in (ps, qs)]
+        box = [torch.cat((r[:, :2].sigmoid() * 2 - 0.5, (r[:, 2:4].sigmoid() * 2) ** 2 * anchors), 1) for r in (sp, sq)]
         lbox = lbox + (w * (1.0 - ciou(*box))).sum() / w.sum()
         if yolo.nc > 1:
-            tc = qs[keep][:, 5:].sigmoid()
-            cls = F.binary_cross_entropy_with_logits(ps[keep][:, 5:], tc, reduction="none") - \
-                F.binary_cross_entropy_with_logits(qs[keep][:, 5:], tc, reduction="none")
+            tc = sq[:, 5:].sigmoid()
+            cls = F.binary_cross_entropy_with_logits(sp[:, 5:], tc, reduction="none") - \
+                F.binary_cross_entropy_with_logits(sq[:, 5:], tc, reduction="none")
             lcls = lcls + (w[:, None] * cls).sum() / (w.sum() * yolo.nc)
     loss = lbox * yolo.box_gain + lobj * yolo.obj_gain + lcls * yolo.cls_gain
     return loss * p[0].shape[0], torch.cat((lbox, lobj, lcls)).detach()
