@@ -14,6 +14,14 @@ pub enum UtmError {
     #[error("checkpoint is not a valid safetensors file: {0}")]
     CheckpointFormat(String),
 
+    /// A PyTorch `.pt` file could not be read as a checkpoint (`path` None: read from memory).
+    #[error("{}PyTorch checkpoint: {error}", path.as_ref().map(|p| format!("{p}: ")).unwrap_or_default())]
+    Torch {
+        path: Option<String>,
+        #[source]
+        error: crate::checkpoint::torch::TorchError,
+    },
+
     /// A `__metadata__` entry is missing or malformed.
     #[error("checkpoint metadata `{key}`: {reason}")]
     Metadata { key: String, reason: String },

@@ -31,6 +31,7 @@ pub mod sim;
 pub mod stream;
 pub mod synthetic;
 pub mod tensor;
+pub mod yaml;
 
 pub use error::{Result, UtmError};
 pub use tensor::Tensor;

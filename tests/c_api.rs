@@ -368,3 +368,25 @@ fn maps_copied_out_equal_the_rust_apis() {
     assert!(maps.main_var.data().iter().any(|v| *v > 0.0), "MC dropout gives a nonzero variance");
     unsafe { utm_detector_free(det) };
 }
+
+/// A `.pt` training checkpoint opens where a safetensors one does; a damaged one is a checkpoint error.
+#[test]
+fn pt_checkpoints_open_through_the_c_abi() {
+    let pt = root().join("../shared/fixtures/reference/utm-ugf-n.pt");
+    if !pt.exists() {
+        eprintln!("skipping: fixture reference/utm-ugf-n.pt is absent");
+        return;
+    }
+    unsafe {
+        let det = utm_detector_new(c_path(&pt).as_ptr(), c"cpu".as_ptr());
+        assert!(!det.is_null(), "{}", last_error());
+        assert_eq!(utm_detector_is_utm(det), 1);
+        utm_detector_free(det);
+        let bytes = std::fs::read(&pt).unwrap();
+        let cut = std::env::temp_dir().join(format!("utm-capi-cut-{}.pt", std::process::id()));
+        std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+        assert!(utm_detector_new(c_path(&cut).as_ptr(), c"cpu".as_ptr()).is_null());
+        assert!(last_error().contains("truncated"), "{}", last_error());
+        let _ = std::fs::remove_file(&cut);
+    }
+}

@@ -207,7 +207,7 @@ fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
         std::fs::create_dir_all(d.join("labels")).unwrap();
     }
     std::fs::write(real.join("data.yaml"), "nc: 2\nnames: ['dog', 'person']\n").unwrap();
-    for (image, label) in files::dataset_images(&sim).unwrap() {
+    for utm::eval::dataset::Item { image, label, .. } in utm::eval::dataset::Dataset::folder(&sim).unwrap().items {
         let name = image.file_name().unwrap();
         let thermal = image::open(sim.join("thermal8").join(name)).unwrap().to_luma8();
         let colour = utm::Palette::Spectra.to_colour(&thermal);
@@ -296,4 +296,58 @@ fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
     let plain = eval(&["--weights", &tod]);
     assert!(!plain.contains("resamples") && !plain.contains("baseline"), "nothing extra unless asked: {plain}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A YOLOv5 data yaml (`path`, a split as a folder and as a `.txt` of `./` paths, `names`)
+/// scores exactly as the dataset folder it lays out, per condition too; a split it lacks is an
+/// error naming the yaml's keys.
+#[test]
+fn eval_reads_a_yolov5_data_yaml_as_its_folder() {
+    let base = std::env::temp_dir().join(format!("utm-eval-yaml-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let sim = base.join("sim");
+    utm::sim::dataset::write_dataset(&sim, 5, 58, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    // YOLOv5's layout: ROOT/images/test, ROOT/labels/test, and the meta files beside them.
+    let root = base.join("datasets").join("fusion");
+    let mut list = String::new();
+    for (from, to) in [("images", "images/test"), ("labels", "labels/test"), ("meta", "meta/test")] {
+        std::fs::create_dir_all(root.join(to)).unwrap();
+        for e in std::fs::read_dir(sim.join(from)).unwrap() {
+            let p = e.unwrap().path();
+            std::fs::copy(&p, root.join(to).join(p.file_name().unwrap())).unwrap();
+            if from == "images" {
+                list += &format!("./images/test/{}\n", p.file_name().unwrap().to_str().unwrap());
+            }
+        }
+    }
+    std::fs::write(root.join("val.txt"), list).unwrap();
+    let yaml = base.join("fusion.yaml");
+    std::fs::write(&yaml, "# as train_fusionc.py reads it\npath: datasets/fusion\ntrain: images/train\nval: val.txt\ntest: [images/test]\nnames:\n  0: person\n").unwrap();
+    let weights = concat!(env!("CARGO_MANIFEST_DIR"), "/weights/tod.safetensors");
+    let eval = |data: &std::path::Path, extra: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
+            .args(["eval", "--device", "cpu", "--json", "--weights", weights, "--data", data.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (ok, folder, err) = eval(&sim, &[]);
+    assert!(ok, "{err}");
+    let folder: serde_json::Value = serde_json::from_str(&folder).unwrap();
+    for task in ["test", "val"] {
+        let (ok, out, err) = eval(&yaml, &["--task", task]);
+        assert!(ok, "{task}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["report"], folder["report"], "{task}");
+        assert_eq!(v["conditions"], folder["conditions"], "{task}: conditions from meta/test");
+        assert!(v["evaluated"].as_str().unwrap().contains(&format!("({task} split)")), "{v}");
+    }
+    assert!(folder["report"]["labels"].as_u64().unwrap() > 0, "the frames have people");
+    let (ok, _, err) = eval(&yaml, &["--task", "train"]);
+    assert!(!ok && err.contains("fusion.yaml") && err.contains("does not exist"), "{err}");
+    std::fs::write(&yaml, "path: datasets/fusion\nval: val.txt\n").unwrap();
+    let (ok, _, err) = eval(&yaml, &["--task", "test"]);
+    assert!(!ok && err.contains("no `test` split") && err.contains("val"), "{err}");
+    let _ = std::fs::remove_dir_all(&base);
 }

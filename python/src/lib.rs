@@ -279,7 +279,8 @@ impl Detector {
 
 #[pymethods]
 impl Detector {
-    /// Load `weights` (a safetensors checkpoint; None: the shipped UTM checkpoint) on `device`
+    /// Load `weights` (a safetensors or PyTorch `.pt` checkpoint, told apart by content; None:
+    /// the shipped UTM checkpoint) on `device`
     /// ("cpu", "gpu" or "auto": a hardware GPU when there is one, else the CPU reference).
     #[new]
     #[pyo3(signature = (weights = None, device = "auto"))]

@@ -123,6 +123,24 @@ def test_bad_checkpoint_raises_a_clear_error(tmp_path):
         utm.Detector(device="tpu")
 
 
+def test_pt_training_checkpoints_load_as_their_import(tmp_path):
+    pt = ROOT.parent / "shared" / "fixtures" / "reference" / "yolov5n.pt"
+    if not pt.exists():
+        pytest.skip("fixture reference/yolov5n.pt is absent")
+    imported = tmp_path / "yolov5n.safetensors"
+    subprocess.run([cli(), "import", str(pt), "-o", str(imported)], check=True, capture_output=True)
+    bus = ROOT.parent / "shared" / "fixtures" / "bus.jpg"
+    found = utm.Detector(pt, device="cpu").detect(bus)
+    again = utm.Detector(imported, device="cpu").detect(bus)
+    assert len(found) > 0 and len(found) == len(again)
+    for a, b in zip(found, again):
+        assert (a.class_id, a.score, a.x1, a.y2) == (b.class_id, b.score, b.x1, b.y2)
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(pt.read_bytes()[:1000])
+    with pytest.raises(utm.UtmError, match="truncated"):
+        utm.Detector(cut, device="cpu")
+
+
 def test_bad_inputs_raise(det, tmp_path):
     with pytest.raises(TypeError, match="uint8"):
         det.detect(np.zeros((8, 8, 3), np.float32))

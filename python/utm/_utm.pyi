@@ -61,7 +61,8 @@ class Detector:
     with the GIL released."""
 
     def __init__(self, weights: Optional[_Path] = None, device: str = "auto") -> None:
-        """Load `weights` (a safetensors checkpoint; None: the shipped UTM checkpoint) on `device`:
+        """Load `weights` (a safetensors or PyTorch `.pt` checkpoint, told apart by content; None:
+        the shipped UTM checkpoint) on `device`:
         "cpu", "gpu" or "auto" (a hardware GPU when there is one, else the CPU reference)."""
     def detect(
         self,

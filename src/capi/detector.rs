@@ -96,8 +96,8 @@ impl UtmDetector {
     }
 }
 
-/// Load a detector. `weights_path`: a safetensors checkpoint, or NULL for the shipped UTM
-/// checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
+/// Load a detector. `weights_path`: a safetensors or PyTorch `.pt` checkpoint (told apart by
+/// content), or NULL for the shipped UTM checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
 /// else the CPU reference). Returns NULL on failure (see `utm_last_error`). A detector may be used
 /// from one thread at a time; different detectors from different threads at once.
 ///

@@ -50,6 +50,7 @@ impl From<UtmError> for Failure {
             UtmError::Input(_) => UTM_ERR_INPUT,
             UtmError::Io { .. } | UtmError::Dataset { .. } | UtmError::Bag { .. } | UtmError::Output { .. } => UTM_ERR_IO,
             UtmError::CheckpointFormat(_)
+            | UtmError::Torch { .. }
             | UtmError::Metadata { .. }
             | UtmError::Config(_)
             | UtmError::MissingTensor(_)

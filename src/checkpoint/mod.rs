@@ -6,6 +6,7 @@
 //! keys no module used can be reported.
 
 mod config;
+pub mod torch;
 mod write;
 
 pub use write::{serialize, RawTensor};
@@ -41,8 +42,23 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
-    /// Parse a safetensors file held in memory.
+    /// Parse a checkpoint held in memory: safetensors, or a PyTorch `.pt` file (recognised by its
+    /// content; see [`torch`]).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        if torch::is_torch_file(bytes) {
+            let imported = torch::read(bytes, None).map_err(|error| UtmError::Torch { path: None, error })?;
+            return Ok(Self::from_imported(imported));
+        }
+        Self::from_safetensors(bytes)
+    }
+
+    /// A checkpoint of the tensors and metadata a `.pt` file held.
+    pub fn from_imported(imported: torch::Imported) -> Self {
+        let entries = imported.tensors.into_iter().map(|t| (t.name, Entry { dtype: t.dtype, shape: t.shape, bytes: t.bytes })).collect();
+        Self::assemble(entries, imported.metadata, None)
+    }
+
+    fn from_safetensors(bytes: &[u8]) -> Result<Self> {
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(format_error)?;
         let st = SafeTensors::deserialize(bytes).map_err(format_error)?;
         let mut entries = HashMap::new();
@@ -76,10 +92,13 @@ impl Checkpoint {
         out
     }
 
-    /// Read and parse a safetensors file.
+    /// Read and parse a checkpoint file (safetensors or `.pt`, told apart by content).
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-        Self::from_bytes(&bytes)
+        Self::from_bytes(&bytes).map_err(|e| match e {
+            UtmError::Torch { path: None, error } => UtmError::Torch { path: Some(path.display().to_string()), error },
+            other => other,
+        })
     }
 
     /// The raw `__metadata__` strings.

@@ -1,6 +1,6 @@
 //! YOLO text files: labels `class cx cy w h` and predictions `class cx cy w h conf` (as YOLOv5's
 //! `--save-txt --save-conf` and `utm detect --save-txt` write them), all normalised to the image
-//! size; and the folders of a dataset (`images/`, `labels/`).
+//! size; and the per-image meta files of a simulated dataset.
 
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -87,57 +87,15 @@ fn stems(dir: &Path, exts: &[&str]) -> Result<BTreeSet<(String, PathBuf)>> {
     Ok(out)
 }
 
-/// The images of a dataset folder (`DIR/images/*.{png,jpg,jpeg,tif,tiff}`) with their label
-/// files (`DIR/labels/STEM.txt`, which may be absent), in name order.
-pub fn dataset_images(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>> {
-    let images = stems(&dir.join("images"), &["png", "jpg", "jpeg", "tif", "tiff"])?;
-    if images.is_empty() {
-        return Err(bad(&dir.join("images"), 0, "no images (png, jpg, tif) in this folder"));
-    }
-    Ok(images.into_iter().map(|(stem, p)| (p, dir.join("labels").join(format!("{stem}.txt")))).collect())
-}
-
-/// The class index of `person` in a YOLO dataset's `DIR/data.yaml` (`names: [...]` as a flow list
-/// or a block list, or a `{index: name}` map); None without a data.yaml. A data.yaml whose names
-/// lack `person` is an error: its labels are of something else.
-pub fn person_class(dir: &Path) -> Result<Option<usize>> {
-    let path = dir.join("data.yaml");
-    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
-    let names = yaml_names(&text).ok_or_else(|| bad(&path, 0, "no `names:` list"))?;
-    match names.iter().position(|n| n == "person") {
-        Some(i) => Ok(Some(i)),
-        None => Err(bad(&path, 0, format!("no `person` among the names {names:?}"))),
-    }
-}
-
-/// The `names` of a data.yaml, without a YAML parser: `names: [a, 'b']`, a block list of
-/// `- a` lines, or a block map of `0: a` lines.
-fn yaml_names(text: &str) -> Option<Vec<String>> {
-    let unquote = |s: &str| s.trim().trim_matches(|c| c == '\'' || c == '"').to_string();
-    let mut lines = text.lines();
-    while let Some(line) = lines.next() {
-        let Some(rest) = line.trim_start().strip_prefix("names:") else { continue };
-        let rest = rest.trim();
-        if let Some(list) = rest.strip_prefix('[') {
-            return Some(list.trim_end_matches(']').split(',').map(unquote).filter(|s| !s.is_empty()).collect());
-        }
-        let block = lines.take_while(|l| l.starts_with([' ', '\t', '-'])).map(str::trim);
-        return Some(block.map(|l| l.strip_prefix('-').map(unquote).unwrap_or_else(|| unquote(l.split_once(':').map_or(l, |(_, v)| v)))).collect());
-    }
-    None
-}
-
-/// The conditions `utm simulate` recorded for an image of a dataset folder
-/// (`DIR/meta/STEM.json`, its `"conditions"` list); None where the image has no meta file or
-/// the file no such list (datasets from elsewhere).
-pub fn read_conditions(dir: &Path, image: &Path) -> Result<Option<Vec<String>>> {
-    let stem = image.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let path = dir.join("meta").join(format!("{stem}.json"));
-    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(None) };
-    let meta: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(&path, e.line(), format!("not JSON: {e}")))?;
+/// The conditions `utm simulate` recorded for an image in its meta file (the `"conditions"`
+/// list of `meta/STEM.json`); None where there is no meta file or the file no such list
+/// (datasets from elsewhere).
+pub fn read_conditions(path: &Path) -> Result<Option<Vec<String>>> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(None) };
+    let meta: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(path, e.line(), format!("not JSON: {e}")))?;
     let Some(list) = meta.get("conditions") else { return Ok(None) };
     let names = list.as_array().and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect::<Option<Vec<_>>>());
-    names.map(Some).ok_or_else(|| bad(&path, 0, "`conditions` is not a list of names"))
+    names.map(Some).ok_or_else(|| bad(path, 0, "`conditions` is not a list of names"))
 }
 
 /// Label and prediction files paired by name: every stem found in either folder.
@@ -148,18 +106,4 @@ pub fn paired_files(labels: &Path, predictions: &Path) -> Result<Vec<(String, Pa
         return Err(bad(labels, 0, "no .txt files in the label or prediction folder"));
     }
     Ok(names.into_iter().map(|n| (n.clone(), labels.join(format!("{n}.txt")), predictions.join(format!("{n}.txt")))).collect())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::yaml_names;
-
-    #[test]
-    fn data_yaml_names_in_each_layout() {
-        let want = Some(vec!["dog".to_string(), "person".to_string()]);
-        assert_eq!(yaml_names("nc: 2\nnames: ['dog', 'person']\n"), want);
-        assert_eq!(yaml_names("names:\n  - dog\n  - \"person\"\ntrain: x\n"), want);
-        assert_eq!(yaml_names("names:\n  0: dog\n  1: person\n"), want);
-        assert_eq!(yaml_names("train: ../images\n"), None);
-    }
 }

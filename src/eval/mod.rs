@@ -2,13 +2,15 @@
 //! YOLO-format label and prediction files they are computed from, and the precision-recall plot.
 //!
 //! - [`metrics`]: matching, AP, F1, the table;
-//! - [`files`]: YOLO `class cx cy w h [conf]` text files and dataset folders;
+//! - [`dataset`]: a dataset's images, labels and classes, from a folder or a YOLOv5 data yaml;
+//! - [`files`]: YOLO `class cx cy w h [conf]` text files and meta files;
 //! - [`plot`]: the precision-recall curve as a PNG;
 //! - [`conditions`]: the table split by the conditions a dataset records per image;
 //! - [`bootstrap`]: percentile intervals over images, and paired differences between two models.
 
 pub mod bootstrap;
 pub mod conditions;
+pub mod dataset;
 pub mod files;
 pub mod metrics;
 pub mod plot;

@@ -5,6 +5,7 @@
 pub mod backends;
 pub mod detect_cli;
 pub mod gpu;
+pub mod pt;
 pub mod synth;
 
 use std::path::PathBuf;

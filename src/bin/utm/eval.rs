@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use utm::eval::bootstrap::{self, Difference, Interval, Paired, Spread};
+use utm::eval::dataset::{ClassMap, Dataset, Item};
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
 use utm::{DetectParams, Device, Frame, NmsParams};
 
@@ -15,10 +16,14 @@ use crate::weights;
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Dataset folder with images/ and labels/ (as `utm simulate` writes it, or real frames in
-    /// YOLO layout; a data.yaml naming a `person` class keeps only its boxes, as class 0).
+    /// A dataset folder with images/ and labels/ (as `utm simulate` writes it, or real frames in
+    /// YOLO layout), or a YOLOv5 data yaml (its --task split). Where the dataset's class names
+    /// are not the checkpoint's, only its `person` boxes are scored, as class 0.
     #[arg(long, conflicts_with_all = ["labels", "predictions"], required_unless_present = "labels")]
     data: Option<PathBuf>,
+    /// --data D.yaml: the split to evaluate (train, val or test), as YOLOv5's val.py --task.
+    #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
+    task: String,
     /// Label folder (YOLO txt) to evaluate saved predictions against.
     #[arg(long, requires = "predictions")]
     labels: Option<PathBuf>,
@@ -120,7 +125,18 @@ struct Run<'a> {
     save_txt: Option<&'a Path>,
 }
 
-/// Run a checkpoint over a dataset folder, reading the frames as the arguments say.
+/// The dataset `--data` names: a folder, or a data yaml's `--task` split.
+fn dataset(a: &EvalArgs, data: &Path) -> Result<Dataset> {
+    if data.is_dir() {
+        return Ok(Dataset::folder(data)?);
+    }
+    if !matches!(data.extension().and_then(|e| e.to_str()), Some("yaml" | "yml")) {
+        bail!("--data {}: neither a dataset folder nor a .yaml file", data.display());
+    }
+    Ok(Dataset::from_yaml(data, &a.task)?)
+}
+
+/// Run a checkpoint over a dataset, reading the frames as the arguments say.
 fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let Run { checkpoint, mc, save_txt } = run;
     let device: Device = a.device.parse()?;
@@ -134,17 +150,17 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let mc = if mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
-    let list = files::dataset_images(dir)?;
-    let person = files::person_class(dir)?;
+    let data = dataset(a, dir)?;
+    let classes = data.class_map(&det.model().names)?;
     let palette: utm::Palette = a.palette.parse()?;
     if let Some(out) = save_txt {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
-    let bar = progress(list.len() as u64, "evaluating");
-    let mut results = Vec::with_capacity(list.len());
-    let mut conditions = Vec::with_capacity(list.len());
-    for (image, label) in &list {
-        conditions.push(files::read_conditions(dir, image)?);
+    let bar = progress(data.items.len() as u64, "evaluating");
+    let mut results = Vec::with_capacity(data.items.len());
+    let mut conditions = Vec::with_capacity(data.items.len());
+    for Item { image, label, meta } in &data.items {
+        conditions.push(files::read_conditions(meta)?);
         let frame = if a.thermal_only { Frame::from_thermal_path(image, palette)? } else { Frame::from_path(image)? };
         let frame = if a.no_radar { frame.without_radar() } else { frame };
         let out = det.detect(&frame, &params)?;
@@ -156,11 +172,7 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
             std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
         }
         let preds = pixels.iter().map(|p| PredBox { bbox: [p.bbox[0] / w, p.bbox[1] / h, p.bbox[2] / w, p.bbox[3] / h], ..*p }).collect();
-        let labels = files::read_labels(label)?;
-        let labels = match person {
-            Some(c) => labels.into_iter().filter(|l| l.class == c).map(|l| eval::GtBox { class: 0, ..l }).collect(),
-            None => labels,
-        };
+        let labels = classes.apply(files::read_labels(label)?);
         results.push(ImageResult { labels, preds });
         bar.inc(1);
     }
@@ -180,7 +192,12 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     };
     // Split by condition only where every image records its conditions.
     let conditions = conditions.into_iter().collect::<Option<Vec<_>>>();
-    Ok(Evaluated { results, conditions, what: format!("{what} on {} ({mode}, {}{read})", dir.display(), det.backend_name()) })
+    let on = if dir.is_dir() { dir.display().to_string() } else { format!("{} ({} split)", dir.display(), a.task) };
+    let scored = match classes {
+        ClassMap::AsIs => String::new(),
+        ClassMap::PersonOnly(c) => format!(", only the dataset's person boxes (its class {c})"),
+    };
+    Ok(Evaluated { results, conditions, what: format!("{what} on {on} ({mode}, {}{read}{scored})", det.backend_name()) })
 }
 
 fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {

@@ -1,9 +1,10 @@
 //! The `utm` command line: `utm detect` runs a checkpoint on a picture or on sensor data,
 //! `utm info` describes a checkpoint, `utm simulate` writes a synthetic dataset,
-//! `utm eval` computes the paper's metrics. Errors print one line and exit non-zero.
+//! `utm eval` computes the paper's metrics, `utm import` turns a PyTorch `.pt` into safetensors. Errors print one line and exit non-zero.
 
 mod detect;
 mod eval;
+mod import;
 mod info;
 mod output;
 mod sequence;
@@ -31,6 +32,8 @@ enum Command {
     Eval(Box<eval::EvalArgs>),
     /// Write a synthetic thermal + radar dataset with ground truth.
     Simulate(simulate::SimulateArgs),
+    /// Turn a PyTorch checkpoint (best.pt, last.pt, yolov5n.pt, a state_dict) into safetensors.
+    Import(import::ImportArgs),
 }
 
 /// Mesa's Vulkan device-selection layer connects to Wayland while choosing devices and prints
@@ -44,6 +47,22 @@ fn quiet_headless_vulkan() {
     }
 }
 
+/// An error and its causes on one line; a cause whose text its parent already shows is left out
+/// (library errors print their source's message as well as exposing it).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain().map(|c| c.to_string()) {
+        if line.contains(&cause) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&cause);
+    }
+    line.replace('\n', " ")
+}
+
 fn main() -> ExitCode {
     quiet_headless_vulkan();
     let cli = Cli::parse();
@@ -52,12 +71,12 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Eval(a) => eval::run(*a),
+        Command::Import(a) => import::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-            eprintln!("utm: error: {}", chain.join(": ").replace('\n', " "));
+            eprintln!("utm: error: {}", one_line(&e));
             ExitCode::FAILURE
         }
     }
