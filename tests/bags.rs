@@ -222,3 +222,186 @@ fn mc_dropout_writes_variance_images_on_the_frame() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The top-level records of an MCAP file: (opcode, record start, body range).
+fn records(bytes: &[u8]) -> Vec<(u8, usize, std::ops::Range<usize>)> {
+    let mut out = Vec::new();
+    let mut at = 8;
+    while at + 9 <= bytes.len() - 8 {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        out.push((bytes[at], at, at + 9..at + 9 + len));
+        at += 9 + len;
+    }
+    out
+}
+
+/// Every thermal frame of a bag, decoded (index, picture bytes), or the error; with `skip_bad`,
+/// also how many frames were left out. The rig comes from the bag, else from `calib` (a damaged
+/// chunk may have held the camera info).
+fn decoded(path: &Path, skip_bad: bool, calib: Option<&utm::pre::Calibration>) -> utm::Result<(Vec<(usize, Option<u64>, Vec<u8>)>, usize)> {
+    let topics = utm::bag::Topics { thermal: "/thermal/image".into(), radar: "/radar/points".into(), camera_info: None };
+    let rec = utm::bag::Recording::open(path, &topics, 50_000_000, skip_bad)?;
+    let calib = match calib {
+        Some(c) => c.clone(),
+        None => rec.calibration(12.0)?,
+    };
+    let mut frames = Vec::new();
+    for (tag, frame) in rec.frames(&calib) {
+        let Frame::Picture(p) = frame? else { panic!("a sensor frame is a picture") };
+        frames.push((tag.index, tag.radar_stamp_ns, p.into_raw()));
+    }
+    Ok((frames, rec.left_out()))
+}
+
+/// A bit flipped anywhere a CRC covers (chunk content, chunk headers, message indexes, the
+/// summary, the footer) is an error naming where; with `--skip-bad` a damaged chunk's frames are
+/// left out and counted, and every frame given is the intact bag's, bit for bit, under its index.
+#[test]
+fn crc_covered_damage_is_never_passed_off_as_a_scene() {
+    let dir = temp("crc");
+    let bag = dir.join("sim.mcap");
+    assert!(utm(&["simulate", "--bag", s(&bag), "--count", "8", "--seed", "3"]).status.success());
+    let bytes = std::fs::read(&bag).unwrap();
+    let (intact, none) = decoded(&bag, false, None).unwrap();
+    let topics = utm::bag::Topics { thermal: "/thermal/image".into(), radar: "/radar/points".into(), camera_info: None };
+    let calib = utm::bag::Recording::open(&bag, &topics, 0, false).unwrap().calibration(12.0).unwrap();
+    assert_eq!((intact.len(), none), (8, 0));
+    // Where to flip: in every chunk's compressed data, a chunk header's time range, the message
+    // indexes, the summary and the footer's offsets.
+    let recs = records(&bytes);
+    let data_end = recs.iter().find(|r| r.0 == 0x0F).map(|r| r.1).unwrap();
+    let mut places: Vec<(&str, usize)> = Vec::new();
+    for (op, _, body) in &recs {
+        match op {
+            0x06 => {
+                places.push(("chunk data", body.end - 7));
+                places.push(("chunk data", body.start + (body.end - body.start) / 2));
+                places.push(("chunk header", body.start + 3));
+            }
+            0x07 => places.push(("message index", body.end - 3)),
+            _ => {}
+        }
+    }
+    let footer = bytes.len() - 8 - 29;
+    places.extend([("summary", data_end + 13 + 20), ("summary", footer - 40), ("footer", footer + 12)]);
+    assert!(places.iter().filter(|p| p.0 == "chunk data").count() >= 4, "the bag has several chunks");
+    // And anywhere at all: the error, or with --skip-bad what the rules above allow, or (the few
+    // bytes no CRC covers: the end magic, the footer's framing) the intact frames.
+    let mut state = 99u64;
+    for _ in 0..16 {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        places.push(("anywhere", (state >> 33) as usize % bytes.len()));
+    }
+    let damaged = dir.join("damaged.mcap");
+    for (i, (what, at)) in places.iter().enumerate() {
+        let mut b = bytes.clone();
+        b[*at] ^= 1 << (i % 8);
+        std::fs::write(&damaged, &b).unwrap();
+        let (strict, lenient) = (decoded(&damaged, false, Some(&calib)), decoded(&damaged, true, Some(&calib)));
+        if let Ok((frames, _)) = &strict {
+            assert!(*what == "anywhere" && *at >= footer && frames == &intact, "{what} at {at}: accepted");
+            continue;
+        }
+        let msg = strict.err().unwrap().to_string();
+        assert!(msg.contains("damaged.mcap") && (msg.contains("CRC") || msg.contains("chunk at offset") || msg.contains("damaged")), "{what} at {at}: {msg}");
+        match (lenient, *what) {
+            (Ok((frames, left_out)), "chunk data" | "anywhere") => {
+                assert_eq!(frames.len() + left_out, intact.len(), "{what} at {at}: every frame given or counted");
+                // A frame is the intact one; where its cloud was in the damaged chunk, it runs
+                // without radar (and says so), its thermal pixels the intact ones.
+                for (index, radar, pixels) in &frames {
+                    let (_, intact_radar, intact_pixels) = intact.iter().find(|f| f.0 == *index).unwrap();
+                    let thermal = |p: &[u8]| p.chunks_exact(3).map(|c| c[1]).collect::<Vec<u8>>();
+                    assert!(thermal(pixels) == thermal(intact_pixels), "{what} at {at}: frame {index}'s thermal pixels differ");
+                    assert!(pixels == intact_pixels || (radar.is_none() && intact_radar.is_some()), "{what} at {at}: frame {index} differs from the intact bag's");
+                }
+            }
+            (Ok((frames, 0)), "summary" | "footer") => assert_eq!(frames, intact, "{what} at {at}: the summary is not used"),
+            (Err(e), "chunk header" | "message index") => assert!(e.to_string().contains("cannot be told"), "{what} at {at}: {e}"),
+            (Err(_), "anywhere") => {}
+            (r, _) => panic!("{what} at {at}: unexpected {:?}", r.map(|(f, n)| (f.len(), n))),
+        }
+    }
+    // The CLI: one line naming the chunk, and with --skip-bad the frames left out and counted.
+    let chunk = recs.iter().find(|r| r.0 == 0x06).unwrap();
+    let mut b = bytes.clone();
+    b[chunk.2.end - 7] ^= 0x10;
+    std::fs::write(&damaged, &b).unwrap();
+    let calib_file = dir.join("calib.json");
+    let rows = |m: &[f64], n: usize| (0..m.len() / n).map(|r| m[r * n..(r + 1) * n].to_vec()).collect::<Vec<_>>();
+    let (k, t): (Vec<f64>, Vec<f64>) = (calib.k.transpose().iter().copied().collect(), calib.t.transpose().iter().copied().collect());
+    let json = serde_json::json!({ "K": rows(&k, 3), "T": rows(&t, 4), "image_size": [calib.width, calib.height], "max_range": calib.max_range });
+    std::fs::write(&calib_file, json.to_string()).unwrap();
+    let err = refused(&[s(&damaged)]);
+    assert!(err.contains(&format!("chunk at offset {}", chunk.1)) && err.contains("/thermal/image messages 0.."), "{err}");
+    let (lines, stderr) = json_lines(&["--bag", s(&damaged), "--skip-bad", "--calib", s(&calib_file)]);
+    assert!(stderr.contains("utm: skipped") && stderr.contains(&format!("{} bad skipped", 8 - lines.len())), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A bag whose writer stored no CRCs reads as before, said so with -v.
+#[test]
+fn a_bag_without_crcs_reads_and_says_so() {
+    let dir = temp("nocrc");
+    let bag = dir.join("sim.mcap");
+    assert!(utm(&["simulate", "--bag", s(&bag), "--count", "3", "--seed", "4"]).status.success());
+    // Rewrite it without CRCs, as some ROS tools write bags.
+    let plain = dir.join("plain.mcap");
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&plain).unwrap());
+        let opts = mcap::WriteOptions::new().profile("ros2").calculate_chunk_crcs(false).calculate_data_section_crc(false).calculate_summary_section_crc(false);
+        let mut w = opts.create(file).unwrap();
+        let original = std::fs::read(&bag).unwrap();
+        for m in mcap::MessageStream::new(&original).unwrap() {
+            w.write(&m.unwrap()).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let (with, _) = decoded(&bag, false, None).unwrap();
+    let (without, _) = decoded(&plain, false, None).unwrap();
+    assert_eq!(with, without);
+    let out = utm(&["detect", "--device", "cpu", "-v", "--bag", s(&plain)]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("plain.mcap: its writer stored no CRC for") && stderr.contains("chunks"), "{stderr}");
+    let out = utm(&["detect", "--device", "cpu", "-v", "--bag", s(&bag)]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("stored no CRC"), "the simulator's bag carries every CRC");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The results bag carries a CRC for every chunk, the data section and the summary, and they verify.
+#[test]
+fn the_results_bag_carries_crcs_that_verify() {
+    let dir = temp("results-crc");
+    let (bag, out) = (dir.join("sim.mcap"), dir.join("out.mcap"));
+    assert!(utm(&["simulate", "--bag", s(&bag), "--count", "2", "--seed", "6"]).status.success());
+    let (_, stderr) = json_lines(&["--bag", s(&bag), "--out", s(&out)]);
+    assert!(stderr.contains("2 frames"), "{stderr}");
+    let bytes = std::fs::read(&out).unwrap();
+    let recs = records(&bytes);
+    let (data_end, body) = recs.iter().find(|r| r.0 == 0x0F).map(|r| (r.1, r.2.clone())).unwrap();
+    let saved = u32::from_le_bytes(bytes[body.start..body.start + 4].try_into().unwrap());
+    assert!(saved != 0 && saved == crc32fast::hash(&bytes[..data_end]), "data section CRC");
+    let chunks: Vec<_> = recs.iter().filter(|r| r.0 == 0x06).collect();
+    assert!(!chunks.is_empty());
+    for (_, _, body) in chunks {
+        let crc = u32::from_le_bytes(bytes[body.start + 24..body.start + 28].try_into().unwrap());
+        assert_ne!(crc, 0, "every chunk carries its CRC");
+    }
+    let mut reader_opts = mcap::sans_io::LinearReaderOptions::default();
+    reader_opts = reader_opts.with_validate_chunk_crcs(true).with_validate_data_section_crc(true).with_validate_summary_section_crc(true);
+    let mut reader = mcap::sans_io::LinearReader::new_with_options(reader_opts);
+    let mut rest = &bytes[..];
+    while let Some(event) = reader.next_event() {
+        match event.expect("mcap's own reader verifies every CRC") {
+            mcap::sans_io::LinearReadEvent::ReadRequest(n) => {
+                let n = n.min(rest.len());
+                reader.insert(n).copy_from_slice(&rest[..n]);
+                reader.notify_read(n);
+                rest = &rest[n..];
+            }
+            mcap::sans_io::LinearReadEvent::Record { .. } => {}
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -2,7 +2,8 @@
 //! - [`cdr`]: the CDR codec; [`schemas`]: the `ros2msg` definitions written into bags;
 //! - [`msgs`]: the sensor messages read (Image, PointCloud2); [`geometry`]: the rig (CameraInfo,
 //!   `/tf_static`, the radar-to-camera extrinsics);
-//! - [`read`]: the container (an `.mcap` file or a rosbag2 folder); [`write`]: writing one;
+//! - [`read`]: the container (an `.mcap` file or a rosbag2 folder), its records walked with every
+//!   CRC checked (`walk`); [`write`]: writing one;
 //! - [`recording`]: thermal frames paired with radar clouds, as a stream of frames;
 //! - [`results`]: the messages utm writes (Detection2DArray, ImageAnnotations, variance images).
 
@@ -13,8 +14,9 @@ pub mod read;
 pub mod recording;
 pub mod results;
 pub mod schemas;
+mod walk;
 pub mod write;
 
-pub use read::{Bag, BagMessage};
+pub use read::{Bag, BagMessage, Damaged};
 pub use recording::{BagFrame, Recording, Topics};
 pub use write::BagWriter;

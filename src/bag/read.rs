@@ -1,12 +1,16 @@
 //! Reading a ROS 2 bag: an `.mcap` file, or a rosbag2 folder holding one or several (split bags,
 //! in the order its `metadata.yaml` lists them, else by name). Files are memory-mapped, so a bag
 //! larger than memory is read page by page; messages come in the order the files hold them (a
-//! topic's message index, in errors, counts in that order from 0).
+//! topic's message index counts in that order from 0), every CRC the files carry checked before
+//! the content it covers is used ([`super::walk`]).
 
+use std::collections::HashMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use memmap2::Mmap;
 
+use super::walk;
 use crate::error::{Result, UtmError};
 
 /// One message of a bag and its channel (topic, schema record).
@@ -15,6 +19,10 @@ pub struct BagMessage {
     pub data: Vec<u8>,
     /// The channel: its topic and schema (name, encoding, definition; kept for copying).
     pub channel: std::sync::Arc<mcap::Channel<'static>>,
+    /// The message's place among its topic's messages in file order, from 0 (the messages of a
+    /// damaged chunk count too, so an index names the same message in a damaged bag as in the
+    /// intact one).
+    pub index: usize,
 }
 
 impl BagMessage {
@@ -28,17 +36,44 @@ impl BagMessage {
     }
 }
 
-/// An opened bag: its files, mapped.
+/// A part of a bag that cannot be used: the error naming it, and what it held.
+#[derive(Debug)]
+pub struct Damaged {
+    pub error: UtmError,
+    /// Per topic, the indexes of the messages it held (none where it held no messages, or where
+    /// they are unknown: the rest of a file after a broken record).
+    pub lost: Vec<(String, Range<usize>)>,
+    /// Whether the rest of the bag may be used without it (`--skip-bad`); false where the
+    /// damage cannot be placed.
+    pub skippable: bool,
+}
+
+/// One file of a bag: mapped, with its upfront checks.
+struct File {
+    path: PathBuf,
+    data: Mmap,
+    check: walk::Check,
+}
+
+/// An opened bag: its files, mapped and checked.
 pub struct Bag {
     path: String,
-    files: Vec<(PathBuf, Mmap)>,
+    files: Vec<File>,
 }
 
 impl Bag {
-    /// Open an `.mcap` file or a rosbag2 folder.
+    /// Open an `.mcap` file or a rosbag2 folder; each file's data section and summary are
+    /// checked against their CRCs here, before anything is read from them.
     pub fn open(path: &Path) -> Result<Bag> {
         let files = if path.is_dir() { folder_files(path)? } else { vec![path.to_path_buf()] };
-        let files = files.into_iter().map(|f| map(&f).map(|m| (f, m))).collect::<Result<_>>()?;
+        let files = files
+            .into_iter()
+            .map(|f| {
+                let data = map(&f)?;
+                let check = if data.starts_with(mcap::MAGIC) { walk::check(&data) } else { walk::Check::default() };
+                Ok(File { path: f, data, check })
+            })
+            .collect::<Result<_>>()?;
         Ok(Bag { path: path.display().to_string(), files })
     }
 
@@ -52,50 +87,60 @@ impl Bag {
         UtmError::Bag { path: self.path.clone(), topic: String::new(), index: None, reason }
     }
 
-    /// Every message, file by file. An item is an error where a file is not MCAP or a record
-    /// is damaged (truncated, bad CRC, unknown compression); nothing follows it in that file.
-    pub fn messages(&self) -> impl Iterator<Item = Result<BagMessage>> + '_ {
-        self.files.iter().flat_map(move |(file, data)| {
-            let name = file.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-            if !data.starts_with(mcap::MAGIC) {
-                return FileMessages { bag: self, failure: Some(format!("{name} is not an MCAP file (it does not start with MCAP's magic bytes)")), name, stream: None, read: 0 };
-            }
-            match mcap::MessageStream::new(data) {
-                Ok(stream) => FileMessages { bag: self, name, stream: Some(stream), read: 0, failure: None },
-                Err(e) => FileMessages { bag: self, failure: Some(format!("{name} is not an MCAP file: {e}")), name, stream: None, read: 0 },
-            }
+    /// Per file, a sentence on the CRCs its writer did not store, where it left some out.
+    pub fn integrity_gaps(&self) -> Vec<String> {
+        self.files.iter().filter_map(|f| f.check.integrity.gaps().map(|g| format!("{}: {g}", name(&f.path)))).collect()
+    }
+
+    /// Every message, file by file, in file order. A damaged part (a chunk failing its CRC, a
+    /// summary failing its own, the broken end of a file) is an item of its own; the walk goes
+    /// on after a damaged chunk and ends a file at a broken record.
+    pub fn messages(&self) -> impl Iterator<Item = std::result::Result<BagMessage, Damaged>> + '_ {
+        let mut counts: HashMap<String, usize> = HashMap::new();
+        self.files.iter().flat_map(move |f| {
+            let file = name(&f.path);
+            let events: Box<dyn Iterator<Item = walk::Event> + '_> = if f.data.starts_with(mcap::MAGIC) {
+                Box::new(walk::Walker::new(&f.data, &f.check))
+            } else {
+                let reason = format!("{file} is not an MCAP file (it does not start with MCAP's magic bytes)");
+                Box::new(std::iter::once(walk::Event::Damaged(walk::Damage { reason, held: Vec::new(), ends_file: true, skippable: false })))
+            };
+            events.map(move |e| (file.clone(), e))
         })
+        .map(move |(file, e)| self.number(&mut counts, &file, e))
+    }
+
+    /// Give a message its index on its topic, or a damage the indexes it covers.
+    fn number(&self, counts: &mut HashMap<String, usize>, file: &str, e: walk::Event) -> std::result::Result<BagMessage, Damaged> {
+        match e {
+            walk::Event::Message(m) => {
+                let count = counts.entry(m.channel.topic.clone()).or_default();
+                let index = *count;
+                *count += 1;
+                Ok(BagMessage { log_time: m.log_time, data: m.data, channel: m.channel, index })
+            }
+            walk::Event::Damaged(d) => {
+                let lost: Vec<(String, Range<usize>)> = d
+                    .held
+                    .iter()
+                    .map(|(topic, n)| {
+                        let count = counts.entry(topic.clone()).or_default();
+                        let range = *count..*count + n;
+                        *count += n;
+                        (topic.clone(), range)
+                    })
+                    .collect();
+                let held = lost.iter().map(|(t, r)| format!("{t} messages {}..{}", r.start, r.end)).collect::<Vec<_>>();
+                let held = if held.is_empty() { String::new() } else { format!(" (it held {})", held.join(", ")) };
+                let prefix = if d.reason.starts_with(file) { String::new() } else { format!("{file}: ") };
+                Err(Damaged { error: self.error(format!("{prefix}{}{held}", d.reason)), lost, skippable: d.skippable })
+            }
+        }
     }
 }
 
-/// The messages of one file of a bag, ending after its first error.
-struct FileMessages<'a> {
-    bag: &'a Bag,
-    name: String,
-    stream: Option<mcap::MessageStream<'a>>,
-    read: usize,
-    /// An error to report before ending (the file did not open).
-    failure: Option<String>,
-}
-
-impl Iterator for FileMessages<'_> {
-    type Item = Result<BagMessage>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        if let Some(reason) = self.failure.take() {
-            return Some(Err(self.bag.error(reason)));
-        }
-        match self.stream.as_mut()?.next()? {
-            Ok(m) => {
-                self.read += 1;
-                Some(Ok(BagMessage { log_time: m.log_time, data: m.data.into_owned(), channel: m.channel }))
-            }
-            Err(e) => {
-                self.stream = None;
-                Some(Err(self.bag.error(format!("{} is damaged after {} messages: {e}", self.name, self.read))))
-            }
-        }
-    }
+fn name(path: &Path) -> String {
+    path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
 /// Map a file read-only. The bag must not be changed while it is read (a mapped file that

@@ -66,6 +66,7 @@ pub struct Recording {
     topics: BTreeMap<String, String>,
     max_skew_ns: u64,
     skipped: Vec<UtmError>,
+    left_out: usize,
 }
 
 /// What the first pass gathers.
@@ -77,8 +78,9 @@ struct Scan {
     camera_infos: BTreeMap<String, CameraInfo>,
     transforms: Vec<Transform>,
     topics: BTreeMap<String, String>,
-    counts: BTreeMap<String, usize>,
     skipped: Vec<UtmError>,
+    /// Thermal frames in damaged parts left out, and messages that could not be decoded.
+    left_out: usize,
 }
 
 fn bad(bag: &Bag, topic: &str, index: usize, reason: String) -> UtmError {
@@ -89,14 +91,10 @@ impl Scan {
     /// Take one message in; a message that cannot be decoded is an error, or with `skip_bad`
     /// left out and noted (a thermal frame is kept, as its error, for the stream to report).
     fn take(&mut self, bag: &Bag, topics: &Topics, m: &BagMessage, skip_bad: bool) -> Result<()> {
-        let (topic, schema) = (m.topic(), m.schema());
+        let (topic, schema, index) = (m.topic(), m.schema(), m.index);
         if !self.topics.contains_key(topic) {
             self.topics.insert(topic.to_string(), schema.to_string());
-            self.counts.insert(topic.to_string(), 0);
         }
-        let count = self.counts.get_mut(topic).expect("counted from the topic's first message");
-        let index = *count;
-        *count += 1;
         let expect = |want: &str| -> Result<()> {
             if schema == want { Ok(()) } else { Err(bad(bag, topic, index, format!("has type `{schema}`, not {want}"))) }
         };
@@ -128,6 +126,7 @@ impl Scan {
             Ok(()) => Ok(()),
             Err(reason) if skip_bad => {
                 self.skipped.push(bad(bag, topic, index, reason));
+                self.left_out += 1;
                 Ok(())
             }
             Err(reason) => Err(bad(bag, topic, index, reason)),
@@ -147,8 +146,11 @@ impl Recording {
         for m in bag.messages() {
             match m {
                 Ok(m) => scan.take(&bag, topics, &m, skip_bad)?,
-                Err(e) if skip_bad => scan.skipped.push(e),
-                Err(e) => return Err(e),
+                Err(d) if skip_bad && d.skippable => {
+                    scan.left_out += d.lost.iter().filter(|(t, _)| *t == topics.thermal).map(|(_, r)| r.len()).sum::<usize>();
+                    scan.skipped.push(d.error);
+                }
+                Err(d) => return Err(d.error),
             }
         }
         for (topic, what) in [(&topics.thermal, "thermal"), (&topics.radar, "radar")] {
@@ -171,6 +173,7 @@ impl Recording {
             topics: scan.topics,
             max_skew_ns,
             skipped: scan.skipped,
+            left_out: scan.left_out,
             bag: Arc::new(bag),
         })
     }
@@ -189,9 +192,21 @@ impl Recording {
         &self.topics
     }
 
-    /// What `skip_bad` left out: undecodable clouds or transforms, a damaged end of a file.
+    /// What `skip_bad` left out: damaged chunks and summaries (failing their CRCs), undecodable
+    /// clouds or transforms, a damaged end of a file.
     pub fn skipped(&self) -> &[UtmError] {
         &self.skipped
+    }
+
+    /// How many bad items `skip_bad` left out: each thermal frame of a damaged chunk, and each
+    /// message that could not be decoded.
+    pub fn left_out(&self) -> usize {
+        self.left_out
+    }
+
+    /// Per file, the CRCs its writer did not store (see [`Bag::integrity_gaps`]).
+    pub fn integrity_gaps(&self) -> Vec<String> {
+        self.bag.integrity_gaps()
     }
 
     /// The camera-info topic the intrinsics come from, if any.
@@ -231,8 +246,10 @@ impl Recording {
         let (bag, clouds, calib) = (Arc::clone(&self.bag), Arc::clone(&self.clouds), calib.clone());
         let (topic, thermal, skew) = (self.thermal_topic.clone(), self.thermal.clone(), self.max_skew_ns);
         let spawned = std::thread::Builder::new().name("utm-bag".into()).spawn(move || {
-            let images = bag.messages().map_while(|m| m.ok()).filter(|m| m.topic() == topic);
-            for (index, (m, (log_time, header))) in images.zip(thermal).enumerate() {
+            // The same messages the scan kept: it left out the same damaged parts, or failed.
+            let images = bag.messages().filter_map(|m| m.ok()).filter(|m| m.topic() == topic);
+            for (m, (log_time, header)) in images.zip(thermal) {
+                let index = m.index;
                 let cloud = header.as_ref().and_then(|h| crate::seq::nearest(&clouds, h.stamp_ns).filter(|c| c.0.abs_diff(h.stamp_ns) <= skew));
                 let frame = thermal_frame(&m.data, cloud.map_or(&[][..], |c| &c.1), &calib).map_err(|reason| bad(&bag, &topic, index, reason));
                 let tag = BagFrame { index, log_time, header, radar_stamp_ns: cloud.map(|c| c.0) };
@@ -256,7 +273,7 @@ impl Recording {
     /// `out`, so a bag of results shows the frames under them.
     pub fn copy_into(&self, out: &mut BagWriter) -> Result<()> {
         let keep = |t: &str| t == self.thermal_topic || t == self.radar_topic || t == TF_STATIC || Some(t) == self.camera_info_topic.as_deref();
-        for m in self.bag.messages().map_while(|m| m.ok()) {
+        for m in self.bag.messages().filter_map(|m| m.ok()) {
             if keep(m.topic()) {
                 out.copy(&m)?;
             }

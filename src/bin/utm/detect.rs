@@ -187,6 +187,11 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
     }
     let topics = utm::bag::Topics { thermal: a.thermal_topic.clone(), radar: a.radar_topic.clone(), camera_info: a.camera_info_topic.clone() };
     let recording = utm::bag::Recording::open(path, &topics, skew_ns(a), a.skip_bad)?;
+    if a.verbose {
+        for gap in recording.integrity_gaps() {
+            eprintln!("utm: bag {gap}");
+        }
+    }
     for e in recording.skipped() {
         eprintln!("utm: skipped {e}");
     }
@@ -195,7 +200,7 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
         None => recording.calibration(a.max_range)?,
     };
     let bag = a.out.as_deref().map(utm::bag::BagWriter::create).transpose()?;
-    let outputs = outputs(a, true, bag, recording.skipped().len());
+    let outputs = outputs(a, true, bag, recording.left_out());
     let source = recording.frames(&calib).map(|(f, frame)| {
         let tag = Tag { frame: FrameId::Index(f.index), stamp_ns: f.header.as_ref().map(|h| h.stamp_ns), radar_stamp_ns: f.radar_stamp_ns, bag: Some((f.header, f.log_time)) };
         (tag, frame)
