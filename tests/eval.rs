@@ -1,4 +1,4 @@
-//! The paper's metrics (MODEL.md section 6) on hand-made cases with known answers, and on a random
+//! The paper's metrics (docs/model.md section 6) on hand-made cases with known answers, and on a random
 //! case against tests/data/metrics_random.json, which tests/data/metrics_reference.py computed
 //! independently (numpy, following YOLOv5 val's and pycocotools' own algorithms).
 

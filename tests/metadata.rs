@@ -99,7 +99,7 @@ fn bad_fused_scale_values_are_named() {
     meta.extend([("fused_scale".to_string(), "input_area".to_string()), ("imgsz".to_string(), "64".to_string())]);
     let e = random_checkpoint(meta, Some(5), 1).expect_err("rejected for VA").to_string();
     assert!(e.contains("fused_scale") && e.contains("VA"), "{e}");
-    // `none` is MODEL.md's graph, written out.
+    // `none` is docs/model.md's graph, written out.
     assert!(Detector::from_bytes(&random_checkpoint(ugf(&[("fused_scale", "none")]), Some(5), 1).unwrap(), Device::Cpu).is_ok());
 }
 

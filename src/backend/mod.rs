@@ -47,11 +47,11 @@ pub trait Backend {
     fn add(&mut self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
     /// Every element times the number `s`.
     fn scale(&mut self, xs: &Self::Tensor, s: f32) -> Result<Self::Tensor>;
-    /// Detect decode (MODEL.md section 4) of the per-level head convolution outputs.
+    /// Detect decode (docs/model.md section 4) of the per-level head convolution outputs.
     fn decode(&mut self, xs: &[&Self::Tensor], spec: &DecodeSpec) -> Result<Self::Tensor>;
 
     /// Both branches' mean and variance over the passes and the variance-guided fusion F of
-    /// them; the default composes the ops above exactly as MODEL.md writes the rule.
+    /// them; the default composes the ops above exactly as docs/model.md writes the rule.
     fn guided_fusion(&mut self, main: &Self::Tensor, aux: &Self::Tensor, f: GuidedFusion) -> Result<UtmMaps<Self::Tensor>>
     where
         Self: Sized,
@@ -116,7 +116,7 @@ pub fn compose_csp<B: Backend>(b: &mut B, xs: &B::Tensor, blk: &CspBlock, drops:
     b.conv(&cat, &blk.cv3, Epilogue { dropout: d(2), residual: None })
 }
 
-/// [`Backend::guided_fusion`] composed of the backend's elementwise ops, in MODEL.md's order.
+/// [`Backend::guided_fusion`] composed of the backend's elementwise ops, in docs/model.md's order.
 pub fn compose_guided_fusion<B: Backend>(b: &mut B, main: &B::Tensor, aux: &B::Tensor, f: GuidedFusion) -> Result<UtmMaps<B::Tensor>> {
     let (main_mean, main_var) = b.mean_var(main)?;
     let (aux_mean, aux_var) = b.mean_var(aux)?;
@@ -125,7 +125,7 @@ pub fn compose_guided_fusion<B: Backend>(b: &mut B, main: &B::Tensor, aux: &B::T
 }
 
 /// F of a variance-guided fusion from the branches' `[M_m, V_m, M_a, V_a]`, composed of the
-/// backend's elementwise ops exactly as MODEL.md writes each rule.
+/// backend's elementwise ops exactly as docs/model.md writes each rule.
 pub fn guided_feature<B: Backend>(b: &mut B, [mm, vm, ma, va]: [&B::Tensor; 4], f: GuidedFusion) -> Result<B::Tensor> {
     let weight = |b: &mut B, v: &B::Tensor| -> Result<B::Tensor> {
         let s = b.sigmoid(v)?;

@@ -103,7 +103,7 @@ pub struct CspBlock {
     pub cv12: Conv2d,
 }
 
-/// What the Detect decode (MODEL.md section 4) needs: anchors and strides per level.
+/// What the Detect decode (docs/model.md section 4) needs: anchors and strides per level.
 #[derive(Clone, Debug)]
 pub struct DecodeSpec {
     /// (nl, na, 2) anchor sizes in stride units.
@@ -178,7 +178,7 @@ pub struct UtmMaps<T> {
     pub fused: T,
 }
 
-/// Which variance weights which mean in a variance-guided fusion (MODEL.md section 3), with
+/// Which variance weights which mean in a variance-guided fusion (docs/model.md section 3), with
 /// `w(V) = softmax(sigmoid(V))` over the fusion's axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Guidance {

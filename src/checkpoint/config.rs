@@ -50,7 +50,7 @@ pub struct UtmMeta {
 /// trained at one size reads F at a quarter of its trained magnitude at twice that size.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum FusedScale {
-    /// F as MODEL.md section 3 writes it (`none`, the default).
+    /// F as docs/model.md section 3 writes it (`none`, the default).
     #[default]
     None,
     /// `input_area`: F times `(s / imgsz)^2`, `s` the input's long side and `imgsz` the training
@@ -95,7 +95,7 @@ pub struct Metadata {
     /// frame feed the network's three inputs, e.g. `[2, 2, 2]` for a thermal-only detector (TOD).
     pub input_channels: Option<[usize; 3]>,
     /// `radar_resize` (a utm extension, UTM only): how the letterbox resized the radar channel in
-    /// training, `bilinear` (MODEL.md, the default) or `nearest_depth`.
+    /// training, `bilinear` (docs/model.md, the default) or `nearest_depth`.
     pub radar_resize: RadarResize,
 }
 

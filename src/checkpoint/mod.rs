@@ -1,4 +1,4 @@
-//! Reading checkpoints: the PyTorch `state_dict` saved as safetensors (MODEL.md section 1).
+//! Reading checkpoints: the PyTorch `state_dict` saved as safetensors (docs/model.md section 1).
 //!
 //! [`Checkpoint`] owns the parsed file; [`Vars`] is the key-path builder the layers load through
 //! (`vars.pp("cv1").pp("conv").get("weight", &[c2, c1, k, k])`), mirroring the PyTorch module names

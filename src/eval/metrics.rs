@@ -1,4 +1,4 @@
-//! The paper's detection metrics (MODEL.md section 6, YOLOv5's val): per-image matching at the ten
+//! The paper's detection metrics (docs/model.md section 6, YOLOv5's val): per-image matching at the ten
 //! IoU thresholds 0.50:0.05:0.95, then per class the ranked precision/recall curve, AP by 101-point
 //! interpolation, F1, and P and R at the F1-best point of IoU 0.5.
 

@@ -1,4 +1,4 @@
-//! Evaluation the way the paper reports it (`utm eval`): the metrics of MODEL.md section 6, the
+//! Evaluation the way the paper reports it (`utm eval`): the metrics of docs/model.md section 6, the
 //! YOLO-format label and prediction files they are computed from, and the precision-recall plot.
 //!
 //! - [`metrics`]: matching, AP, F1, the table;

@@ -1,4 +1,4 @@
-//! The YOLOv5 Detect head: one 1x1 convolution with bias per level, then the decode of MODEL.md
+//! The YOLOv5 Detect head: one 1x1 convolution with bias per level, then the decode of docs/model.md
 //! section 4 (done by the backend from the head's [`DecodeSpec`]).
 
 use crate::backend::{Backend, Conv2d, DecodeSpec};

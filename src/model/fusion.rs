@@ -1,4 +1,4 @@
-//! The fusion rules of MODEL.md section 3: how the two branches' mean and variance maps become the
+//! The fusion rules of docs/model.md section 3: how the two branches' mean and variance maps become the
 //! feature F that replaces layer 4's output.
 
 use crate::backend::{guided_feature, Backend, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};

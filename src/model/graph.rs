@@ -1,4 +1,4 @@
-//! The layer graph of a YOLOv5 v6 config (MODEL.md section 2): one [`Layer`] per yaml row, built with
+//! The layer graph of a YOLOv5 v6 config (docs/model.md section 2): one [`Layer`] per yaml row, built with
 //! the width and depth multiples, its inputs resolved, and run over any backend.
 
 use serde_json::Value;

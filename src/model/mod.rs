@@ -1,7 +1,7 @@
 //! The model: a plain YOLOv5 detector or UTM (two Bayesian feature extractors, fusion, the shared
 //! neck and head), built from a checkpoint and run over any [`Backend`].
 //!
-//! UTM forward (MODEL.md section 3): the main branch reads input channel 2 (thermal), the auxiliary
+//! UTM forward (docs/model.md section 3): the main branch reads input channel 2 (thermal), the auxiliary
 //! branch channel 0 (radar), each through its own layers `0..split`. With Monte-Carlo dropout on, the
 //! dropout layers run as a batch of T passes; everything before the first dropout convolution runs
 //! once. Each branch is reduced to a mean and an unbiased variance, the fusion rule combines them into
@@ -157,7 +157,7 @@ impl Model {
         }
     }
 
-    /// The forward pass (MODEL.md sections 2-4).
+    /// The forward pass (docs/model.md sections 2-4).
     pub fn forward<B: Backend>(&self, b: &mut B, input: &Tensor, opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         self.check_input(input.shape())?;
         let xs = b.upload(input)?;

@@ -1,4 +1,4 @@
-//! YOLOv5's non-maximum suppression (MODEL.md section 5): confidence filter on objectness, class
+//! YOLOv5's non-maximum suppression (docs/model.md section 5): confidence filter on objectness, class
 //! score `cls * obj`, best class, sort, class-aware greedy IoU suppression by offsetting boxes by
 //! `class * 7680`, at most `max_det` kept.
 

@@ -1,4 +1,4 @@
-//! The thermal-radar calibration file (JSON) and the radar-to-depth-image projection of MODEL.md
+//! The thermal-radar calibration file (JSON) and the radar-to-depth-image projection of docs/model.md
 //! section 5: `(u, v, 1)^T = (1 / z_c) K T (x, y, z, 1)^T`.
 //!
 //! ```json

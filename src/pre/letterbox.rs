@@ -1,4 +1,4 @@
-//! YOLOv5's letterbox (MODEL.md section 5): scale to fit `size`, bilinear resize, pad to the next
+//! YOLOv5's letterbox (docs/model.md section 5): scale to fit `size`, bilinear resize, pad to the next
 //! multiple of the stride with value 114, and the map from network pixels back to image pixels.
 
 use image::{Rgb, RgbImage};
@@ -75,7 +75,7 @@ pub fn letterbox_geometry(w: u32, h: u32, size: u32, stride: u32) -> Letterbox {
 /// How the letterbox resizes a UTM frame's radar channel (0), a sparse image of point depths.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum RadarResize {
-    /// Bilinear, as the other channels (MODEL.md section 5): a point's value is spread over and
+    /// Bilinear, as the other channels (docs/model.md section 5): a point's value is spread over and
     /// averaged with its empty neighbours, so it fades as the input shrinks.
     #[default]
     Bilinear,

@@ -1,4 +1,4 @@
-"""The engine's letterbox for training (src/pre/letterbox.rs, MODEL.md section 5): the size rule,
+"""The engine's letterbox for training (src/pre/letterbox.rs, docs/model.md section 5): the size rule,
 cv2's INTER_LINEAR resize (which the engine matches), and the radar channel resized by nearest
 depth (the `radar_resize` metadata `nearest_depth` the export writes). numpy only, but for the
 resize itself (cv2, imported when needed)."""
@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 PAD = 114
-# The `radar_resize` metadata value naming what `pool_radar` does (MODEL.md knows only bilinear).
+# The `radar_resize` metadata value naming what `pool_radar` does (docs/model.md knows only bilinear).
 RADAR_RESIZE = "nearest_depth"
 
 

@@ -1,4 +1,4 @@
-"""UTM and YOLOv5 (v6.0) in PyTorch, exactly as the engine's MODEL.md defines them.
+"""UTM and YOLOv5 (v6.0) in PyTorch, exactly as the engine's docs/model.md defines them.
 
 State-dict keys match the reference implementation: `model.{i}.*` for the YOLOv5 graph,
 `aux_encoder.{i}.*` for UTM's radar branch (layers 0-4), `query_conv.*` / `att_conv.*` for the
@@ -113,7 +113,7 @@ class Detect(nn.Module):
         return out
 
     def decode(self, raw):
-        """MODEL.md section 4: (bs, rows, no) in input pixels."""
+        """docs/model.md section 4: (bs, rows, no) in input pixels."""
         rows = []
         for i, p in enumerate(raw):
             bs, na, ny, nx, no = p.shape
@@ -267,7 +267,7 @@ def fused_readers(utm):
     for a 320x256 frame). Trained as is, layer 5's conv output falls far below BatchNorm's eps and
     the skip into the stride-8 head is nearly unused: the weights that read F would have to be about
     h*w times their neighbours. Training therefore runs F times a constant `fused_gain` and the
-    export multiplies these readers' weights by it: the engine's graph (MODEL.md section 3) is
+    export multiplies these readers' weights by it: the engine's graph (docs/model.md section 3) is
     unchanged and computes what was trained."""
     readers = []
     for i in range(5, len(utm.model)):

@@ -1,5 +1,5 @@
 """Train UTM (or a baseline) on datasets written by `utm simulate` and on real thermal frames, on
-the CPU or GPUs, resumably, and export the checkpoint format of MODEL.md section 1.
+the CPU or GPUs, resumably, and export the checkpoint format of docs/model.md section 1.
 
     python3 weights/train/train.py --data DATA/train --out runs/utm-ugf --model ugf --epochs 8
     python3 weights/train/train.py --data DATA/train:0.8 --data MY/frames:0.2 --radar-dropout 0.2 \
@@ -177,7 +177,7 @@ class Datasets:
     """The training datasets, each letterboxed as the engine does, and how batches draw them.
     Datasets of different letterbox shapes share batches, each frame padded into the largest
     shape (the canvas) after its augmentation; the batch records each frame's own area so that
-    UGF's fusion, a softmax over every position of the feature map (MODEL.md section 3), runs over
+    UGF's fusion, a softmax over every position of the feature map (docs/model.md section 3), runs over
     the frame alone, as the engine computes it (`valid_positions`)."""
 
     def __init__(self, specs, size, seed, cache_dir):
@@ -271,7 +271,7 @@ def recalibrate(model, data, a, batches):
     batches prepared as in training (their cumulative mean). In training the convolutions of the
     dropout layers are followed by inverted dropout before their BatchNorm, so the running variance
     there, and UGF's fusion weights (uniform without dropout), describe the dropout-on network; the
-    engine runs dropout off by default (MODEL.md section 3), and the statistics are then measured on
+    engine runs dropout off by default (docs/model.md section 3), and the statistics are then measured on
     that network. Weights are unchanged; so are the statistics of a thermal path frozen in training
     (`freeze_thermal`), which are the TOD's."""
     model.set_mc(False)
@@ -547,7 +547,7 @@ def f16_state(model):
 
 
 def export(run, path, recal_batches=100, data_specs=None):
-    """The EMA weights as F16 safetensors, state_dict keys unchanged, MODEL.md metadata added. A UTM
+    """The EMA weights as F16 safetensors, state_dict keys unchanged, docs/model.md metadata added. A UTM
     (dropout inside) has its BatchNorm statistics measured again with dropout off over
     `recal_batches` batches of its training data (`recalibrate`), or of `data_specs` if given."""
     from safetensors.torch import save_file
