@@ -18,7 +18,7 @@ use utm::backend::{Backend, Conv2d, ConvId, Epilogue, SoftmaxAxis};
 use utm::checkpoint::Checkpoint;
 use utm::gpu::kernels::{ConvChoice, Kernel};
 use utm::gpu::timing::{time_steps, Clock};
-use utm::gpu::{matmul, GpuContext, GpuWeights, Plan, PlanRequest, Recorder, Steps};
+use utm::gpu::{matmul, GpuContext, GpuWeights, Plan, PlanRequest, Recorder, RecorderOptions, Steps};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::synthetic::{random_checkpoint, yolov5_meta};
 use utm::Tensor;
@@ -52,8 +52,7 @@ fn conv_steps(ctx: &GpuContext, i: usize) -> (Steps, u64, Kernel) {
     let (_, n, c1, c2, h, w, k, s) = CONVS[i];
     let cb = conv_block(c1, c2, k, s);
     let (oh, ow) = cb.out_hw(h, w).unwrap();
-    let mut rec = Recorder::new(ctx).unwrap();
-    rec.conv = ConvChoice::Tuned;
+    let mut rec = Recorder::with(ctx, RecorderOptions { conv: ConvChoice::Tuned, ..RecorderOptions::for_adapter(ctx) }).unwrap();
     let x = rec.constant("x", &filled(&[n, c1, h, w])).unwrap();
     rec.conv(&x, &cb, Epilogue::default()).unwrap();
     let kernel = rec.step_layouts()[0].0;

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use utm::pre::Calibration;
 use utm::seq::SeqItem;
-use utm::{DetectParams, Detector, Device, McOptions};
+use utm::{DetectParams, Detector, Device, Mc};
 
 fn env_usize(key: &str) -> Option<usize> {
     std::env::var(key).ok().and_then(|v| v.parse().ok())
@@ -68,9 +68,10 @@ fn report(device: &str, mode: &str, n: usize, (wall, mut lat): (Duration, Vec<Du
 
 fn main() {
     let frames = env_usize("UTM_STREAM_FRAMES").unwrap_or(24);
-    let params = DetectParams { mc: env_usize("UTM_STREAM_MC").map(|samples| McOptions { samples, seed: 1 }), ..Default::default() };
+    let mc = env_usize("UTM_STREAM_MC").map_or(Mc::Off, |samples| Mc::Samples { samples, seed: 1 });
+    let params = DetectParams { mc, ..Default::default() };
     let (items, calib, dir) = recording(frames as u64);
-    println!("{frames} frames of 640x512 raw sensor files, shipped UTM at 320, MC {:?}", params.mc.map(|m| m.samples));
+    println!("{frames} frames of 640x512 raw sensor files, shipped UTM at 320, MC {:?}", params.mc);
     println!("| device | mode | frames/s | p50 ms | p90 ms | p99 ms |\n|---|---|---|---|---|---|");
     let mut devices = vec![("CPU reference".to_string(), Detector::shipped(Device::Cpu).unwrap())];
     match Detector::shipped(Device::Gpu) {

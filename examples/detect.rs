@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release --example detect -- weights/example/images/example.png`
 
-use utm::{DetectParams, Detector, Device, Frame};
+use utm::{DetectParams, Detector, Device, Frame, Mc};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -19,7 +19,7 @@ fn main() -> anyhow::Result<()> {
     let mut params = DetectParams::default();
     if detector.is_utm() {
         // Test-time MC dropout with the checkpoint's T, so the variance maps are informative.
-        params.mc = Some(detector.mc_options(None, 0)?);
+        params.mc = Mc::Checkpoint { seed: 0 };
     }
     let out = detector.detect(&frame, &params)?;
     for d in &out.detections {
@@ -27,7 +27,7 @@ fn main() -> anyhow::Result<()> {
     }
     if let Some(u) = &out.uncertainty {
         let mean = |t: &utm::Tensor| t.data().iter().sum::<f32>() / t.len() as f32;
-        println!("mean variance: thermal {:.3e}, radar {:.3e}", mean(&u.main_var), mean(&u.aux_var));
+        println!("mean variance: thermal {:.3e}, radar {:.3e}", mean(&u.thermal_variance), mean(&u.radar_variance));
     }
     Ok(())
 }

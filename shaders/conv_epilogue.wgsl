@@ -4,28 +4,29 @@
 // bias, SiLU, the residual, and the store into a channel slice [c_off, c_off + c2) of a tensor with
 // c_out channels (a Concat written in place). Each variant declares its own `xs` and `weight`.
 
+// Mirrors ConvParams of src/gpu/conv.rs, flat, in its groups' order.
 struct Params {
+    // Geometry: batch items come in `groups` blocks of n_in, output passes in blocks of `passes`
+    // (groups 2: the two UTM branches in one dispatch).
     c1: u32, h: u32, w: u32, c2: u32,
     oh: u32, ow: u32, k: u32, s: u32,
-    p: u32, n_in: u32, passes: u32, act: u32,
-    residual: u32, dropout: u32, branch_conv: u32, threshold: u32,
-    scale: f32, tiles_n: u32, tiles_m: u32, total: u32,
-    c_out: u32, c_off: u32, wt_stride: u32,
-    // Channels of the input's buffer (its batch stride in channels).
-    c_in: u32,
-    // Two stacked convolutions: from output channel `split` on, the dropout stream of
-    // `branch_conv2`, channels counted from `split` (no split: split = 0xffffffff).
-    split: u32, branch_conv2: u32,
-    // The residual is channels res_c_off.. of a buffer of res_c channels.
-    res_c: u32, res_c_off: u32,
-    // Grouped convolutions (the two UTM branches in one dispatch): batch items and passes come in
-    // `groups` blocks of n_in and passes; group g reads its input from element in_origin_g, its
-    // weights from g * w_group (in the weight binding's elements), its bias from g * c2, and draws
-    // the dropout streams of its own branch (branch_conv_g1, branch_conv2_g1 for group 1).
-    in_origin0: u32, in_origin1: u32, w_group: u32, branch_conv_g1: u32,
-    branch_conv2_g1: u32, groups: u32,
-    // The residual's first batch item in its buffer (one branch of a grouped tensor).
-    res_n_off: u32, pad1: u32,
+    p: u32, n_in: u32, passes: u32, groups: u32,
+    // Grid, and the transposed weights' row length.
+    tiles_n: u32, tiles_m: u32, total: u32, wt_stride: u32,
+    // Epilogue: activation, residual mode (0 none, 1 shared by the passes, 2 one per pass, 3 in
+    // place), dropout; group g draws the stream stream[g], and with two stacked convolutions
+    // stream2[g] from output channel `split` on, channels counted from `split` (no split:
+    // split = 0xffffffff).
+    act: u32, residual: u32, dropout: u32, threshold: u32,
+    scale: f32, split: u32, stream: vec2<u32>,
+    stream2: vec2<u32>,
+    // Layout: group g reads its input from element in_origin[g] of a buffer of c_in channels, its
+    // weights from g * w_group (in the weight binding's elements), its bias from g * c2; the output
+    // is channels c_off.. of c_out; the residual channels res_c_off.. of a buffer of res_c channels
+    // from batch item res_n_off.
+    in_origin: vec2<u32>,
+    c_in: u32, c_out: u32, c_off: u32, w_group: u32,
+    res_c: u32, res_c_off: u32, res_n_off: u32, pad: u32,
 }
 
 // The tiles of a register-tiled kernel's grid, one invocation each (its generated entry point
@@ -46,8 +47,7 @@ fn group_of_pass(pass_i: u32) -> u32 {
 // First element of input channel ci of input batch item b.
 fn input_channel(b: u32, ci: u32) -> u32 {
     let g = group_of_item(b);
-    let origin = select(params.in_origin0, params.in_origin1, g == 1u);
-    return origin + ((b - g * params.n_in) * params.c_in + ci) * params.h * params.w;
+    return params.in_origin[g] + ((b - g * params.n_in) * params.c_in + ci) * params.h * params.w;
 }
 
 // Where the weights of batch item b's group start in the weight binding.
@@ -58,7 +58,7 @@ fn weight_base(b: u32) -> u32 {
 // The dropout stream of output pass pass_i: its group's branch and its pass within the group.
 fn pass_key(pass_i: u32) -> u32 {
     let g = group_of_pass(pass_i);
-    return stream_key(frame.seed, pass_i - g * params.passes, select(params.branch_conv, params.branch_conv_g1, g == 1u));
+    return stream_key(frame.seed, pass_i - g * params.passes, params.stream[g]);
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -86,7 +86,6 @@ fn pass_range(b: u32) -> vec2<u32> {
 }
 
 // Output channel m, pixel n of pass `pass_i` (dropout stream `key`, [`pass_key`]) from its accumulation.
-// Residual modes: 1 shared by the passes, 2 one per pass, 3 in place (the output's own old value).
 fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
     let npix = params.oh * params.ow;
     var v = acc;
@@ -95,7 +94,7 @@ fn store(key: u32, pass_i: u32, m: u32, n: u32, acc: f32) {
         var mm = m;
         if (m >= params.split) {
             let g = group_of_pass(pass_i);
-            k = stream_key(frame.seed, pass_i - g * params.passes, select(params.branch_conv2, params.branch_conv2_g1, g == 1u));
+            k = stream_key(frame.seed, pass_i - g * params.passes, params.stream2[g]);
             mm = m - params.split;
         }
         v = select(0.0, v * params.scale, keep(k, mm * npix + n, params.threshold));

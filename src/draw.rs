@@ -76,7 +76,7 @@ pub fn annotate(img: &mut RgbImage, dets: &[Detection]) {
     let boxes: Vec<Rect> =
         dets.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(|v| v.round() as i64)).collect();
     for (d, &[x1, y1, x2, y2]) in dets.iter().zip(&boxes) {
-        let c = Rgb(PALETTE[d.class % PALETTE.len()]);
+        let c = Rgb(PALETTE[d.class_id % PALETTE.len()]);
         fill(img, x1, y1, x2, y1 + t, c);
         fill(img, x1, y2 - t, x2, y2, c);
         fill(img, x1, y1, x1 + t, y2, c);
@@ -84,7 +84,7 @@ pub fn annotate(img: &mut RgbImage, dets: &[Detection]) {
     }
     let mut placed: Vec<Rect> = Vec::with_capacity(dets.len());
     for (d, &b) in dets.iter().zip(&boxes) {
-        let c = Rgb(PALETTE[d.class % PALETTE.len()]);
+        let c = Rgb(PALETTE[d.class_id % PALETTE.len()]);
         let label = format!("{} {:.2}", d.name, d.score);
         let (lw, lh) = (label.len() as i64 * 8 * scale + 4, 8 * scale + 4);
         let r = place_label(b, lw, lh, (w, h), &placed);

@@ -1,5 +1,6 @@
-//! The one typed error of the library: every failure on user input (checkpoints, images, point clouds,
-//! calibrations, options) is a variant here that names what is wrong.
+//! The one typed error of the library: every failure on user input (checkpoints, images, point
+//! clouds, calibrations, recordings, settings) is a variant here that names what is wrong, and a
+//! broken invariant of the library itself is [`UtmError::Internal`], never a panic.
 
 use thiserror::Error;
 
@@ -7,8 +8,12 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum UtmError {
     /// Reading a file failed.
-    #[error("{path}: {error}")]
-    Io { path: String, error: std::io::Error },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
 
     /// The checkpoint is not a readable safetensors file (bad header, truncated data, huge header, ...).
     #[error("checkpoint is not a valid safetensors file: {0}")]
@@ -26,9 +31,10 @@ pub enum UtmError {
     #[error("checkpoint metadata `{key}`: {reason}")]
     Metadata { key: String, reason: String },
 
-    /// The model config (`config` metadata) describes a graph the engine cannot build.
-    #[error("model config: {0}")]
-    Config(String),
+    /// The model config (`config` metadata) describes a graph the engine cannot build; `layer`
+    /// is the yaml row at fault, where there is one.
+    #[error("model config{}: {reason}", layer.map(|l| format!(" layer {l}")).unwrap_or_default())]
+    Config { layer: Option<usize>, reason: String },
 
     /// A tensor the model needs is not in the checkpoint.
     #[error("checkpoint is missing tensor `{0}`")]
@@ -46,17 +52,27 @@ pub enum UtmError {
     #[error("tensor `{name}` holds a non-finite value at flat index {index}")]
     NonFinite { name: String, index: usize },
 
-    /// An input tensor or option is unusable (wrong shape, size not a multiple of 32, ...).
+    /// A setting is out of its range or not one of its values (`name` as the front ends spell
+    /// it: `conf`, `size`, `device`, `precision`, `palette`, `mc`, ...).
+    #[error("{name}: {reason}")]
+    Setting { name: String, reason: String },
+
+    /// An input frame or tensor is unusable (wrong shape, too small, non-finite, too large for
+    /// the memory budget), or a call that does not apply to this detector.
     #[error("invalid input: {0}")]
     Input(String),
+
+    /// Tensors handed to a backend operation do not fit it (a caller's shapes, not user data).
+    #[error("tensor shapes: {0}")]
+    Shape(String),
 
     /// An image could not be decoded or has an unsupported layout.
     #[error("image `{path}`: {reason}")]
     Image { path: String, reason: String },
 
-    /// A radar point cloud is malformed (`line` is 0 when the problem is not tied to a line).
+    /// A radar point cloud is malformed (`line`: where, when the problem is tied to a line).
     #[error("point cloud `{path}`{}: {reason}", line_suffix(*line))]
-    PointCloud { path: String, line: usize, reason: String },
+    PointCloud { path: String, line: Option<usize>, reason: String },
 
     /// A calibration file is malformed or physically invalid.
     #[error("calibration `{path}`: {reason}")]
@@ -70,30 +86,35 @@ pub enum UtmError {
     #[error("GPU: {0}")]
     Gpu(String),
 
-    /// A dataset file (YOLO labels or predictions) or folder is malformed (`line` 0: not tied to a line).
+    /// A dataset file (YOLO labels or predictions) or folder is malformed (`line`: where, when
+    /// the problem is tied to a line).
     #[error("dataset `{path}`{}: {reason}", line_suffix(*line))]
-    Dataset { path: String, line: usize, reason: String },
+    Dataset { path: String, line: Option<usize>, reason: String },
 
     /// A ROS 2 bag (MCAP) is unreadable, lacks a topic, or holds a message utm cannot decode:
-    /// `topic` is empty and `index` None for the container itself; `index` counts the topic's
-    /// messages from 0 in log-time order.
-    #[error("bag `{path}`{}: {reason}", bag_place(topic, *index))]
-    Bag { path: String, topic: String, index: Option<usize>, reason: String },
+    /// `topic` None for the container itself; `index` counts the topic's messages from 0 in file
+    /// order.
+    #[error("bag `{path}`{}: {reason}", bag_place(topic.as_deref(), *index))]
+    Bag { path: String, topic: Option<String>, index: Option<usize>, reason: String },
 
-    /// Writing an output (dump, picture) failed.
+    /// Writing an output (dump, picture, bag) failed.
     #[error("output `{path}`: {reason}")]
     Output { path: String, reason: String },
+
+    /// An invariant of the library itself does not hold: a bug, to be reported with the message.
+    #[error("internal error (please report it): {0}")]
+    Internal(String),
 }
 
-fn line_suffix(line: usize) -> String {
-    if line == 0 { String::new() } else { format!(" line {line}") }
+fn line_suffix(line: Option<usize>) -> String {
+    line.map(|l| format!(" line {l}")).unwrap_or_default()
 }
 
-fn bag_place(topic: &str, index: Option<usize>) -> String {
-    match (topic.is_empty(), index) {
-        (true, _) => String::new(),
-        (false, None) => format!(" topic {topic}"),
-        (false, Some(i)) => format!(" topic {topic} message {i}"),
+fn bag_place(topic: Option<&str>, index: Option<usize>) -> String {
+    match (topic, index) {
+        (None, _) => String::new(),
+        (Some(t), None) => format!(" topic {t}"),
+        (Some(t), Some(i)) => format!(" topic {t} message {i}"),
     }
 }
 
@@ -102,6 +123,16 @@ pub type Result<T> = std::result::Result<T, UtmError>;
 
 impl UtmError {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        UtmError::Io { path: path.display().to_string(), error: source }
+        UtmError::Io { path: path.display().to_string(), source }
+    }
+
+    /// A setting out of its range or values.
+    pub(crate) fn setting(name: &str, reason: impl Into<String>) -> Self {
+        UtmError::Setting { name: name.to_string(), reason: reason.into() }
+    }
+
+    /// The model config's `layer` (None: the graph as a whole) cannot be built.
+    pub(crate) fn config(layer: Option<usize>, reason: impl Into<String>) -> Self {
+        UtmError::Config { layer, reason: reason.into() }
     }
 }

@@ -15,7 +15,9 @@
 //! - [`shipped`]: the default checkpoint built in; [`capi`]: the C ABI (`include/utm.h`).
 
 pub mod backend;
+#[cfg(feature = "ros")]
 pub mod bag;
+#[cfg(feature = "capi")]
 pub mod capi;
 pub mod checkpoint;
 pub mod error;
@@ -27,6 +29,7 @@ pub mod pre;
 pub mod rng;
 pub mod seq;
 pub mod shipped;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod stream;
 pub mod synthetic;
@@ -39,7 +42,7 @@ pub mod detector;
 pub mod draw;
 pub mod dump;
 
-pub use detector::{DetectParams, Detection, Detections, Detector, Device, Uncertainty};
+pub use detector::{DetectParams, Detection, Detections, Detector, Device, MapKind, Mc, Uncertainty};
 pub use gpu::kernels::Precision;
 pub use model::McOptions;
 pub use post::NmsParams;

@@ -26,11 +26,17 @@ pub fn mix(mut x: u32) -> u32 {
     x
 }
 
+/// The word naming one convolution's masks in one branch, `branch << 16 | conv` (what the GPU
+/// kernels receive as a dropout stream).
+pub fn stream(branch: u32, conv: u32) -> u32 {
+    (branch << 16) | (conv & 0xffff)
+}
+
 /// The per-(seed, pass, branch, conv) stream key; `element` is mixed in by [`keep`].
 pub fn stream_key(seed: u32, pass: u32, branch: u32, conv: u32) -> u32 {
     let h = mix(seed ^ 0x9e37_79b9);
     let h = mix(h ^ pass);
-    mix(h ^ ((branch << 16) | (conv & 0xffff)))
+    mix(h ^ stream(branch, conv))
 }
 
 /// The keep threshold on the 24-bit hash for a drop rate `p` in `[0, 1)`.

@@ -354,10 +354,10 @@ fn maps_copied_out_equal_the_rust_apis() {
         assert!(rc == UTM_OK || rc == UTM_ERR_CAPACITY, "{}", last_error());
     }
     let mut rust = utm::Detector::shipped(utm::Device::Cpu).unwrap();
-    let params = utm::DetectParams { mc: Some(rust.mc_options(Some(3), 11).unwrap()), ..Default::default() };
+    let params = utm::DetectParams { mc: utm::Mc::Samples { samples: 3, seed: 11 }, ..Default::default() };
     let frame = utm::Frame::from_path(&example("images/example.png")).unwrap();
     let maps = rust.detect(&frame, &params).unwrap().uncertainty.unwrap();
-    for (which, want) in [(UTM_MAP_THERMAL_VARIANCE, &maps.main_var), (UTM_MAP_RADAR_VARIANCE, &maps.aux_var), (UTM_MAP_FUSED, &maps.fused)] {
+    for (which, want) in [(UTM_MAP_THERMAL_VARIANCE, &maps.thermal_variance), (UTM_MAP_RADAR_VARIANCE, &maps.radar_variance), (UTM_MAP_FUSED, &maps.fused)] {
         let (mut c, mut h, mut w) = (0u32, 0u32, 0u32);
         assert_eq!(unsafe { utm_map_shape(det, which, &mut c, &mut h, &mut w) }, UTM_OK);
         assert_eq!([1, c as usize, h as usize, w as usize], want.shape());
@@ -365,7 +365,7 @@ fn maps_copied_out_equal_the_rust_apis() {
         assert_eq!(unsafe { utm_map_copy(det, which, got.as_mut_ptr(), got.len()) }, UTM_OK);
         assert_eq!(got, want.data(), "map {which}");
     }
-    assert!(maps.main_var.data().iter().any(|v| *v > 0.0), "MC dropout gives a nonzero variance");
+    assert!(maps.thermal_variance.data().iter().any(|v| *v > 0.0), "MC dropout gives a nonzero variance");
     unsafe { utm_detector_free(det) };
 }
 

@@ -8,7 +8,7 @@ use utm::checkpoint::Checkpoint;
 use utm::model::Model;
 use utm::pre::calib::Calibration;
 use utm::pre::pointcloud::{parse_csv, parse_pcd};
-use utm::{DetectParams, Detector, Device, Frame, McOptions, Tensor, UtmError};
+use utm::{DetectParams, Detector, Device, Frame, Mc, Tensor, UtmError};
 
 fn load(bytes: &[u8]) -> Result<Model, UtmError> {
     Model::load(&Checkpoint::from_bytes(bytes)?)
@@ -132,13 +132,13 @@ fn bad_frames_and_options() {
     let nan = Tensor::new(vec![1, 3, 1, 1], vec![0.0, f32::NAN, 0.0]).unwrap();
     assert!(Frame::from_tensor(nan).is_err());
     let ok = Frame::from_tensor(Tensor::zeros(vec![1, 3, 64, 64])).unwrap();
-    let zero = DetectParams { mc: Some(McOptions { samples: 0, seed: 0 }), ..Default::default() };
+    let zero = DetectParams { mc: Mc::Samples { samples: 0, seed: 0 }, ..Default::default() };
     assert!(matches!(det.detect(&ok, &zero), Err(UtmError::Input(_))));
     let mut conf = DetectParams::default();
     conf.nms.conf = 2.0;
     assert!(matches!(det.detect(&ok, &conf), Err(UtmError::Input(_))));
     let mut plain = Detector::from_bytes(&tiny_plain(1), Device::Cpu).unwrap();
-    let mc = DetectParams { mc: Some(McOptions { samples: 3, seed: 0 }), ..Default::default() };
+    let mc = DetectParams { mc: Mc::Samples { samples: 3, seed: 0 }, ..Default::default() };
     assert!(matches!(plain.detect(&ok, &mc), Err(UtmError::Input(_))));
     assert!(matches!(Frame::from_path("no/such/frame.png".as_ref()), Err(UtmError::Io { .. })));
     let dir = std::env::temp_dir().join(format!("utm-err-{}", std::process::id()));

@@ -13,7 +13,7 @@ use utm::backend::{Backend, Conv2d, ConvId, Epilogue, Guidance, GuidedFusion, So
 use utm::checkpoint::Checkpoint;
 use utm::gpu::conv::Variant;
 use utm::gpu::kernels::{ConvChoice, Precision};
-use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest, Recorder};
+use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest, Recorder, RecorderOptions};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::post::{nms, Box2, NmsParams};
 use utm::{rng, Tensor};
@@ -126,9 +126,11 @@ fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> Conv2d
 }
 
 fn f16_recorder(ctx: &GpuContext) -> Recorder<'_> {
-    let mut rec = Recorder::new(ctx).unwrap();
-    rec.precision = Precision::F16;
-    rec
+    f16_recorder_with(ctx, RecorderOptions::for_adapter(ctx).conv)
+}
+
+fn f16_recorder_with(ctx: &GpuContext, conv: ConvChoice) -> Recorder<'_> {
+    Recorder::with(ctx, RecorderOptions { conv, precision: Precision::F16, ..RecorderOptions::for_adapter(ctx) }).unwrap()
 }
 
 #[test]
@@ -141,8 +143,7 @@ fn every_kernel_at_f16_matches_cpu() {
         let xs = values(&[n, c1, h, w], 4);
         let want = cpu.conv(&xs, &c, Epilogue::default()).unwrap();
         for kernel in Variant::candidates(&c, oh * ow) {
-            let mut rec = f16_recorder(&ctx);
-            rec.conv = ConvChoice::Kernel(kernel);
+            let mut rec = f16_recorder_with(&ctx, ConvChoice::Kernel(kernel));
             let gx = rec.constant("x", &xs).unwrap();
             let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
             let got = rec.execute(0, 0.0, &[&gy]).unwrap().remove(0);

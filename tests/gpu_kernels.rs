@@ -9,8 +9,8 @@ use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis};
 use utm::gpu::conv::Variant;
-use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel};
-use utm::gpu::Recorder;
+use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Slot};
+use utm::gpu::{Recorder, RecorderOptions};
 use utm::backend::{Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec};
 use utm::{rng, Tensor};
 
@@ -46,6 +46,25 @@ fn every_composed_shader_validates_with_naga() {
         let caps = if k == Kernel::GuidedFusionSubgroup { naga::valid::Capabilities::SUBGROUP } else { naga::valid::Capabilities::empty() };
         let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
         v.validate(&module).unwrap_or_else(|e| panic!("{}: {e:?}", k.name()));
+        // The layout the pipeline is made with is the shader's: each binding's number and kind.
+        let mut found: Vec<(u32, Slot)> = module
+            .global_variables
+            .iter()
+            .filter_map(|(_, g)| {
+                let b = g.binding.as_ref()?;
+                assert_eq!(b.group, 0, "{}: one bind group", k.name());
+                let slot = match g.space {
+                    naga::AddressSpace::Uniform => Slot::Uniform,
+                    naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE) => Slot::Write,
+                    naga::AddressSpace::Storage { .. } => Slot::Read,
+                    other => panic!("{}: binding {} in {other:?}", k.name(), b.binding),
+                };
+                Some((b.binding, slot))
+            })
+            .collect();
+        found.sort_by_key(|f| f.0);
+        let declared: Vec<(u32, Slot)> = k.bindings().iter().enumerate().map(|(i, s)| (i as u32, *s)).collect();
+        assert_eq!(found, declared, "{}: declared bindings", k.name());
     }
 }
 
@@ -71,8 +90,7 @@ fn conv_matches_cpu_on_odd_shapes() {
         let (oh, ow) = c.out_hw(h, w).unwrap();
         for kernel in Variant::candidates(&c, oh * ow) {
             let xs = values(&[n, c1, h, w], j as u32);
-            let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv = ConvChoice::Kernel(kernel);
+            let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &xs).unwrap();
             let gy = rec.conv(&gx, &c, Epilogue::default()).unwrap();
             assert_eq!(rec.step_layouts()[0].0, kernel);
@@ -95,8 +113,7 @@ fn conv_reads_channel_views_in_place() {
         let one = cpu::take_channel(&xs, 2).unwrap();
         let want = cpu::conv2d(&one, &c, &Epilogue::default(), 2).unwrap();
         for kernel in Variant::candidates(&c, oh * ow) {
-            let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv = ConvChoice::Kernel(kernel);
+            let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &xs).unwrap();
             let view = rec.take_channel(&gx, 2).unwrap();
             let gy = rec.conv(&view, &c, Epilogue::default()).unwrap();
@@ -126,8 +143,7 @@ fn csp_block_matches_cpu() {
             .collect();
         let want = Cpu::default().csp(&xs, &blk, &drops).unwrap();
         for family in ConvFamily::ALL {
-            let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv = ConvChoice::Family(family);
+            let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Family(family), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &xs).unwrap();
             let gy = rec.csp(&gx, &blk, &drops).unwrap();
             assert_eq!(rec.step_layouts().len(), 2 + 2 * n as usize, "stacked cv1 + cv2, the bottlenecks, cv3; no copy");
@@ -163,8 +179,7 @@ fn grouped_convolution_pairs_match_two_convolutions() {
         let want0 = cpu.conv(&x0, &a, Epilogue { dropout: Some(d(0)), residual: Some(&r0) }).unwrap();
         let want1 = cpu.conv(&x1, &b, Epilogue { dropout: Some(d(1)), residual: Some(&r1) }).unwrap();
         for kernel in Variant::candidates(&a, oh * ow) {
-            let mut rec = Recorder::new(&ctx).unwrap();
-            rec.conv = ConvChoice::Kernel(kernel);
+            let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &x).unwrap();
             let (g0, g1) = if shared { (rec.take_channel(&gx, 2).unwrap(), rec.take_channel(&gx, 0).unwrap()) } else { (gx.batch_view(0, 3), gx.batch_view(3, 3)) };
             let gr = rec.constant("r", &r).unwrap();
@@ -194,8 +209,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
         let xs = values(&[n_in, 6, h, w], 1);
         let r = values(&[res_n, 5, oh, ow], 2);
         let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3, then: None };
-        let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv = ConvChoice::Kernel(kernel);
+        let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
         let gy = rec.conv(&gx, c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
         assert_eq!(rec.step_layouts()[0].0, kernel);
@@ -314,8 +328,7 @@ fn decode_and_candidates_match_cpu() {
     // As a plan records it: the decode also appends the rows above the confidence to the
     // candidate list, each with its row index.
     let conf = 0.3;
-    let mut rec = Recorder::new(&ctx).unwrap();
-    rec.compact = true;
+    let mut rec = Recorder::with(&ctx, RecorderOptions { compact: true, ..RecorderOptions::for_adapter(&ctx) }).unwrap();
     let g: Vec<_> = scaled.iter().map(|t| rec.constant("level", t).unwrap()).collect();
     let raw = rec.decode(&[&g[0], &g[1], &g[2]], &head).unwrap();
     let (count, cands) = rec.candidates.clone().unwrap();
@@ -372,8 +385,7 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
     let mut layouts = Vec::new();
     for (name, family) in utm::model::Fusion::NAMES.into_iter().flat_map(|n| ConvFamily::ALL.map(|f| (n, f))) {
         let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm(name, 1)).unwrap()).unwrap();
-        let mut rec = Recorder::new(&ctx).unwrap();
-        rec.conv = ConvChoice::Family(family);
+        let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Family(family), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
         let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 2, seed: 1 }) };
         let out = model.forward(&mut rec, &Tensor::zeros(vec![1, 3, 64, 64]), &mc).unwrap();
         let count = rec.tensor(vec![1]).unwrap();
@@ -381,21 +393,24 @@ fn launcher_parameters_and_bindings_match_their_shaders() {
         utm::gpu::detect::compact(&mut rec, &out.raw, &count, &cands).unwrap();
         // Ops the models no longer record on the GPU (fused into pool_pyramid and guided_fusion),
         // and the general register convolution (the tuner's fallback for every shape).
-        let t = rec.tensor(vec![2, 3, 5, 7]).unwrap();
-        rec.conv = ConvChoice::Kernel(Kernel::Conv2dReg);
-        rec.conv(&t, &conv(3, 4, 3, 1, 1, 2), Epilogue::default()).unwrap();
-        rec.max_pool(&t, 5).unwrap();
-        rec.mean_var(&t).unwrap();
-        rec.softmax(&t, SoftmaxAxis::Spatial).unwrap();
-        // Both reductions of the guided fusion (the models record the adapter's one).
-        for subgroups in [false, true].into_iter().filter(|s| !s || ctx.has_subgroups()) {
-            rec.subgroups = subgroups;
-            rec.guided_fusion(&t, &t, GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided }).unwrap();
-        }
         let (a, b) = (rec.tensor(vec![4, 4]).unwrap(), rec.tensor(vec![4, 4]).unwrap());
         for k in utm::gpu::matmul::KERNELS {
             utm::gpu::matmul::record(&mut rec, &a, &b, k).unwrap();
         }
+        layouts.extend(rec.step_layouts());
+    }
+    // Ops the models no longer record on the GPU (fused into pool_pyramid and guided_fusion),
+    // the general register convolution (the tuner's fallback for every shape), and both
+    // reductions of the guided fusion (the models record the adapter's one).
+    for subgroups in [false, true].into_iter().filter(|s| !s || ctx.has_subgroups()) {
+        let options = RecorderOptions { conv: ConvChoice::Kernel(Kernel::Conv2dReg), subgroups, ..RecorderOptions::for_adapter(&ctx) };
+        let mut rec = Recorder::with(&ctx, options).unwrap();
+        let t = rec.tensor(vec![2, 3, 5, 7]).unwrap();
+        rec.conv(&t, &conv(3, 4, 3, 1, 1, 2), Epilogue::default()).unwrap();
+        rec.max_pool(&t, 5).unwrap();
+        rec.mean_var(&t).unwrap();
+        rec.softmax(&t, SoftmaxAxis::Spatial).unwrap();
+        rec.guided_fusion(&t, &t, GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided }).unwrap();
         layouts.extend(rec.step_layouts());
     }
     for k in Kernel::ALL.into_iter().filter(|k| *k != Kernel::GuidedFusionSubgroup || ctx.has_subgroups()) {

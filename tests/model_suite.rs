@@ -86,7 +86,7 @@ fn yolov5n_bus_jpg_end_to_end() {
         assert_eq!(out.input.data(), g["input"].data(), "letterboxed input");
         assert!(out.raw.is_none(), "the whole output is kept only when asked for");
         assert_dets(&format!("{device:?} bus.jpg dets (input pixels)"), &out.input_boxes, &g["dets"]);
-        let original: Vec<Box2> = out.detections.iter().map(|d| Box2 { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class: d.class }).collect();
+        let original: Vec<Box2> = out.detections.iter().map(|d| Box2 { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class: d.class_id }).collect();
         assert_dets(&format!("{device:?} bus.jpg dets (image pixels)"), &original, &g["dets_original"]);
         assert_eq!(out.detections[0].name, "person");
         // A second frame reuses the plan and gives the same detections.

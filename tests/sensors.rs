@@ -114,14 +114,14 @@ fn cli_detect_on_sensor_files() {
     let dets: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let dets = dets.as_array().unwrap();
     assert_eq!(dets.len(), 4);
-    for key in ["x1", "y1", "x2", "y2", "score", "class", "name"] {
+    for key in ["x1", "y1", "x2", "y2", "score", "class_id", "name", "class"] {
         assert!(dets[0].get(key).is_some(), "{key}");
     }
     let bytes = std::fs::read(&dump).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     let mut names = st.names();
     names.sort();
-    assert_eq!(names, ["aux_mean", "aux_var", "fused", "input", "main_mean", "main_var", "raw"]);
+    assert_eq!(names, ["fused", "input", "radar_mean", "radar_variance", "raw", "thermal_mean", "thermal_variance"]);
     assert_eq!(st.tensor("input").unwrap().shape(), [1, 3, 512, 640]);
     assert_eq!(image::open(&save).unwrap().width(), 640);
     assert_eq!(image::open(&heat).unwrap().width(), 1280);

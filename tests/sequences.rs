@@ -157,7 +157,7 @@ fn run_stream_keeps_order_and_reports_bad_frames_on_the_gpu() {
         return;
     }
     let dir = recording("stream-gpu");
-    let mc = DetectParams { mc: Some(utm::McOptions { samples: 2, seed: 3 }), ..Default::default() };
+    let mc = DetectParams { mc: utm::Mc::Samples { samples: 2, seed: 3 }, ..Default::default() };
     stream_matches_detect(Detector::shipped(Device::Gpu).unwrap(), &dir, &mc);
     let _ = std::fs::remove_dir_all(&dir);
 }

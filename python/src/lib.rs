@@ -13,8 +13,8 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUnty
 use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use utm::pre::Calibration;
-use utm::{DetectParams, Frame, NmsParams, Precision, Tensor};
+use utm::pre::{Calibration, ThermalInput};
+use utm::{DetectParams, Frame, MapKind, Mc, NmsParams, Tensor};
 
 pyo3::create_exception!(utm, UtmError, PyException, "An error of the utm library; its message names what is wrong.");
 
@@ -47,13 +47,13 @@ impl Detection {
 #[pyclass(module = "utm", frozen)]
 struct Detections {
     detections: Py<PyList>,
-    /// thermal variance, radar variance, thermal mean, radar mean, fused.
+    /// In [`MapKind::ALL`]'s order.
     maps: Option<[Py<PyAny>; 5]>,
 }
 
 impl Detections {
-    fn map(&self, py: Python<'_>, i: usize) -> Option<Py<PyAny>> {
-        self.maps.as_ref().map(|m| m[i].clone_ref(py))
+    fn map(&self, py: Python<'_>, kind: MapKind) -> Option<Py<PyAny>> {
+        self.maps.as_ref().map(|m| m[kind.index()].clone_ref(py))
     }
 }
 
@@ -66,24 +66,24 @@ impl Detections {
     /// The thermal branch's unbiased variance over the MC passes (zeros with MC dropout off).
     #[getter]
     fn thermal_variance(&self, py: Python<'_>) -> Option<Py<PyAny>> {
-        self.map(py, 0)
+        self.map(py, MapKind::ThermalVariance)
     }
     /// The radar branch's unbiased variance over the MC passes (zeros with MC dropout off).
     #[getter]
     fn radar_variance(&self, py: Python<'_>) -> Option<Py<PyAny>> {
-        self.map(py, 1)
+        self.map(py, MapKind::RadarVariance)
     }
     #[getter]
     fn thermal_mean(&self, py: Python<'_>) -> Option<Py<PyAny>> {
-        self.map(py, 2)
+        self.map(py, MapKind::ThermalMean)
     }
     #[getter]
     fn radar_mean(&self, py: Python<'_>) -> Option<Py<PyAny>> {
-        self.map(py, 3)
+        self.map(py, MapKind::RadarMean)
     }
     #[getter]
     fn fused(&self, py: Python<'_>) -> Option<Py<PyAny>> {
-        self.map(py, 4)
+        self.map(py, MapKind::Fused)
     }
     fn __len__(&self, py: Python<'_>) -> usize {
         self.detections.bind(py).len()
@@ -122,22 +122,17 @@ fn picture(image: &Bound<'_, PyAny>) -> PyResult<Frame> {
     Err(PyTypeError::new_err(format!("image must be a path or an (H, W, 3) uint8 array, not {}", describe(image))))
 }
 
-/// A thermal frame alone as 8-bit grey: a path, an (H, W) uint8 or uint16 array, or an (H, W, 3)
-/// uint8 array in a false-colour palette (read back through `palette`).
-fn thermal_grey(x: &Bound<'_, PyAny>, palette: utm::Palette) -> PyResult<GrayImage> {
-    use image::DynamicImage;
-    use utm::pre::thermal::thermal_to_gray;
-    if x.extract::<PyReadonlyArray3<'_, u8>>().is_ok() {
+/// A thermal frame argument: a path, an (H, W) uint8 or uint16 array, or (with `colour`) an
+/// (H, W, 3) uint8 array in a false-colour palette.
+fn thermal_input(x: &Bound<'_, PyAny>, colour: bool) -> PyResult<ThermalInput> {
+    if colour && x.extract::<PyReadonlyArray3<'_, u8>>().is_ok() {
         let Frame::Picture(rgb) = picture(x)? else { unreachable!("an array is a picture") };
-        return Ok(palette.to_grey(&rgb));
+        return Ok(ThermalInput::Colour(rgb));
     }
-    if let Ok(path) = x.extract::<PathBuf>() {
-        return utm::pre::thermal::read_thermal(&path, None, palette).map_err(utm_err);
+    if colour && let Ok(path) = x.extract::<PathBuf>() {
+        return Ok(ThermalInput::Path(path));
     }
-    Ok(match thermal(x)? {
-        Thermal::Grey(g) => thermal_to_gray(&DynamicImage::ImageLuma8(g), None, palette),
-        Thermal::Counts(c) => thermal_to_gray(&DynamicImage::ImageLuma16(c), None, palette),
-    })
+    thermal(x)
 }
 
 /// An array's values in logical (C) order: one copy when contiguous, element by element otherwise.
@@ -154,12 +149,6 @@ fn describe(x: &Bound<'_, PyAny>) -> String {
     }
 }
 
-/// A thermal frame: (H, W) uint8 grey levels or uint16 radiometric counts.
-enum Thermal {
-    Grey(GrayImage),
-    Counts(ImageBuffer<Luma<u16>, Vec<u16>>),
-}
-
 fn plane<T: numpy::Element + Copy>(arr: &PyReadonlyArray2<'_, T>) -> PyResult<(u32, u32, Vec<T>)> {
     let &[h, w] = arr.shape() else { unreachable!("a 2-d array") };
     if h == 0 || w == 0 {
@@ -168,14 +157,15 @@ fn plane<T: numpy::Element + Copy>(arr: &PyReadonlyArray2<'_, T>) -> PyResult<(u
     Ok((w as u32, h as u32, values(arr)))
 }
 
-fn thermal(x: &Bound<'_, PyAny>) -> PyResult<Thermal> {
+/// An (H, W) uint8 grey or uint16 counts array.
+fn thermal(x: &Bound<'_, PyAny>) -> PyResult<ThermalInput> {
     if let Ok(a) = x.extract::<PyReadonlyArray2<'_, u8>>() {
         let (w, h, d) = plane(&a)?;
-        return Ok(Thermal::Grey(GrayImage::from_raw(w, h, d).expect("w * h values")));
+        return Ok(ThermalInput::Grey(GrayImage::from_raw(w, h, d).expect("w * h values")));
     }
     if let Ok(a) = x.extract::<PyReadonlyArray2<'_, u16>>() {
         let (w, h, d) = plane(&a)?;
-        return Ok(Thermal::Counts(ImageBuffer::from_raw(w, h, d).expect("w * h values")));
+        return Ok(ThermalInput::Counts(ImageBuffer::from_raw(w, h, d).expect("w * h values")));
     }
     Err(PyTypeError::new_err(format!("thermal must be an (H, W) uint8 or uint16 array, not {}", describe(x))))
 }
@@ -234,43 +224,23 @@ fn lock(m: &Mutex<utm::Detector>) -> std::sync::MutexGuard<'_, utm::Detector> {
 // repeat them); they are YOLOv5's, the library's `NmsParams::DETECT`.
 const _: () = assert!(NmsParams::DETECT.conf == 0.25 && NmsParams::DETECT.iou == 0.45 && NmsParams::DETECT.max_det == 300);
 
-/// The keyword arguments of a detection call.
-struct Opts {
-    nms: NmsParams,
-    size: Option<u32>,
-    /// MC dropout: (samples, `None` for the checkpoint's T; seed).
-    mc: Option<(Option<usize>, u32)>,
-    precision: Precision,
-}
-
-impl Opts {
-    fn new(conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Self> {
-        if !mc && samples.is_some() {
-            return Err(PyValueError::new_err("samples needs mc=True"));
-        }
-        let precision = precision.parse().map_err(utm_err)?;
-        Ok(Opts { nms: NmsParams { conf, iou, max_det }, size, mc: mc.then_some((samples, seed)), precision })
+/// The keyword arguments of a detection call, as the library's settings.
+fn params(conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<DetectParams> {
+    if !mc && samples.is_some() {
+        return Err(PyValueError::new_err("samples needs mc=True"));
     }
-
-    fn params(&self, det: &utm::Detector) -> utm::Result<DetectParams> {
-        let mc = self.mc.map(|(samples, seed)| det.mc_options(samples, seed)).transpose()?;
-        Ok(DetectParams { nms: self.nms, size: self.size, mc, precision: self.precision, ..DetectParams::default() })
-    }
+    let mc = Mc::from_flags(mc, samples, seed).map_err(utm_err)?;
+    let precision = precision.parse().map_err(utm_err)?;
+    Ok(DetectParams { nms: NmsParams { conf, iou, max_det }, size, mc, precision, ..DetectParams::default() })
 }
 
 impl Detector {
-    fn run(&self, py: Python<'_>, frame: Frame, opts: Opts) -> PyResult<Detections> {
-        let found = py
-            .detach(|| {
-                let mut det = lock(&self.inner);
-                let params = opts.params(&det)?;
-                det.detect(&frame, &params)
-            })
-            .map_err(utm_err)?;
-        let dets = found.detections.iter().map(|d| Detection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class, name: d.name.clone() });
+    fn run(&self, py: Python<'_>, frame: Frame, params: DetectParams) -> PyResult<Detections> {
+        let found = py.detach(|| lock(&self.inner).detect(&frame, &params)).map_err(utm_err)?;
+        let dets = found.detections.iter().map(|d| Detection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class_id, name: d.name.clone() });
         let list = PyList::new(py, dets.map(|d| Py::new(py, d)).collect::<PyResult<Vec<_>>>()?)?;
         let maps = match &found.uncertainty {
-            Some(u) => Some([map_array(py, &u.main_var)?, map_array(py, &u.aux_var)?, map_array(py, &u.main_mean)?, map_array(py, &u.aux_mean)?, map_array(py, &u.fused)?]),
+            Some(u) => Some(MapKind::ALL.map(|k| map_array(py, u.map(k))).into_iter().collect::<PyResult<Vec<_>>>()?.try_into().map_err(|_| PyValueError::new_err("five maps"))?),
             None => None,
         };
         Ok(Detections { detections: list.unbind(), maps })
@@ -286,10 +256,7 @@ impl Detector {
     #[pyo3(signature = (weights = None, device = "auto"))]
     fn new(py: Python<'_>, weights: Option<PathBuf>, device: &str) -> PyResult<Self> {
         let device: utm::Device = device.parse().map_err(utm_err)?;
-        let inner = py.detach(|| match &weights {
-            Some(p) => utm::Detector::from_file(p, device),
-            None => utm::Detector::shipped(device),
-        });
+        let inner = py.detach(|| utm::Detector::open(weights.as_deref(), device));
         let inner = inner.map_err(utm_err)?;
         Ok(Detector {
             is_utm: inner.is_utm(),
@@ -305,7 +272,7 @@ impl Detector {
     /// (R radar depth, G = B thermal) for UTM, any photo for plain YOLOv5.
     #[pyo3(signature = (image, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect(&self, py: Python<'_>, image: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
-        let opts = Opts::new(conf, iou, max_det, size, mc, samples, seed, precision)?;
+        let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let frame = picture(image)?;
         self.run(py, frame, opts)
     }
@@ -315,13 +282,10 @@ impl Detector {
     /// empty radar channel) and the calibration (a dict of its JSON fields or a path to it).
     #[pyo3(signature = (thermal, points, calib, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_sensors(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, points: Option<&Bound<'_, PyAny>>, calib: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
-        let opts = Opts::new(conf, iou, max_det, size, mc, samples, seed, precision)?;
+        let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let (t, pts, cal) = (self::thermal(thermal)?, self::points(points)?, calibration(calib)?);
-        let frame = match &t {
-            Thermal::Grey(g) => Frame::from_sensors(g, &pts, &cal),
-            Thermal::Counts(c) => Frame::from_sensors16(c, &pts, &cal),
-        };
-        self.run(py, frame.map_err(utm_err)?, opts)
+        let frame = Frame::from_thermal_input(&t, Some((&pts, &cal)), utm::Palette::Auto).map_err(utm_err)?;
+        self.run(py, frame, opts)
     }
 
     /// Detect on a thermal frame alone, with an empty radar channel (what UTM sees when the radar
@@ -329,10 +293,10 @@ impl Detector {
     /// a false-colour palette (`palette`: auto, white-hot, black-hot, spectra or iron).
     #[pyo3(signature = (thermal, *, palette = "auto", conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_thermal(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, palette: &str, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
-        let opts = Opts::new(conf, iou, max_det, size, mc, samples, seed, precision)?;
+        let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let palette: utm::Palette = palette.parse().map_err(utm_err)?;
-        let grey = thermal_grey(thermal, palette)?;
-        self.run(py, Frame::from_thermal(&grey), opts)
+        let frame = Frame::from_thermal_input(&thermal_input(thermal, true)?, None, palette).map_err(utm_err)?;
+        self.run(py, frame, opts)
     }
 
     /// Whether the checkpoint is a two-branch UTM model (it has uncertainty maps).

@@ -4,10 +4,19 @@
 
 use crate::error::{Result, UtmError};
 
-/// Identifies a convolution within one loaded model: its index in the model's load order (main
-/// layers, then the auxiliary branch, then the fusion convolutions). GPU weight buffers are keyed by it.
+/// Identifies a convolution within one loaded model: its place in the model's module order (main
+/// layers, then the auxiliary branch, then the fusion convolutions), numbered by the model once
+/// it is built. GPU weight buffers are keyed by it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ConvId(pub u32);
+
+impl ConvId {
+    /// The id of a convolution a backend derives from this one ([`crate::backend::rewrite`]):
+    /// model ids stay below 2^31, derived ones above.
+    pub fn derived(self) -> ConvId {
+        ConvId(self.0 | 1 << 31)
+    }
+}
 
 /// A convolution with its BatchNorm folded in, optionally followed by SiLU.
 #[derive(Clone, Debug)]
@@ -64,21 +73,6 @@ impl Conv2d {
         self.weight.len() + self.bias.len()
     }
 
-    /// `self` and `other` (same input, geometry and activation) as one convolution whose output
-    /// channels are `self`'s then `other`'s.
-    pub fn stacked(&self, other: &Conv2d, id: ConvId) -> Result<Conv2d> {
-        if (self.c1, self.k, self.s, self.p, self.act) != (other.c1, other.k, other.s, other.p, other.act) {
-            return Err(UtmError::Config(format!("{} and {} cannot be stacked: different inputs or geometry", self.name, other.name)));
-        }
-        Ok(Conv2d {
-            id,
-            name: format!("{}+{}", self.name, other.name.rsplit('.').next().unwrap_or(&other.name)),
-            c2: self.c2 + other.c2,
-            weight: [self.weight.as_slice(), &other.weight].concat(),
-            bias: [self.bias.as_slice(), &other.bias].concat(),
-            ..self.clone()
-        })
-    }
 }
 
 /// `cv2(cv1(a))`, plus `a` when the block has shortcuts (inside C3: 1x1 then 3x3, both c_ -> c_).
@@ -98,9 +92,6 @@ pub struct CspBlock {
     pub cv3: Conv2d,
     pub m: Vec<Bottleneck>,
     pub shortcut: bool,
-    /// cv1 and cv2 stacked: a backend that writes channel slices computes both in one
-    /// convolution whose output already is the Concat's second half.
-    pub cv12: Conv2d,
 }
 
 /// What the Detect decode (docs/model.md section 4) needs: anchors and strides per level.
@@ -138,9 +129,6 @@ pub struct Dropout {
     pub p: f32,
     /// Number of passes T: the output has batch T; the input has batch 1 (shared) or T.
     pub passes: usize,
-    /// Two convolutions stacked in one ([`CspBlock::cv12`]): output channels from `.0` on draw
-    /// the masks of convolution `.1` (counting their channels from 0), as they would alone.
-    pub then: Option<(usize, u32)>,
 }
 
 /// What a convolution does after its accumulation, in this order:

@@ -24,7 +24,7 @@ pub struct ConvShape {
 pub fn dims4(shape: &[usize]) -> Result<(usize, usize, usize, usize)> {
     match *shape {
         [n, c, h, w] => Ok((n, c, h, w)),
-        _ => Err(UtmError::Input(format!("expected a rank-4 tensor, got shape {shape:?}"))),
+        _ => Err(UtmError::Shape(format!("expected a rank-4 tensor, got shape {shape:?}"))),
     }
 }
 
@@ -32,12 +32,12 @@ pub fn dims4(shape: &[usize]) -> Result<(usize, usize, usize, usize)> {
 pub fn conv(c: &Conv2d, input: &[usize], dropout: Option<Dropout>, residual: Option<&[usize]>) -> Result<ConvShape> {
     let (n, c1, h, w) = dims4(input)?;
     if c1 != c.c1 {
-        return Err(UtmError::Input(format!("{}: input has {c1} channels, expected {}", c.name, c.c1)));
+        return Err(UtmError::Shape(format!("{}: input has {c1} channels, expected {}", c.name, c.c1)));
     }
     let (oh, ow) = c.out_hw(h, w)?;
     let passes = match dropout {
         Some(d) if n != 1 && n != d.passes => {
-            return Err(UtmError::Input(format!("{}: batch {n} does not match {} passes", c.name, d.passes)));
+            return Err(UtmError::Shape(format!("{}: batch {n} does not match {} passes", c.name, d.passes)));
         }
         Some(d) => d.passes,
         None => n,
@@ -46,7 +46,7 @@ pub fn conv(c: &Conv2d, input: &[usize], dropout: Option<Dropout>, residual: Opt
         None => None,
         Some(r) => match dims4(r)? {
             (rn, rc, rh, rw) if rc == c.c2 && (rh, rw) == (oh, ow) && (rn == 1 || rn == passes) => Some(rn == 1),
-            _ => return Err(UtmError::Input(format!("{}: residual shape {r:?} does not fit the output", c.name))),
+            _ => return Err(UtmError::Shape(format!("{}: residual shape {r:?} does not fit the output", c.name))),
         },
     };
     Ok(ConvShape { n, h, w, oh, ow, passes, residual_shared })
@@ -59,14 +59,14 @@ pub fn conv_out(c: &Conv2d, s: &ConvShape) -> Vec<usize> {
 
 /// The output (n, c, h, w) of a Concat along channels; batch-1 inputs broadcast to the largest batch.
 pub fn concat(shapes: &[&[usize]]) -> Result<Vec<usize>> {
-    let first = shapes.first().ok_or_else(|| UtmError::Input("concat of nothing".into()))?;
+    let first = shapes.first().ok_or_else(|| UtmError::Shape("concat of nothing".into()))?;
     let (_, _, h, w) = dims4(first)?;
     let n = shapes.iter().map(|s| s[0]).max().unwrap_or(1);
     let mut c_total = 0;
     for s in shapes {
         let (sn, sc, sh, sw) = dims4(s)?;
         if (sh, sw) != (h, w) || (sn != 1 && sn != n) {
-            return Err(UtmError::Input(format!("concat of {first:?} with {s:?}")));
+            return Err(UtmError::Shape(format!("concat of {first:?} with {s:?}")));
         }
         c_total += sc;
     }
@@ -76,7 +76,7 @@ pub fn concat(shapes: &[&[usize]]) -> Result<Vec<usize>> {
 /// An elementwise op of two tensors: the shapes must be equal.
 pub fn binary(a: &[usize], b: &[usize]) -> Result<Vec<usize>> {
     if a != b {
-        return Err(UtmError::Input(format!("elementwise op on shapes {a:?} and {b:?}")));
+        return Err(UtmError::Shape(format!("elementwise op on shapes {a:?} and {b:?}")));
     }
     Ok(a.to_vec())
 }
@@ -85,7 +85,7 @@ pub fn binary(a: &[usize], b: &[usize]) -> Result<Vec<usize>> {
 pub fn take_channel(shape: &[usize], c: usize) -> Result<Vec<usize>> {
     let (n, cs, h, w) = dims4(shape)?;
     if c >= cs {
-        return Err(UtmError::Input(format!("channel {c} of a {cs}-channel tensor")));
+        return Err(UtmError::Shape(format!("channel {c} of a {cs}-channel tensor")));
     }
     Ok(vec![n, 1, h, w])
 }
@@ -94,7 +94,7 @@ pub fn take_channel(shape: &[usize], c: usize) -> Result<Vec<usize>> {
 pub fn max_pool(shape: &[usize], k: usize) -> Result<Vec<usize>> {
     dims4(shape)?;
     if k.is_multiple_of(2) {
-        return Err(UtmError::Input(format!("max pool kernel {k} is not odd")));
+        return Err(UtmError::Shape(format!("max pool kernel {k} is not odd")));
     }
     Ok(shape.to_vec())
 }
@@ -121,13 +121,13 @@ pub fn same4(shape: &[usize]) -> Result<Vec<usize>> {
 pub fn decode(shapes: &[&[usize]], spec: &DecodeSpec) -> Result<Vec<usize>> {
     let (na, no) = (spec.na, spec.no());
     if shapes.len() != spec.nl() {
-        return Err(UtmError::Input(format!("Detect decode of {} levels, the head has {}", shapes.len(), spec.nl())));
+        return Err(UtmError::Shape(format!("Detect decode of {} levels, the head has {}", shapes.len(), spec.nl())));
     }
     let mut rows = 0;
     for (l, s) in shapes.iter().enumerate() {
         match dims4(s)? {
             (1, c, ny, nx) if c == na * no => rows += na * ny * nx,
-            _ => return Err(UtmError::Input(format!("Detect level {l}: shape {s:?}, expected (1, {}, h, w)", na * no))),
+            _ => return Err(UtmError::Shape(format!("Detect level {l}: shape {s:?}, expected (1, {}, h, w)", na * no))),
         }
     }
     Ok(vec![1, rows, no])

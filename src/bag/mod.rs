@@ -18,5 +18,5 @@ mod walk;
 pub mod write;
 
 pub use read::{Bag, BagMessage, Damaged};
-pub use recording::{BagFrame, Recording, Topics};
+pub use recording::{BagFrame, Recording, Topics, DEFAULT_RADAR_TOPIC, DEFAULT_THERMAL_TOPIC};
 pub use write::BagWriter;

@@ -84,7 +84,7 @@ impl Bag {
 
     /// An error about the container itself (not tied to a topic).
     pub(crate) fn error(&self, reason: String) -> UtmError {
-        UtmError::Bag { path: self.path.clone(), topic: String::new(), index: None, reason }
+        UtmError::Bag { path: self.path.clone(), topic: None, index: None, reason }
     }
 
     /// Per file, a sentence on the CRCs its writer did not store, where it left some out.
@@ -155,7 +155,7 @@ fn map(path: &Path) -> Result<Mmap> {
 /// The `.mcap` files of a rosbag2 folder: as `metadata.yaml` lists them under
 /// `relative_file_paths`, else every `.mcap` file by name.
 fn folder_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let bad = |reason: String| UtmError::Bag { path: dir.display().to_string(), topic: String::new(), index: None, reason };
+    let bad = |reason: String| UtmError::Bag { path: dir.display().to_string(), topic: None, index: None, reason };
     let listed = match std::fs::read_to_string(dir.join("metadata.yaml")) {
         Ok(text) => listed_files(&text),
         Err(_) => Vec::new(),

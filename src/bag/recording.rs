@@ -22,6 +22,9 @@ use crate::pre::{Calibration, Frame};
 
 /// The topic of static transforms.
 pub const TF_STATIC: &str = "/tf_static";
+/// The thermal and radar topics read when none are given (as `utm simulate --bag` writes them).
+pub const DEFAULT_THERMAL_TOPIC: &str = "/thermal/image";
+pub const DEFAULT_RADAR_TOPIC: &str = "/radar/points";
 const IMAGE: &str = "sensor_msgs/msg/Image";
 const CLOUD: &str = "sensor_msgs/msg/PointCloud2";
 const CAMERA_INFO: &str = "sensor_msgs/msg/CameraInfo";
@@ -84,7 +87,7 @@ struct Scan {
 }
 
 fn bad(bag: &Bag, topic: &str, index: usize, reason: String) -> UtmError {
-    UtmError::Bag { path: bag.path().to_string(), topic: topic.to_string(), index: Some(index), reason }
+    UtmError::Bag { path: bag.path().to_string(), topic: Some(topic.to_string()), index: Some(index), reason }
 }
 
 impl Scan {

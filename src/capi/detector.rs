@@ -12,11 +12,11 @@ use image::{GrayImage, ImageBuffer, Luma, Pixel};
 
 use super::args;
 use super::status::{guard, Failure, UTM_ERR_ARGUMENT, UTM_ERR_CAPACITY, UTM_OK};
-use crate::detector::{DetectParams, Detection, Detector, Device, Uncertainty};
+use crate::detector::{DetectParams, Detection, Detector, Device, Mc, Uncertainty};
 use crate::gpu::kernels::Precision;
 use crate::post::NmsParams;
 use crate::pre::calib::Calibration;
-use crate::pre::Frame;
+use crate::pre::{Frame, Palette, ThermalInput};
 
 /// `utm_detector_set_mc`'s sample count that means "the checkpoint's dropout_T".
 pub const UTM_SAMPLES_CHECKPOINT: u32 = u32::MAX;
@@ -28,8 +28,7 @@ pub struct UtmDetector {
     /// Letterbox size (`None`: the checkpoint's training size).
     size: Option<u32>,
     max_det: usize,
-    /// MC dropout: (samples, `None` for the checkpoint's T; seed).
-    mc: Option<(Option<usize>, u32)>,
+    mc: Mc,
     precision: Precision,
     names: Vec<CString>,
     backend: CString,
@@ -51,7 +50,7 @@ pub struct UtmDetection {
 
 impl From<&Detection> for UtmDetection {
     fn from(d: &Detection) -> Self {
-        UtmDetection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class as i32 }
+        UtmDetection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class_id as i32 }
     }
 }
 
@@ -63,25 +62,21 @@ impl UtmDetector {
     fn new(det: Detector) -> Self {
         let names = det.model().names.iter().map(|n| c_string(n)).collect();
         let backend = c_string(&det.backend_name());
-        UtmDetector { det, size: None, max_det: NmsParams::DETECT.max_det, mc: None, precision: Precision::F32, names, backend, maps: None }
+        UtmDetector { det, size: None, max_det: NmsParams::DETECT.max_det, mc: Mc::Off, precision: Precision::F32, names, backend, maps: None }
     }
 
     pub(super) fn is_utm(&self) -> bool {
         self.det.is_utm()
     }
 
-    fn params(&self, conf: f32, iou: f32) -> Result<DetectParams, Failure> {
-        let mc = match self.mc {
-            Some((samples, seed)) => Some(self.det.mc_options(samples, seed)?),
-            None => None,
-        };
+    fn params(&self, conf: f32, iou: f32) -> DetectParams {
         let nms = NmsParams { conf, iou, max_det: self.max_det };
-        Ok(DetectParams { nms, size: self.size, mc, precision: self.precision, ..DetectParams::default() })
+        DetectParams { nms, size: self.size, mc: self.mc, precision: self.precision, ..DetectParams::default() }
     }
 
     /// Detect on `frame`, keep its maps, copy the detections out.
     fn run(&mut self, frame: &Frame, conf: f32, iou: f32, out: &mut [UtmDetection], count: &mut usize) -> Result<c_int, Failure> {
-        let params = self.params(conf, iou)?;
+        let params = self.params(conf, iou);
         self.maps = None;
         let found = self.det.detect(frame, &params)?;
         self.maps = found.uncertainty;
@@ -108,11 +103,8 @@ pub unsafe extern "C" fn utm_detector_new(weights_path: *const c_char, device: *
     let mut made = std::ptr::null_mut();
     guard(|| {
         let device: Device = unsafe { args::optional_text(device, "device") }?.unwrap_or("auto").parse()?;
-        let det = if weights_path.is_null() {
-            Detector::shipped(device)?
-        } else {
-            Detector::from_file(&unsafe { args::path(weights_path, "weights_path") }?, device)?
-        };
+        let path = if weights_path.is_null() { None } else { Some(unsafe { args::path(weights_path, "weights_path") }?) };
+        let det = Detector::open(path.as_deref(), device)?;
         made = Box::into_raw(Box::new(UtmDetector::new(det)));
         Ok(UTM_OK)
     });
@@ -141,12 +133,14 @@ pub unsafe extern "C" fn utm_detector_free(detector: *mut UtmDetector) {
 pub unsafe extern "C" fn utm_detector_set_mc(detector: *mut UtmDetector, samples: u32, seed: u32) -> c_int {
     guard(|| {
         let d = unsafe { detector_arg(detector) }?;
-        d.mc = match samples {
-            0 => None,
-            UTM_SAMPLES_CHECKPOINT => Some((None, seed)),
-            n => Some((Some(n as usize), seed)),
+        let mc = match samples {
+            0 => Mc::Off,
+            UTM_SAMPLES_CHECKPOINT => Mc::Checkpoint { seed },
+            n => Mc::Samples { samples: n as usize, seed },
         };
-        d.params(NmsParams::DETECT.conf, NmsParams::DETECT.iou).map(|_| UTM_OK).inspect_err(|_| d.mc = None)
+        d.det.mc_passes(mc)?; // a plain checkpoint refuses it now, not at the next frame
+        d.mc = mc;
+        Ok(UTM_OK)
     })
 }
 
@@ -356,7 +350,7 @@ pub unsafe extern "C" fn utm_detect_sensors(
     let frame = || unsafe {
         sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {
             let counts: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(width, height, plane).expect("width * height values");
-            Frame::from_sensors16(&counts, points, calib)
+            Frame::from_thermal_input(&ThermalInput::Counts(counts), Some((points, calib)), Palette::Auto)
         })
     };
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
@@ -384,7 +378,7 @@ pub unsafe extern "C" fn utm_detect_sensors8(
     let frame = || unsafe {
         sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {
             let grey = GrayImage::from_raw(width, height, plane).expect("width * height values");
-            Frame::from_sensors(&grey, points, calib)
+            Frame::from_thermal_input(&ThermalInput::Grey(grey), Some((points, calib)), Palette::Auto)
         })
     };
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }

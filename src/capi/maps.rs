@@ -6,6 +6,7 @@ use std::ffi::c_int;
 use super::detector::{detector_arg, UtmDetector};
 use super::args;
 use super::status::{guard, Failure, UTM_ERR_CAPACITY, UTM_ERR_INPUT, UTM_OK};
+use crate::detector::MapKind;
 use crate::tensor::Tensor;
 
 /// The thermal branch's unbiased variance over the MC passes (the thermal uncertainty).
@@ -25,15 +26,18 @@ fn map(d: &UtmDetector, which: u32) -> Result<&Tensor, Failure> {
         let why = if d.is_utm() { "no frame has been detected yet" } else { "a plain YOLOv5 checkpoint has no uncertainty maps" };
         Failure::new(UTM_ERR_INPUT, why)
     })?;
-    Ok(match which {
-        UTM_MAP_THERMAL_VARIANCE => &maps.main_var,
-        UTM_MAP_RADAR_VARIANCE => &maps.aux_var,
-        UTM_MAP_THERMAL_MEAN => &maps.main_mean,
-        UTM_MAP_RADAR_MEAN => &maps.aux_mean,
-        UTM_MAP_FUSED => &maps.fused,
-        other => return Err(Failure::new(UTM_ERR_INPUT, format!("map {other} is not one of UTM_MAP_*"))),
-    })
+    let kind = MapKind::from_index(which as usize).ok_or_else(|| Failure::new(UTM_ERR_INPUT, format!("map {which} is not one of UTM_MAP_*")))?;
+    Ok(maps.map(kind))
 }
+
+// The header's numbers are the library's map order.
+const _: () = {
+    assert!(MapKind::ThermalVariance.index() == UTM_MAP_THERMAL_VARIANCE as usize);
+    assert!(MapKind::RadarVariance.index() == UTM_MAP_RADAR_VARIANCE as usize);
+    assert!(MapKind::ThermalMean.index() == UTM_MAP_THERMAL_MEAN as usize);
+    assert!(MapKind::RadarMean.index() == UTM_MAP_RADAR_MEAN as usize);
+    assert!(MapKind::Fused.index() == UTM_MAP_FUSED as usize);
+};
 
 /// The shape of map `which` (a `UTM_MAP_*`) of the last detection: `channels x height x width`
 /// floats, channel-major, at the network's stride-8 resolution of the letterboxed input. An error

@@ -7,30 +7,65 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use crate::error::UtmError;
 
-/// Success.
-pub const UTM_OK: c_int = 0;
-/// A null pointer, a size of zero or a size that overflows, a string that is not UTF-8.
-pub const UTM_ERR_ARGUMENT: c_int = -1;
-/// An unusable input or option (frame size, NMS settings, MC dropout on a plain model, ...).
-pub const UTM_ERR_INPUT: c_int = -2;
-/// A file could not be read.
-pub const UTM_ERR_IO: c_int = -3;
-/// The checkpoint is malformed (format, metadata, config, missing or misshapen tensors).
-pub const UTM_ERR_CHECKPOINT: c_int = -4;
-/// An image could not be decoded.
-pub const UTM_ERR_IMAGE: c_int = -5;
-/// A radar point cloud is malformed.
-pub const UTM_ERR_POINT_CLOUD: c_int = -6;
-/// A calibration is malformed or physically invalid.
-pub const UTM_ERR_CALIBRATION: c_int = -7;
-/// The requested device cannot be used (no GPU adapter, ...).
-pub const UTM_ERR_BACKEND: c_int = -8;
-/// The GPU reported an error (validation, out of memory, device lost).
-pub const UTM_ERR_GPU: c_int = -9;
-/// The caller's buffer is too small; the count (or size) it needed was written.
-pub const UTM_ERR_CAPACITY: c_int = -10;
-/// A bug in utm (a caught panic): the detector should be freed and not used again.
-pub const UTM_ERR_INTERNAL: c_int = -11;
+/// The status every call returning `int` returns: `UTM_OK`, or a negative `UTM_ERR_*` code (then
+/// `utm_last_error` gives the message). An enum in the header, so the codes are C constants that
+/// compose in expressions (`x - UTM_ERR_INPUT` means what it says).
+#[repr(C)]
+#[allow(non_camel_case_types, clippy::upper_case_acronyms)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UtmStatus {
+    /// Success.
+    UTM_OK = 0,
+    /// A null pointer, a size of zero or a size that overflows, a string that is not UTF-8.
+    UTM_ERR_ARGUMENT = -1,
+    /// An unusable input or setting (frame size, NMS settings, MC dropout on a plain model, ...).
+    UTM_ERR_INPUT = -2,
+    /// A file could not be read.
+    UTM_ERR_IO = -3,
+    /// The checkpoint is malformed (format, metadata, config, missing or misshapen tensors).
+    UTM_ERR_CHECKPOINT = -4,
+    /// An image could not be decoded.
+    UTM_ERR_IMAGE = -5,
+    /// A radar point cloud is malformed.
+    UTM_ERR_POINT_CLOUD = -6,
+    /// A calibration is malformed or physically invalid.
+    UTM_ERR_CALIBRATION = -7,
+    /// The requested device cannot be used (no GPU adapter, ...).
+    UTM_ERR_BACKEND = -8,
+    /// The GPU reported an error (validation, out of memory, device lost).
+    UTM_ERR_GPU = -9,
+    /// The caller's buffer is too small; the count (or size) it needed was written.
+    UTM_ERR_CAPACITY = -10,
+    /// A bug in utm (a caught panic or a broken invariant): the detector should be freed and not
+    /// used again.
+    UTM_ERR_INTERNAL = -11,
+}
+
+// The codes as the `int` the entry points return (the header has them through the enum).
+/// cbindgen:ignore
+pub const UTM_OK: c_int = UtmStatus::UTM_OK as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_ARGUMENT: c_int = UtmStatus::UTM_ERR_ARGUMENT as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_INPUT: c_int = UtmStatus::UTM_ERR_INPUT as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_IO: c_int = UtmStatus::UTM_ERR_IO as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_CHECKPOINT: c_int = UtmStatus::UTM_ERR_CHECKPOINT as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_IMAGE: c_int = UtmStatus::UTM_ERR_IMAGE as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_POINT_CLOUD: c_int = UtmStatus::UTM_ERR_POINT_CLOUD as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_CALIBRATION: c_int = UtmStatus::UTM_ERR_CALIBRATION as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_BACKEND: c_int = UtmStatus::UTM_ERR_BACKEND as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_GPU: c_int = UtmStatus::UTM_ERR_GPU as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_CAPACITY: c_int = UtmStatus::UTM_ERR_CAPACITY as c_int;
+/// cbindgen:ignore
+pub const UTM_ERR_INTERNAL: c_int = UtmStatus::UTM_ERR_INTERNAL as c_int;
 
 /// A failed call: its status code and message.
 pub(crate) struct Failure {
@@ -47,12 +82,12 @@ impl Failure {
 impl From<UtmError> for Failure {
     fn from(e: UtmError) -> Self {
         let code = match &e {
-            UtmError::Input(_) => UTM_ERR_INPUT,
+            UtmError::Input(_) | UtmError::Setting { .. } | UtmError::Shape(_) => UTM_ERR_INPUT,
             UtmError::Io { .. } | UtmError::Dataset { .. } | UtmError::Bag { .. } | UtmError::Output { .. } => UTM_ERR_IO,
             UtmError::CheckpointFormat(_)
             | UtmError::Torch { .. }
             | UtmError::Metadata { .. }
-            | UtmError::Config(_)
+            | UtmError::Config { .. }
             | UtmError::MissingTensor(_)
             | UtmError::ShapeMismatch { .. }
             | UtmError::UnsupportedDtype { .. }
@@ -62,6 +97,7 @@ impl From<UtmError> for Failure {
             UtmError::Calibration { .. } => UTM_ERR_CALIBRATION,
             UtmError::Backend(_) => UTM_ERR_BACKEND,
             UtmError::Gpu(_) => UTM_ERR_GPU,
+            UtmError::Internal(_) => UTM_ERR_INTERNAL,
         };
         Failure { code, message: e.to_string() }
     }

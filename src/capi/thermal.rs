@@ -13,7 +13,7 @@ use image::{Luma, Rgb};
 use super::args;
 use super::detector::{detect_into, picture, UtmDetection, UtmDetector};
 use super::status::Failure;
-use crate::pre::Frame;
+use crate::pre::{Frame, ThermalInput};
 use crate::Palette;
 
 /// The `palette` argument: NULL is "auto".
@@ -43,7 +43,7 @@ pub unsafe extern "C" fn utm_detect_thermal(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    let frame = || unsafe { Ok(Frame::from_thermal_path(&args::path(thermal_path, "thermal_path")?, palette_arg(palette)?)?) };
+    let frame = || unsafe { Ok(Frame::from_thermal_input(&ThermalInput::Path(args::path(thermal_path, "thermal_path")?), None, palette_arg(palette)?)?) };
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }
 
@@ -64,7 +64,8 @@ pub unsafe extern "C" fn utm_detect_thermal8(
     capacity: usize,
     count: *mut usize,
 ) -> c_int {
-    unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::from_thermal(&picture::<Luma<u8>>(grey, width, height, "grey")?))) }
+    let frame = || Ok(Frame::from_thermal_input(&ThermalInput::Grey(unsafe { picture::<Luma<u8>>(grey, width, height, "grey") }?), None, Palette::Auto)?);
+    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }
 
 /// Detect on a false-colour thermal picture in memory (`width * height * 3` RGB bytes, as a
@@ -90,7 +91,7 @@ pub unsafe extern "C" fn utm_detect_thermal_rgb(
     let frame = || {
         let palette = unsafe { palette_arg(palette) }?;
         let image = unsafe { picture::<Rgb<u8>>(rgb, width, height, "rgb") }?;
-        Ok(Frame::from_thermal(&palette.to_grey(&image)))
+        Ok(Frame::from_thermal_input(&ThermalInput::Colour(image), None, palette)?)
     };
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
 }

@@ -94,9 +94,10 @@ pub struct Metadata {
     /// `input_channels` (a utm extension, plain detectors only): which channels of the pseudo-RGB
     /// frame feed the network's three inputs, e.g. `[2, 2, 2]` for a thermal-only detector (TOD).
     pub input_channels: Option<[usize; 3]>,
-    /// `radar_resize` (a utm extension, UTM only): how the letterbox resized the radar channel in
-    /// training, `bilinear` (docs/model.md, the default) or `nearest_depth`.
-    pub radar_resize: RadarResize,
+    /// `radar_resize` (a utm extension, UTM only) as stored: how the letterbox resized the radar
+    /// channel in training, `bilinear` (docs/model.md, the default) or `nearest_depth`; the
+    /// letterbox reads the value ([`crate::pre::RadarResize::from_name`]).
+    pub radar_resize: Option<String>,
 }
 
 fn bad(key: &str, reason: impl Into<String>) -> UtmError {
@@ -147,12 +148,8 @@ impl Metadata {
         if input_channels.is_some() && utm.is_some() {
             return Err(bad("input_channels", "applies to plain detectors only; UTM reads channels 0 and 2 itself"));
         }
-        let radar_resize = match meta.get("radar_resize").map(String::as_str) {
-            None | Some("bilinear") => RadarResize::Bilinear,
-            Some("nearest_depth") => RadarResize::NearestDepth,
-            Some(v) => return Err(bad("radar_resize", format!("`{v}` is not bilinear or nearest_depth"))),
-        };
-        if radar_resize != RadarResize::Bilinear && utm.is_none() {
+        let radar_resize = meta.get("radar_resize").cloned();
+        if radar_resize.as_deref().is_some_and(|r| r != "bilinear") && utm.is_none() {
             return Err(bad("radar_resize", "applies to UTM checkpoints only (those with fusion_method)"));
         }
         if meta.contains_key("fused_scale") && utm.is_none() {
@@ -210,7 +207,7 @@ impl UtmMeta {
 }
 
 fn cfg_err(msg: impl Into<String>) -> UtmError {
-    UtmError::Config(msg.into())
+    UtmError::config(None, msg.into())
 }
 
 impl ModelConfig {

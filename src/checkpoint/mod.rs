@@ -13,12 +13,11 @@ pub use write::{serialize, RawTensor};
 
 pub use config::{FusedScale, LayerSpec, Metadata, ModelConfig, UtmMeta};
 
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 use std::collections::{BTreeSet, HashMap};
 
 use safetensors::{Dtype, SafeTensors};
 
-use crate::backend::ops::ConvId;
 use crate::error::{Result, UtmError};
 
 struct Entry {
@@ -35,8 +34,6 @@ pub struct Checkpoint {
     entries: RefCell<HashMap<String, Entry>>,
     meta: HashMap<String, String>,
     used: RefCell<BTreeSet<String>>,
-    /// Convolutions loaded through [`Vars`] so far: the next one's [`ConvId`].
-    conv_count: Cell<u32>,
     /// Where tensors missing from the file come from (generated checkpoints only).
     source: Option<TensorSource>,
 }
@@ -71,7 +68,7 @@ impl Checkpoint {
     }
 
     fn assemble(entries: HashMap<String, Entry>, meta: HashMap<String, String>, source: Option<TensorSource>) -> Self {
-        Checkpoint { entries: RefCell::new(entries), meta, used: RefCell::new(BTreeSet::new()), conv_count: Cell::new(0), source }
+        Checkpoint { entries: RefCell::new(entries), meta, used: RefCell::new(BTreeSet::new()), source }
     }
 
     /// A checkpoint of `tensors` and `meta` in which every tensor a loader asks for and the file
@@ -225,13 +222,6 @@ impl<'a> Vars<'a> {
     /// The tensor `name` with whatever shape it has.
     pub fn get_any(&self, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
         self.ckpt.fetch(&self.key(name), None)
-    }
-
-    /// The [`ConvId`] of the next convolution loaded (numbered in load order, unique per checkpoint).
-    pub fn next_conv_id(&self) -> ConvId {
-        let n = self.ckpt.conv_count.get();
-        self.ckpt.conv_count.set(n + 1);
-        ConvId(n)
     }
 
     /// The stored shape of `name`, if present.

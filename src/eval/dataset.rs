@@ -36,7 +36,7 @@ pub struct Dataset {
 }
 
 fn bad(path: &Path, reason: impl Into<String>) -> UtmError {
-    UtmError::Dataset { path: path.display().to_string(), line: 0, reason: reason.into() }
+    UtmError::Dataset { path: path.display().to_string(), line: None, reason: reason.into() }
 }
 
 fn extension(p: &Path) -> Option<String> {
@@ -194,7 +194,7 @@ fn collect(source: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         };
         let ext = extension(&p).unwrap_or_default();
         if NOT_DECODED.contains(&ext.as_str()) {
-            return Err(UtmError::Dataset { path: source.display().to_string(), line: i + 1, reason: format!("{} is a .{ext} picture, which utm does not decode (PNG, JPEG, TIFF)", p.display()) });
+            return Err(UtmError::Dataset { path: source.display().to_string(), line: Some(i + 1), reason: format!("{} is a .{ext} picture, which utm does not decode (PNG, JPEG, TIFF)", p.display()) });
         }
         if DECODED.contains(&ext.as_str()) {
             out.push(p);

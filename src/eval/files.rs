@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use super::metrics::{GtBox, PredBox};
 use crate::error::{Result, UtmError};
 
-fn bad(path: &Path, line: usize, reason: impl Into<String>) -> UtmError {
+fn bad(path: &Path, line: Option<usize>, reason: impl Into<String>) -> UtmError {
     UtmError::Dataset { path: path.display().to_string(), line, reason: reason.into() }
 }
 
@@ -24,17 +24,17 @@ fn parse_rows(text: &str, path: &Path, extra: usize) -> Result<Vec<(usize, [f64;
         let fields: Vec<&str> = line.split_whitespace().collect();
         if fields.len() != 5 + extra {
             let want = if extra == 0 { "class cx cy w h" } else { "class cx cy w h conf" };
-            return Err(bad(path, i + 1, format!("{} fields, expected {} ({want})", fields.len(), 5 + extra)));
+            return Err(bad(path, Some(i + 1), format!("{} fields, expected {} ({want})", fields.len(), 5 + extra)));
         }
         let class = fields[0].parse::<f64>().ok().filter(|c| *c >= 0.0 && c.fract() == 0.0 && *c < 1e6);
-        let class = class.ok_or_else(|| bad(path, i + 1, format!("class `{}` is not a non-negative integer", fields[0])))?;
+        let class = class.ok_or_else(|| bad(path, Some(i + 1), format!("class `{}` is not a non-negative integer", fields[0])))?;
         let mut v = [0.0f64; 5];
         for (k, f) in fields[1..].iter().enumerate() {
-            v[k] = f.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| bad(path, i + 1, format!("`{f}` is not a number")))?;
+            v[k] = f.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| bad(path, Some(i + 1), format!("`{f}` is not a number")))?;
         }
         let [cx, cy, w, h, conf] = v;
         if w < 0.0 || h < 0.0 {
-            return Err(bad(path, i + 1, "negative box size"));
+            return Err(bad(path, Some(i + 1), "negative box size"));
         }
         rows.push((class as usize, [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0], conf));
     }
@@ -43,7 +43,7 @@ fn parse_rows(text: &str, path: &Path, extra: usize) -> Result<Vec<(usize, [f64;
 
 fn read_text(path: &Path) -> Result<String> {
     let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-    String::from_utf8(bytes).map_err(|_| bad(path, 0, "not UTF-8 text"))
+    String::from_utf8(bytes).map_err(|_| bad(path, None, "not UTF-8 text"))
 }
 
 /// Labels of one image (normalised xyxy); a missing file means no labels.
@@ -92,10 +92,10 @@ fn stems(dir: &Path, exts: &[&str]) -> Result<BTreeSet<(String, PathBuf)>> {
 /// (datasets from elsewhere).
 pub fn read_conditions(path: &Path) -> Result<Option<Vec<String>>> {
     let Ok(text) = std::fs::read_to_string(path) else { return Ok(None) };
-    let meta: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(path, e.line(), format!("not JSON: {e}")))?;
+    let meta: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(path, Some(e.line()), format!("not JSON: {e}")))?;
     let Some(list) = meta.get("conditions") else { return Ok(None) };
     let names = list.as_array().and_then(|a| a.iter().map(|v| v.as_str().map(str::to_string)).collect::<Option<Vec<_>>>());
-    names.map(Some).ok_or_else(|| bad(path, 0, "`conditions` is not a list of names"))
+    names.map(Some).ok_or_else(|| bad(path, None, "`conditions` is not a list of names"))
 }
 
 /// Label and prediction files paired by name: every stem found in either folder.
@@ -103,7 +103,7 @@ pub fn paired_files(labels: &Path, predictions: &Path) -> Result<Vec<(String, Pa
     let mut names: BTreeSet<String> = stems(labels, &["txt"])?.into_iter().map(|(s, _)| s).collect();
     names.extend(stems(predictions, &["txt"])?.into_iter().map(|(s, _)| s));
     if names.is_empty() {
-        return Err(bad(labels, 0, "no .txt files in the label or prediction folder"));
+        return Err(bad(labels, None, "no .txt files in the label or prediction folder"));
     }
     Ok(names.into_iter().map(|n| (n.clone(), labels.join(format!("{n}.txt")), predictions.join(format!("{n}.txt")))).collect())
 }

@@ -23,7 +23,7 @@ pub struct PredBox {
 impl From<&crate::detector::Detection> for PredBox {
     /// A detection in the frame's pixels.
     fn from(d: &crate::detector::Detection) -> Self {
-        PredBox { class: d.class, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) }
+        PredBox { class: d.class_id, bbox: [d.x1, d.y1, d.x2, d.y2].map(f64::from), conf: f64::from(d.score) }
     }
 }
 

@@ -81,32 +81,32 @@ impl Backend for Recorder<'_> {
         detect::decode(self, &xs, spec)
     }
 
-    fn guided_fusion(&mut self, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
+    fn guided_fusion(&mut self, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<Option<UtmMaps<GpuTensor>>> {
         // Whole-channel views (one branch of a grouped tensor) are read in place.
         let whole = |t: &GpuTensor| t.channels_in_buffer() == (t.shape[1], 0);
         let main = &if whole(main) { main.clone() } else { elementwise::dense(self, main)? };
         let aux = &if whole(aux) { aux.clone() } else { elementwise::dense(self, aux)? };
-        reduce::guided_fusion(self, main, aux, f)
+        reduce::guided_fusion(self, main, aux, f).map(Some)
     }
 
-    fn csp(&mut self, xs: &GpuTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<GpuTensor> {
+    fn csp(&mut self, xs: &GpuTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Option<GpuTensor>> {
         csp::record(self, xs, block, drops)
     }
 
     fn conv_pair(&mut self, xs: [&GpuTensor; 2], convs: [&Conv2d; 2], epis: [Epilogue<'_, GpuTensor>; 2]) -> Result<[GpuTensor; 2]> {
-        if let Some(ys) = conv::record_pair(self, (xs[0], convs[0], &epis[0]), (xs[1], convs[1], &epis[1]), None)? {
+        let calls = [conv::ConvCall::new(xs[0], convs[0], &epis[0]), conv::ConvCall::new(xs[1], convs[1], &epis[1])];
+        if let Some(ys) = conv::record_pair(self, calls[0], calls[1], None)? {
             return Ok(ys);
         }
-        let [e0, e1] = epis;
-        Ok([conv::record(self, xs[0], convs[0], &e0)?, conv::record(self, xs[1], convs[1], &e1)?])
+        Ok([conv::record_call(self, calls[0])?, conv::record_call(self, calls[1])?])
     }
 
-    fn csp_pair(&mut self, xs: [&GpuTensor; 2], blocks: [&CspBlock; 2], drops: [&[Option<Dropout>]; 2]) -> Result<[GpuTensor; 2]> {
+    fn csp_pair(&mut self, xs: [&GpuTensor; 2], blocks: [&CspBlock; 2], drops: [&[Option<Dropout>]; 2]) -> Result<Option<[GpuTensor; 2]>> {
         csp::record_pair(self, xs, blocks, drops)
     }
 
-    fn pool_pyramid(&mut self, xs: &GpuTensor, k: usize, levels: usize) -> Result<GpuTensor> {
+    fn pool_pyramid(&mut self, xs: &GpuTensor, k: usize, levels: usize) -> Result<Option<GpuTensor>> {
         let xs = &elementwise::dense(self, xs)?;
-        elementwise::pool_pyramid(self, xs, k, levels)
+        elementwise::pool_pyramid(self, xs, k, levels).map(Some)
     }
 }

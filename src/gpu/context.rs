@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, UtmError};
 use crate::gpu::disk;
-use crate::gpu::kernels::{Kernel, Precision};
+use crate::gpu::kernels::{Kernel, Precision, Slot};
 use crate::gpu::tune::{TuneMode, Tuner};
 
 /// A GPU adapter, its device and queue, built once and shared by every plan.
@@ -274,7 +274,7 @@ impl GpuContext {
     /// The compute pipeline of `kernel` at `precision`, compiled once per context.
     pub fn pipeline(&self, kernel: Kernel, precision: Precision) -> Result<Arc<wgpu::ComputePipeline>> {
         self.check_precision(precision)?;
-        let mut cache = self.pipelines.lock().map_err(|_| UtmError::Gpu("pipeline cache poisoned".into()))?;
+        let mut cache = self.pipelines.lock().map_err(|_| UtmError::Internal("pipeline cache poisoned".into()))?;
         if let Some(p) = cache.get(&(kernel, precision)) {
             return Ok(p.clone());
         }
@@ -284,9 +284,13 @@ impl GpuContext {
                 label: Some(kernel.name()),
                 source: wgpu::ShaderSource::Wgsl(source.into()),
             });
+            // The layout the kernel declares: one bind group, its bindings in order.
+            let entries: Vec<wgpu::BindGroupLayoutEntry> = kernel.bindings().iter().enumerate().map(|(i, slot)| layout_entry(i as u32, *slot)).collect();
+            let group = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(kernel.name()), entries: &entries });
+            let layout = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(kernel.name()), bind_group_layouts: &[Some(&group)], immediate_size: 0 });
             Ok(self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(kernel.name()),
-                layout: None,
+                layout: Some(&layout),
                 module: &module,
                 entry_point: Some("main"),
                 compilation_options: Default::default(),
@@ -326,6 +330,21 @@ impl GpuContext {
     /// Destroy the device (for tests of the device-lost path).
     pub fn destroy(&self) {
         self.device.destroy();
+    }
+}
+
+/// The layout entry of binding `i` holding `slot`, seen by compute shaders.
+fn layout_entry(i: u32, slot: Slot) -> wgpu::BindGroupLayoutEntry {
+    let ty = match slot {
+        Slot::Uniform => wgpu::BufferBindingType::Uniform,
+        Slot::Read => wgpu::BufferBindingType::Storage { read_only: true },
+        Slot::Write => wgpu::BufferBindingType::Storage { read_only: false },
+    };
+    wgpu::BindGroupLayoutEntry {
+        binding: i,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
     }
 }
 

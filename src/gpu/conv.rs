@@ -14,7 +14,7 @@ use crate::gpu::context::GpuContext;
 use crate::gpu::recorder::finish::Steps;
 use crate::gpu::timing::time_steps;
 use crate::gpu::tune::{ConvShape as TuneShape, Pick, TuneMode};
-use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, Sliceable};
+use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, RecorderOptions, Sliceable};
 use crate::rng;
 
 /// Output tile of one workgroup of `conv2d.wgsl`: 64 output channels by 64 output pixels.
@@ -85,10 +85,21 @@ impl Variant {
     }
 }
 
-/// Mirrors `Params` of conv_epilogue.wgsl (shared by every variant).
+/// Mirrors `Params` of conv_epilogue.wgsl (shared by every variant), in its order: the WGSL
+/// struct is flat, these groups are how the fields are made.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ConvParams {
+    pub geometry: Geometry,
+    pub grid: Grid,
+    pub epilogue: EpilogueParams,
+    pub layout: Layout,
+}
+
+/// The convolution and its batches.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Geometry {
     pub c1: u32,
     pub h: u32,
     pub w: u32,
@@ -98,43 +109,73 @@ pub struct ConvParams {
     pub k: u32,
     pub s: u32,
     pub p: u32,
+    /// Input batch items per group (1: shared by every pass).
     pub n_in: u32,
+    /// Output passes per group.
     pub passes: u32,
-    pub act: u32,
-    pub residual: u32,
-    pub dropout: u32,
-    pub branch_conv: u32,
-    pub threshold: u32,
-    pub scale: f32,
+    /// Convolutions in one dispatch (the two UTM branches: 2).
+    pub groups: u32,
+}
+
+/// The dispatch's tiles and the transposed weights' row length.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Grid {
     pub tiles_n: u32,
     pub tiles_m: u32,
     pub total: u32,
+    /// Row length of the transposed weights (register variants): c2 rounded up to 8.
+    pub wt_stride: u32,
+}
+
+/// What happens to an accumulation before it is stored.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct EpilogueParams {
+    pub act: u32,
+    /// A [`ResidualMode`].
+    pub residual: u32,
+    pub dropout: u32,
+    pub threshold: u32,
+    pub scale: f32,
+    /// Stacked convolutions: the output channel where the second one's stream starts (`u32::MAX`: none).
+    pub split: u32,
+    /// Each group's dropout stream ([`rng::stream`]), and its second one from `split` on.
+    pub stream: [u32; 2],
+    pub stream2: [u32; 2],
+}
+
+/// Where the input, residual and output lie in their buffers.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Layout {
+    /// The element where each group's input starts.
+    pub in_origin: [u32; 2],
+    /// Channels of the input's buffer (its batch stride in channels).
+    pub c_in: u32,
     /// Channels of the tensor written and the first channel of this convolution's slice of it.
     pub c_out: u32,
     pub c_off: u32,
-    /// Row length of the transposed weights (register variants): c2 rounded up to 8.
-    pub wt_stride: u32,
-    /// Channels of the input's buffer (its batch stride in channels).
-    pub c_in: u32,
-    /// Stacked convolutions: the output channel where the second one's dropout stream starts
-    /// (`u32::MAX`: none) and that stream's branch and convolution.
-    pub split: u32,
-    pub branch_conv2: u32,
-    /// Channels of the residual's buffer and the first one read.
+    /// The weights of one group, in the weight binding's elements.
+    pub w_group: u32,
+    /// Channels of the residual's buffer, the first one read, and its first batch item.
     pub res_c: u32,
     pub res_c_off: u32,
-    /// Grouped convolutions (two branches in one dispatch): where each group's input starts (an
-    /// element of the input buffer), the weights of one group (in the weight binding's elements),
-    /// group 1's dropout streams.
-    pub in_origin0: u32,
-    pub in_origin1: u32,
-    pub w_group: u32,
-    pub branch_conv_g1: u32,
-    pub branch_conv2_g1: u32,
-    pub groups: u32,
-    /// The residual's first batch item in its buffer.
     pub res_n_off: u32,
     pub pad: u32,
+}
+
+/// How the epilogue adds the residual (`params.residual` in conv_epilogue.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ResidualMode {
+    None = 0,
+    /// A batch-1 residual, shared by the passes.
+    Shared = 1,
+    /// One residual per pass.
+    PerPass = 2,
+    /// The output's own region, read before it is written by the same invocation.
+    InPlace = 3,
 }
 
 /// What decides `c`'s kernel at shape `s` with `epi`.
@@ -150,23 +191,28 @@ fn tune_shape(c: &Conv2d, s: &shapes::ConvShape, epi: &Epilogue<'_, GpuTensor>, 
         n: s.n,
         passes: s.passes,
         dropout: epi.dropout.is_some(),
-        residual: match s.residual_shared {
-            None => 0,
-            Some(true) => 1,
-            Some(false) => 2,
-        },
+        residual: residual_mode(s) as u32,
         precision,
         groups: 1,
+    }
+}
+
+/// The residual mode a convolution's shape asks for (in place is decided where it is recorded).
+fn residual_mode(s: &shapes::ConvShape) -> ResidualMode {
+    match s.residual_shared {
+        None => ResidualMode::None,
+        Some(true) => ResidualMode::Shared,
+        Some(false) => ResidualMode::PerPass,
     }
 }
 
 /// The kernel the recorder's [`ConvChoice`] gives `c` at `shape`.
 fn kernel_for(rec: &Recorder, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>) -> Result<Kernel> {
     let npix = shape.npix();
-    match rec.conv {
+    match rec.options.conv {
         ConvChoice::Family(f) => Ok(Variant::pick(f, c, npix).kernel),
         ConvChoice::Kernel(k) if Variant::candidates(c, npix).contains(&k) => Ok(k),
-        ConvChoice::Kernel(k) => Err(UtmError::Input(format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s))),
+        ConvChoice::Kernel(k) => Err(UtmError::Setting { name: "conv kernel".into(), reason: format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s) }),
         ConvChoice::Tuned => tuned_kernel(rec.ctx, c, shape, epi),
     }
 }
@@ -210,16 +256,15 @@ fn measure(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, G
             best = Some((kernel, t));
         }
     }
-    let (kernel, _) = best.ok_or_else(|| UtmError::Gpu(format!("{}: no kernel computes this convolution", c.name)))?;
+    let (kernel, _) = best.ok_or_else(|| UtmError::Internal(format!("{}: no kernel computes this convolution", c.name)))?;
     Ok(Pick { kernel: kernel.name().to_string(), micros })
 }
 
 /// `c` alone (or as `shape.groups` groups of itself) on a zeroed input of `shape`, with the same
 /// epilogue, as finished steps: the dispatch the plan will run.
 fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, GpuTensor>, kernel: Kernel) -> Result<Steps> {
-    let mut rec = Recorder::new(ctx)?;
-    rec.conv = ConvChoice::Kernel(kernel);
-    rec.precision = shape.precision;
+    let options = RecorderOptions { conv: ConvChoice::Kernel(kernel), precision: shape.precision, ..RecorderOptions::for_adapter(ctx) };
+    let mut rec = Recorder::with(ctx, options)?;
     let x = rec.tensor(vec![shape.groups * shape.n, shape.c1, shape.h, shape.w])?;
     let residual = match &epi.residual {
         Some(r) => Some(rec.tensor([&[shape.groups * r.shape[0]], &r.shape[1..]].concat())?),
@@ -230,8 +275,8 @@ fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, 
         let (x0, x1) = (part(&x, 0), part(&x, 1));
         let (r0, r1) = (residual.as_ref().map(|r| part(r, 0)), residual.as_ref().map(|r| part(r, 1)));
         let (e0, e1) = (Epilogue { dropout: epi.dropout, residual: r0.as_ref() }, Epilogue { dropout: epi.dropout, residual: r1.as_ref() });
-        let pair = record_pair(&mut rec, (&x0, c, &e0), (&x1, c, &e1), None)?;
-        pair.ok_or_else(|| UtmError::Gpu(format!("{}: the tuner's grouped trial could not be grouped", c.name)))?[0].clone()
+        let pair = record_pair(&mut rec, ConvCall::new(&x0, c, &e0), ConvCall::new(&x1, c, &e1), None)?;
+        pair.ok_or_else(|| UtmError::Internal(format!("{}: the tuner's grouped trial could not be grouped", c.name)))?[0].clone()
     } else {
         record(&mut rec, &x, c, &Epilogue { dropout: epi.dropout, residual: residual.as_ref() })?
     };
@@ -243,166 +288,201 @@ fn one_conv(ctx: &GpuContext, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, 
 const IN_BINDING: usize = 1;
 const OUT_BINDING: usize = 5;
 
+/// A second dropout stream of a stacked convolution ([`crate::backend::rewrite::StackedDropout`]):
+/// output channels from `split` on draw the masks of convolution `conv`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SecondStream {
+    pub split: usize,
+    pub conv: u32,
+}
+
+/// One convolution to record: its input, weights, epilogue and, for a stacked convolution, the
+/// stream of its second part.
+#[derive(Clone, Copy)]
+pub struct ConvCall<'g, 'e> {
+    pub xs: &'g GpuTensor,
+    pub conv: &'g Conv2d,
+    pub epi: &'g Epilogue<'e, GpuTensor>,
+    pub second: Option<SecondStream>,
+}
+
+impl<'g, 'e> ConvCall<'g, 'e> {
+    pub fn new(xs: &'g GpuTensor, conv: &'g Conv2d, epi: &'g Epilogue<'e, GpuTensor>) -> Self {
+        ConvCall { xs, conv, epi, second: None }
+    }
+}
+
 /// Record `c` on `xs` with its epilogue; the output may later be redirected into a Concat's slice.
 pub fn record(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>) -> Result<GpuTensor> {
-    let [y] = record_groups(rec, [(xs, c, epi)], None)?;
+    record_call(rec, ConvCall::new(xs, c, epi))
+}
+
+/// Record one [`ConvCall`].
+pub fn record_call(rec: &mut Recorder, call: ConvCall<'_, '_>) -> Result<GpuTensor> {
+    let [y] = record_groups(rec, [call], None)?;
     Ok(y)
 }
 
-/// Record `c` writing channels `c_off..c_off + c.c2` of `dst` (which already exists); the result is
-/// a view of `dst`. A residual that is that same region of `dst` is added in place.
-pub fn record_into(rec: &mut Recorder, xs: &GpuTensor, c: &Conv2d, epi: &Epilogue<'_, GpuTensor>, dst: &GpuTensor, c_off: usize) -> Result<GpuTensor> {
-    let [y] = record_groups(rec, [(xs, c, epi)], Some((dst, c_off)))?;
+/// Record `call` writing channels `c_off..c_off + c2` of `dst` (which already exists); the result
+/// is a view of `dst`. A residual that is that same region of `dst` is added in place.
+pub fn record_into(rec: &mut Recorder, call: ConvCall<'_, '_>, dst: &GpuTensor, c_off: usize) -> Result<GpuTensor> {
+    let [y] = record_groups(rec, [call], Some((dst, c_off)))?;
     Ok(y)
 }
-
-/// One convolution of a grouped dispatch: input, convolution, epilogue.
-pub type Group<'g, 'e> = (&'g GpuTensor, &'g Conv2d, &'g Epilogue<'e, GpuTensor>);
 
 /// Whether two convolutions can run as one grouped dispatch: one geometry and activation, inputs
-/// of one shape in one buffer, epilogues of one kind (dropout of one seed, rate and pass count;
-/// residuals of one shape, the second group's right after the first's in one buffer).
-pub fn pairable(a: Group<'_, '_>, b: Group<'_, '_>) -> bool {
+/// of one shape in one buffer, epilogues of one kind (dropout of one seed, rate, pass count and
+/// split; residuals of one shape, the second group's right after the first's in one buffer).
+pub fn pairable(a: ConvCall<'_, '_>, b: ConvCall<'_, '_>) -> bool {
     let geometry = |c: &Conv2d| (c.c1, c.c2, c.k, c.s, c.p, c.act);
-    let drop = |e: &Epilogue<'_, GpuTensor>| e.dropout.map(|d| (d.seed, d.p.to_bits(), d.passes, d.then.map(|t| t.0)));
-    let residual_ok = match (a.2.residual, b.2.residual) {
+    let drop = |x: ConvCall<'_, '_>| x.epi.dropout.map(|d| (d.seed, d.p.to_bits(), d.passes, x.second.map(|s| s.split)));
+    let residual_ok = match (a.epi.residual, b.epi.residual) {
         (None, None) => true,
         (Some(r0), Some(r1)) => {
             r0.id == r1.id && r0.shape == r1.shape && r0.channels_in_buffer() == r1.channels_in_buffer() && r1.batch_offset() == r0.batch_offset() + r0.shape[0]
         }
         _ => false,
     };
-    geometry(a.1) == geometry(b.1)
-        && a.0.id == b.0.id
-        && a.0.shape == b.0.shape
-        && a.0.channels_in_buffer().0 == b.0.channels_in_buffer().0
-        && drop(a.2) == drop(b.2)
+    geometry(a.conv) == geometry(b.conv)
+        && a.xs.id == b.xs.id
+        && a.xs.shape == b.xs.shape
+        && a.xs.channels_in_buffer().0 == b.xs.channels_in_buffer().0
+        && drop(a) == drop(b)
         && residual_ok
 }
 
 /// Two convolutions as one grouped dispatch when [`pairable`] (the two UTM branches' layers), else
 /// `None`. The outputs are the two halves (by batch) of one tensor, or of `into`'s slice.
-pub fn record_pair(rec: &mut Recorder, a: Group<'_, '_>, b: Group<'_, '_>, into: Option<(&GpuTensor, usize)>) -> Result<Option<[GpuTensor; 2]>> {
+pub fn record_pair(rec: &mut Recorder, a: ConvCall<'_, '_>, b: ConvCall<'_, '_>, into: Option<(&GpuTensor, usize)>) -> Result<Option<[GpuTensor; 2]>> {
     if !pairable(a, b) {
         return Ok(None);
     }
     record_groups(rec, [a, b], into).map(Some)
 }
 
-fn record_groups<const G: usize>(rec: &mut Recorder, groups: [Group<'_, '_>; G], into: Option<(&GpuTensor, usize)>) -> Result<[GpuTensor; G]> {
-    let (xs, c, epi) = groups[0];
-    let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
-    let (n, c1, h, w, oh, ow, passes) = (s.n, c.c1, s.h, s.w, s.oh, s.ow, s.passes);
-    let shape = TuneShape { groups: G, ..tune_shape(c, &s, epi, rec.precision) };
-    let group_shape = shapes::conv_out(c, &s);
-    let mut out_shape = group_shape.clone();
-    out_shape[0] = G * passes;
-    let (out, c_out, c_off) = match into {
-        None => (rec.tensor(out_shape.clone())?, c.c2, 0),
-        Some((dst, off)) => {
-            let (dn, dc, dh, dw) = dst.dims4()?;
-            if dst.view.is_some() || dn != G * passes || (dh, dw) != (oh, ow) || off + c.c2 > dc {
-                return Err(UtmError::Input(format!("{}: output {out_shape:?} does not fit channels {off}.. of {:?}", c.name, dst.shape)));
-            }
-            (dst.clone(), dc, off)
-        }
-    };
-    let (mut residual, res_c, res_c_off, res_n_off) = match epi.residual {
-        None => (0, 0, 0, 0),
-        Some(r) => {
-            let (rc, roff) = r.channels_in_buffer();
-            (shape.residual, rc, roff, r.batch_offset())
-        }
-    };
-    let in_place = epi.residual.is_some_and(|r| r.id == out.id);
-    if in_place {
-        // The output's own region: read before it is written, by the same invocation.
-        if (res_c, res_c_off, res_n_off, epi.residual.map(|r| r.shape[0])) != (c_out, c_off, 0, Some(passes)) {
-            return Err(UtmError::Input(format!("{}: the residual overlaps the output without being its region", c.name)));
-        }
-        residual = 3;
+/// Where a dispatch writes: a new tensor, or channels `off..` of `into`'s (tensor, channels, first channel).
+fn output_target(rec: &mut Recorder, c: &Conv2d, out_shape: &[usize], into: Option<(&GpuTensor, usize)>) -> Result<(GpuTensor, usize, usize)> {
+    let Some((dst, off)) = into else { return Ok((rec.tensor(out_shape.to_vec())?, c.c2, 0)) };
+    let (dn, dc, dh, dw) = dst.dims4()?;
+    if dst.view.is_some() || dn != out_shape[0] || (dh, dw) != (out_shape[2], out_shape[3]) || off + c.c2 > dc {
+        return Err(UtmError::Internal(format!("{}: output {out_shape:?} does not fit channels {off}.. of {:?}", c.name, dst.shape)));
     }
-    let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
-    let wt_stride = c.c2.next_multiple_of(8);
-    let convs: Vec<&Conv2d> = groups.iter().map(|g| g.1).collect();
-    let ((weight, bias), w_group) = match v.kernel {
-        Kernel::Conv2d => (rec.weights.conv(rec.ctx, &convs, rec.precision)?, c.weight.len()),
-        _ => (rec.weights.conv_transposed(rec.ctx, &convs, wt_stride, rec.precision)?, c1 * c.k * c.k * wt_stride / 4),
-    };
-    let (tiles_n, tiles_m) = (v.pixel_tiles(oh, ow), c.c2.div_ceil(v.tile_m));
-    let total = tiles_n * tiles_m * n * G;
-    let drops: Vec<Option<crate::backend::Dropout>> = groups.iter().map(|g| g.2.dropout).collect();
-    let d = drops[0];
-    let branch_conv = |d: Option<crate::backend::Dropout>, conv: Option<u32>| d.map_or(0, |d| (d.branch << 16) | (conv.unwrap_or(d.conv) & 0xffff));
-    let second = |d: Option<crate::backend::Dropout>| branch_conv(d, d.and_then(|d| d.then.map(|t| t.1)));
-    let plane = h * w;
-    let origin = |g: usize| groups.get(g).map_or(0, |gr| gr.0.origin(plane)) as u32;
-    let params = ConvParams {
-        c1: c1 as u32,
-        h: h as u32,
-        w: w as u32,
-        c2: c.c2 as u32,
-        oh: oh as u32,
-        ow: ow as u32,
-        k: c.k as u32,
-        s: c.s as u32,
-        p: c.p as u32,
-        n_in: n as u32,
-        passes: passes as u32,
-        act: u32::from(c.act),
-        residual,
+    Ok((dst.clone(), dc, off))
+}
+
+/// The residual's mode and place in its buffer (mode, channels of its buffer, first channel, first
+/// batch item); a residual that is the output's own region is added in place.
+fn residual_layout(call: ConvCall<'_, '_>, mode: ResidualMode, out: &GpuTensor, (c_out, c_off): (usize, usize), passes: usize) -> Result<(ResidualMode, [usize; 3])> {
+    let Some(r) = call.epi.residual else { return Ok((ResidualMode::None, [0; 3])) };
+    let ((rc, roff), rn) = (r.channels_in_buffer(), r.batch_offset());
+    if r.id != out.id {
+        return Ok((mode, [rc, roff, rn]));
+    }
+    // The output's own region: read before it is written, by the same invocation.
+    if (rc, roff, rn, r.shape[0]) != (c_out, c_off, 0, passes) {
+        return Err(UtmError::Internal(format!("{}: the residual overlaps the output without being its region", call.conv.name)));
+    }
+    Ok((ResidualMode::InPlace, [rc, roff, rn]))
+}
+
+/// The epilogue's parameters of the groups' dropouts (group 0's decides the kind; the others'
+/// streams differ by branch).
+fn epilogue_params<const G: usize>(groups: &[ConvCall<'_, '_>; G], residual: ResidualMode) -> EpilogueParams {
+    let first = groups[0];
+    let d = first.epi.dropout;
+    let stream = |g: usize| groups.get(g).and_then(|x| x.epi.dropout).map_or(0, |d| rng::stream(d.branch, d.conv));
+    let stream2 = |g: usize| groups.get(g).and_then(|x| x.epi.dropout.zip(x.second)).map_or(0, |(d, s)| rng::stream(d.branch, s.conv));
+    EpilogueParams {
+        act: u32::from(first.conv.act),
+        residual: residual as u32,
         dropout: u32::from(d.is_some()),
-        branch_conv: branch_conv(d, None),
         threshold: d.map_or(0, |d| rng::threshold(d.p)),
         scale: d.map_or(1.0, |d| 1.0f32 / (1.0f32 - d.p)),
-        tiles_n: tiles_n as u32,
-        tiles_m: tiles_m as u32,
-        total: total as u32,
-        c_out: c_out as u32,
-        c_off: c_off as u32,
-        wt_stride: wt_stride as u32,
-        c_in: xs.channels_in_buffer().0 as u32,
-        split: d.and_then(|d| d.then).map_or(u32::MAX, |(at, _)| at as u32),
-        branch_conv2: second(d),
-        res_c: res_c as u32,
-        res_c_off: res_c_off as u32,
-        in_origin0: origin(0),
-        in_origin1: origin(1),
-        w_group: w_group as u32,
-        branch_conv_g1: drops.get(1).map_or(0, |d| branch_conv(*d, None)),
-        branch_conv2_g1: drops.get(1).map_or(0, |d| second(*d)),
-        groups: G as u32,
-        res_n_off: res_n_off as u32,
-        pad: 0,
+        split: first.second.filter(|_| d.is_some()).map_or(u32::MAX, |s| s.split as u32),
+        stream: [stream(0), stream(1)],
+        stream2: [stream2(0), stream2(1)],
+    }
+}
+
+/// Record `G` convolutions as one dispatch (`G` 2: the UTM branches' grouped layer), into a new
+/// tensor or `into`'s slice.
+fn record_groups<const G: usize>(rec: &mut Recorder, groups: [ConvCall<'_, '_>; G], into: Option<(&GpuTensor, usize)>) -> Result<[GpuTensor; G]> {
+    let ConvCall { xs, conv: c, epi, .. } = groups[0];
+    let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
+    let shape = TuneShape { groups: G, ..tune_shape(c, &s, epi, rec.options.precision) };
+    let group_shape = shapes::conv_out(c, &s);
+    let mut out_shape = group_shape.clone();
+    out_shape[0] = G * s.passes;
+    let (out, c_out, c_off) = output_target(rec, c, &out_shape, into)?;
+    let (mode, [res_c, res_c_off, res_n_off]) = residual_layout(groups[0], residual_mode(&s), &out, (c_out, c_off), s.passes)?;
+    let v = Variant::of(kernel_for(rec, c, &shape, epi)?);
+    let wt_stride = c.c2.next_multiple_of(8);
+    let convs: Vec<&Conv2d> = groups.iter().map(|g| g.conv).collect();
+    let ((weight, bias), w_group) = match v.kernel {
+        Kernel::Conv2d => (rec.weights.conv(rec.ctx, &convs, rec.options.precision)?, c.weight.len()),
+        _ => (rec.weights.conv_transposed(rec.ctx, &convs, wt_stride, rec.options.precision)?, c.c1 * c.k * c.k * wt_stride / 4),
+    };
+    let (tiles_n, tiles_m) = (v.pixel_tiles(s.oh, s.ow), c.c2.div_ceil(v.tile_m));
+    let total = tiles_n * tiles_m * s.n * G;
+    let plane = s.h * s.w;
+    let origin = |g: usize| groups.get(g).map_or(0, |x| x.xs.origin(plane)) as u32;
+    let u = |x: usize| x as u32;
+    let params = ConvParams {
+        geometry: Geometry { c1: u(c.c1), h: u(s.h), w: u(s.w), c2: u(c.c2), oh: u(s.oh), ow: u(s.ow), k: u(c.k), s: u(c.s), p: u(c.p), n_in: u(s.n), passes: u(s.passes), groups: u(G) },
+        grid: Grid { tiles_n: u(tiles_n), tiles_m: u(tiles_m), total: u(total), wt_stride: u(wt_stride) },
+        epilogue: epilogue_params(&groups, mode),
+        layout: Layout {
+            in_origin: [origin(0), origin(1)],
+            c_in: u(xs.channels_in_buffer().0),
+            c_out: u(c_out),
+            c_off: u(c_off),
+            w_group: u(w_group),
+            res_c: u(res_c),
+            res_c_off: u(res_c_off),
+            res_n_off: u(res_n_off),
+            pad: 0,
+        },
     };
     let res = match epi.residual {
-        Some(r) if !in_place => r.bind(),
+        Some(r) if mode != ResidualMode::InPlace => r.bind(),
         _ => rec.dummy_bind(),
     };
     let binds = [rec.frame_bind(), xs.bind(), Bind::Fixed(weight), Bind::Fixed(bias), res, out.bind()];
-    let wgs = v.groups(total) as u32;
     let label = convs.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(" + ");
-    if into.is_some() || G > 1 {
-        rec.step(v.kernel, label, &params, &binds, wgs)?;
-    } else {
-        let bytes = bytemuck::bytes_of(&params).to_vec();
-        // Re-encoded when the output goes into a Concat's slice or the input comes from one (a
-        // dense input only: a view's origin is already in the parameters).
-        let input_dense = xs.view.is_none();
-        let encode = Box::new(move |o: Option<OutSlice>, i: Option<ChannelView>| {
-            let mut q = params;
-            if let Some(o) = o {
-                (q.c_out, q.c_off) = (o.c_total, o.c_off);
-            }
-            if let Some(v) = i {
-                (q.c_in, q.in_origin0) = (v.c_total as u32, ((v.n_off * v.c_total + v.c_off) * plane) as u32);
-            }
-            bytemuck::bytes_of(&q).to_vec()
-        });
-        let in_binding = input_dense.then_some(IN_BINDING);
-        rec.step_sliceable(v.kernel, label, bytes, &binds, wgs, Sliceable { out_binding: OUT_BINDING, in_binding, encode })?;
-    }
-    rec.describe_last(2 * (G * n) as u64 * c.macs(oh, ow), Some(shape.key()));
-    let view = |g: usize| GpuTensor { id: out.id, shape: group_shape.clone(), view: Some(ChannelView { c_total: c_out, c_off, n_off: g * passes }) };
+    let place = Place { sliceable: into.is_none() && G == 1, input_dense: xs.view.is_none(), plane };
+    push_step(rec, v, label, params, &binds, total, place)?;
+    rec.describe_last(2 * (G * s.n) as u64 * c.macs(s.oh, s.ow), Some(shape.key()));
+    let view = |g: usize| GpuTensor { id: out.id, shape: group_shape.clone(), view: Some(ChannelView { c_total: c_out, c_off, n_off: g * s.passes }) };
     Ok(std::array::from_fn(|g| if G == 1 && into.is_none() { out.clone() } else { view(g) }))
+}
+
+/// Whether a dispatch's output may later go into a Concat's slice (a single convolution into a
+/// new tensor) and its input come from one (a dense input), and its input planes' size.
+struct Place {
+    sliceable: bool,
+    input_dense: bool,
+    plane: usize,
+}
+
+/// Record the dispatch; a sliceable one with its parameters re-encoded for where its output
+/// (and input) end up.
+fn push_step(rec: &mut Recorder, v: Variant, label: String, params: ConvParams, binds: &[Bind], total: usize, place: Place) -> Result<()> {
+    let wgs = v.groups(total) as u32;
+    if !place.sliceable {
+        return rec.step(v.kernel, label, &params, binds, wgs);
+    }
+    let bytes = bytemuck::bytes_of(&params).to_vec();
+    let plane = place.plane;
+    let encode = Box::new(move |o: Option<OutSlice>, i: Option<ChannelView>| {
+        let mut q = params;
+        if let Some(o) = o {
+            (q.layout.c_out, q.layout.c_off) = (o.c_total, o.c_off);
+        }
+        if let Some(v) = i {
+            (q.layout.c_in, q.layout.in_origin[0]) = (v.c_total as u32, ((v.n_off * v.c_total + v.c_off) * plane) as u32);
+        }
+        bytemuck::bytes_of(&q).to_vec()
+    });
+    let in_binding = place.input_dense.then_some(IN_BINDING);
+    rec.step_sliceable(v.kernel, label, bytes, binds, wgs, Sliceable { out_binding: OUT_BINDING, in_binding, encode })
 }

@@ -37,7 +37,7 @@ pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Resul
     let anchors = rec.weights.anchors(rec.ctx, head)?;
     // The candidate list of a plan (filled as rows are decoded), or placeholders.
     let rows = out.shape[1];
-    let (count, cands) = if rec.compact {
+    let (count, cands) = if rec.options.compact {
         let c = (rec.tensor_f32(vec![1])?, rec.tensor_f32(vec![rows, no + 1])?);
         rec.candidates = Some(c.clone());
         c
@@ -53,7 +53,7 @@ pub fn decode(rec: &mut Recorder, xs: &[&GpuTensor], head: &DecodeSpec) -> Resul
             levels: levels.len() as u32,
             row_offset: row_offset as u32,
             anchor_offset: (l0 * na) as u32,
-            compact: u32::from(rec.compact),
+            compact: u32::from(rec.options.compact),
             ..Default::default()
         };
         let mut len = 0;

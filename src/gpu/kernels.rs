@@ -69,7 +69,7 @@ impl std::str::FromStr for Precision {
         match s {
             "f32" => Ok(Precision::F32),
             "f16" => Ok(Precision::F16),
-            other => Err(crate::error::UtmError::Input(format!("precision `{other}` is not f32 or f16"))),
+            other => Err(crate::error::UtmError::setting("precision", format!("`{other}` is not f32 or f16"))),
         }
     }
 }
@@ -154,6 +154,17 @@ const CONV_EPILOGUE: &str = include_str!("../../shaders/conv_epilogue.wgsl");
 /// Composed after it before the row-tiled register kernels (conv2d_reg, conv_kxk).
 const CONV_ROWS: &str = include_str!("../../shaders/conv_rows.wgsl");
 
+/// What one binding of a kernel holds (its number is its place in [`Kernel::bindings`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Slot {
+    /// `var<uniform>`: the kernel's parameters, the frame uniform.
+    Uniform,
+    /// `var<storage, read>`.
+    Read,
+    /// `var<storage, read_write>`.
+    Write,
+}
+
 /// Invocations per workgroup of the register-tiled kernels (the convolutions' generated entry
 /// point, the register matmul's `REG_WG`; the launchers divide by it).
 pub const REG_WG: u32 = 64;
@@ -204,6 +215,26 @@ impl Kernel {
             Kernel::Matmul => "matmul",
             Kernel::MatmulReg4 => "matmul_reg4x8",
             Kernel::MatmulReg8 => "matmul_reg8x8",
+        }
+    }
+
+    /// The kernel's bindings in order, binding 0 its `params` uniform: the layout its pipeline is
+    /// made with (the tests check it against each composed shader).
+    pub fn bindings(self) -> &'static [Slot] {
+        use Kernel::*;
+        use Slot::{Read, Uniform, Write};
+        match self {
+            // params, frame, xs, weight, bias, residual, ys
+            Conv2d | Conv2dReg | Conv1x1 | Conv3x3S1 | Conv3x3S2 | Conv6x6S2 => &[Uniform, Uniform, Read, Read, Read, Read, Write],
+            Eltwise | Matmul | MatmulReg4 | MatmulReg8 => &[Uniform, Read, Read, Write],
+            CopyChannels | Upsample | PoolPyramid | SoftmaxSpatial | SoftmaxChannel => &[Uniform, Read, Write],
+            MeanVar => &[Uniform, Read, Write, Write],
+            // params, both branches' passes, then their means, variances and F
+            GuidedFusion | GuidedFusionSubgroup => &[Uniform, Read, Read, Write, Write, Write, Write, Write],
+            // params, four levels, anchors, rows, frame, candidate count and candidates
+            Decode => &[Uniform, Read, Read, Read, Read, Read, Write, Uniform, Write, Write],
+            // params, frame, rows, count, candidates
+            Compact => &[Uniform, Uniform, Read, Write, Write],
         }
     }
 

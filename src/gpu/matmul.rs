@@ -23,16 +23,16 @@ pub const KERNELS: [Kernel; 3] = [Kernel::Matmul, Kernel::MatmulReg4, Kernel::Ma
 pub fn record(rec: &mut Recorder, a: &GpuTensor, b: &GpuTensor, kernel: Kernel) -> Result<GpuTensor> {
     let (m, k, n) = match (&a.shape[..], &b.shape[..]) {
         ([m, k], [k2, n]) if k == k2 => (*m, *k, *n),
-        _ => return Err(UtmError::Input(format!("matmul of {:?} and {:?}", a.shape, b.shape))),
+        _ => return Err(UtmError::Shape(format!("matmul of {:?} and {:?}", a.shape, b.shape))),
     };
     let (rows, cols) = match kernel {
         Kernel::Matmul => (64, 64),
         Kernel::MatmulReg4 => (4, 8),
         Kernel::MatmulReg8 => (8, 8),
-        other => return Err(UtmError::Input(format!("{} is not a matrix multiply", other.name()))),
+        other => return Err(UtmError::Shape(format!("{} is not a matrix multiply", other.name()))),
     };
     if kernel != Kernel::Matmul && !n.is_multiple_of(4) {
-        return Err(UtmError::Input(format!("{}: {n} columns are not a multiple of 4", kernel.name())));
+        return Err(UtmError::Shape(format!("{}: {n} columns are not a multiple of 4", kernel.name())));
     }
     let c = rec.tensor(vec![m, n])?;
     let tiles = (n.div_ceil(cols), m.div_ceil(rows));

@@ -33,5 +33,5 @@ pub mod weights;
 pub use context::{GpuContext, GpuOptions};
 pub use plan::{Plan, PlanOutputs, PlanRequest};
 pub use recorder::finish::Steps;
-pub use recorder::{GpuTensor, Recorder};
+pub use recorder::{GpuTensor, Recorder, RecorderOptions};
 pub use weights::GpuWeights;

@@ -11,7 +11,7 @@ use crate::gpu::context::to_f16_bytes;
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Precision};
 use crate::gpu::recorder::run::{decode_values, encode_steps, floats, map_all, staging, stored_bytes};
 use crate::gpu::recorder::finish::Step;
-use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder};
+use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, RecorderOptions};
 use crate::gpu::weights::GpuWeights;
 use crate::model::{ForwardOptions, Model, UtmMaps};
 use crate::tensor::Tensor;
@@ -113,15 +113,14 @@ impl Plan {
     }
 
     fn record(ctx: &GpuContext, model: &Model, weights: &GpuWeights, h: usize, w: usize, opts: &ForwardOptions, req: &PlanRequest) -> Result<Plan> {
-        let mut rec = Recorder::with_weights(ctx, weights.clone())?;
-        rec.conv = req.conv.map_or(ConvChoice::Tuned, ConvChoice::Family);
-        rec.precision = req.precision;
-        rec.compact = true;
+        let conv = req.conv.map_or(ConvChoice::Tuned, ConvChoice::Family);
+        let options = RecorderOptions { conv, precision: req.precision, compact: true, ..RecorderOptions::for_adapter(ctx) };
+        let mut rec = Recorder::with_weights(ctx, weights.clone(), options)?;
         let input = rec.input_tensor(vec![1, model.config.ch, h, w])?;
         let out = model.forward_from(&mut rec, input.clone(), (h, w), opts)?;
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
         // The decode compacted the candidates as it wrote the rows.
-        let (count, candidates) = rec.candidates.take().ok_or_else(|| UtmError::Gpu("the plan's Detect decode recorded no candidate list".into()))?;
+        let (count, candidates) = rec.candidates.take().ok_or_else(|| UtmError::Internal("the plan's Detect decode recorded no candidate list".into()))?;
         let wanted = wanted(req, &out)?
             .into_iter()
             .map(|(kind, t)| Ok((kind, crate::gpu::elementwise::dense(&mut rec, &t)?)))
@@ -248,7 +247,7 @@ fn wanted(req: &PlanRequest, out: &crate::model::ForwardOutput<GpuTensor>) -> Re
         }
     }
     for &l in &req.layers {
-        let t = out.layers.get(l).and_then(Option::as_ref).ok_or_else(|| UtmError::Input(format!("layer {l} has no output")))?;
+        let t = out.layers.get(l).and_then(Option::as_ref).ok_or_else(|| UtmError::Internal(format!("layer {l} has no output")))?;
         wanted.push((ReadKind::Layer(l), t.clone()));
     }
     Ok(wanted)

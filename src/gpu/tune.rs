@@ -129,7 +129,7 @@ impl Tuner {
     }
 
     fn lock(&self) -> Result<std::sync::MutexGuard<'_, State>> {
-        self.state.lock().map_err(|_| UtmError::Gpu("tuner state poisoned".into()))
+        self.state.lock().map_err(|_| UtmError::Internal("tuner state poisoned".into()))
     }
 
     /// Read the cache file once; an unreadable, stale or damaged file is ignored (and replaced at the next save).

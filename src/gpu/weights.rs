@@ -67,7 +67,7 @@ impl GpuWeights {
         if self.0.model.is_none() {
             return Ok(Arc::new(ctx.upload(label, data().as_ref(), precision)?));
         }
-        let mut bufs = self.0.bufs.lock().map_err(|_| UtmError::Gpu("weight store poisoned".into()))?;
+        let mut bufs = self.0.bufs.lock().map_err(|_| UtmError::Internal("weight store poisoned".into()))?;
         if let Some(b) = bufs.get(&part) {
             if b.size() != ((precision.bytes() * len) as u64).max(4).next_multiple_of(4) {
                 return Err(UtmError::Gpu(format!("{label}: weights of another size are stored under {part:?}")));

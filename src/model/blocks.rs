@@ -2,7 +2,7 @@
 //! [`C3`] with its bottlenecks, and [`Sppf`]. Each has `load` (from a key path) and `forward` over any
 //! [`Backend`].
 
-use crate::backend::{Backend, Conv2d, Dropout, Epilogue};
+use crate::backend::{Backend, Conv2d, ConvId, Dropout, Epilogue};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
 use crate::rng;
@@ -25,7 +25,7 @@ pub fn load_conv(vars: &Vars, c1: usize, c2: usize, k: usize, s: usize, p: usize
     let mean = bn.get("running_mean", &[c2])?;
     let var = bn.get("running_var", &[c2])?;
     if let Some(i) = var.iter().position(|v| *v < 0.0) {
-        return Err(UtmError::Config(format!("{}.running_var[{i}] is negative", bn.prefix())));
+        return Err(UtmError::config(None, format!("{}.running_var[{i}] is negative", bn.prefix())));
     }
     let per_out = c1 * k * k;
     let mut bias = vec![0.0; c2];
@@ -38,7 +38,7 @@ pub fn load_conv(vars: &Vars, c1: usize, c2: usize, k: usize, s: usize, p: usize
         bias[o] = (f64::from(beta[o]) + (cb - f64::from(mean[o])) * scale) as f32;
     }
     let name = vars.prefix().to_string();
-    Ok(Conv2d { id: vars.next_conv_id(), name, c1, c2, k, s, p, act: true, weight, bias })
+    Ok(Conv2d { id: ConvId::default(), name, c1, c2, k, s, p, act: true, weight, bias })
 }
 
 /// A plain convolution with bias and no activation (`weight`, `bias` directly under `vars`).
@@ -46,7 +46,7 @@ pub fn load_plain(vars: &Vars, c1: usize, c2: usize, k: usize) -> Result<Conv2d>
     let weight = vars.get("weight", &[c2, c1, k, k])?;
     let bias = vars.get("bias", &[c2])?;
     let name = vars.prefix().to_string();
-    Ok(Conv2d { id: vars.next_conv_id(), name, c1, c2, k, s: 1, p: k / 2, act: false, weight, bias })
+    Ok(Conv2d { id: ConvId::default(), name, c1, c2, k, s: 1, p: k / 2, act: false, weight, bias })
 }
 
 /// `conv(xs)` with dropout and residual in the epilogue.
@@ -67,7 +67,7 @@ pub struct LayerDropout {
 impl LayerDropout {
     /// The dropout of the layer's conv number `local` (see [`rng::conv_id`]).
     pub fn at(&self, local: usize) -> Dropout {
-        Dropout { seed: self.seed, branch: self.branch, conv: rng::conv_id(self.layer, local), p: self.p, passes: self.passes, then: None }
+        Dropout { seed: self.seed, branch: self.branch, conv: rng::conv_id(self.layer, local), p: self.p, passes: self.passes }
     }
 }
 
@@ -90,12 +90,32 @@ impl C3 {
             let cv2 = load_conv(&mv.pp("cv2"), c_, c_, 3, 1, 1)?;
             m.push(Bottleneck { cv1, cv2 });
         }
-        let cv12 = cv1.stacked(&cv2, vars.next_conv_id())?;
-        Ok(C3 { cv1, cv2, cv3, m, shortcut, cv12 })
+        Ok(C3 { cv1, cv2, cv3, m, shortcut })
     }
 
+    /// `cv3(concat(m(cv1(x)), cv2(x)))`, the bottlenecks in order (with their shortcut), as the
+    /// block is written; a backend with a block kernel of its own ([`Backend::csp`]) runs that.
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
-        b.csp(xs, self, &self.drops(d))
+        let drops = self.drops(d);
+        if let Some(ys) = b.csp(xs, self, &drops)? {
+            return Ok(ys);
+        }
+        self.compose(b, xs, &drops)
+    }
+
+    /// The block composed of convolutions and a Concat, `drops[i]` the dropout of its convolution
+    /// `i` in local order.
+    pub fn compose<B: Backend>(&self, b: &mut B, xs: &B::Tensor, drops: &[Option<Dropout>]) -> Result<B::Tensor> {
+        let d = |i: usize| drops.get(i).copied().flatten();
+        let mut a = conv_fwd(b, &self.cv1, xs, d(0), None)?;
+        for (j, m) in self.m.iter().enumerate() {
+            let h = conv_fwd(b, &m.cv1, &a, d(3 + 2 * j), None)?;
+            let residual = if self.shortcut { Some(&a) } else { None };
+            a = conv_fwd(b, &m.cv2, &h, d(4 + 2 * j), residual)?;
+        }
+        let bx = conv_fwd(b, &self.cv2, xs, d(1), None)?;
+        let cat = b.concat(&[&a, &bx])?;
+        conv_fwd(b, &self.cv3, &cat, d(2), None)
     }
 
     /// The dropout of each of the block's convolutions (local order) within layer dropout `d`.
@@ -103,12 +123,22 @@ impl C3 {
         (0..3 + 2 * self.m.len()).map(|i| drop_at(d, i)).collect()
     }
 
-    /// Every convolution in module order, for counting (the stacked cv1 + cv2 is not one more).
+    /// Every convolution in module order.
     pub fn convs(&self) -> Vec<&Conv2d> {
         let mut v = vec![&self.cv1, &self.cv2, &self.cv3];
         for m in &self.m {
             v.push(&m.cv1);
             v.push(&m.cv2);
+        }
+        v
+    }
+
+    /// [`C3::convs`], to number them.
+    pub fn convs_mut(&mut self) -> Vec<&mut Conv2d> {
+        let mut v = vec![&mut self.cv1, &mut self.cv2, &mut self.cv3];
+        for m in &mut self.m {
+            v.push(&mut m.cv1);
+            v.push(&mut m.cv2);
         }
         v
     }
@@ -133,7 +163,17 @@ impl Sppf {
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
         let x = conv_fwd(b, &self.cv1, xs, drop_at(d, 0), None)?;
         // concat(x, m(x), m(m(x)), m(m(m(x)))) with m the max pool of kernel k.
-        let cat = b.pool_pyramid(&x, self.k, 3)?;
+        let cat = match b.pool_pyramid(&x, self.k, 3)? {
+            Some(cat) => cat,
+            None => {
+                let mut blocks = vec![x.clone()];
+                for _ in 0..3 {
+                    let next = b.max_pool(blocks.last().unwrap_or(&x), self.k)?;
+                    blocks.push(next);
+                }
+                b.concat(&blocks.iter().collect::<Vec<_>>())?
+            }
+        };
         conv_fwd(b, &self.cv2, &cat, drop_at(d, 1), None)
     }
 }

@@ -30,10 +30,10 @@ impl Detect {
         let nl = c_in.len();
         let anchors = vars.get("anchors", &[nl, na, 2])?;
         if let Some(i) = anchors.iter().position(|a| *a <= 0.0) {
-            return Err(UtmError::Config(format!("{}[{i}] is not a positive anchor size", vars.key("anchors"))));
+            return Err(UtmError::config(None, format!("{}[{i}] is not a positive anchor size", vars.key("anchors"))));
         }
         if strides.len() != nl {
-            return Err(UtmError::Config(format!("Detect has {nl} levels but {} strides", strides.len())));
+            return Err(UtmError::config(None, format!("Detect has {nl} levels but {} strides", strides.len())));
         }
         let no = 5 + nc;
         let mut convs = Vec::with_capacity(nl);

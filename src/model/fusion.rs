@@ -1,7 +1,7 @@
 //! The fusion rules of docs/model.md section 3: how the two branches' mean and variance maps become the
 //! feature F that replaces layer 4's output.
 
-use crate::backend::{guided_feature, Backend, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
+use crate::backend::{Backend, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
 use crate::backend::Conv2d;
@@ -104,6 +104,15 @@ impl Fusion {
         }
     }
 
+    /// [`Fusion::convs`], to number them.
+    pub fn convs_mut(&mut self) -> Vec<&mut Conv2d> {
+        match self {
+            Fusion::Attention2 { query, att } => vec![query, att],
+            Fusion::Attention1 { att } => vec![att],
+            _ => vec![],
+        }
+    }
+
     /// The variance-guided form of the rule, for the rules that are one.
     pub fn guided(&self) -> Option<GuidedFusion> {
         use SoftmaxAxis::{Channel, Spatial};
@@ -118,10 +127,13 @@ impl Fusion {
     }
 
     /// Both branches' MC mean and variance and F, from the branches' outputs (T passes each):
-    /// variance-guided rules as one backend op ([`Backend::guided_fusion`]), the rest composed.
+    /// a variance-guided rule as the backend's one kernel where it has one
+    /// ([`Backend::guided_fusion`]), every rule otherwise composed as [`Fusion::apply`] writes it.
     pub fn fuse<B: Backend>(&self, b: &mut B, main: &B::Tensor, aux: &B::Tensor) -> Result<UtmMaps<B::Tensor>> {
-        if let Some(g) = self.guided() {
-            return b.guided_fusion(main, aux, g);
+        if let Some(g) = self.guided()
+            && let Some(maps) = b.guided_fusion(main, aux, g)?
+        {
+            return Ok(maps);
         }
         let (main_mean, main_var) = b.mean_var(main)?;
         let (aux_mean, aux_var) = b.mean_var(aux)?;
@@ -149,9 +161,36 @@ impl Fusion {
                 b.mul(st.main_mean, &w)
             }
             Fusion::Ugf | Fusion::ChannelSelf | Fusion::ChannelCross | Fusion::SpatialCross => {
-                let g = self.guided().ok_or_else(|| UtmError::Config(format!("{}: no variance-guided form", self.label())))?;
+                let g = self.guided().ok_or_else(|| UtmError::Internal(format!("{}: no variance-guided form", self.label())))?;
                 guided_feature(b, [st.main_mean, st.main_var, st.aux_mean, st.aux_var], g)
             }
+        }
+    }
+}
+
+/// F of a variance-guided fusion from the branches' `[M_m, V_m, M_a, V_a]`, with the weight
+/// `w(V) = softmax(sigmoid(V))` over the rule's axis (docs/model.md section 3):
+/// self-guided `w(V_m) M_m + w(V_a) M_a`, cross-guided `w(V_a) M_m + w(V_m) M_a`, shared
+/// `(M_m + M_a) w(V_a)`.
+pub fn guided_feature<B: Backend>(b: &mut B, [mm, vm, ma, va]: [&B::Tensor; 4], f: GuidedFusion) -> Result<B::Tensor> {
+    let weight = |b: &mut B, v: &B::Tensor| -> Result<B::Tensor> {
+        let s = b.sigmoid(v)?;
+        b.softmax(&s, f.axis)
+    };
+    match f.guidance {
+        Guidance::SelfGuided | Guidance::Cross => {
+            let (wm, wa) = match f.guidance {
+                Guidance::SelfGuided => (weight(b, vm)?, weight(b, va)?),
+                _ => (weight(b, va)?, weight(b, vm)?),
+            };
+            let x = b.mul(&wm, mm)?;
+            let y = b.mul(&wa, ma)?;
+            b.add(&x, &y)
+        }
+        Guidance::SharedAux => {
+            let w = weight(b, va)?;
+            let sum = b.add(mm, ma)?;
+            b.mul(&sum, &w)
         }
     }
 }

@@ -59,6 +59,17 @@ impl Layer {
         }
     }
 
+    /// [`Layer::convs`], to number them.
+    pub fn convs_mut(&mut self) -> Vec<&mut Conv2d> {
+        match &mut self.module {
+            Module::Conv(c) => vec![c],
+            Module::C3(c) => c.convs_mut(),
+            Module::Sppf(s) => vec![&mut s.cv1, &mut s.cv2],
+            Module::Detect(h) => h.convs.iter_mut().collect(),
+            Module::Upsample | Module::Concat => vec![],
+        }
+    }
+
     /// Every convolution of the layer in module order.
     pub fn convs(&self) -> Vec<&Conv2d> {
         match &self.module {
@@ -86,11 +97,11 @@ fn make_divisible(x: f64) -> usize {
 
 fn arg_usize(i: usize, args: &[Value], at: usize, default: Option<usize>) -> Result<usize> {
     match args.get(at) {
-        None | Some(Value::Null) => default.ok_or_else(|| UtmError::Config(format!("layer {i}: argument {at} missing"))),
+        None | Some(Value::Null) => default.ok_or_else(|| UtmError::config(Some(i), format!("argument {at} missing"))),
         Some(v) => v
             .as_u64()
             .map(|x| x as usize)
-            .ok_or_else(|| UtmError::Config(format!("layer {i}: argument {at} = {v} is not a non-negative integer"))),
+            .ok_or_else(|| UtmError::config(Some(i), format!("argument {at} = {v} is not a non-negative integer"))),
     }
 }
 
@@ -112,7 +123,7 @@ impl BuildCtx<'_> {
             return Ok(Src::Input);
         }
         if j < 0 || j >= i as i64 {
-            return Err(UtmError::Config(format!("layer {i}: input {f} does not name an earlier layer")));
+            return Err(UtmError::config(Some(i), format!("input {f} does not name an earlier layer")));
         }
         Ok(Src::Layer(j as usize))
     }
@@ -142,10 +153,10 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
     let a = &spec.args;
     let width = |at: usize| -> Result<usize> { Ok(make_divisible(arg_usize(i, a, at, None)? as f64 * cfg.width_multiple)) };
     if n > 1 && spec.module != "C3" {
-        return Err(UtmError::Config(format!("layer {i}: repeated {} (number {}) is not supported", spec.module, spec.number)));
+        return Err(UtmError::config(Some(i), format!("repeated {} (number {}) is not supported", spec.module, spec.number)));
     }
     let single = |what: &str| -> Result<()> {
-        if from.len() != 1 { Err(UtmError::Config(format!("layer {i}: {what} takes one input"))) } else { Ok(()) }
+        if from.len() != 1 { Err(UtmError::config(Some(i), format!("{what} takes one input"))) } else { Ok(()) }
     };
     let (module, c2, stride) = match spec.module.as_str() {
         "Conv" => {
@@ -155,7 +166,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             let s = arg_usize(i, a, 2, Some(1))?;
             let p = arg_usize(i, a, 3, Some(k / 2))?;
             if a.len() > 4 || k == 0 || s == 0 {
-                return Err(UtmError::Config(format!("layer {i}: Conv arguments {a:?} are not supported (groups, dilation)")));
+                return Err(UtmError::config(Some(i), format!("Conv arguments {a:?} are not supported (groups, dilation)")));
             }
             (Module::Conv(load_conv(vars, c1, c2, k, s, p)?), c2, s_in * s)
         }
@@ -164,7 +175,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             let c2 = width(0)?;
             let shortcut = match a.get(1) {
                 None => true,
-                Some(v) => v.as_bool().ok_or_else(|| UtmError::Config(format!("layer {i}: C3 shortcut {v} is not a bool")))?,
+                Some(v) => v.as_bool().ok_or_else(|| UtmError::config(Some(i), format!("C3 shortcut {v} is not a bool")))?,
             };
             (Module::C3(Box::new(C3::load(vars, c1, c2, n, shortcut)?)), c2, s_in)
         }
@@ -173,7 +184,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             let c2 = width(0)?;
             let k = arg_usize(i, a, 1, Some(5))?;
             if k % 2 == 0 {
-                return Err(UtmError::Config(format!("layer {i}: SPPF kernel {k} must be odd")));
+                return Err(UtmError::config(Some(i), format!("SPPF kernel {k} must be odd")));
             }
             (Module::Sppf(Sppf::load(vars, c1, c2, k)?), c2, s_in)
         }
@@ -182,16 +193,16 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             let scale = a.get(1).and_then(Value::as_f64);
             let mode = a.get(2).and_then(Value::as_str).unwrap_or("nearest");
             if scale != Some(2.0) || mode != "nearest" || !s_in.is_multiple_of(2) {
-                return Err(UtmError::Config(format!("layer {i}: only nearest x2 upsampling is supported, got {a:?}")));
+                return Err(UtmError::config(Some(i), format!("only nearest x2 upsampling is supported, got {a:?}")));
             }
             (Module::Upsample, c1, s_in / 2)
         }
         "Concat" => {
             if a.first().and_then(Value::as_i64).unwrap_or(1) != 1 {
-                return Err(UtmError::Config(format!("layer {i}: Concat only along channels (dimension 1)")));
+                return Err(UtmError::config(Some(i), format!("Concat only along channels (dimension 1)")));
             }
             if from.iter().any(|s| ctx.stride(*s) != s_in) {
-                return Err(UtmError::Config(format!("layer {i}: Concat inputs have different strides")));
+                return Err(UtmError::config(Some(i), format!("Concat inputs have different strides")));
             }
             (Module::Concat, from.iter().map(|s| ctx.channels(*s)).sum(), s_in)
         }
@@ -202,7 +213,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
             let no = head.no();
             (Module::Detect(head), no, 0)
         }
-        other => return Err(UtmError::Config(format!("layer {i}: module `{other}` is not supported"))),
+        other => return Err(UtmError::config(Some(i), format!("module `{other}` is not supported"))),
     };
     Ok(Layer { index: i, from, n, kind: spec.module.clone(), module, c2, stride })
 }
@@ -225,7 +236,7 @@ pub fn run_layers<B: Backend>(
                 xs.push(match *s {
                     Src::Input => input,
                     Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| {
-                        UtmError::Config(format!("layer {}: input layer {j} is not available here", layer.index))
+                        UtmError::config(Some(layer.index), format!("input layer {j} is not available here"))
                     })?,
                 });
             }
@@ -246,7 +257,7 @@ fn layer_inputs<'t, T>(layer: &Layer, input: &'t T, outputs: &'t [Option<T>]) ->
         .iter()
         .map(|s| match *s {
             Src::Input => Ok(input),
-            Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| UtmError::Config(format!("layer {}: input layer {j} is not available here", layer.index))),
+            Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| UtmError::config(Some(layer.index), format!("input layer {j} is not available here"))),
         })
         .collect()
 }
@@ -277,7 +288,10 @@ pub fn run_branch_pair<B: Backend>(
                     let e = |d: &Option<LayerDropout>| Epilogue { dropout: d.as_ref().map(|d| d.at(0)), residual: None };
                     b.conv_pair([x0[0], x1[0]], [c0, c1], [e(&d0), e(&d1)])?
                 }
-                (Module::C3(c0), Module::C3(c1)) => b.csp_pair([x0[0], x1[0]], [c0, c1], [&c0.drops(d0.as_ref()), &c1.drops(d1.as_ref())])?,
+                (Module::C3(c0), Module::C3(c1)) => match b.csp_pair([x0[0], x1[0]], [c0, c1], [&c0.drops(d0.as_ref()), &c1.drops(d1.as_ref())])? {
+                    Some(ys) => ys,
+                    None => [c0.forward(b, x0[0], d0.as_ref())?, c1.forward(b, x1[0], d1.as_ref())?],
+                },
                 _ => [l0.forward(b, &x0, d0.as_ref())?, l1.forward(b, &x1, d1.as_ref())?],
             }
         };

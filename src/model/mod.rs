@@ -18,7 +18,7 @@ pub use fusion::Fusion;
 pub use graph::{Layer, Module, Src};
 
 use crate::backend::cost::{Cost, CostCounter};
-use crate::backend::Backend;
+use crate::backend::{Backend, ConvId};
 use crate::checkpoint::{Checkpoint, FusedScale, Metadata, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
 use crate::pre::letterbox::RadarResize;
@@ -108,10 +108,33 @@ impl Model {
             Some(split) => Some(build_utm(&cfg, &meta, &root, &layers, split)?),
         };
         let names = class_names(&meta, cfg.nc)?;
-        let (imgsz, input_channels, radar_resize) = (meta.imgsz, meta.input_channels, meta.radar_resize);
+        let radar_resize = match meta.radar_resize.as_deref() {
+            None => RadarResize::default(),
+            Some(name) => RadarResize::from_name(name).ok_or_else(|| UtmError::Metadata {
+                key: "radar_resize".into(),
+                reason: format!("`{name}` is not {}", RadarResize::NAMES.join(" or ")),
+            })?,
+        };
+        let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
         static NEXT_UID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let uid = NEXT_UID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Ok(Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, radar_resize, unused_keys: ckpt.unused_keys() })
+        let mut model = Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, radar_resize, unused_keys: ckpt.unused_keys() };
+        model.number_convs();
+        Ok(model)
+    }
+
+    /// Give every convolution its [`ConvId`]: its place in module order over the main layers, the
+    /// auxiliary branch and the fusion.
+    fn number_convs(&mut self) {
+        let utm = self.utm.as_mut();
+        let (aux, fusion) = match utm {
+            Some(u) => (u.aux.iter_mut().collect::<Vec<_>>(), u.fusion.convs_mut()),
+            None => (Vec::new(), Vec::new()),
+        };
+        let convs = self.layers.iter_mut().chain(aux).flat_map(Layer::convs_mut).chain(fusion);
+        for (i, c) in convs.enumerate() {
+            c.id = ConvId(i as u32);
+        }
     }
 
     /// The Detect head (the last layer).
@@ -168,7 +191,7 @@ impl Model {
     /// The forward pass from an `h x w` input already on the backend (checked by the caller).
     pub fn forward_from<B: Backend>(&self, b: &mut B, xs: B::Tensor, (h, w): (usize, usize), opts: &ForwardOptions) -> Result<ForwardOutput<B::Tensor>> {
         if opts.mc.is_some_and(|m| m.samples == 0) {
-            return Err(UtmError::Input("MC dropout needs at least 1 sample".into()));
+            return Err(UtmError::setting("samples", "MC dropout needs at least 1 sample"));
         }
         let mut outputs = Vec::with_capacity(self.layers.len());
         let Some(utm) = &self.utm else {
@@ -224,7 +247,7 @@ fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
                 .split('.')
                 .next()
                 .and_then(|s| s.parse().ok())
-                .ok_or_else(|| UtmError::Config(format!("key `{key}` has no layer index")))?;
+                .ok_or_else(|| UtmError::config(None, format!("key `{key}` has no layer index")))?;
             split = Some(split.unwrap_or(0).max(i + 1));
         }
     }
@@ -254,10 +277,10 @@ fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<Vec<Layer>> 
     let layers = build_layers(cfg, cfg.layers.len(), vars, utm)?;
     match layers.last().map(|l| &l.module) {
         Some(Module::Detect(_)) => {}
-        _ => return Err(UtmError::Config("the last layer must be Detect".into())),
+        _ => return Err(UtmError::config(None, "the last layer must be Detect".into())),
     }
     if layers[..layers.len() - 1].iter().any(|l| matches!(l.module, Module::Detect(_))) {
-        return Err(UtmError::Config("Detect must be the last layer only".into()));
+        return Err(UtmError::config(None, "Detect must be the last layer only".into()));
     }
     Ok(layers)
 }
@@ -269,7 +292,7 @@ fn one_channel(mut layer: Layer) -> Result<Layer> {
             *c = c.summed_over_inputs();
             Ok(layer)
         }
-        _ => Err(UtmError::Config(format!("UTM branches must start with Conv, layer 0 is {}", layer.kind))),
+        _ => Err(UtmError::config(None, format!("UTM branches must start with Conv, layer 0 is {}", layer.kind))),
     }
 }
 
@@ -280,15 +303,15 @@ fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], 
         reason: "missing in a UTM checkpoint (it has aux_encoder.* keys)".into(),
     })?;
     if split >= layers.len() {
-        return Err(UtmError::Config(format!("aux_encoder has {split} layers, the model only {}", layers.len())));
+        return Err(UtmError::config(None, format!("aux_encoder has {split} layers, the model only {}", layers.len())));
     }
     let chain = |l: &Layer| l.from.len() == 1 && (l.index == 0 || l.from[0] == Src::Layer(l.index - 1));
     if let Some(l) = layers[..split].iter().find(|l| !chain(l)) {
-        return Err(UtmError::Config(format!("feature-extractor layer {} does not take the previous layer", l.index)));
+        return Err(UtmError::config(Some(l.index), "a feature-extractor layer must take the previous layer"));
     }
     for l in &layers[split..] {
         if l.from.iter().any(|s| matches!(s, Src::Layer(j) if *j + 1 < split) || *s == Src::Input) {
-            return Err(UtmError::Config(format!("layer {} reads inside the feature extractor", l.index)));
+            return Err(UtmError::config(Some(l.index), "reads inside the feature extractor"));
         }
     }
     if let Some(bad) = um.dropout_on_layer.iter().find(|l| **l >= split) {

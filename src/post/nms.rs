@@ -26,8 +26,10 @@ impl NmsParams {
     pub const EVAL: NmsParams = NmsParams { conf: 0.001, iou: 0.6, max_det: 300 };
 
     pub fn validate(&self) -> Result<()> {
-        if !(0.0..=1.0).contains(&self.conf) || !(0.0..=1.0).contains(&self.iou) {
-            return Err(UtmError::Input(format!("conf {} and iou {} must lie in [0, 1]", self.conf, self.iou)));
+        for (name, v) in [("conf", self.conf), ("iou", self.iou)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(UtmError::setting(name, format!("{v} does not lie in [0, 1]")));
+            }
         }
         Ok(())
     }

@@ -35,6 +35,10 @@ struct CalibFile {
     thermal_range: Option<[f64; 2]>,
 }
 
+/// The depth scale a calibration without one takes (a bag cannot carry it): 12 m, the range the
+/// shipped weights were trained with.
+pub const DEFAULT_MAX_RANGE: f64 = 12.0;
+
 /// A validated calibration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {

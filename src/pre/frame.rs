@@ -9,6 +9,7 @@ use crate::error::{Result, UtmError};
 use crate::pre::calib::Calibration;
 use crate::pre::letterbox::{letterbox_geometry, letterbox_with, Letterbox, RadarResize};
 use crate::pre::palette::Palette;
+use crate::pre::thermal::ThermalInput;
 use crate::pre::{pointcloud, thermal};
 use crate::tensor::Tensor;
 
@@ -76,6 +77,16 @@ impl Frame {
     /// by the calibration's `thermal_range`, else by the frame's own minimum and maximum.
     pub fn from_sensors16(thermal: &ImageBuffer<Luma<u16>, Vec<u16>>, points: &[[f32; 3]], calib: &Calibration) -> Result<Self> {
         Self::from_sensors(&thermal::scale16(thermal, calib.thermal_range), points, calib)
+    }
+
+    /// A thermal frame as a front end received it, alone (an empty radar channel, as
+    /// [`Frame::from_thermal`]) or with radar `points` projected through `calib` (as
+    /// [`Frame::from_sensors`]; 16-bit counts then map by the calibration's `thermal_range`).
+    pub fn from_thermal_input(thermal: &ThermalInput, radar: Option<(&[[f32; 3]], &Calibration)>, palette: Palette) -> Result<Self> {
+        match radar {
+            None => Ok(Self::from_thermal(&thermal.to_grey(None, palette)?)),
+            Some((points, calib)) => Self::from_sensors(&thermal.to_grey(calib.thermal_range, palette)?, points, calib),
+        }
     }
 
     /// [`Frame::from_sensors`] from files: a thermal picture (its colours read through `palette`),

@@ -42,7 +42,7 @@ impl InputSpec {
     pub fn check_size(&self, frame: &Frame, size: u32) -> Result<()> {
         if matches!(frame, Frame::Picture(_)) && !(self.stride..=MAX_SIZE).contains(&size) {
             let stride = self.stride;
-            return Err(UtmError::Input(format!("size {size} is outside {stride}..={MAX_SIZE} (the model's stride to the largest size utm accepts)")));
+            return Err(UtmError::setting("size", format!("{size} is outside {stride}..={MAX_SIZE} (the model's stride to the largest size utm accepts)")));
         }
         Ok(())
     }

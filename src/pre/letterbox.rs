@@ -86,6 +86,18 @@ pub enum RadarResize {
 }
 
 impl RadarResize {
+    /// Every value `radar_resize` metadata may take.
+    pub const NAMES: [&'static str; 2] = ["bilinear", "nearest_depth"];
+
+    /// The resize a `radar_resize` metadata value names.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "bilinear" => Some(RadarResize::Bilinear),
+            "nearest_depth" => Some(RadarResize::NearestDepth),
+            _ => None,
+        }
+    }
+
     /// The checkpoint metadata value (`radar_resize`).
     pub fn name(self) -> &'static str {
         match self {

@@ -17,3 +17,4 @@ pub use frame::Frame;
 pub use input::{InputSpec, Prepared, MAX_SIZE};
 pub use letterbox::{letterbox, Letterbox, RadarResize};
 pub use palette::Palette;
+pub use thermal::ThermalInput;

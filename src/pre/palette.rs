@@ -93,7 +93,7 @@ impl FromStr for Palette {
             "black-hot" => Ok(Palette::BlackHot),
             "spectra" => Ok(Palette::Spectra),
             "iron" | "ironbow" => Ok(Palette::Iron),
-            other => Err(UtmError::Input(format!("palette `{other}` is not {}", Palette::NAMES))),
+            other => Err(UtmError::setting("palette", format!("`{other}` is not {}", Palette::NAMES))),
         }
     }
 }

@@ -14,7 +14,7 @@ pub fn read_points(path: &Path) -> Result<Vec<[f32; 3]>> {
     if is_pcd { parse_pcd(&bytes, &name) } else { parse_csv(&bytes, &name) }
 }
 
-fn err(path: &str, line: usize, reason: impl Into<String>) -> UtmError {
+fn err(path: &str, line: Option<usize>, reason: impl Into<String>) -> UtmError {
     UtmError::PointCloud { path: path.to_string(), line, reason: reason.into() }
 }
 
@@ -25,7 +25,7 @@ fn finite(p: [f32; 3]) -> bool {
 /// CSV with comma-separated columns; a first line that is not numeric is a header naming `x`, `y`,
 /// `z` (any order, other columns ignored); without a header the first three columns are x, y, z.
 pub fn parse_csv(bytes: &[u8], path: &str) -> Result<Vec<[f32; 3]>> {
-    let text = std::str::from_utf8(bytes).map_err(|_| err(path, 0, "not UTF-8 text"))?;
+    let text = std::str::from_utf8(bytes).map_err(|_| err(path, None, "not UTF-8 text"))?;
     let mut cols: Option<[usize; 3]> = None;
     let mut points = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -49,8 +49,8 @@ pub fn parse_csv(bytes: &[u8], path: &str) -> Result<Vec<[f32; 3]>> {
         };
         let mut p = [0.0f32; 3];
         for (k, &c) in idx.iter().enumerate() {
-            let f = fields.get(c).ok_or_else(|| err(path, line_no, format!("{} columns, need column {}", fields.len(), c + 1)))?;
-            p[k] = f.parse().map_err(|_| err(path, line_no, format!("`{f}` is not a number")))?;
+            let f = fields.get(c).ok_or_else(|| err(path, Some(line_no), format!("{} columns, need column {}", fields.len(), c + 1)))?;
+            p[k] = f.parse().map_err(|_| err(path, Some(line_no), format!("`{f}` is not a number")))?;
         }
         if finite(p) {
             points.push(p);
@@ -64,7 +64,7 @@ fn header_columns(fields: &[&str], path: &str, line: usize) -> Result<[usize; 3]
         fields
             .iter()
             .position(|f| f.trim_matches('"').eq_ignore_ascii_case(name))
-            .ok_or_else(|| err(path, line, format!("header has no `{name}` column")))
+            .ok_or_else(|| err(path, Some(line), format!("header has no `{name}` column")))
     };
     Ok([find("x")?, find("y")?, find("z")?])
 }
@@ -83,9 +83,9 @@ pub fn parse_pcd(bytes: &[u8], path: &str) -> Result<Vec<[f32; 3]>> {
     let mut line_no = 0;
     let mut kv: std::collections::HashMap<String, Vec<String>> = Default::default();
     let data_kind = loop {
-        let end = bytes[pos..].iter().position(|b| *b == b'\n').map(|e| pos + e + 1).ok_or_else(|| err(path, line_no + 1, "header ends before DATA"))?;
+        let end = bytes[pos..].iter().position(|b| *b == b'\n').map(|e| pos + e + 1).ok_or_else(|| err(path, Some(line_no + 1), "header ends before DATA"))?;
         line_no += 1;
-        let line = std::str::from_utf8(&bytes[pos..end]).map_err(|_| err(path, line_no, "header is not text"))?.trim();
+        let line = std::str::from_utf8(&bytes[pos..end]).map_err(|_| err(path, Some(line_no), "header is not text"))?.trim();
         pos = end;
         if line.is_empty() || line.starts_with('#') {
             continue;
@@ -100,44 +100,44 @@ pub fn parse_pcd(bytes: &[u8], path: &str) -> Result<Vec<[f32; 3]>> {
     };
     let fields = pcd_fields(&kv, path)?;
     let n: usize = match kv.get("POINTS").and_then(|v| v.first()) {
-        Some(s) => s.parse().map_err(|_| err(path, 0, format!("POINTS `{s}` is not a count")))?,
+        Some(s) => s.parse().map_err(|_| err(path, None, format!("POINTS `{s}` is not a count")))?,
         None => {
             let get = |k: &str| kv.get(k).and_then(|v| v.first()).and_then(|s| s.parse::<usize>().ok());
-            get("WIDTH").zip(get("HEIGHT")).map(|(w, h)| w * h).ok_or_else(|| err(path, 0, "neither POINTS nor WIDTH/HEIGHT"))?
+            get("WIDTH").zip(get("HEIGHT")).map(|(w, h)| w * h).ok_or_else(|| err(path, None, "neither POINTS nor WIDTH/HEIGHT"))?
         }
     };
     let xyz = ["x", "y", "z"].map(|c| fields.iter().position(|f| f.name == c));
     let xyz = match xyz {
         [Some(x), Some(y), Some(z)] => [x, y, z],
-        _ => return Err(err(path, 0, "FIELDS must include x, y and z")),
+        _ => return Err(err(path, None, "FIELDS must include x, y and z")),
     };
     match data_kind.as_str() {
         "ascii" => pcd_ascii(&bytes[pos..], &fields, xyz, n, path, line_no),
         "binary" => pcd_binary(&bytes[pos..], &fields, xyz, n, path),
-        other => Err(err(path, line_no, format!("DATA `{other}` is not supported (ascii or binary)"))),
+        other => Err(err(path, Some(line_no), format!("DATA `{other}` is not supported (ascii or binary)"))),
     }
 }
 
 fn pcd_fields(kv: &std::collections::HashMap<String, Vec<String>>, path: &str) -> Result<Vec<Field>> {
-    let names = kv.get("FIELDS").ok_or_else(|| err(path, 0, "no FIELDS line"))?;
+    let names = kv.get("FIELDS").ok_or_else(|| err(path, None, "no FIELDS line"))?;
     let nums = |key: &str, default: usize| -> Result<Vec<usize>> {
         match kv.get(key) {
             None => Ok(vec![default; names.len()]),
-            Some(v) => v.iter().map(|s| s.parse().map_err(|_| err(path, 0, format!("{key} `{s}` is not a number")))).collect(),
+            Some(v) => v.iter().map(|s| s.parse().map_err(|_| err(path, None, format!("{key} `{s}` is not a number")))).collect(),
         }
     };
     let sizes = nums("SIZE", 4)?;
     let counts = nums("COUNT", 1)?;
     let types = kv.get("TYPE").cloned().unwrap_or_else(|| vec!["F".into(); names.len()]);
     if sizes.len() != names.len() || counts.len() != names.len() || types.len() != names.len() {
-        return Err(err(path, 0, "FIELDS, SIZE, TYPE and COUNT have different lengths"));
+        return Err(err(path, None, "FIELDS, SIZE, TYPE and COUNT have different lengths"));
     }
     let mut out = Vec::new();
     for i in 0..names.len() {
         let kind = types[i].chars().next().unwrap_or('?').to_ascii_uppercase();
         let ok = matches!((kind, sizes[i]), ('F', 4 | 8) | ('I' | 'U', 1 | 2 | 4 | 8));
         if !ok || counts[i] == 0 {
-            return Err(err(path, 0, format!("field `{}`: TYPE {} SIZE {} COUNT {} is not supported", names[i], types[i], sizes[i], counts[i])));
+            return Err(err(path, None, format!("field `{}`: TYPE {} SIZE {} COUNT {} is not supported", names[i], types[i], sizes[i], counts[i])));
         }
         out.push(Field { name: names[i].to_ascii_lowercase(), size: sizes[i], kind, count: counts[i] });
     }
@@ -145,7 +145,7 @@ fn pcd_fields(kv: &std::collections::HashMap<String, Vec<String>>, path: &str) -
 }
 
 fn pcd_ascii(body: &[u8], fields: &[Field], xyz: [usize; 3], n: usize, path: &str, line0: usize) -> Result<Vec<[f32; 3]>> {
-    let text = std::str::from_utf8(body).map_err(|_| err(path, line0 + 1, "ASCII data is not text"))?;
+    let text = std::str::from_utf8(body).map_err(|_| err(path, Some(line0 + 1), "ASCII data is not text"))?;
     // Column of each field's first value.
     let mut start = Vec::with_capacity(fields.len());
     let mut acc = 0;
@@ -158,17 +158,17 @@ fn pcd_ascii(body: &[u8], fields: &[Field], xyz: [usize; 3], n: usize, path: &st
         let vals: Vec<&str> = line.split_whitespace().collect();
         let line_no = line0 + 1 + i;
         if vals.len() != acc {
-            return Err(err(path, line_no, format!("{} values, the fields need {acc}", vals.len())));
+            return Err(err(path, Some(line_no), format!("{} values, the fields need {acc}", vals.len())));
         }
         let mut p = [0.0f32; 3];
         for k in 0..3 {
             let s = vals[start[xyz[k]]];
-            p[k] = if s.eq_ignore_ascii_case("nan") { f32::NAN } else { s.parse().map_err(|_| err(path, line_no, format!("`{s}` is not a number")))? };
+            p[k] = if s.eq_ignore_ascii_case("nan") { f32::NAN } else { s.parse().map_err(|_| err(path, Some(line_no), format!("`{s}` is not a number")))? };
         }
         points.push(p);
     }
     if points.len() != n {
-        return Err(err(path, 0, format!("POINTS says {n}, the data has {}", points.len())));
+        return Err(err(path, None, format!("POINTS says {n}, the data has {}", points.len())));
     }
     Ok(points.into_iter().filter(|p| finite(*p)).collect())
 }
@@ -180,9 +180,9 @@ fn pcd_binary(body: &[u8], fields: &[Field], xyz: [usize; 3], n: usize, path: &s
         offsets.push(record);
         record += f.size * f.count;
     }
-    let need = record.checked_mul(n).ok_or_else(|| err(path, 0, "POINTS is too large"))?;
+    let need = record.checked_mul(n).ok_or_else(|| err(path, None, "POINTS is too large"))?;
     if body.len() < need {
-        return Err(err(path, 0, format!("binary data holds {} bytes, {n} points of {record} bytes need {need}", body.len())));
+        return Err(err(path, None, format!("binary data holds {} bytes, {n} points of {record} bytes need {need}", body.len())));
     }
     let read = |bytes: &[u8], f: &Field| -> f32 {
         let mut b = [0u8; 8];

@@ -57,3 +57,30 @@ pub fn scale16(g: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, range: Option
 pub fn read_thermal(path: &Path, range: Option<(f64, f64)>, palette: Palette) -> Result<GrayImage> {
     Ok(thermal_to_gray(&open_image(path)?, range, palette))
 }
+
+/// A thermal frame as a front end receives it: what the CLI, the C ABI and Python each take in,
+/// turned into 8-bit grey in one place ([`ThermalInput::to_grey`]).
+#[derive(Clone, Debug)]
+pub enum ThermalInput {
+    /// A picture file: 8-bit grey, 16-bit counts (PNG/TIFF), or false colour read through the palette.
+    Path(std::path::PathBuf),
+    /// 8-bit grey levels, white hot.
+    Grey(GrayImage),
+    /// 16-bit radiometric counts, mapped to 8 bits by the given range, else the frame's own extremes.
+    Counts(image::ImageBuffer<image::Luma<u16>, Vec<u16>>),
+    /// A false-colour picture as a camera's video output shows it, read back through the palette.
+    Colour(image::RgbImage),
+}
+
+impl ThermalInput {
+    /// The frame as 8-bit grey: counts mapped by `range` (a calibration's `thermal_range`) or
+    /// their own minimum and maximum, colours read through `palette`.
+    pub fn to_grey(&self, range: Option<(f64, f64)>, palette: Palette) -> Result<GrayImage> {
+        Ok(match self {
+            ThermalInput::Path(p) => read_thermal(p, range, palette)?,
+            ThermalInput::Grey(g) => g.clone(),
+            ThermalInput::Counts(c) => scale16(c, range),
+            ThermalInput::Colour(rgb) => palette.to_grey(rgb),
+        })
+    }
+}

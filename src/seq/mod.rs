@@ -52,7 +52,7 @@ fn name_of(p: &Path) -> String {
 pub fn pictures(dir: &Path) -> Result<Vec<SeqItem>> {
     let paths = files(dir, &PICTURES)?;
     if paths.is_empty() {
-        return Err(UtmError::Dataset { path: dir.display().to_string(), line: 0, reason: "holds no PNG, JPEG or TIFF picture".into() });
+        return Err(UtmError::Dataset { path: dir.display().to_string(), line: None, reason: "holds no PNG, JPEG or TIFF picture".into() });
     }
     let index = stamp::read_index(dir)?.unwrap_or_default();
     let stamp = |p: &Path| index.iter().find(|(_, q)| q == p).map(|(s, _)| *s).or_else(|| stamp::stamp_from_name(p));
@@ -70,14 +70,14 @@ fn stamped(dir: &Path, exts: &[&str]) -> Result<Vec<(u64, PathBuf)>> {
                 Some(s) => Ok((s, p)),
                 None => Err(UtmError::Dataset {
                     path: p.display().to_string(),
-                    line: 0,
+                    line: None,
                     reason: "its name carries no timestamp (S.F seconds, S_NNNNNNNNN, or 16+ digit nanoseconds) and the folder has no index.csv".into(),
                 }),
             })
             .collect::<Result<_>>()?,
     };
     if rows.is_empty() {
-        return Err(UtmError::Dataset { path: dir.display().to_string(), line: 0, reason: format!("holds no {} file", exts.join("/")) });
+        return Err(UtmError::Dataset { path: dir.display().to_string(), line: None, reason: format!("holds no {} file", exts.join("/")) });
     }
     rows.sort();
     Ok(rows)

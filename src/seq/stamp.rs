@@ -50,7 +50,7 @@ pub fn read_index(dir: &Path) -> Result<Option<Vec<(u64, PathBuf)>>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(UtmError::io(&path, e)),
     };
-    let bad = |line: usize, reason: String| UtmError::Dataset { path: path.display().to_string(), line, reason };
+    let bad = |line: usize, reason: String| UtmError::Dataset { path: path.display().to_string(), line: Some(line), reason };
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();

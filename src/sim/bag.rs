@@ -22,9 +22,11 @@ use crate::bag::schemas::{CAMERA_INFO, IMAGE, POINT_CLOUD2, TF_MESSAGE};
 use crate::bag::BagWriter;
 use crate::error::Result;
 
-pub const THERMAL_TOPIC: &str = "/thermal/image";
+/// The topics written: the ones `utm detect --bag` reads by default, and the thermal topic's
+/// sibling `camera_info`.
+pub const THERMAL_TOPIC: &str = crate::bag::DEFAULT_THERMAL_TOPIC;
 pub const CAMERA_INFO_TOPIC: &str = "/thermal/camera_info";
-pub const RADAR_TOPIC: &str = "/radar/points";
+pub const RADAR_TOPIC: &str = crate::bag::DEFAULT_RADAR_TOPIC;
 /// The sensors' frame ids (the camera's optical frame, the radar's own).
 pub const THERMAL_FRAME: &str = "thermal";
 pub const RADAR_FRAME: &str = "radar";
@@ -51,7 +53,7 @@ fn nearest_frame(stamp: u64, count: u64) -> u64 {
 /// simulating `threads` frames at a time and calling `progress` after each frame.
 pub fn write_bag(path: &Path, count: u64, seed: u64, mix: &Mix, threads: usize, progress: &(dyn Fn() + Sync)) -> Result<()> {
     if count == 0 {
-        return Err(crate::error::UtmError::Input("a simulated bag needs at least one frame".into()));
+        return Err(crate::error::UtmError::setting("count", "a simulated bag needs at least one frame"));
     }
     let rig = dataset::rig(seed);
     let calib = rig.calibration();

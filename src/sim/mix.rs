@@ -34,7 +34,7 @@ pub const NAMES: [&str; 8] = ["glass", "insulated", "curtain", "reflection", "ag
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
     pub fn parse(text: &str) -> Result<Mix> {
-        let bad = |why: String| UtmError::Input(format!("--conditions `{text}`: {why}"));
+        let bad = |why: String| UtmError::setting("conditions", format!("`{text}`: {why}"));
         let mut mix = Mix::default();
         for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             let (name, p) = item.split_once(':').unwrap_or((item, "1"));

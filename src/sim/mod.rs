@@ -8,6 +8,7 @@
 //! - [`dataset`]: the files a dataset is made of.
 
 pub mod agc;
+#[cfg(feature = "ros")]
 pub mod bag;
 pub mod body;
 pub mod conditions;

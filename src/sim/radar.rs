@@ -15,8 +15,8 @@ use super::rand::Rng;
 use super::scene::{Scene, Sheet};
 use crate::pre::calib::Calibration;
 
-/// Largest range the radar reports, metres; also the calibration's `max_range`.
-pub const MAX_RANGE: f64 = 12.0;
+/// Largest range the radar reports, metres: the calibration's default `max_range`.
+pub const MAX_RANGE: f64 = crate::pre::calib::DEFAULT_MAX_RANGE;
 const MIN_RANGE: f64 = 0.3;
 const AZIMUTH_FOV: f64 = 60.0;
 const ELEVATION_FOV: f64 = 25.0;

@@ -15,10 +15,10 @@ pub fn json_lines(args: &[&str]) -> (Vec<serde_json::Value>, String) {
 /// (class, score, box) of a JSON detection list, compared exactly with [`rows`].
 pub fn rows_json(v: &serde_json::Value) -> Vec<(u64, f32, [f32; 4])> {
     let f = |d: &serde_json::Value, k: &str| d[k].as_f64().unwrap() as f32;
-    v.as_array().unwrap().iter().map(|d| (d["class"].as_u64().unwrap(), f(d, "score"), [f(d, "x1"), f(d, "y1"), f(d, "x2"), f(d, "y2")])).collect()
+    v.as_array().unwrap().iter().map(|d| (d["class_id"].as_u64().unwrap(), f(d, "score"), [f(d, "x1"), f(d, "y1"), f(d, "x2"), f(d, "y2")])).collect()
 }
 
 /// (class, score, box) of a library result.
 pub fn rows(d: &[utm::Detection]) -> Vec<(u64, f32, [f32; 4])> {
-    d.iter().map(|d| (d.class as u64, d.score, [d.x1, d.y1, d.x2, d.y2])).collect()
+    d.iter().map(|d| (d.class_id as u64, d.score, [d.x1, d.y1, d.x2, d.y2])).collect()
 }

@@ -43,7 +43,7 @@ pub fn conv2d(xs: &Tensor, cb: &Conv2d, epi: &Epilogue<'_, Tensor>, threads: usi
 
 /// Apply dropout, bias, activation and residual to one pass's output `ys` (c2, oh, ow).
 fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize, plane: usize) {
-    let mask = epi.dropout.map(|d| pass_mask(d, pass, plane));
+    let mask = epi.dropout.map(|d| pass_mask(d, pass));
     let residual = epi.residual.map(|r| {
         let per = ys.len();
         let rp = if r.shape()[0] == 1 { 0 } else { pass };
@@ -51,9 +51,8 @@ fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize
     });
     for (e, y) in ys.iter_mut().enumerate() {
         let mut v = *y;
-        if let Some((key, split, key2, thr, scale)) = mask {
-            let (k, at) = if e >= split { (key2, e - split) } else { (key, e) };
-            v = if rng::keep(k, at as u32, thr) { v * scale } else { 0.0 };
+        if let Some((key, thr, scale)) = mask {
+            v = if rng::keep(key, e as u32, thr) { v * scale } else { 0.0 };
         }
         v += cb.bias[e / plane];
         if cb.act {
@@ -66,17 +65,14 @@ fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize
     }
 }
 
-/// One pass's dropout stream: (key, split, key of the stacked second convolution, keep threshold,
-/// scale). A stacked convolution draws from channel `split` on from the second convolution's stream.
+/// One pass's dropout stream: (key, keep threshold, scale).
 ///
 /// Not inlined: inlined, the optimiser computed the threshold's `round` speculatively on the
 /// unset payload of a `None` dropout (harmless, but memory checkers rightly flag a branch on
 /// uninitialised memory, and the C ABI's test runs the library under valgrind).
 #[inline(never)]
-fn pass_mask(d: Dropout, pass: usize, plane: usize) -> (u32, usize, u32, u32, f32) {
-    let key = |conv| rng::stream_key(d.seed, pass as u32, d.branch, conv);
-    let (split, key2) = d.then.map_or((usize::MAX, 0), |(c, conv)| (c * plane, key(conv)));
-    (key(d.conv), split, key2, rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
+fn pass_mask(d: Dropout, pass: usize) -> (u32, u32, f32) {
+    (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
 }
 
 /// The bias-free convolution of one input `xs` (c1, h, w) into `out` (c2, oh, ow), output channels

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use utm::eval::{files, PredBox};
-use utm::{draw, dump, DetectParams, Device, Frame, NmsParams};
+use utm::{draw, dump, DetectParams, Device, Frame, Mc, NmsParams};
 
 use crate::output::{detection_json, detection_lines, emit};
 use crate::sequence::{self, FrameId, SeqOutputs, Tag};
@@ -47,10 +47,10 @@ pub struct DetectArgs {
     #[arg(long, conflicts_with_all = ["image", "thermal", "radar", "thermal_dir"])]
     bag: Option<PathBuf>,
     /// --bag: the thermal camera's topic (sensor_msgs/msg/Image: mono8, 8UC1, mono16, 16UC1).
-    #[arg(long, default_value = utm::sim::bag::THERMAL_TOPIC, requires = "bag")]
+    #[arg(long, default_value = utm::bag::DEFAULT_THERMAL_TOPIC, requires = "bag")]
     thermal_topic: String,
     /// --bag: the radar's topic (sensor_msgs/msg/PointCloud2 with float32 x, y, z).
-    #[arg(long, default_value = utm::sim::bag::RADAR_TOPIC, requires = "bag")]
+    #[arg(long, default_value = utm::bag::DEFAULT_RADAR_TOPIC, requires = "bag")]
     radar_topic: String,
     /// --bag: the thermal camera's CameraInfo topic (default: the thermal topic's sibling
     /// camera_info, else the bag's only CameraInfo topic).
@@ -58,7 +58,7 @@ pub struct DetectArgs {
     camera_info_topic: Option<String>,
     /// --bag: the depth in metres that maps to a full radar channel, which a bag cannot carry
     /// (the shipped weights were trained at 12).
-    #[arg(long, default_value_t = utm::sim::radar::MAX_RANGE, requires = "bag")]
+    #[arg(long, default_value_t = utm::pre::calib::DEFAULT_MAX_RANGE, requires = "bag")]
     max_range: f64,
     /// --bag: write a bag of results: the input's thermal, radar, camera-info and /tf_static
     /// messages, /utm/detections (vision_msgs/msg/Detection2DArray), /utm/annotations
@@ -126,7 +126,8 @@ pub struct DetectArgs {
     /// Write the detections as YOLO txt (`class cx cy w h conf`, normalised), for `utm eval --predictions`.
     #[arg(long)]
     save_txt: Option<PathBuf>,
-    /// Write input, raw and (UTM) main_mean, main_var, aux_mean, aux_var, fused as safetensors.
+    /// Write input, raw and (UTM) the five maps (thermal_variance, radar_variance, thermal_mean,
+    /// radar_mean, fused) as safetensors.
     #[arg(long)]
     dump: Option<PathBuf>,
     /// Print the backend and timings to stderr.
@@ -227,14 +228,15 @@ fn check_sequence_flags(a: &DetectArgs) -> Result<()> {
 pub fn run(a: DetectArgs) -> Result<()> {
     let device: Device = a.device.parse()?;
     let t0 = Instant::now();
-    let mut det = weights::detector(a.weights.as_deref(), device)?;
+    let mut det = utm::Detector::open(a.weights.as_deref(), device)?;
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }
     if let Some(w) = det.size_warning(a.size) {
         eprintln!("utm: warning: {w}");
     }
-    let mc = if a.mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
+    let mc = Mc::from_flags(a.mc, a.samples, a.seed)?;
+    det.mc_passes(mc)?; // --mc on a plain checkpoint fails here, before any frame is read
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: a.dump.is_some(), precision: a.precision.parse()? };
     if let Some(path) = &a.bag {
@@ -281,20 +283,14 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(path) = &a.save_uncertainty {
         let u = out.uncertainty.as_ref().context("--save-uncertainty needs a UTM checkpoint")?;
         let (w, h) = (out.input.shape()[3] as u32, out.input.shape()[2] as u32);
-        let pic = draw::heatmaps(&[&u.main_var, &u.aux_var], w, h);
+        let pic = draw::heatmaps(&[&u.thermal_variance, &u.radar_variance], w, h);
         pic.save(path).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.dump {
         let raw = out.raw.as_ref().context("the decoded output was not kept")?;
         let mut tensors = vec![("input", &out.input), ("raw", raw)];
         if let Some(u) = &out.uncertainty {
-            tensors.extend([
-                ("main_mean", &u.main_mean),
-                ("main_var", &u.main_var),
-                ("aux_mean", &u.aux_mean),
-                ("aux_var", &u.aux_var),
-                ("fused", &u.fused),
-            ]);
+            tensors.extend(u.maps().map(|(kind, map)| (kind.name(), map)));
         }
         dump::write(path, &tensors)?;
     }

@@ -9,7 +9,7 @@ use clap::Args;
 use utm::eval::bootstrap::{self, Difference, Interval, Paired, Spread};
 use utm::eval::dataset::{ClassMap, Dataset, Item};
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
-use utm::{DetectParams, Device, Frame, NmsParams};
+use utm::{DetectParams, Device, Frame, Mc, NmsParams};
 
 use crate::output::{emit, progress};
 use crate::weights;
@@ -140,14 +140,16 @@ fn dataset(a: &EvalArgs, data: &Path) -> Result<Dataset> {
 fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let Run { checkpoint, mc, save_txt } = run;
     let device: Device = a.device.parse()?;
-    let mut det = weights::detector(checkpoint, device)?;
+    let mut det = utm::Detector::open(checkpoint, device)?;
     if let Some(w) = det.size_warning(a.size) {
         eprintln!("utm: warning: {w}");
     }
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }
-    let mc = if mc { Some(det.mc_options(a.samples, a.seed)?) } else { None };
+    // --samples serves whichever of --weights and --baseline runs with MC dropout.
+    let mc = Mc::from_flags(mc, a.samples.filter(|_| mc), a.seed)?;
+    let passes = det.mc_passes(mc)?;
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
     let data = dataset(a, dir)?;
@@ -186,7 +188,7 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
         (false, true) => ", radar channel emptied".to_string(),
         _ => String::new(),
     };
-    let mode = match mc {
+    let mode = match passes {
         Some(m) => format!("MC dropout T={} seed {}", m.samples, m.seed),
         None => "dropout off".to_string(),
     };

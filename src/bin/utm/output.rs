@@ -23,11 +23,12 @@ pub fn emit(text: &str) -> Result<()> {
     }
 }
 
-/// One detection as `--json` prints it.
+/// One detection as `--json` prints it, keys in this order; `class` repeats `class_id` under the
+/// name earlier versions printed.
 pub fn detection_json(d: &utm::Detection) -> serde_json::Value {
     serde_json::json!({
         "x1": d.x1, "y1": d.y1, "x2": d.x2, "y2": d.y2,
-        "score": d.score, "class": d.class, "name": d.name,
+        "score": d.score, "class_id": d.class_id, "name": d.name, "class": d.class_id,
     })
 }
 

@@ -166,7 +166,7 @@ fn write_results(bag: &mut BagWriter, header: &Header, log_time: u64, done: &Str
     bag.write(ANNOTATIONS_TOPIC, schemas::IMAGE_ANNOTATIONS, log_time, &results::write_annotations(header.stamp_ns, dets))?;
     if let (true, Some(u)) = (mc, &done.detections.uncertainty) {
         let lb = &done.detections.letterbox;
-        for (topic, map) in UNCERTAINTY_TOPICS.iter().zip([&u.main_var, &u.aux_var]) {
+        for (topic, map) in UNCERTAINTY_TOPICS.iter().zip([&u.thermal_variance, &u.radar_variance]) {
             let values = results::map_on_frame(map, lb);
             bag.write(topic, schemas::IMAGE, log_time, &results::write_float_image(header, lb.orig.0, lb.orig.1, &values))?;
         }

@@ -152,6 +152,28 @@ pub(crate) struct FrameUniform {
     pub(crate) pad: [u32; 2],
 }
 
+/// How a recorder records, fixed when it is made.
+#[derive(Clone, Copy, Debug)]
+pub struct RecorderOptions {
+    /// How convolutions get their kernel (plans use the tuner).
+    pub conv: ConvChoice,
+    /// How activations and weights are stored.
+    pub precision: Precision,
+    /// The Detect decode also compacts the NMS candidates, into the (count, candidates) tensors it
+    /// leaves in [`Recorder::candidates`] (plans).
+    pub compact: bool,
+    /// Reductions use subgroup operations.
+    pub subgroups: bool,
+}
+
+impl RecorderOptions {
+    /// The adapter's own: its design's fixed kernels ([`ConvFamily::for_adapter`]), f32, no
+    /// compaction, subgroups where the adapter has `SUBGROUP`.
+    pub fn for_adapter(ctx: &GpuContext) -> Self {
+        RecorderOptions { conv: ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type)), precision: Precision::F32, compact: false, subgroups: ctx.has_subgroups() }
+    }
+}
+
 /// Records a frame's steps while the model runs over it.
 pub struct Recorder<'a> {
     pub ctx: &'a GpuContext,
@@ -169,19 +191,11 @@ pub struct Recorder<'a> {
     /// Bound where a kernel's optional input is absent (a buffer may not be read and written by one dispatch).
     pub dummy: Arc<wgpu::Buffer>,
     input: Option<GpuTensor>,
-    /// How convolutions get their kernel (at first the adapter's design, [`ConvFamily::for_adapter`];
-    /// plans use the tuner).
-    pub conv: ConvChoice,
+    pub(crate) options: RecorderOptions,
     /// The model part being recorded (a layer), set through [`crate::backend::Backend::scope`].
     pub scope: String,
-    /// How activations and weights are stored (set before recording).
-    pub precision: Precision,
-    /// Set by a plan: the Detect decode also compacts the NMS candidates, into the (count,
-    /// candidates) tensors it leaves in `candidates`.
-    pub compact: bool,
+    /// With [`RecorderOptions::compact`]: the (count, candidates) tensors the Detect decode left.
     pub candidates: Option<(GpuTensor, GpuTensor)>,
-    /// Reductions use subgroup operations (at first: whether the adapter has `SUBGROUP`).
-    pub subgroups: bool,
 }
 
 /// `groups` workgroups folded onto a 2D grid within the device's per-dimension limit.
@@ -198,25 +212,30 @@ pub fn fold(ctx: &GpuContext, groups: u32, label: &str) -> Result<(u32, u32)> {
 }
 
 impl<'a> Recorder<'a> {
-    /// A recorder for stand-alone kernels (tests, benchmarks): weights are uploaded per use.
+    /// A recorder for stand-alone kernels (tests, benchmarks) with the adapter's options: weights
+    /// are uploaded per use.
     pub fn new(ctx: &'a GpuContext) -> Result<Self> {
-        Self::with_weights(ctx, GpuWeights::uncached())
+        Self::with(ctx, RecorderOptions::for_adapter(ctx))
+    }
+
+    /// A recorder for stand-alone kernels with `options`.
+    pub fn with(ctx: &'a GpuContext, options: RecorderOptions) -> Result<Self> {
+        Self::with_weights(ctx, GpuWeights::uncached(), options)
     }
 
     /// A recorder whose convolutions take their buffers from `weights`.
-    pub fn with_weights(ctx: &'a GpuContext, weights: GpuWeights) -> Result<Self> {
+    pub fn with_weights(ctx: &'a GpuContext, weights: GpuWeights, options: RecorderOptions) -> Result<Self> {
         let usage = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
         let frame = Arc::new(ctx.buffer("frame", std::mem::size_of::<FrameUniform>() as u64, usage)?);
         let dummy = Arc::new(ctx.buffer("dummy", 4, wgpu::BufferUsages::STORAGE)?);
         let (pending, sizes, shapes, dtypes, fixed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), HashMap::new());
-        let conv = ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type));
-        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, conv, scope: String::new(), precision: Precision::F32, compact: false, candidates: None, subgroups: ctx.has_subgroups() })
+        Ok(Recorder { ctx, weights, pending, sizes, shapes, dtypes, fixed, frame, dummy, input: None, options, scope: String::new(), candidates: None })
     }
 
     /// A new activation tensor of `shape`, stored at the recording's precision (its buffer comes
     /// at the end of recording).
     pub fn tensor(&mut self, shape: Vec<usize>) -> Result<GpuTensor> {
-        self.tensor_as(shape, self.precision)
+        self.tensor_as(shape, self.options.precision)
     }
 
     /// A new tensor of `shape` stored as f32 whatever the precision (decoded boxes, counters).
@@ -237,6 +256,11 @@ impl<'a> Recorder<'a> {
         Ok(GpuTensor { id: self.sizes.len() - 1, shape, view: None })
     }
 
+    /// How this recorder records.
+    pub fn options(&self) -> RecorderOptions {
+        self.options
+    }
+
     /// How tensor `id` is stored.
     pub fn dtype(&self, id: usize) -> Precision {
         self.dtypes.get(id).copied().unwrap_or_default()
@@ -245,7 +269,7 @@ impl<'a> Recorder<'a> {
     /// A tensor holding `data` now (weights-like constants; kernel tests and benchmarks).
     pub fn constant(&mut self, label: &str, data: &Tensor) -> Result<GpuTensor> {
         let t = self.tensor(data.shape().to_vec())?;
-        let buf = Arc::new(self.ctx.upload(label, data.data(), self.precision)?);
+        let buf = Arc::new(self.ctx.upload(label, data.data(), self.options.precision)?);
         self.fixed.insert(t.id, buf);
         Ok(t)
     }
@@ -262,7 +286,7 @@ impl<'a> Recorder<'a> {
     }
 
     fn push(&mut self, kernel: Kernel, label: String, params: Vec<u8>, binds: &[Bind], groups: u32, sliceable: Option<Sliceable>) -> Result<()> {
-        let pipeline = self.ctx.pipeline(kernel, self.precision)?;
+        let pipeline = self.ctx.pipeline(kernel, self.options.precision)?;
         let groups = fold(self.ctx, groups, &label)?;
         let binds = binds.to_vec();
         // Traffic as the bytes of every buffer the step binds, each read or written once.

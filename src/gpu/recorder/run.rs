@@ -46,7 +46,7 @@ pub(crate) fn map_all(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result
     }
     wait(ctx)?;
     ctx.check_alive()?;
-    let results = std::mem::take(&mut *status.lock().map_err(|_| UtmError::Gpu("map status poisoned".into()))?);
+    let results = std::mem::take(&mut *status.lock().map_err(|_| UtmError::Internal("map status poisoned".into()))?);
     if results.len() != bufs.len() || results.iter().any(|r| r.is_err()) {
         return Err(UtmError::Gpu("reading results back from the GPU failed".into()));
     }
@@ -87,7 +87,7 @@ impl Recorder<'_> {
     /// The outputs must be whole tensors, not channel views (`gpu::elementwise::dense` copies one).
     pub fn execute(self, seed: u32, conf: f32, outputs: &[&GpuTensor]) -> Result<Vec<Tensor>> {
         if let Some(t) = outputs.iter().find(|t| t.view.is_some()) {
-            return Err(UtmError::Input(format!("a read-back of shape {:?} is a view of another tensor; copy it with gpu::elementwise::dense", t.shape)));
+            return Err(UtmError::Internal(format!("a read-back of shape {:?} is a view of another tensor; copy it with gpu::elementwise::dense", t.shape)));
         }
         let ctx = self.ctx;
         let frame = self.frame.clone();

@@ -11,6 +11,12 @@
 //! # Ok::<(), utm::UtmError>(())
 //! ```
 
+mod output;
+mod params;
+
+pub use output::{Detection, Detections, MapKind, Uncertainty};
+pub use params::{DetectParams, Device, Mc};
+
 use std::path::Path;
 
 use crate::backend::cpu::Cpu;
@@ -24,99 +30,6 @@ use crate::model::{ForwardOptions, McOptions, Model, UtmMaps};
 use crate::post::{nms, NmsParams};
 use crate::pre::{Frame, InputSpec, Letterbox, Prepared};
 use crate::tensor::Tensor;
-
-/// Which compute device to run on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Device {
-    /// The CPU reference backend.
-    Cpu,
-    /// A GPU through wgpu (an error where none is available).
-    Gpu,
-    /// A hardware GPU when one is available, else the CPU reference (a software adapter such as
-    /// lavapipe shares the CPU's cores, and whether it beats the CPU reference depends on the
-    /// machine, so `auto` does not pick it).
-    Auto,
-}
-
-impl std::str::FromStr for Device {
-    type Err = UtmError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "cpu" => Ok(Device::Cpu),
-            "gpu" => Ok(Device::Gpu),
-            "auto" => Ok(Device::Auto),
-            other => Err(UtmError::Input(format!("device `{other}` is not cpu, gpu or auto"))),
-        }
-    }
-}
-
-/// Settings of one detection call.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DetectParams {
-    pub nms: NmsParams,
-    /// Nominal letterbox size for pictures (YOLOv5's `--img`), from the model's largest stride to
-    /// [`MAX_SIZE`], rounded up to a multiple of the stride; `None` uses the checkpoint's training
-    /// size (`imgsz` metadata), else 640.
-    pub size: Option<u32>,
-    /// Test-time MC dropout (UTM only); `None` runs the deterministic single pass.
-    pub mc: Option<McOptions>,
-    /// Also return the whole decoded output (on the GPU only the candidates are read back otherwise).
-    pub keep_raw: bool,
-    /// How the GPU stores activations and weights (f16 on adapters with `SHADER_F16`; the CPU
-    /// reference computes f32 only).
-    pub precision: Precision,
-}
-
-impl Default for DetectParams {
-    fn default() -> Self {
-        DetectParams { nms: NmsParams::DETECT, size: None, mc: None, keep_raw: false, precision: Precision::F32 }
-    }
-}
-
-/// One detection in the frame's pixels.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Detection {
-    pub x1: f32,
-    pub y1: f32,
-    pub x2: f32,
-    pub y2: f32,
-    pub score: f32,
-    pub class: usize,
-    pub name: String,
-}
-
-/// UTM's maps at layer 4's resolution, each (1, C, h, w).
-#[derive(Clone, Debug)]
-pub struct Uncertainty {
-    pub main_mean: Tensor,
-    /// Unbiased variance over the MC passes of the thermal branch (0 with dropout off).
-    pub main_var: Tensor,
-    pub aux_mean: Tensor,
-    /// Unbiased variance over the MC passes of the radar branch (0 with dropout off).
-    pub aux_var: Tensor,
-    pub fused: Tensor,
-}
-
-impl From<UtmMaps<Tensor>> for Uncertainty {
-    fn from(m: UtmMaps<Tensor>) -> Self {
-        Uncertainty { main_mean: m.main_mean, main_var: m.main_var, aux_mean: m.aux_mean, aux_var: m.aux_var, fused: m.fused }
-    }
-}
-
-/// Everything one detection call produced.
-#[derive(Clone, Debug)]
-pub struct Detections {
-    /// After NMS, highest score first, in the frame's pixels.
-    pub detections: Vec<Detection>,
-    /// The same boxes in network-input pixels.
-    pub input_boxes: Vec<crate::post::Box2>,
-    /// The network input (1, 3, H, W).
-    pub input: Tensor,
-    /// The decoded Detect output (1, rows, 5 + nc) in input pixels, when `keep_raw` asked for it.
-    pub raw: Option<Tensor>,
-    pub letterbox: Letterbox,
-    pub uncertainty: Option<Uncertainty>,
-}
 
 /// Where a detector runs.
 enum Engine {
@@ -168,7 +81,7 @@ pub use crate::pre::MAX_SIZE;
 /// with a K, M or G suffix), else half the machine's memory where it can be read, else 8 GiB.
 pub fn default_memory_budget() -> Result<u64> {
     if let Ok(v) = std::env::var("UTM_MEMORY_BUDGET") {
-        return parse_bytes(&v).ok_or_else(|| UtmError::Input(format!("UTM_MEMORY_BUDGET=`{v}` is not a size (e.g. 4G, 512M)")));
+        return parse_bytes(&v).ok_or_else(|| UtmError::setting("UTM_MEMORY_BUDGET", format!("`{v}` is not a size (e.g. 4G, 512M)")));
     }
     let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
         let line = m.lines().find(|l| l.starts_with("MemTotal:"))?;
@@ -205,6 +118,15 @@ impl Detector {
     /// Load a checkpoint file.
     pub fn from_file(path: &Path, device: Device) -> Result<Self> {
         Self::from_checkpoint(&Checkpoint::from_file(path)?, device)
+    }
+
+    /// The checkpoint at `path` (safetensors or `.pt`), or the shipped one when `path` is None:
+    /// what every front end's "weights file, else the default" means.
+    pub fn open(path: Option<&Path>, device: Device) -> Result<Self> {
+        match path {
+            Some(p) => Self::from_file(p, device),
+            None => Self::shipped(device),
+        }
     }
 
     /// The shipped UTM checkpoint ([`crate::shipped::UTM_UGF`]), built into the library.
@@ -304,17 +226,17 @@ impl Detector {
 
     /// Check that a CPU frame of a `w x h` input fits the working-memory budget (a GPU plan checks
     /// its tensors against the device's limits when it is built).
-    fn check_memory(&mut self, h: usize, w: usize, params: &DetectParams) -> Result<()> {
+    fn check_memory(&mut self, h: usize, w: usize, mc: Option<McOptions>) -> Result<()> {
         if !matches!(self.engine, Engine::Cpu(_)) {
             return Ok(());
         }
-        let key = (h, w, params.mc.map(|m| m.samples));
+        let key = (h, w, mc.map(|m| m.samples));
         if self.fits_budget == Some(key) {
             return Ok(());
         }
-        let cost = self.model.frame_cost(h, w, &ForwardOptions { mc: params.mc })?;
+        let cost = self.model.frame_cost(h, w, &ForwardOptions { mc })?;
         if cost.activation_bytes > self.memory_budget {
-            let passes = params.mc.map_or(String::new(), |m| format!(" with {} MC passes", m.samples));
+            let passes = mc.map_or(String::new(), |m| format!(" with {} MC passes", m.samples));
             return Err(UtmError::Input(format!(
                 "a {w}x{h} frame{passes} needs {:.1} GB of working memory on the CPU, over the budget of {:.1} GB (UTM_MEMORY_BUDGET)",
                 cost.activation_bytes as f64 / 1e9,
@@ -335,55 +257,58 @@ impl Detector {
         }
     }
 
-    /// The checks of `params` every call makes before any work.
-    fn check_params(&self, params: &DetectParams) -> Result<()> {
+    /// The checks of `params` every call makes before any work, and the MC passes it asks for.
+    fn check_params(&self, params: &DetectParams) -> Result<Option<McOptions>> {
         params.nms.validate()?;
-        if params.mc.is_some() && self.model.utm.is_none() {
-            return Err(UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into()));
-        }
-        Ok(())
+        self.mc_passes(params.mc)
     }
 
-    /// MC options with the checkpoint's T when `samples` is None; an error for a plain model.
-    pub fn mc_options(&self, samples: Option<usize>, seed: u32) -> Result<McOptions> {
-        let utm = self.model.utm.as_ref().ok_or_else(|| {
-            UtmError::Input("MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector".into())
-        })?;
-        let samples = samples.unwrap_or(utm.dropout_t);
+    /// The passes and seed `mc` runs on this checkpoint (None: dropout off); an error for a plain
+    /// YOLOv5 model, which has no dropout layers.
+    pub fn mc_passes(&self, mc: Mc) -> Result<Option<McOptions>> {
+        let no_dropout = || UtmError::setting("mc", "MC dropout needs a UTM checkpoint; this one is a plain YOLOv5 detector");
+        let samples = match mc {
+            Mc::Off => return Ok(None),
+            Mc::Checkpoint { .. } => self.model.utm.as_ref().ok_or_else(no_dropout)?.dropout_t,
+            Mc::Samples { samples, .. } => {
+                self.model.utm.as_ref().ok_or_else(no_dropout)?;
+                samples
+            }
+        };
         if samples == 0 {
-            return Err(UtmError::Input("MC dropout needs at least 1 sample".into()));
+            return Err(UtmError::setting("samples", "MC dropout needs at least 1 sample"));
         }
-        Ok(McOptions { samples, seed })
+        Ok(Some(McOptions { samples, seed: mc.seed() }))
     }
 
     /// Run the model on a frame.
     pub fn detect(&mut self, frame: &Frame, params: &DetectParams) -> Result<Detections> {
-        let prepared = self.network_input(frame, params)?;
-        self.run_prepared(prepared, params)
+        let (prepared, mc) = self.network_input(frame, params)?;
+        self.run_prepared(prepared, params, mc)
     }
 
     /// Run the model on a network input made by [`InputSpec::prepare`] (with this detector's
     /// [`Detector::input_spec`] and `params.size`).
     pub fn detect_prepared(&mut self, prepared: Prepared, params: &DetectParams) -> Result<Detections> {
-        self.check_params(params)?;
+        let mc = self.check_params(params)?;
         self.model.check_input(prepared.input.shape())?;
         let (h, w) = (prepared.input.shape()[2], prepared.input.shape()[3]);
-        self.check_memory(h, w, params)?;
-        self.run_prepared(prepared, params)
+        self.check_memory(h, w, mc)?;
+        self.run_prepared(prepared, params, mc)
     }
 
-    fn run_prepared(&mut self, prepared: Prepared, params: &DetectParams) -> Result<Detections> {
+    fn run_prepared(&mut self, prepared: Prepared, params: &DetectParams, mc: Option<McOptions>) -> Result<Detections> {
         let Prepared { input, letterbox } = prepared;
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
-            Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params)?,
-            Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &input, params, no)?,
+            Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params, mc)?,
+            Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &input, params, mc, no)?,
         };
         let detections = input_boxes
             .iter()
             .map(|b| {
                 let m = letterbox.to_image(b);
-                Detection { x1: m.x1, y1: m.y1, x2: m.x2, y2: m.y2, score: m.score, class: m.class, name: self.model.names[m.class].clone() }
+                Detection { x1: m.x1, y1: m.y1, x2: m.x2, y2: m.y2, score: m.score, class_id: m.class, name: self.model.names[m.class].clone() }
             })
             .collect();
         Ok(Detections { detections, input_boxes, input, raw, letterbox, uncertainty })
@@ -393,51 +318,53 @@ impl Detector {
 impl Detector {
     /// The checked network input of `frame`: sizes and working memory are checked before the
     /// letterboxed picture is allocated.
-    fn network_input(&mut self, frame: &Frame, params: &DetectParams) -> Result<Prepared> {
-        self.check_params(params)?;
+    fn network_input(&mut self, frame: &Frame, params: &DetectParams) -> Result<(Prepared, Option<McOptions>)> {
+        let mc = self.check_params(params)?;
         let spec = self.input_spec();
         let size = spec.size(params.size);
         spec.check_size(frame, size)?;
         let (h, w) = spec.input_hw(frame, size);
-        self.check_memory(h, w, params)?;
-        spec.prepare(frame, params.size)
+        self.check_memory(h, w, mc)?;
+        Ok((spec.prepare(frame, params.size)?, mc))
     }
 
     /// GPU time of every dispatch of `frame`'s plan with `params` ([`Plan::profile`], `reps` runs
     /// each): an input error on the CPU reference, which has no dispatches to time.
     pub fn profile(&mut self, frame: &Frame, params: &DetectParams, reps: usize) -> Result<Profile> {
-        let input = self.network_input(frame, params)?.input;
+        let (prepared, mc) = self.network_input(frame, params)?;
+        let input = prepared.input;
         let Engine::Gpu { ctx, weights, plans } = &mut self.engine else {
             return Err(UtmError::Input("the profiler times GPU dispatches; this detector runs on the CPU reference".into()));
         };
-        let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params)?;
-        plan.profile(ctx, &input, params.mc.map_or(0, |m| m.seed), params.nms.conf, reps)
+        let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params, mc)?;
+        plan.profile(ctx, &input, params.mc.seed(), params.nms.conf, reps)
     }
 }
 
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 
-fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams) -> Result<RunResult> {
+fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<RunResult> {
     if params.precision != Precision::F32 {
-        return Err(UtmError::Input("the CPU reference computes f32 only; f16 runs on a GPU (--device gpu)".into()));
+        return Err(UtmError::setting("precision", "the CPU reference computes f32 only; f16 runs on a GPU (--device gpu)"));
     }
-    let out = model.forward(cpu, input, &ForwardOptions { mc: params.mc })?;
+    let out = model.forward(cpu, input, &ForwardOptions { mc })?;
     let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
     Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
 }
 
 /// The plan of `input`'s size and `params`, built (and its convolutions tuned) the first time.
-fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams) -> Result<&'p Plan> {
+fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<&'p Plan> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
     let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None, precision: params.precision };
-    let key = PlanKey { h, w, samples: params.mc.map(|m| m.samples), req: req.clone() };
-    plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc: params.mc }, &req))
+    let key = PlanKey { h, w, samples: mc.map(|m| m.samples), req: req.clone() };
+    plans.get_or_build(key, || Plan::build(ctx, model, weights, h, w, &ForwardOptions { mc }, &req))
 }
 
-fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, no: usize) -> Result<RunResult> {
-    let plan = gpu_plan(model, ctx, weights, plans, input, params)?;
-    let seed = params.mc.map_or(0, |m| m.seed);
+#[allow(clippy::too_many_arguments)]
+fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, no: usize) -> Result<RunResult> {
+    let plan = gpu_plan(model, ctx, weights, plans, input, params, mc)?;
+    let seed = mc.map_or(0, |m| m.seed);
     let out = plan.run(ctx, input, seed, params.nms.conf)?;
     let boxes = nms(&out.candidates, no, &params.nms);
     Ok((boxes, out.raw, out.maps.map(Uncertainty::from)))
