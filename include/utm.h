@@ -32,41 +32,36 @@
 // The fused features.
 #define UTM_MAP_FUSED 4
 
-// Success.
-#define UTM_OK 0
-
-// A null pointer, a size of zero or a size that overflows, a string that is not UTF-8.
-#define UTM_ERR_ARGUMENT -1
-
-// An unusable input or option (frame size, NMS settings, MC dropout on a plain model, ...).
-#define UTM_ERR_INPUT -2
-
-// A file could not be read.
-#define UTM_ERR_IO -3
-
-// The checkpoint is malformed (format, metadata, config, missing or misshapen tensors).
-#define UTM_ERR_CHECKPOINT -4
-
-// An image could not be decoded.
-#define UTM_ERR_IMAGE -5
-
-// A radar point cloud is malformed.
-#define UTM_ERR_POINT_CLOUD -6
-
-// A calibration is malformed or physically invalid.
-#define UTM_ERR_CALIBRATION -7
-
-// The requested device cannot be used (no GPU adapter, ...).
-#define UTM_ERR_BACKEND -8
-
-// The GPU reported an error (validation, out of memory, device lost).
-#define UTM_ERR_GPU -9
-
-// The caller's buffer is too small; the count (or size) it needed was written.
-#define UTM_ERR_CAPACITY -10
-
-// A bug in utm (a caught panic): the detector should be freed and not used again.
-#define UTM_ERR_INTERNAL -11
+// The status every call returning `int` returns: `UTM_OK`, or a negative `UTM_ERR_*` code (then
+// `utm_last_error` gives the message). An enum in the header, so the codes are C constants that
+// compose in expressions (`x - UTM_ERR_INPUT` means what it says).
+typedef enum UtmStatus {
+  // Success.
+  UTM_OK = 0,
+  // A null pointer, a size of zero or a size that overflows, a string that is not UTF-8.
+  UTM_ERR_ARGUMENT = -1,
+  // An unusable input or setting (frame size, NMS settings, MC dropout on a plain model, ...).
+  UTM_ERR_INPUT = -2,
+  // A file could not be read.
+  UTM_ERR_IO = -3,
+  // The checkpoint is malformed (format, metadata, config, missing or misshapen tensors).
+  UTM_ERR_CHECKPOINT = -4,
+  // An image could not be decoded.
+  UTM_ERR_IMAGE = -5,
+  // A radar point cloud is malformed.
+  UTM_ERR_POINT_CLOUD = -6,
+  // A calibration is malformed or physically invalid.
+  UTM_ERR_CALIBRATION = -7,
+  // The requested device cannot be used (no GPU adapter, ...).
+  UTM_ERR_BACKEND = -8,
+  // The GPU reported an error (validation, out of memory, device lost).
+  UTM_ERR_GPU = -9,
+  // The caller's buffer is too small; the count (or size) it needed was written.
+  UTM_ERR_CAPACITY = -10,
+  // A bug in utm (a caught panic or a broken invariant): the detector should be freed and not
+  // used again.
+  UTM_ERR_INTERNAL = -11,
+} UtmStatus;
 
 // A loaded model bound to a device, with its detection settings and the last frame's maps.
 // Opaque to C.

@@ -48,3 +48,12 @@ pub use model::McOptions;
 pub use post::NmsParams;
 pub use pre::{Frame, Palette};
 pub use stream::{Stream, StreamFrame};
+
+// The README's and the command-line reference's Rust examples run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
+#[cfg(doctest)]
+#[doc = include_str!("../docs/cli.md")]
+pub struct CliReferenceDoctests;
+

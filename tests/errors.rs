@@ -120,7 +120,7 @@ fn bad_metadata_is_named() {
     let cfg = with_meta(|m| {
         m.insert("config".into(), m["config"].replace("\"SPPF\"", "\"Focus\""));
     });
-    assert!(matches!(cfg, Err(UtmError::Config(msg)) if msg.contains("Focus")));
+    assert!(matches!(cfg, Err(UtmError::Config { layer: Some(9), reason }) if reason.contains("Focus")));
 }
 
 #[test]
@@ -133,13 +133,13 @@ fn bad_frames_and_options() {
     assert!(Frame::from_tensor(nan).is_err());
     let ok = Frame::from_tensor(Tensor::zeros(vec![1, 3, 64, 64])).unwrap();
     let zero = DetectParams { mc: Mc::Samples { samples: 0, seed: 0 }, ..Default::default() };
-    assert!(matches!(det.detect(&ok, &zero), Err(UtmError::Input(_))));
+    assert!(matches!(det.detect(&ok, &zero), Err(UtmError::Setting { name, .. }) if name == "samples"));
     let mut conf = DetectParams::default();
     conf.nms.conf = 2.0;
-    assert!(matches!(det.detect(&ok, &conf), Err(UtmError::Input(_))));
+    assert!(matches!(det.detect(&ok, &conf), Err(UtmError::Setting { name, .. }) if name == "conf"));
     let mut plain = Detector::from_bytes(&tiny_plain(1), Device::Cpu).unwrap();
     let mc = DetectParams { mc: Mc::Samples { samples: 3, seed: 0 }, ..Default::default() };
-    assert!(matches!(plain.detect(&ok, &mc), Err(UtmError::Input(_))));
+    assert!(matches!(plain.detect(&ok, &mc), Err(UtmError::Setting { name, .. }) if name == "mc"));
     assert!(matches!(Frame::from_path("no/such/frame.png".as_ref()), Err(UtmError::Io { .. })));
     let dir = std::env::temp_dir().join(format!("utm-err-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -153,7 +153,7 @@ fn bad_frames_and_options() {
 
 fn pc_line(r: Result<Vec<[f32; 3]>, UtmError>) -> (usize, String) {
     match r {
-        Err(UtmError::PointCloud { line, reason, .. }) => (line, reason),
+        Err(UtmError::PointCloud { line, reason, .. }) => (line.unwrap_or(0), reason),
         other => panic!("{other:?}"),
     }
 }

@@ -159,26 +159,37 @@ fn every_kernel_at_f16_matches_cpu() {
         rec.mul(&ga, &gb).unwrap(),
         rec.concat(&[&ga, &gb]).unwrap(),
         rec.max_pool(&ga, 5).unwrap(),
-        rec.pool_pyramid(&ga, 5, 3).unwrap(),
+        rec.pool_pyramid(&ga, 5, 3).unwrap().expect("one kernel"),
         rec.upsample2(&ga).unwrap(),
         rec.softmax(&ga, SoftmaxAxis::Spatial).unwrap(),
         rec.softmax(&ga, SoftmaxAxis::Channel).unwrap(),
         rec.mean_var(&ga).unwrap().1,
-        rec.guided_fusion(&ga, &gb, GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided }).unwrap().fused,
+        rec.guided_fusion(&ga, &gb, GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided }).unwrap().expect("one kernel").fused,
     ];
     let got = rec.execute(0, 0.0, &outs.iter().collect::<Vec<_>>()).unwrap();
     let f = GuidedFusion { axis: SoftmaxAxis::Spatial, guidance: Guidance::SelfGuided };
+    let pools = {
+        let p1 = cpu.max_pool(&a, 5).unwrap();
+        let p2 = cpu.max_pool(&p1, 5).unwrap();
+        let p3 = cpu.max_pool(&p2, 5).unwrap();
+        cpu.concat(&[&a, &p1, &p2, &p3]).unwrap()
+    };
+    let fused = {
+        let (mm, vm) = cpu.mean_var(&a).unwrap();
+        let (ma, va) = cpu.mean_var(&b).unwrap();
+        utm::model::fusion::guided_feature(&mut cpu, [&mm, &vm, &ma, &va], f).unwrap()
+    };
     let want = [
         cpu.sigmoid(&a).unwrap(),
         cpu.mul(&a, &b).unwrap(),
         cpu.concat(&[&a, &b]).unwrap(),
         cpu.max_pool(&a, 5).unwrap(),
-        cpu.pool_pyramid(&a, 5, 3).unwrap(),
+        pools,
         cpu.upsample2(&a).unwrap(),
         cpu.softmax(&a, SoftmaxAxis::Spatial).unwrap(),
         cpu.softmax(&a, SoftmaxAxis::Channel).unwrap(),
         cpu.mean_var(&a).unwrap().1,
-        cpu.guided_fusion(&a, &b, f).unwrap().fused,
+        fused,
     ];
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
         assert_close(&format!("f16 element op {i}"), g, w, OP_F16);
@@ -191,6 +202,6 @@ fn f16_is_refused_where_it_cannot_run() {
     let mut det = utm::Detector::from_bytes(&common::synth::tiny_plain(3), utm::Device::Cpu).unwrap();
     let params = utm::DetectParams { precision: Precision::F16, ..Default::default() };
     let e = det.detect(&frame, &params).unwrap_err();
-    assert!(matches!(e, utm::UtmError::Input(ref m) if m.contains("f32 only")), "{e}");
+    assert!(matches!(e, utm::UtmError::Setting { ref name, ref reason } if name == "precision" && reason.contains("f32 only")), "{e}");
 }
 

@@ -135,17 +135,18 @@ fn csp_block_matches_cpu() {
     for (n, shortcut, dropout) in [(1, true, true), (2, true, false), (1, false, true), (3, true, true)] {
         let m = (0..n).map(|j| Bottleneck { cv1: conv(c_, c_, 1, 1, 0, 40 + j), cv2: conv(c_, c_, 3, 1, 1, 50 + j) }).collect();
         let (cv1, cv2) = (conv(c1, c_, 1, 1, 0, 30), conv(c1, c_, 1, 1, 0, 32));
-        let cv12 = cv1.stacked(&cv2, ConvId(99)).unwrap();
-        let blk = CspBlock { cv1, cv2, cv3: conv(2 * c_, c2, 1, 1, 0, 32), m, shortcut, cv12 };
+        let blk = CspBlock { cv1, cv2, cv3: conv(2 * c_, c2, 1, 1, 0, 32), m, shortcut };
         let xs = values(&[1, c1, 7, 12], 5);
         let drops: Vec<Option<Dropout>> = (0..3 + 2 * n as usize)
-            .map(|i| dropout.then_some(Dropout { seed: 77, branch: 0, conv: rng::conv_id(2, i), p: 0.25, passes: 3, then: None }))
+            .map(|i| dropout.then_some(Dropout { seed: 77, branch: 0, conv: rng::conv_id(2, i), p: 0.25, passes: 3 }))
             .collect();
-        let want = Cpu::default().csp(&xs, &blk, &drops).unwrap();
+        let mut cpu = Cpu::default();
+        assert!(cpu.csp(&xs, &blk, &drops).unwrap().is_none(), "the reference composes the block as it is written");
+        let want = blk.compose(&mut cpu, &xs, &drops).unwrap();
         for family in ConvFamily::ALL {
             let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Family(family), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &xs).unwrap();
-            let gy = rec.csp(&gx, &blk, &drops).unwrap();
+            let gy = rec.csp(&gx, &blk, &drops).unwrap().expect("the GPU runs C3 stacked");
             assert_eq!(rec.step_layouts().len(), 2 + 2 * n as usize, "stacked cv1 + cv2, the bottlenecks, cv3; no copy");
             let got = rec.execute(77, 0.0, &[&gy]).unwrap().remove(0);
             assert_close(&format!("gpu {family:?} C3 n={n} shortcut {shortcut} dropout {dropout}"), &got, &want, GPU);
@@ -163,7 +164,7 @@ fn grouped_convolution_pairs_match_two_convolutions() {
         let (h, w) = (9, 12);
         let (a, b) = (conv(c1, c2, k, s, p, 60), conv(c1, c2, k, s, p, 62));
         let (oh, ow) = a.out_hw(h, w).unwrap();
-        let d = |branch| Dropout { seed: 9, branch, conv: rng::conv_id(3, 0), p: 0.3, passes: 3, then: None };
+        let d = |branch| Dropout { seed: 9, branch, conv: rng::conv_id(3, 0), p: 0.3, passes: 3 };
         // shared: both read one channel of a 3-channel batch-1 input; else each branch's 3 passes.
         let x = if shared { values(&[1, 3, h, w], 1) } else { values(&[6, c1, h, w], 1) };
         let (x0, x1) = if shared {
@@ -208,7 +209,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
         let (oh, ow) = c.out_hw(h, w).unwrap();
         let xs = values(&[n_in, 6, h, w], 1);
         let r = values(&[res_n, 5, oh, ow], 2);
-        let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3, then: None };
+        let d = Dropout { seed: 1234, branch: 1, conv: rng::conv_id(4, 5), p: 0.2, passes: 3 };
         let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
         let (gx, gr) = (rec.constant("x", &xs).unwrap(), rec.constant("r", &r).unwrap());
         let gy = rec.conv(&gx, c, Epilogue { dropout: Some(d), residual: Some(&gr) }).unwrap();
@@ -219,8 +220,8 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
     }
 }
 
-fn run1(ctx: &utm::gpu::GpuContext, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>) -> Vec<Tensor> {
-    let mut rec = Recorder::new(ctx).unwrap();
+fn run1(ctx: &utm::gpu::GpuContext, options: &RecorderOptions, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>) -> Vec<Tensor> {
+    let mut rec = Recorder::with(ctx, *options).unwrap();
     let gs: Vec<_> = inputs.iter().map(|t| rec.constant("in", t).unwrap()).collect();
     let outs = f(&mut rec, &gs);
     // A taken channel is a view: read back a dense copy of it.
@@ -235,7 +236,7 @@ fn elementwise_channel_and_spatial_kernels_match_cpu() {
     let a = values(&[3, 5, 7, 9], 1);
     let b = values(&[3, 5, 7, 9], 2);
     let one = values(&[1, 2, 7, 9], 3);
-    let got = run1(&ctx, &[&a, &b, &one], |r, g| {
+    let got = run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&a, &b, &one], |r, g| {
         vec![
             r.sigmoid(&g[0]).unwrap(),
             r.add(&g[0], &g[1]).unwrap(),
@@ -270,7 +271,7 @@ fn reductions_match_cpu() {
     let single = values(&[1, 3, 11, 13], 5);
     // A plane larger than the 256-wide workgroup and one smaller, channel counts not multiples of 4.
     let big = values(&[1, 3, 19, 23], 6);
-    let got = run1(&ctx, &[&passes, &single, &big], |r, g| {
+    let got = run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&passes, &single, &big], |r, g| {
         let (m, v) = r.mean_var(&g[0]).unwrap();
         let (m1, v1) = r.mean_var(&g[1]).unwrap();
         vec![m, v, m1, v1, r.softmax(&g[2], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[1], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[2], SoftmaxAxis::Channel).unwrap()]
@@ -284,14 +285,29 @@ fn reductions_match_cpu() {
     assert!(got[3].data().iter().all(|x| *x == 0.0), "T = 1: variance exactly 0");
 }
 
+/// A variance-guided fusion as the model composes it on the CPU reference: both branches' mean
+/// and variance, then F by the rule's formula.
+fn composed_guided_fusion(main: &Tensor, aux: &Tensor, f: GuidedFusion) -> utm::model::UtmMaps<Tensor> {
+    let mut cpu = Cpu::default();
+    assert!(cpu.guided_fusion(main, aux, f).unwrap().is_none(), "the reference composes the rule");
+    let (main_mean, main_var) = cpu.mean_var(main).unwrap();
+    let (aux_mean, aux_var) = cpu.mean_var(aux).unwrap();
+    let fused = utm::model::fusion::guided_feature(&mut cpu, [&main_mean, &main_var, &aux_mean, &aux_var], f).unwrap();
+    utm::model::UtmMaps { main_mean, main_var, aux_mean, aux_var, fused }
+}
+
 /// The fused SPPF pools and the one-dispatch guided fusion against the CPU's compositions of
 /// the plain ops, on planes larger and smaller than a workgroup, T = 1 and T > 1, each guidance.
 #[test]
 fn fused_pools_and_guided_fusion_match_cpu() {
     let Some(ctx) = gpu() else { return };
     let x = values(&[2, 3, 9, 14], 7);
-    let got = run1(&ctx, &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap()]).remove(0);
-    assert_close("gpu pool_pyramid", &got, &Cpu::default().pool_pyramid(&x, 5, 3).unwrap(), GPU);
+    let got = run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap().expect("one kernel on the GPU")]).remove(0);
+    let mut cpu = Cpu::default();
+    let p1 = cpu.max_pool(&x, 5).unwrap();
+    let p2 = cpu.max_pool(&p1, 5).unwrap();
+    let p3 = cpu.max_pool(&p2, 5).unwrap();
+    assert_close("gpu pool_pyramid", &got, &cpu.concat(&[&x, &p1, &p2, &p3]).unwrap(), GPU);
     // Workgroup reductions everywhere, subgroup reductions where the adapter has SUBGROUP.
     let reductions = if ctx.has_subgroups() { vec![false, true] } else { vec![false] };
     for (t_main, t_aux, (h, w), subgroups) in [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))].into_iter().flat_map(|c| reductions.iter().map(move |s| (c.0, c.1, c.2, *s))) {
@@ -299,12 +315,12 @@ fn fused_pools_and_guided_fusion_match_cpu() {
         let aux = values(&[t_aux, 5, h, w], 9);
         for guidance in [Guidance::SelfGuided, Guidance::Cross, Guidance::SharedAux] {
             let f = GuidedFusion { axis: SoftmaxAxis::Spatial, guidance };
-            let got = run1(&ctx, &[&main, &aux], |r, g| {
-                r.subgroups = subgroups;
-                let m = r.guided_fusion(&g[0], &g[1], f).unwrap();
+            let options = RecorderOptions { subgroups, ..RecorderOptions::for_adapter(&ctx) };
+            let got = run1(&ctx, &options, &[&main, &aux], |r, g| {
+                let m = r.guided_fusion(&g[0], &g[1], f).unwrap().expect("one kernel over positions");
                 vec![m.main_mean, m.main_var, m.aux_mean, m.aux_var, m.fused]
             });
-            let w = Cpu::default().guided_fusion(&main, &aux, f).unwrap();
+            let w = composed_guided_fusion(&main, &aux, f);
             let want = [w.main_mean, w.main_var, w.aux_mean, w.aux_var, w.fused];
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                 assert_close(&format!("gpu guided fusion {guidance:?} T {t_main}/{t_aux} subgroups {subgroups} map {i}"), g, w, GPU);

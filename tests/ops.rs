@@ -91,7 +91,7 @@ fn conv_epilogue_dropout_and_residual_by_hand() {
     let xs = t(&[1, 1, 3, 5], values(15, 7));
     let r = t(&[1, 1, 3, 5], values(15, 8));
     let c = conv([1, 1, 1, 1, 0], vec![2.0], vec![0.1], true);
-    let d = Dropout { seed: 42, branch: 1, conv: rng::conv_id(4, 3), p: 0.2, passes: 3, then: None };
+    let d = Dropout { seed: 42, branch: 1, conv: rng::conv_id(4, 3), p: 0.2, passes: 3 };
     let ys = Cpu::default().conv(&xs, &c, Epilogue { dropout: Some(d), residual: Some(&r) }).unwrap();
     assert_eq!(ys.shape(), [3, 1, 3, 5]);
     let thr = rng::threshold(0.2);
@@ -108,22 +108,29 @@ fn conv_epilogue_dropout_and_residual_by_hand() {
     assert_ne!(ys.data()[..15], ys.data()[15..30]);
 }
 
-/// Two convolutions stacked into one, with the second one's dropout stream from its first
-/// channel on, compute exactly the two convolutions' outputs one after the other.
+/// The stacking rewrite a backend may choose: two convolutions of one input as one whose output
+/// is the pair's, one after the other, under an id of its own; with dropout, each half keeps its
+/// own convolution's stream (the GPU runs it: `csp_block_matches_cpu` in gpu_kernels.rs).
 #[test]
-fn stacked_convolutions_with_split_dropout_equal_the_pair() {
+fn stacked_convolutions_equal_the_pair() {
     let xs = t(&[1, 3, 5, 6], values(90, 3));
-    let a = conv([3, 4, 1, 1, 0], values(12, 4), values(4, 5), true);
+    let mut a = conv([3, 4, 1, 1, 0], values(12, 4), values(4, 5), true);
+    a.id = ConvId(7);
     let b = conv([3, 2, 1, 1, 0], values(6, 6), values(2, 7), true);
-    let ab = a.stacked(&b, ConvId(7)).unwrap();
-    let da = Dropout { seed: 5, branch: 0, conv: rng::conv_id(2, 0), p: 0.3, passes: 2, then: None };
-    let db = Dropout { conv: rng::conv_id(2, 1), ..da };
+    let ab = utm::backend::rewrite::stacked(&a, &b).unwrap();
+    assert_ne!(ab.id, a.id, "a derived id, its own GPU weights");
     let mut cpu = Cpu::default();
-    let got = cpu.conv(&xs, &ab, Epilogue { dropout: Some(Dropout { then: Some((4, db.conv)), ..da }), residual: None }).unwrap();
-    let ya = cpu.conv(&xs, &a, Epilogue { dropout: Some(da), residual: None }).unwrap();
-    let yb = cpu.conv(&xs, &b, Epilogue { dropout: Some(db), residual: None }).unwrap();
+    let got = cpu.conv(&xs, &ab, Epilogue::default()).unwrap();
+    let ya = cpu.conv(&xs, &a, Epilogue::default()).unwrap();
+    let yb = cpu.conv(&xs, &b, Epilogue::default()).unwrap();
     assert_eq!(got, cpu.concat(&[&ya, &yb]).unwrap());
-    assert!(conv([2, 1, 3, 1, 1], values(18, 1), vec![0.0], true).stacked(&a, ConvId(8)).is_err(), "different inputs");
+    assert!(utm::backend::rewrite::stacked(&conv([2, 1, 3, 1, 1], values(18, 1), vec![0.0], true), &a).is_none(), "different inputs");
+    let blk = C3 { cv1: a.clone(), cv2: b.clone(), cv3: conv([6, 6, 1, 1, 0], values(36, 8), values(6, 9), true), m: vec![], shortcut: true };
+    let da = Dropout { seed: 5, branch: 0, conv: rng::conv_id(2, 0), p: 0.3, passes: 2 };
+    let db = Dropout { conv: rng::conv_id(2, 1), ..da };
+    let (_, d) = utm::backend::rewrite::stack_cv12(&blk, Some(da), Some(db)).unwrap();
+    assert_eq!(d, Some(utm::backend::rewrite::StackedDropout { first: da, split: 4, second_conv: db.conv }));
+    assert!(utm::backend::rewrite::stack_cv12(&blk, Some(da), None).is_none(), "one with dropout, one without");
 }
 
 #[test]
@@ -167,14 +174,12 @@ fn c3_by_hand(shortcut: bool) -> (C3, impl Fn(f32, f32) -> [f32; 2]) {
     let mut center = vec![0.0; 9];
     center[4] = 1.0;
     let (cv1, cv2) = (pick(2, 1, vec![1.0, 0.0]), pick(2, 1, vec![0.0, 1.0]));
-    let cv12 = cv1.stacked(&cv2, ConvId(9)).unwrap();
     let c3 = C3 {
         cv1,
         cv2,
         cv3: pick(2, 2, vec![1.0, 0.0, 0.0, 1.0]),
         m: vec![Bottleneck { cv1: pick(1, 1, vec![1.0]), cv2: conv([1, 1, 3, 1, 1], center, vec![0.0], true) }],
         shortcut,
-        cv12,
     };
     let f = move |a: f32, b: f32| {
         let x = silu(a);

@@ -19,6 +19,9 @@
 
 #include "utm.h"
 
+/* The status codes are enum constants: they compose in expressions as the integers they are. */
+_Static_assert(1 - UTM_ERR_INPUT == 3 && UTM_OK == 0, "status codes are plain int constants");
+
 static int fail(const char *what) {
     const char *msg = utm_last_error();
     fprintf(stderr, "utm-detect: %s: %s\n", what, msg ? msg : "(no message)");

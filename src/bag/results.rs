@@ -198,7 +198,7 @@ mod tests {
     use super::*;
 
     fn det(x1: f32, score: f32) -> Detection {
-        Detection { x1, y1: 20.5, x2: x1 + 30.0, y2: 140.0, score, class: 0, name: "person".into() }
+        Detection { x1, y1: 20.5, x2: x1 + 30.0, y2: 140.0, score, class_id: 0, name: "person".into() }
     }
 
     #[test]

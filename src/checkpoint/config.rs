@@ -7,7 +7,6 @@ use std::collections::HashMap;
 use serde_json::Value;
 
 use crate::error::{Result, UtmError};
-use crate::pre::letterbox::RadarResize;
 
 /// One row `[from, number, module, args]` of `backbone + head`.
 #[derive(Clone, Debug)]

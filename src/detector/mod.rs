@@ -22,13 +22,13 @@ use std::path::Path;
 use crate::backend::cpu::Cpu;
 use crate::backend::Backend;
 use crate::gpu::kernels::Precision;
-use crate::gpu::profile::Profile;
+use crate::gpu::Profile;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::{Checkpoint, FusedScale};
 use crate::error::{Result, UtmError};
-use crate::model::{ForwardOptions, McOptions, Model, UtmMaps};
-use crate::post::{nms, NmsParams};
-use crate::pre::{Frame, InputSpec, Letterbox, Prepared};
+use crate::model::{ForwardOptions, McOptions, Model};
+use crate::post::nms;
+use crate::pre::{Frame, InputSpec, Prepared};
 use crate::tensor::Tensor;
 
 /// Where a detector runs.

@@ -86,7 +86,7 @@ impl Backend for Recorder<'_> {
         let whole = |t: &GpuTensor| t.channels_in_buffer() == (t.shape[1], 0);
         let main = &if whole(main) { main.clone() } else { elementwise::dense(self, main)? };
         let aux = &if whole(aux) { aux.clone() } else { elementwise::dense(self, aux)? };
-        reduce::guided_fusion(self, main, aux, f).map(Some)
+        reduce::guided_fusion(self, main, aux, f)
     }
 
     fn csp(&mut self, xs: &GpuTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Option<GpuTensor>> {

@@ -2,7 +2,7 @@
 //! `softmax_spatial.wgsl`, `softmax_channel.wgsl` and `guided_fusion.wgsl` (a variance-guided
 //! fusion over positions in one dispatch).
 
-use crate::backend::{compose_guided_fusion, shapes, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
+use crate::backend::{shapes, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::error::Result;
 use crate::gpu::elementwise::WG;
 use crate::gpu::kernels::Kernel;
@@ -58,11 +58,11 @@ struct GuidedParams {
     pad: u32,
 }
 
-/// Both branches' statistics and F: one dispatch for fusions over positions; over channels the
-/// composition of the kernels above.
-pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<UtmMaps<GpuTensor>> {
+/// Both branches' statistics and F: one dispatch for fusions over positions; over channels None
+/// (the model composes the rule from the kernels above).
+pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: GuidedFusion) -> Result<Option<UtmMaps<GpuTensor>>> {
     if f.axis == SoftmaxAxis::Channel {
-        return compose_guided_fusion(rec, main, aux, f);
+        return Ok(None);
     }
     let shape = shapes::mean_var(&main.shape)?;
     shapes::binary(&shape, &shapes::mean_var(&aux.shape)?)?;
@@ -80,5 +80,5 @@ pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: G
     let binds = [main.bind(), aux.bind(), main_mean.bind(), main_var.bind(), aux_mean.bind(), aux_var.bind(), fused.bind()];
     let kernel = if rec.options.subgroups { Kernel::GuidedFusionSubgroup } else { Kernel::GuidedFusion };
     rec.step(kernel, "guided fusion".into(), &params, &binds, c as u32)?;
-    Ok(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused })
+    Ok(Some(UtmMaps { main_mean, main_var, aux_mean, aux_var, fused }))
 }

@@ -277,10 +277,10 @@ fn build_graph(cfg: &ModelConfig, vars: &Vars, utm: bool) -> Result<Vec<Layer>> 
     let layers = build_layers(cfg, cfg.layers.len(), vars, utm)?;
     match layers.last().map(|l| &l.module) {
         Some(Module::Detect(_)) => {}
-        _ => return Err(UtmError::config(None, "the last layer must be Detect".into())),
+        _ => return Err(UtmError::config(None, "the last layer must be Detect")),
     }
     if layers[..layers.len() - 1].iter().any(|l| matches!(l.module, Module::Detect(_))) {
-        return Err(UtmError::config(None, "Detect must be the last layer only".into()));
+        return Err(UtmError::config(None, "Detect must be the last layer only"));
     }
     Ok(layers)
 }

@@ -11,7 +11,6 @@ use utm::{draw, dump, DetectParams, Device, Frame, Mc, NmsParams};
 
 use crate::output::{detection_json, detection_lines, emit};
 use crate::sequence::{self, FrameId, SeqOutputs, Tag};
-use crate::weights;
 
 #[derive(Args)]
 pub struct DetectArgs {
