@@ -69,11 +69,17 @@ typedef struct UtmDetector UtmDetector;
 
 // One detection in the input image's pixels: box corners, score and class index.
 typedef struct UtmDetection {
+  // Left edge, in pixels of the input image (clipped to the image).
   float x1;
+  // Top edge, in pixels of the input image (clipped to the image).
   float y1;
+  // Right edge, in pixels of the input image (clipped to the image).
   float x2;
+  // Bottom edge, in pixels of the input image (clipped to the image).
   float y2;
+  // Confidence in [0, 1]: the class score times the objectness.
   float score;
+  // 0-based class index; `utm_detector_class_name` gives its name.
   int32_t class_id;
 } UtmDetection;
 

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! utm: an inference engine for UTM, the uncertainty-guided thermal + mmWave radar human detector
 //! (EWSN'23), and for plain YOLOv5 detectors.
 //!

@@ -22,6 +22,7 @@ pub const AHEAD: usize = 1;
 pub struct StreamFrame {
     /// The frame as the source gave it (for drawing the detections on it).
     pub frame: Frame,
+    /// What the detector found on it.
     pub detections: Detections,
     /// When the source began making this frame: `started.elapsed()` is its latency so far.
     pub started: Instant,

@@ -29,26 +29,32 @@ impl Tensor {
         Tensor { shape, data: vec![0.0; n] }
     }
 
+    /// The shape, outermost dimension first.
     pub fn shape(&self) -> &[usize] {
         &self.shape
     }
 
+    /// The elements in row-major order.
     pub fn data(&self) -> &[f32] {
         &self.data
     }
 
+    /// The elements in row-major order, to write in place (the shape stays).
     pub fn data_mut(&mut self) -> &mut [f32] {
         &mut self.data
     }
 
+    /// The elements in row-major order, taking the tensor.
     pub fn into_data(self) -> Vec<f32> {
         self.data
     }
 
+    /// Number of elements (the shape's product).
     pub fn len(&self) -> usize {
         self.data.len()
     }
 
+    /// Whether the tensor has no elements.
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }

@@ -20,6 +20,7 @@ pub struct Cost {
 /// The counting backend.
 #[derive(Default)]
 pub struct CostCounter {
+    /// The work counted so far, summed over every op run on this counter.
     pub cost: Cost,
 }
 

@@ -19,6 +19,8 @@ use crate::tensor::Tensor;
 /// The operations of the UTM forward. Tensors are rank 4 `(N, C, H, W)` except [`Backend::decode`]'s
 /// output `(1, rows, 5 + nc)`; N is 1 or the number of MC passes.
 pub trait Backend {
+    /// The backend's opaque tensor handle (host data on the CPU, a GPU buffer, a shape for
+    /// [`cost::CostCounter`]).
     type Tensor: Clone;
 
     /// A human-readable name of the device this backend runs on.

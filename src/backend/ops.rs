@@ -25,10 +25,15 @@ pub struct Conv2d {
     pub id: ConvId,
     /// The checkpoint key prefix it was loaded from, e.g. `model.4.m.0.cv1` (for messages and labels).
     pub name: String,
+    /// Input channels.
     pub c1: usize,
+    /// Output channels.
     pub c2: usize,
+    /// Kernel size: the kernel is `k x k`.
     pub k: usize,
+    /// Stride.
     pub s: usize,
+    /// Zero padding on each side, in pixels.
     pub p: usize,
     /// SiLU after the bias (false for the Detect head's plain convolutions).
     pub act: bool,
@@ -78,7 +83,9 @@ impl Conv2d {
 /// `cv2(cv1(a))`, plus `a` when the block has shortcuts (inside C3: 1x1 then 3x3, both c_ -> c_).
 #[derive(Clone, Debug)]
 pub struct Bottleneck {
+    /// The 1x1 convolution, `c_ -> c_`.
     pub cv1: Conv2d,
+    /// The 3x3 convolution, `c_ -> c_`; the shortcut, if any, is its residual.
     pub cv2: Conv2d,
 }
 
@@ -87,10 +94,15 @@ pub struct Bottleneck {
 /// cv2 1, cv3 2, m.j.cv1 3 + 2j, m.j.cv2 4 + 2j; [`crate::rng::conv_id`]).
 #[derive(Clone, Debug)]
 pub struct CspBlock {
+    /// 1x1, `c1 -> c_` (`c_ = c2 / 2`): the input of the bottlenecks.
     pub cv1: Conv2d,
+    /// 1x1, `c1 -> c_`: the path around the bottlenecks.
     pub cv2: Conv2d,
+    /// 1x1, `2 c_ -> c2`, on the Concat of both paths.
     pub cv3: Conv2d,
+    /// The bottlenecks `m.0`, `m.1`, ..., applied in order to cv1's output.
     pub m: Vec<Bottleneck>,
+    /// Whether each bottleneck adds its input to its output (`C3(c2, shortcut)`).
     pub shortcut: bool,
 }
 
@@ -101,7 +113,9 @@ pub struct DecodeSpec {
     pub anchors: Vec<f32>,
     /// (nl) stride of each level in input pixels.
     pub strides: Vec<f32>,
+    /// Anchors per level.
     pub na: usize,
+    /// Number of classes.
     pub nc: usize,
 }
 
@@ -120,6 +134,7 @@ impl DecodeSpec {
 /// Monte-Carlo dropout applied to one convolution's output (before its folded bias and SiLU).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Dropout {
+    /// Mask seed (`--seed`, default 0; docs/model.md section 3, the dropout mask).
     pub seed: u32,
     /// 0: main (thermal) branch, 1: auxiliary (radar) branch.
     pub branch: u32,
@@ -135,6 +150,7 @@ pub struct Dropout {
 /// `y = acc * mask / (1 - p)` (dropout), `y += bias`, `y = silu(y)` (when the block has an activation),
 /// `y += residual`.
 pub struct Epilogue<'a, T> {
+    /// MC dropout of the accumulation; `None`: no dropout.
     pub dropout: Option<Dropout>,
     /// Added after the activation; batch 1 broadcasts over the passes.
     pub residual: Option<&'a T>,
@@ -159,10 +175,15 @@ pub enum SoftmaxAxis {
 /// mean and variance and the fused feature F.
 #[derive(Clone, Debug)]
 pub struct UtmMaps<T> {
+    /// `M_m`: the main (thermal) branch's mean over the passes.
     pub main_mean: T,
+    /// `V_m`: the main branch's unbiased variance over the passes (0 with one pass).
     pub main_var: T,
+    /// `M_a`: the auxiliary (radar) branch's mean over the passes.
     pub aux_mean: T,
+    /// `V_a`: the auxiliary branch's unbiased variance over the passes (0 with one pass).
     pub aux_var: T,
+    /// `F`: the fused feature, which takes the place of the extractor's last layer output.
     pub fused: T,
 }
 
@@ -182,6 +203,8 @@ pub enum Guidance {
 /// the weights and F in one op, so a backend may compute them in one pass.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GuidedFusion {
+    /// The axis the weights' softmax normalises over.
     pub axis: SoftmaxAxis,
+    /// Which variance weights which mean.
     pub guidance: Guidance,
 }

@@ -30,8 +30,13 @@ pub fn stacked(first: &Conv2d, second: &Conv2d) -> Option<Conv2d> {
 /// from 0), as each would draw them alone.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StackedDropout {
+    /// The first convolution's dropout, for output channels `0..split`; its seed, branch, rate and
+    /// passes hold for both halves.
     pub first: Dropout,
+    /// Where the second convolution's output channels start (the first's `c2`).
     pub split: usize,
+    /// [`crate::rng::conv_id`] of the second convolution, whose masks the channels from `split` on
+    /// draw.
     pub second_conv: u32,
 }
 

@@ -10,9 +10,13 @@ use crate::error::{Result, UtmError};
 pub struct ConvShape {
     /// Input batch: 1 (shared by every pass) or the number of passes.
     pub n: usize,
+    /// Input height.
     pub h: usize,
+    /// Input width.
     pub w: usize,
+    /// Output height.
     pub oh: usize,
+    /// Output width.
     pub ow: usize,
     /// Output batch: the dropout's pass count, else the input's batch.
     pub passes: usize,

@@ -17,6 +17,8 @@ pub struct CdrReader<'a> {
 
 macro_rules! read_num {
     ($name:ident, $t:ty) => {
+        /// The next number of this method's type, aligned to its own size, in the message's byte
+        /// order.
         pub fn $name(&mut self) -> CdrResult<$t> {
             const N: usize = size_of::<$t>();
             let b: [u8; N] = self.take_aligned(N)?.try_into().expect("N bytes");
@@ -55,10 +57,12 @@ impl<'a> CdrReader<'a> {
     read_num!(f32, f32);
     read_num!(f64, f64);
 
+    /// The next byte (bytes need no alignment).
     pub fn u8(&mut self) -> CdrResult<u8> {
         Ok(self.take_at(self.pos, 1)?[0])
     }
 
+    /// The next byte as a `bool` (any non-zero value is true).
     pub fn bool(&mut self) -> CdrResult<bool> {
         Ok(self.u8()? != 0)
     }
@@ -74,6 +78,8 @@ impl<'a> CdrReader<'a> {
         Ok(n)
     }
 
+    /// A string: its u32 length (counting the terminating NUL), then its bytes, the NUL dropped;
+    /// refused when not UTF-8.
     pub fn string(&mut self) -> CdrResult<String> {
         let n = self.count(1)?;
         let bytes = self.take_at(self.pos, n)?;
@@ -93,7 +99,7 @@ impl<'a> CdrReader<'a> {
         (0..n).map(|_| each(self)).collect()
     }
 
-    /// A fixed array of `n` f64.
+    /// A fixed array of `N` f64.
     pub fn f64s<const N: usize>(&mut self) -> CdrResult<[f64; N]> {
         let mut out = [0.0; N];
         for v in &mut out {
@@ -105,6 +111,7 @@ impl<'a> CdrReader<'a> {
 
 macro_rules! write_num {
     ($name:ident, $t:ty) => {
+        /// Append a number of this method's type, little endian, aligned to its own size.
         pub fn $name(&mut self, v: $t) {
             self.align(size_of::<$t>());
             self.buf.extend(v.to_le_bytes());
@@ -129,9 +136,11 @@ impl CdrWriter {
         self.buf.resize(4 + pos.next_multiple_of(n), 0);
     }
 
+    /// Append a byte (bytes need no alignment).
     pub fn u8(&mut self, v: u8) {
         self.buf.push(v);
     }
+    /// Append a `bool` as one byte (1 true, 0 false).
     pub fn bool(&mut self, v: bool) {
         self.buf.push(u8::from(v));
     }
@@ -140,11 +149,13 @@ impl CdrWriter {
     write_num!(i32, i32);
     write_num!(f32, f32);
     write_num!(f64, f64);
+    /// Append a string: its u32 length (counting the terminating NUL), its bytes, the NUL.
     pub fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
         self.buf.extend(s.as_bytes());
         self.buf.push(0);
     }
+    /// Append a `uint8[]` sequence: its u32 count, then the bytes.
     pub fn bytes(&mut self, b: &[u8]) {
         self.u32(b.len() as u32);
         self.buf.extend(b);
@@ -153,6 +164,7 @@ impl CdrWriter {
     pub fn count(&mut self, n: usize) {
         self.u32(n as u32);
     }
+    /// Append a fixed array of f64 (no count), each aligned to 8.
     pub fn f64s(&mut self, vs: &[f64]) {
         for v in vs {
             self.f64(*v);

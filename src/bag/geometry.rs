@@ -11,13 +11,18 @@ use super::msgs::Header;
 /// The parts of a `CameraInfo` utm uses.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraInfo {
+    /// The message's header: its stamp and the camera's frame id.
     pub header: Header,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Row-major 3x3 intrinsics.
     pub k: [f64; 9],
 }
 
+/// Decode a `sensor_msgs/msg/CameraInfo`'s header, image size and K (what follows K is not
+/// read).
 pub fn read_camera_info(data: &[u8]) -> CdrResult<CameraInfo> {
     let mut r = CdrReader::new(data)?;
     let header = Header::read(&mut r)?;
@@ -53,8 +58,11 @@ pub fn write_camera_info(info: &CameraInfo) -> Vec<u8> {
 /// One `geometry_msgs/msg/TransformStamped`: `child`'s pose in `parent`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Transform {
+    /// The parent frame id (the header's `frame_id`).
     pub parent: String,
+    /// The child frame id (`child_frame_id`).
     pub child: String,
+    /// `child`'s origin in `parent` coordinates (x, y, z), metres.
     pub translation: [f64; 3],
     /// x, y, z, w.
     pub rotation: [f64; 4],
@@ -71,6 +79,7 @@ impl Transform {
     }
 }
 
+/// Decode a `tf2_msgs/msg/TFMessage` into its transforms (their stamps dropped).
 pub fn read_tf(data: &[u8]) -> CdrResult<Vec<Transform>> {
     let mut r = CdrReader::new(data)?;
     r.seq(8, |r| {
@@ -80,6 +89,8 @@ pub fn read_tf(data: &[u8]) -> CdrResult<Vec<Transform>> {
     })
 }
 
+/// Encode `transforms` as a `tf2_msgs/msg/TFMessage`, each stamped `stamp_ns` (nanoseconds
+/// since the Unix epoch).
 pub fn write_tf(stamp_ns: u64, transforms: &[Transform]) -> Vec<u8> {
     let mut w = CdrWriter::default();
     w.count(transforms.len());

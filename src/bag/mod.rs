@@ -3,7 +3,7 @@
 //! - [`msgs`]: the sensor messages read (Image, PointCloud2); [`geometry`]: the rig (CameraInfo,
 //!   `/tf_static`, the radar-to-camera extrinsics);
 //! - [`read`]: the container (an `.mcap` file or a rosbag2 folder), its records walked with every
-//!   CRC checked (`walk`); [`write`]: writing one;
+//!   CRC checked (`walk`); [`write`](mod@write): writing one;
 //! - [`recording`]: thermal frames paired with radar clouds, as a stream of frames;
 //! - [`results`]: the messages utm writes (Detection2DArray, ImageAnnotations, variance images).
 

@@ -11,11 +11,15 @@ use super::cdr::{CdrReader, CdrResult, CdrWriter};
 /// `std_msgs/msg/Header`: the stamp in nanoseconds and the sensor's frame id.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Header {
+    /// The stamp, nanoseconds since the Unix epoch.
     pub stamp_ns: u64,
+    /// The sensor's frame id.
     pub frame_id: String,
 }
 
 impl Header {
+    /// Decode a header (a `builtin_interfaces/msg/Time`, then the frame id); refused when the
+    /// stamp is before 1970 or its nanoseconds reach a second.
     pub fn read(r: &mut CdrReader<'_>) -> CdrResult<Self> {
         let sec = r.i32()?;
         let nanosec = r.u32()?;
@@ -25,6 +29,7 @@ impl Header {
         Ok(Header { stamp_ns: sec as u64 * 1_000_000_000 + u64::from(nanosec), frame_id: r.string()? })
     }
 
+    /// Encode the header (seconds and nanoseconds, then the frame id).
     pub fn write(&self, w: &mut CdrWriter) {
         write_time(w, self.stamp_ns);
         w.string(&self.frame_id);
@@ -40,7 +45,9 @@ pub fn write_time(w: &mut CdrWriter, stamp_ns: u64) {
 /// A thermal frame as a bag holds it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ThermalImage {
+    /// An 8-bit frame (`mono8`, `8UC1`): grey levels.
     Grey(GrayImage),
+    /// A 16-bit frame (`mono16`, `16UC1`): radiometric counts.
     Counts(ImageBuffer<Luma<u16>, Vec<u16>>),
 }
 

@@ -2,7 +2,7 @@
 //! in the order its `metadata.yaml` lists them, else by name). Files are memory-mapped, so a bag
 //! larger than memory is read page by page; messages come in the order the files hold them (a
 //! topic's message index counts in that order from 0), every CRC the files carry checked before
-//! the content it covers is used ([`super::walk`]).
+//! the content it covers is used (`bag::walk`).
 
 use std::collections::HashMap;
 use std::ops::Range;
@@ -15,7 +15,10 @@ use crate::error::{Result, UtmError};
 
 /// One message of a bag and its channel (topic, schema record).
 pub struct BagMessage {
+    /// When the recorder logged the message (MCAP's `log_time`), nanoseconds since the Unix
+    /// epoch.
     pub log_time: u64,
+    /// The message's bytes as the bag holds them (CDR, header included, on ROS 2 channels).
     pub data: Vec<u8>,
     /// The channel: its topic and schema (name, encoding, definition; kept for copying).
     pub channel: std::sync::Arc<mcap::Channel<'static>>,
@@ -26,6 +29,7 @@ pub struct BagMessage {
 }
 
 impl BagMessage {
+    /// The channel's topic.
     pub fn topic(&self) -> &str {
         &self.channel.topic
     }
@@ -39,6 +43,7 @@ impl BagMessage {
 /// A part of a bag that cannot be used: the error naming it, and what it held.
 #[derive(Debug)]
 pub struct Damaged {
+    /// The error naming the damaged part (file, what failed, the messages it held).
     pub error: UtmError,
     /// Per topic, the indexes of the messages it held (none where it held no messages, or where
     /// they are unknown: the rest of a file after a broken record).

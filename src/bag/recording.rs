@@ -24,6 +24,7 @@ use crate::pre::{Calibration, Frame};
 pub const TF_STATIC: &str = "/tf_static";
 /// The thermal and radar topics read when none are given (as `utm simulate --bag` writes them).
 pub const DEFAULT_THERMAL_TOPIC: &str = "/thermal/image";
+/// The radar topic read when none is given.
 pub const DEFAULT_RADAR_TOPIC: &str = "/radar/points";
 const IMAGE: &str = "sensor_msgs/msg/Image";
 const CLOUD: &str = "sensor_msgs/msg/PointCloud2";
@@ -32,7 +33,9 @@ const CAMERA_INFO: &str = "sensor_msgs/msg/CameraInfo";
 /// Which topics hold what.
 #[derive(Clone, Debug)]
 pub struct Topics {
+    /// The thermal topic (`sensor_msgs/msg/Image`).
     pub thermal: String,
+    /// The radar topic (`sensor_msgs/msg/PointCloud2`).
     pub radar: String,
     /// The thermal camera's `CameraInfo`; None: the thermal topic's sibling `camera_info`, else
     /// the bag's only `CameraInfo` topic.
@@ -44,6 +47,8 @@ pub struct Topics {
 pub struct BagFrame {
     /// The thermal message's index on its topic, from 0.
     pub index: usize,
+    /// The thermal message's log time, nanoseconds (0 on the error item of a stream whose
+    /// reading thread could not start).
     pub log_time: u64,
     /// The thermal image's header; None where the message could not be decoded (its frame is
     /// then the error).
@@ -186,6 +191,7 @@ impl Recording {
         self.thermal.len()
     }
 
+    /// Whether the recording has no thermal frames.
     pub fn is_empty(&self) -> bool {
         self.thermal.is_empty()
     }

@@ -20,9 +20,13 @@ const TEXT_COLOUR: [f64; 4] = [1.0, 1.0, 1.0, 1.0];
 /// One box of a `Detection2DArray` as read back.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Detection2D {
+    /// The first hypothesis's class id (utm writes the class name, `person`).
     pub class_id: String,
+    /// That hypothesis's score (the detection's confidence, 0-1).
     pub score: f64,
+    /// The box's centre (x, y), in the thermal frame's pixels.
     pub centre: [f64; 2],
+    /// The box's width and height, pixels.
     pub size: [f64; 2],
 }
 
@@ -108,6 +112,7 @@ pub fn write_annotations(stamp_ns: u64, dets: &[Detection]) -> Vec<u8> {
 pub struct Annotations {
     /// Each outline's points.
     pub outlines: Vec<Vec<[f64; 2]>>,
+    /// Each label's text (`name score`).
     pub texts: Vec<String>,
 }
 

@@ -8,11 +8,17 @@
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Schema(pub &'static str);
 
+/// `sensor_msgs/msg/Image`: thermal frames and variance maps.
 pub const IMAGE: Schema = Schema("sensor_msgs/msg/Image");
+/// `sensor_msgs/msg/PointCloud2`: radar clouds.
 pub const POINT_CLOUD2: Schema = Schema("sensor_msgs/msg/PointCloud2");
+/// `sensor_msgs/msg/CameraInfo`: the thermal camera's image size and intrinsics.
 pub const CAMERA_INFO: Schema = Schema("sensor_msgs/msg/CameraInfo");
+/// `tf2_msgs/msg/TFMessage`: the rig's transforms on `/tf_static`.
 pub const TF_MESSAGE: Schema = Schema("tf2_msgs/msg/TFMessage");
+/// `vision_msgs/msg/Detection2DArray`: one frame's detections.
 pub const DETECTION2D_ARRAY: Schema = Schema("vision_msgs/msg/Detection2DArray");
+/// `foxglove_msgs/msg/ImageAnnotations`: one frame's boxes and labels drawn for Foxglove.
 pub const IMAGE_ANNOTATIONS: Schema = Schema("foxglove_msgs/msg/ImageAnnotations");
 
 /// Each type's fields (`pkg/Type` as `.msg` files name their fields' types) and the types they use.

@@ -30,6 +30,8 @@ pub struct BagWriter {
 }
 
 impl BagWriter {
+    /// Create (or truncate) the bag file at `path`: MCAP with the `ros2` profile and
+    /// zstd-compressed chunks.
     pub fn create(path: &Path) -> Result<BagWriter> {
         let file = File::create(path).map_err(|e| UtmError::io(path, e))?;
         let options = mcap::WriteOptions::new().profile("ros2").library(concat!("utm ", env!("CARGO_PKG_VERSION"))).compression(Some(mcap::Compression::Zstd));

@@ -40,11 +40,17 @@ pub struct UtmDetector {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UtmDetection {
+    /// Left edge, in pixels of the input image (clipped to the image).
     pub x1: f32,
+    /// Top edge, in pixels of the input image (clipped to the image).
     pub y1: f32,
+    /// Right edge, in pixels of the input image (clipped to the image).
     pub x2: f32,
+    /// Bottom edge, in pixels of the input image (clipped to the image).
     pub y2: f32,
+    /// Confidence in [0, 1]: the class score times the objectness.
     pub score: f32,
+    /// 0-based class index; `utm_detector_class_name` gives its name.
     pub class_id: i32,
 }
 

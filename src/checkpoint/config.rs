@@ -24,23 +24,32 @@ pub struct LayerSpec {
 /// The model yaml.
 #[derive(Clone, Debug)]
 pub struct ModelConfig {
+    /// Number of classes (`nc`).
     pub nc: usize,
+    /// Scale of the repeat counts (`depth_multiple`, default 1).
     pub depth_multiple: f64,
+    /// Scale of the channel widths (`width_multiple`, default 1).
     pub width_multiple: f64,
     /// Input channels (`ch`, default 3).
     pub ch: usize,
     /// `anchors` as written: a list of per-level `[w, h, w, h, ...]` rows, or a count per level.
     pub anchors: Value,
+    /// The rows of `backbone` followed by those of `head`: row `i` is layer `i`.
     pub layers: Vec<LayerSpec>,
 }
 
 /// The UTM settings of a two-branch checkpoint, as stored.
 #[derive(Clone, Debug)]
 pub struct UtmMeta {
+    /// The fusion rule (docs/model.md section 3) as stored, e.g. `spatial_variance_self_guidence`.
     pub fusion_method: String,
+    /// MC dropout rate `p`, in [0, 1) (`dropout_rate`, default 0.2).
     pub dropout_rate: f32,
+    /// 0-based layers whose convolutions get MC dropout (`dropout_on_layer`, default `[3, 4]`).
     pub dropout_on_layer: Vec<usize>,
+    /// Number of MC passes T, at least 1 (`dropout_T`, default 5).
     pub dropout_t: usize,
+    /// How F follows the input size (`fused_scale`, default `none`).
     pub fused_scale: FusedScale,
 }
 
@@ -82,8 +91,13 @@ impl FusedScale {
 /// Everything the metadata says.
 #[derive(Clone, Debug)]
 pub struct Metadata {
+    /// The model yaml (`config`).
     pub config: ModelConfig,
+    /// `stride`: the Detect levels' strides in input pixels; `None` when absent (the graph's
+    /// strides are used either way, and a stored list must agree with them).
     pub stride: Option<Vec<f32>>,
+    /// `names`: the class names in class order; `None` when absent (classes are then named
+    /// `class0`, `class1`, ...).
     pub names: Option<Vec<String>>,
     /// Present when the metadata carries `fusion_method`.
     pub utm: Option<UtmMeta>,

@@ -234,6 +234,7 @@ impl<'a> Vars<'a> {
         self.ckpt.has_prefix(&format!("{}.", self.prefix))
     }
 
+    /// The key path itself, e.g. `model.4.m.0.cv1` (empty at the root).
     pub fn prefix(&self) -> &str {
         &self.prefix
     }

@@ -11,9 +11,13 @@ use crate::error::{Result, UtmError};
 /// One tensor as stored: little-endian bytes of `dtype` for `shape`.
 #[derive(Clone, Debug)]
 pub struct RawTensor {
+    /// The tensor's key, e.g. `model.0.conv.weight`.
     pub name: String,
+    /// The stored element type.
     pub dtype: Dtype,
+    /// The tensor's shape.
     pub shape: Vec<usize>,
+    /// The elements in row-major order, little-endian.
     pub bytes: Vec<u8>,
 }
 

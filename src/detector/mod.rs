@@ -158,6 +158,7 @@ impl Detector {
         Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()?, fits_budget: None })
     }
 
+    /// The loaded model: its graph, class names and UTM settings.
     pub fn model(&self) -> &Model {
         &self.model
     }
@@ -199,6 +200,7 @@ impl Detector {
         self.memory_budget
     }
 
+    /// Sets the working-memory budget of a CPU frame ([`Detector::memory_budget`]) to `bytes`.
     pub fn set_memory_budget(&mut self, bytes: u64) {
         self.memory_budget = bytes;
         self.fits_budget = None;

@@ -9,13 +9,19 @@ use crate::tensor::Tensor;
 /// One detection in the frame's pixels.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Detection {
+    /// Left edge, in the frame's pixels (clipped to the frame).
     pub x1: f32,
+    /// Top edge, in the frame's pixels (clipped to the frame).
     pub y1: f32,
+    /// Right edge, in the frame's pixels (clipped to the frame).
     pub x2: f32,
+    /// Bottom edge, in the frame's pixels (clipped to the frame).
     pub y2: f32,
+    /// Confidence in [0, 1]: the class score times the objectness.
     pub score: f32,
     /// The class index in the checkpoint's `names`.
     pub class_id: usize,
+    /// The class name (`names[class_id]`).
     pub name: String,
 }
 
@@ -64,12 +70,15 @@ impl MapKind {
 /// UTM's maps at layer 4's resolution, each (1, C, h, w).
 #[derive(Clone, Debug)]
 pub struct Uncertainty {
+    /// `M_m`: the thermal (main) branch's mean over the MC passes.
     pub thermal_mean: Tensor,
     /// Unbiased variance over the MC passes of the thermal branch (0 with dropout off).
     pub thermal_variance: Tensor,
+    /// `M_a`: the radar (auxiliary) branch's mean over the MC passes.
     pub radar_mean: Tensor,
     /// Unbiased variance over the MC passes of the radar branch (0 with dropout off).
     pub radar_variance: Tensor,
+    /// `F`: the fused feature that replaces layer 4's output (scaled as `fused_scale` asks).
     pub fused: Tensor,
 }
 
@@ -108,6 +117,8 @@ pub struct Detections {
     pub input: Tensor,
     /// The decoded Detect output (1, rows, 5 + nc) in input pixels, when `keep_raw` asked for it.
     pub raw: Option<Tensor>,
+    /// The letterbox geometry that mapped the frame to the network input.
     pub letterbox: Letterbox,
+    /// The maps of layer 4; `None` for a plain YOLOv5 detector.
     pub uncertainty: Option<Uncertainty>,
 }

@@ -38,9 +38,17 @@ pub enum Mc {
     #[default]
     Off,
     /// The checkpoint's `dropout_T` passes.
-    Checkpoint { seed: u32 },
+    Checkpoint {
+        /// Seed of the dropout masks (docs/model.md section 3, the dropout mask).
+        seed: u32,
+    },
     /// `samples` passes (at least 1).
-    Samples { samples: usize, seed: u32 },
+    Samples {
+        /// Number of MC passes T.
+        samples: usize,
+        /// Seed of the dropout masks (docs/model.md section 3, the dropout mask).
+        seed: u32,
+    },
 }
 
 impl Mc {
@@ -73,6 +81,7 @@ impl Mc {
 /// Settings of one detection call.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DetectParams {
+    /// Non-maximum suppression settings (default [`NmsParams::DETECT`]).
     pub nms: NmsParams,
     /// Nominal letterbox size for pictures (YOLOv5's `--img`), from the model's largest stride to
     /// [`crate::pre::MAX_SIZE`], rounded up to a multiple of the stride; `None` uses the

@@ -11,15 +11,20 @@ use super::metrics::{mean_ap, ranked_curves, ApMethod, ImageResult, Matched};
 /// A two-sided 95% percentile interval.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Interval {
+    /// The 2.5th percentile.
     pub low: f64,
+    /// The 97.5th percentile.
     pub high: f64,
 }
 
 /// The bootstrap of one model's AP50 and mAP50:95.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Spread {
+    /// The number of resamples drawn.
     pub resamples: usize,
+    /// The interval of AP at IoU 0.5.
     pub ap50: Interval,
+    /// The interval of mAP over IoU 0.50:0.95.
     pub map50_95: Interval,
 }
 
@@ -28,11 +33,17 @@ pub struct Spread {
 /// mAP50:95 is at least the baseline's.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Difference {
+    /// The number of paired resamples drawn.
     pub resamples: usize,
+    /// The model's AP50 minus the baseline's, on the whole set.
     pub ap50: f64,
+    /// The model's mAP50:95 minus the baseline's, on the whole set.
     pub map50_95: f64,
+    /// The interval of the AP50 difference over the paired resamples.
     pub ap50_interval: Interval,
+    /// The interval of the mAP50:95 difference over the paired resamples.
     pub map50_95_interval: Interval,
+    /// The share of resamples (0-1) where the model's mAP50:95 is at least the baseline's.
     pub share_at_least: f64,
 }
 
@@ -89,8 +100,11 @@ pub fn spread(images: &[ImageResult], resamples: usize, seed: u32, method: ApMet
 /// seed) and their [`Difference`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Paired {
+    /// The model's spread.
     pub model: Spread,
+    /// The baseline's spread.
     pub baseline: Spread,
+    /// Model minus baseline.
     pub difference: Difference,
 }
 

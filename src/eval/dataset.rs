@@ -18,6 +18,7 @@ const NOT_DECODED: [&str; 4] = ["bmp", "webp", "dng", "mpo"];
 /// One image of a dataset.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Item {
+    /// The image file.
     pub image: PathBuf,
     /// YOLO txt; may not exist (an image without people).
     pub label: PathBuf,
@@ -28,6 +29,7 @@ pub struct Item {
 /// A dataset's images and, where it names them, its classes.
 #[derive(Clone, Debug)]
 pub struct Dataset {
+    /// The images, sorted by path.
     pub items: Vec<Item>,
     /// The `names` of its data yaml.
     pub names: Option<Vec<String>>,

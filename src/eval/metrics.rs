@@ -8,15 +8,20 @@ pub const IOU_THRESHOLDS: [f64; 10] = [0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.8
 /// A ground-truth box: class and (x1, y1, x2, y2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GtBox {
+    /// Class index.
     pub class: usize,
+    /// (x1, y1, x2, y2), in the image's coordinate system ([`ImageResult`]).
     pub bbox: [f64; 4],
 }
 
 /// A predicted box with its confidence.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PredBox {
+    /// Class index.
     pub class: usize,
+    /// (x1, y1, x2, y2), in the image's coordinate system ([`ImageResult`]).
     pub bbox: [f64; 4],
+    /// Confidence, 0-1.
     pub conf: f64,
 }
 
@@ -31,7 +36,9 @@ impl From<&crate::detector::Detection> for PredBox {
 /// does not change when x and y are scaled).
 #[derive(Clone, Debug, Default)]
 pub struct ImageResult {
+    /// The ground-truth boxes.
     pub labels: Vec<GtBox>,
+    /// The predicted boxes, in any order ([`Matched::new`] ranks them).
     pub preds: Vec<PredBox>,
 }
 
@@ -95,10 +102,14 @@ pub fn match_image(labels: &[GtBox], preds: &[PredBox]) -> Vec<[bool; 10]> {
 /// One class's ranked predictions at every threshold.
 #[derive(Clone, Debug, Default)]
 pub struct ClassCurve {
+    /// Class index.
     pub class: usize,
+    /// The number of ground-truth boxes of the class.
     pub labels: usize,
     /// Confidence, highest first, and the cumulative true positives at each threshold.
     pub conf: Vec<f64>,
+    /// Per ranked prediction, the true positives up to and including it at each of
+    /// [`IOU_THRESHOLDS`].
     pub tp: Vec<[u32; 10]>,
 }
 
@@ -127,6 +138,7 @@ impl ClassCurve {
         best
     }
 
+    /// AP at threshold `t` (an index into [`IOU_THRESHOLDS`]) by `method`.
     pub fn ap(&self, t: usize, method: ApMethod) -> f64 {
         let (recall, precision) = self.curve(t);
         match method {
@@ -196,11 +208,15 @@ fn ap_yolov5(recall: &[f64], precision: &[f64]) -> f64 {
 /// dataset, a condition, a bootstrap resample) are built from these without matching again.
 #[derive(Clone, Debug, Default)]
 pub struct Matched {
+    /// Each prediction as (confidence, class, true positive at each of [`IOU_THRESHOLDS`]),
+    /// highest confidence first.
     pub rows: Vec<(f64, usize, [bool; 10])>,
+    /// Each label's class.
     pub label_classes: Vec<usize>,
 }
 
 impl Matched {
+    /// Rank an image's predictions by confidence and match them to its labels ([`match_image`]).
     pub fn new(img: &ImageResult) -> Self {
         let mut preds = img.preds.clone();
         preds.sort_by(|a, b| b.conf.total_cmp(&a.conf));
@@ -248,16 +264,23 @@ pub fn ranked_curves<'a>(images: impl Iterator<Item = &'a Matched>) -> Vec<Class
 /// The paper's table for one dataset (means over the classes that have labels).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct Report {
+    /// The number of images.
     pub images: usize,
+    /// The number of ground-truth boxes, all images.
     pub labels: usize,
+    /// The number of predicted boxes, all images.
     pub predictions: usize,
+    /// Precision at the F1-best point of IoU 0.5 (class mean).
     pub precision: f64,
+    /// Recall at the F1-best point of IoU 0.5 (class mean).
     pub recall: f64,
     /// AP at each of [`IOU_THRESHOLDS`].
     pub ap: [f64; 10],
+    /// The mean of `ap` over the ten thresholds (mAP50:95).
     pub map50_95: f64,
     /// The best F1 at each threshold.
     pub f1: [f64; 10],
+    /// The mean of `f1` over the ten thresholds.
     pub mmf1: f64,
     /// The confidence at which P and R are taken (class mean).
     pub best_conf: f64,

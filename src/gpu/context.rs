@@ -17,9 +17,14 @@ use crate::gpu::tune::{TuneMode, Tuner};
 
 /// A GPU adapter, its device and queue, built once and shared by every plan.
 pub struct GpuContext {
+    /// The wgpu device every buffer, pipeline and bind group is made on.
     pub device: wgpu::Device,
+    /// The device's queue: uploads, uniform writes and submits.
     pub queue: wgpu::Queue,
+    /// The adapter's name, backend, device type and driver (what keys the cache files; [`GpuContext::describe`]).
     pub info: wgpu::AdapterInfo,
+    /// The limits the device was requested with: WebGPU's defaults, the adapter's largest storage
+    /// buffer binding and buffer size, 8 storage buffers per stage. Tensors and grids are checked against them.
     pub limits: wgpu::Limits,
     lost: Arc<AtomicBool>,
     allocated: AtomicU64,
@@ -41,7 +46,7 @@ pub struct GpuOptions {
 }
 
 impl GpuOptions {
-    /// The user's cache directory ([`disk::cache_dir`], `UTM_CACHE_DIR` overrides) and `UTM_TUNE`.
+    /// The user's cache directory (`UTM_CACHE_DIR`, else the platform's cache folder) and `UTM_TUNE`.
     pub fn from_env() -> Self {
         GpuOptions { cache_dir: disk::cache_dir(), tune: TuneMode::from_env() }
     }

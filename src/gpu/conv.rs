@@ -23,8 +23,12 @@ pub const TILE: usize = 64;
 /// The kernel, output tile (channels, pixels) and weight layout of one convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Variant {
+    /// The kernel that runs.
     pub kernel: Kernel,
+    /// Output channels per tile: 64 for `conv2d`, 8 for the register kernels.
     pub tile_m: usize,
+    /// Output pixels per tile: 64 for `conv2d`, 8 for the register kernels (8 of one output row for
+    /// `conv2d_reg` and `conv_kxk`).
     pub tile_n: usize,
 }
 
@@ -90,9 +94,13 @@ impl Variant {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ConvParams {
+    /// The convolution's shape and how its batch items and passes are grouped.
     pub geometry: Geometry,
+    /// The dispatch's tile grid.
     pub grid: Grid,
+    /// What the epilogue does to each accumulation.
     pub epilogue: EpilogueParams,
+    /// Where the input, weights, residual and output lie in their buffers.
     pub layout: Layout,
 }
 
@@ -100,14 +108,23 @@ pub struct ConvParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Geometry {
+    /// Input channels.
     pub c1: u32,
+    /// Input height in pixels.
     pub h: u32,
+    /// Input width in pixels.
     pub w: u32,
+    /// Output channels of one group (group `g`'s bias starts at element `g * c2`).
     pub c2: u32,
+    /// Output height in pixels.
     pub oh: u32,
+    /// Output width in pixels.
     pub ow: u32,
+    /// Kernel size (`k x k`).
     pub k: u32,
+    /// Stride.
     pub s: u32,
+    /// Zero padding on each side, in pixels.
     pub p: u32,
     /// Input batch items per group (1: shared by every pass).
     pub n_in: u32,
@@ -121,8 +138,13 @@ pub struct Geometry {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Grid {
+    /// Pixel tiles per output plane, the grid's fastest index: `ceil(oh * ow / tile_n)`, or
+    /// `oh * ceil(ow / 8)` for the row-tiled kernels (`conv2d_reg`, `conv_kxk`).
     pub tiles_n: u32,
+    /// Output-channel tiles: `ceil(c2 / tile_m)`.
     pub tiles_m: u32,
+    /// Tiles of the whole dispatch, `tiles_n * tiles_m * n_in * groups`: one workgroup each for
+    /// `conv2d` (workgroups past it return), one invocation each for the register kernels.
     pub total: u32,
     /// Row length of the transposed weights (register variants): c2 rounded up to 8.
     pub wt_stride: u32,
@@ -132,16 +154,23 @@ pub struct Grid {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct EpilogueParams {
+    /// 1: SiLU after the bias ([`Conv2d::act`]), 0: none.
     pub act: u32,
     /// A [`ResidualMode`].
     pub residual: u32,
+    /// 1: inverted dropout on the accumulation, before the bias; 0: none.
     pub dropout: u32,
+    /// Dropout's keep threshold on the 24-bit hash ([`rng::threshold`] of the drop rate): a value
+    /// is kept when its hash is at least this.
     pub threshold: u32,
+    /// Factor of a kept value, `1 / (1 - p)` (1 without dropout).
     pub scale: f32,
     /// Stacked convolutions: the output channel where the second one's stream starts (`u32::MAX`: none).
     pub split: u32,
     /// Each group's dropout stream ([`rng::stream`]), and its second one from `split` on.
     pub stream: [u32; 2],
+    /// Each group's second dropout stream, drawn by output channels from `split` on (their masks
+    /// counted from `split`); 0 where there is none.
     pub stream2: [u32; 2],
 }
 
@@ -155,13 +184,19 @@ pub struct Layout {
     pub c_in: u32,
     /// Channels of the tensor written and the first channel of this convolution's slice of it.
     pub c_out: u32,
+    /// The first output channel of this convolution's slice: it writes channels `c_off..c_off + c2`
+    /// of `c_out`.
     pub c_off: u32,
     /// The weights of one group, in the weight binding's elements.
     pub w_group: u32,
     /// Channels of the residual's buffer, the first one read, and its first batch item.
     pub res_c: u32,
+    /// The residual's first channel read: output channel `m` adds residual channel `res_c_off + m`.
     pub res_c_off: u32,
+    /// The residual's first batch item in its buffer: mode 1 reads item `res_n_off + group`, mode 2
+    /// `res_n_off + pass`.
     pub res_n_off: u32,
+    /// Unused (0): makes the struct the 144 bytes of the WGSL struct.
     pub pad: u32,
 }
 
@@ -169,6 +204,7 @@ pub struct Layout {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum ResidualMode {
+    /// No residual.
     None = 0,
     /// A batch-1 residual, shared by the passes.
     Shared = 1,
@@ -292,7 +328,9 @@ const OUT_BINDING: usize = 5;
 /// output channels from `split` on draw the masks of convolution `conv`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SecondStream {
+    /// The first output channel of the second part; its masks count channels from here.
     pub split: usize,
+    /// The [`rng::conv_id`] of the convolution whose masks the second part draws.
     pub conv: u32,
 }
 
@@ -300,13 +338,19 @@ pub struct SecondStream {
 /// stream of its second part.
 #[derive(Clone, Copy)]
 pub struct ConvCall<'g, 'e> {
+    /// The input `(N, C1, H, W)`, which may be a view.
     pub xs: &'g GpuTensor,
+    /// The convolution, with its folded weights and bias.
     pub conv: &'g Conv2d,
+    /// Its dropout and residual.
     pub epi: &'g Epilogue<'e, GpuTensor>,
+    /// The second dropout stream of a stacked convolution; `None`: every output channel draws the
+    /// first (ignored without dropout).
     pub second: Option<SecondStream>,
 }
 
 impl<'g, 'e> ConvCall<'g, 'e> {
+    /// A call of `conv` on `xs` with `epi` and no second stream.
     pub fn new(xs: &'g GpuTensor, conv: &'g Conv2d, epi: &'g Epilogue<'e, GpuTensor>) -> Self {
         ConvCall { xs, conv, epi, second: None }
     }

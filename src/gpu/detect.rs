@@ -83,6 +83,10 @@ struct CompactParams {
     pad: [u32; 2],
 }
 
+/// The candidate compaction as a dispatch of its own: each row of the decoded `raw` `(1, rows, no)`
+/// whose objectness and best class score (`cls * obj`) exceed the frame's confidence is appended to
+/// `cands` `(rows, no + 1)`, its row index first, in any order; `count` (one `u32`, not cleared here)
+/// counts them.
 pub fn compact(rec: &mut Recorder, raw: &GpuTensor, count: &GpuTensor, cands: &GpuTensor) -> Result<()> {
     let (rows, no) = (raw.shape[1], raw.shape[2]);
     let params = CompactParams { rows: rows as u32, no: no as u32, pad: [0; 2] };

@@ -13,9 +13,13 @@ pub const WG: usize = crate::gpu::kernels::WG as usize;
 /// The elementwise operations of `eltwise.wgsl`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Op {
+    /// `sigmoid(a)` (`b` is not read).
     Sigmoid = 0,
+    /// `a + b`.
     Add = 1,
+    /// `a * b`.
     Mul = 2,
+    /// `a * scalar`.
     Scale = 3,
 }
 
@@ -111,6 +115,9 @@ pub fn dense(rec: &mut Recorder, xs: &GpuTensor) -> Result<GpuTensor> {
     Ok(out)
 }
 
+/// `xs` concatenated along channels, `(N, C1 + C2 + ..., H, W)` (batch-1 inputs broadcast over
+/// the passes): one copy per input, dropped when the recording is finished where the input's
+/// writer can write its slice of the output itself.
 pub fn concat(rec: &mut Recorder, xs: &[&GpuTensor]) -> Result<GpuTensor> {
     let shapes: Vec<&[usize]> = xs.iter().map(|x| x.shape.as_slice()).collect();
     let out = rec.tensor(shapes::concat(&shapes)?)?;

@@ -19,6 +19,7 @@ pub enum ConvFamily {
 }
 
 impl ConvFamily {
+    /// Both designs (the tests and benchmarks run each).
     pub const ALL: [ConvFamily; 2] = [ConvFamily::Tiled, ConvFamily::Register];
 
     /// `UTM_CONV=tiled|register` when set, else register tiles on CPU-like adapters and workgroup
@@ -125,11 +126,17 @@ pub enum Kernel {
     Conv3x3S2,
     /// Layer 0's 6x6 stride-2 convolution, the same design with six kernel columns.
     Conv6x6S2,
+    /// Sigmoid, add, multiply or scale, one invocation per element.
     Eltwise,
+    /// A channel range copied into channels of another tensor: channel take and Concat.
     CopyChannels,
+    /// Nearest-neighbour x2 upsampling, optionally into a Concat's slice.
     Upsample,
+    /// Mean and unbiased variance over the T MC-dropout passes, per element.
     MeanVar,
+    /// Softmax over the positions of each (n, c) plane, one workgroup per plane.
     SoftmaxSpatial,
+    /// Softmax over the channels at each (n, position).
     SoftmaxChannel,
     /// SPPF's max pools and Concat in one pass.
     PoolPyramid,
@@ -138,7 +145,9 @@ pub enum Kernel {
     GuidedFusion,
     /// The same reducing with subgroup operations (adapters with `SUBGROUP`).
     GuidedFusionSubgroup,
+    /// The Detect decode of up to four levels into one output, optionally appending the NMS candidates.
     Decode,
+    /// The NMS candidate compaction as a dispatch of its own.
     Compact,
     /// Plain matrix multiply, workgroup-memory tiles: a yardstick of the convolution benchmarks.
     Matmul,
@@ -170,6 +179,7 @@ pub enum Slot {
 pub const REG_WG: u32 = 64;
 
 impl Kernel {
+    /// Every kernel, in declaration order.
     pub const ALL: [Kernel; 20] = [
         Kernel::Conv2d,
         Kernel::Conv2dReg,
@@ -193,6 +203,8 @@ impl Kernel {
         Kernel::MatmulReg8,
     ];
 
+    /// The kernel's snake_case name (`conv3x3_s1`): how the tuner's cache, the profiler and
+    /// [`Kernel::from_name`] name it.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Conv2d => "conv2d",

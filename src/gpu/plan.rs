@@ -37,7 +37,9 @@ pub struct PlanOutputs {
     /// Decoded rows (`5 + nc` values each) whose objectness and best class score exceed the
     /// confidence, in row order.
     pub candidates: Vec<f32>,
+    /// The whole decoded output `(1, rows, 5 + nc)` in input pixels, when [`PlanRequest::raw`].
     pub raw: Option<Tensor>,
+    /// UTM's maps, each `(1, C, h, w)`, when [`PlanRequest::maps`] and the model is a UTM.
     pub maps: Option<UtmMaps<Tensor>>,
     /// The requested layer outputs, in request order.
     pub layers: Vec<(usize, Tensor)>,
@@ -75,6 +77,7 @@ impl Readback {
 
 /// Every step of a frame for one input size and dropout setting.
 pub struct Plan {
+    /// Every dispatch of a frame, in order.
     pub steps: Vec<Step>,
     input_shape: Vec<usize>,
     input: Arc<wgpu::Buffer>,

@@ -13,11 +13,15 @@ use crate::tensor::Tensor;
 /// One dispatch of the frame.
 #[derive(Clone, Debug)]
 pub struct StepTime {
+    /// The step's label: the convolutions' checkpoint names, or the op.
     pub label: String,
+    /// The kernel it runs ([`crate::gpu::kernels::Kernel::name`]).
     pub kernel: &'static str,
     /// The layer (checkpoint key prefix such as `model.6`), `fusion`, `input` or `candidates`.
     pub group: String,
+    /// Its time in seconds, the least of the runs ([`Profile::clock`] says how it was measured).
     pub seconds: f64,
+    /// Its arithmetic in FLOPs (a multiply-add counts two); 0 except for convolutions and matmuls.
     pub flops: u64,
     /// Bytes of the buffers the step binds (each read or written once).
     pub bytes: u64,
@@ -26,8 +30,11 @@ pub struct StepTime {
 /// Per-dispatch times of one frame and the frame's own wall time.
 #[derive(Clone, Debug)]
 pub struct Profile {
+    /// The adapter, as [`GpuContext::describe`] writes it.
     pub adapter: String,
+    /// How the step times were measured.
     pub clock: Clock,
+    /// Every dispatch of the frame, in order.
     pub steps: Vec<StepTime>,
     /// Wall time of the whole frame run normally (one submit, readback included), the least of the runs.
     pub frame_seconds: f64,
@@ -36,10 +43,15 @@ pub struct Profile {
 /// Totals of one group of steps.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GroupTime {
+    /// What the steps share: a layer, a kernel's name, or `total`.
     pub group: String,
+    /// Steps summed.
     pub dispatches: usize,
+    /// Their time in seconds.
     pub seconds: f64,
+    /// Their arithmetic in FLOPs.
     pub flops: u64,
+    /// Bytes of the buffers they bind.
     pub bytes: u64,
 }
 

@@ -1,6 +1,6 @@
 //! The tuner's memory: when a plan is recorded, each distinct convolution shape runs every kernel
 //! that can compute it on the adapter, once (`gpu::conv` measures), and the fastest is kept here,
-//! in memory and on disk (`tune-<adapter and driver>.json` in [`disk::cache_dir`]), keyed by the
+//! in memory and on disk (`tune-<adapter and driver>.json` in the cache folder), keyed by the
 //! kernels' source fingerprint and the shape, so a second start measures nothing. `UTM_TUNE=off`
 //! skips measuring: each shape gets its adapter family's fixed kernel. Every candidate is tested
 //! against the CPU reference, so a pick changes speed, not results beyond the stated tolerance.
@@ -18,19 +18,29 @@ use crate::gpu::kernels::{Kernel, Precision};
 /// What decides a convolution's kernel: geometry, batch and what its epilogue does.
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct ConvShape {
+    /// Input channels.
     pub c1: usize,
+    /// Output channels.
     pub c2: usize,
+    /// Kernel size (`k x k`).
     pub k: usize,
+    /// Stride.
     pub s: usize,
+    /// Zero padding on each side.
     pub p: usize,
+    /// Input height.
     pub h: usize,
+    /// Input width.
     pub w: usize,
     /// Input batch and output passes (MC dropout with a shared input has 1 and T).
     pub n: usize,
+    /// Output passes: the dropout's pass count, else the input batch.
     pub passes: usize,
+    /// Whether the epilogue applies MC dropout.
     pub dropout: bool,
     /// 0: none, 1: shared over the passes, 2: one per pass.
     pub residual: u32,
+    /// How activations and weights are stored.
     pub precision: Precision,
     /// Convolutions of this shape in one grouped dispatch (the two UTM branches: 2); `n` and
     /// `passes` are per group.
@@ -60,7 +70,9 @@ impl ConvShape {
 /// One shape's measurement: the pick and every candidate's time in microseconds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pick {
+    /// The fastest kernel's [`Kernel::name`].
     pub kernel: String,
+    /// Each candidate's time in microseconds (the least of its runs, to 0.1 µs), by kernel name.
     pub micros: BTreeMap<String, f64>,
 }
 
@@ -81,6 +93,7 @@ pub enum TuneMode {
 }
 
 impl TuneMode {
+    /// `UTM_TUNE=off` (or `0`): [`TuneMode::Off`], else [`TuneMode::Measure`].
     pub fn from_env() -> Self {
         match std::env::var("UTM_TUNE").as_deref() {
             Ok("off") | Ok("0") => TuneMode::Off,
@@ -91,6 +104,7 @@ impl TuneMode {
 
 /// The picks of one context (an adapter and its driver).
 pub struct Tuner {
+    /// Whether plans measure new shapes or take the fixed kernels.
     pub mode: TuneMode,
     path: Option<PathBuf>,
     fingerprint: String,

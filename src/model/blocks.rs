@@ -57,10 +57,15 @@ fn conv_fwd<B: Backend>(b: &mut B, c: &Conv2d, xs: &B::Tensor, dropout: Option<D
 /// Where Monte-Carlo dropout applies inside one layer of one branch.
 #[derive(Clone, Copy, Debug)]
 pub struct LayerDropout {
+    /// Mask seed (`--seed`).
     pub seed: u32,
+    /// 0: main (thermal) branch, 1: auxiliary (radar) branch.
     pub branch: u32,
+    /// The 0-based layer index (`conv = layer * 64 + local`, [`rng::conv_id`]).
     pub layer: usize,
+    /// Drop rate `p`, in [0, 1).
     pub p: f32,
+    /// Number of MC passes T.
     pub passes: usize,
 }
 
@@ -78,6 +83,8 @@ fn drop_at(d: Option<&LayerDropout>, local: usize) -> Option<Dropout> {
 pub use crate::backend::ops::{Bottleneck, CspBlock as C3};
 
 impl C3 {
+    /// The C3 under `vars` with `n` bottlenecks, from `c1` to `c2` channels (`c_ = c2 / 2`
+    /// inside); `shortcut`: whether the bottlenecks add their input.
     pub fn load(vars: &Vars, c1: usize, c2: usize, n: usize, shortcut: bool) -> Result<Self> {
         let c_ = c2 / 2;
         let cv1 = load_conv(&vars.pp("cv1"), c1, c_, 1, 1, 0)?;
@@ -147,12 +154,16 @@ impl C3 {
 /// Spatial pyramid pooling, fast: three chained max pools of kernel `k`.
 #[derive(Clone, Debug)]
 pub struct Sppf {
+    /// 1x1, `c1 -> c_` (`c_ = c1 / 2`).
     pub cv1: Conv2d,
+    /// 1x1, `4 c_ -> c2`, on the Concat of `cv1`'s output and its three pools.
     pub cv2: Conv2d,
+    /// Max-pool kernel (odd), stride 1, padding `k / 2`.
     pub k: usize,
 }
 
 impl Sppf {
+    /// The SPPF under `vars`, from `c1` to `c2` channels, pool kernel `k`.
     pub fn load(vars: &Vars, c1: usize, c2: usize, k: usize) -> Result<Self> {
         let c_ = c1 / 2;
         let cv1 = load_conv(&vars.pp("cv1"), c1, c_, 1, 1, 0)?;
@@ -160,6 +171,9 @@ impl Sppf {
         Ok(Sppf { cv1, cv2, k })
     }
 
+    /// `cv2(concat(x, m(x), m(m(x)), m(m(m(x)))))` with `x = cv1(xs)` and `m` the max pool; a
+    /// backend with a pyramid kernel of its own ([`Backend::pool_pyramid`]) runs the pools. `d`:
+    /// the layer's MC dropout (`None`: none).
     pub fn forward<B: Backend>(&self, b: &mut B, xs: &B::Tensor, d: Option<&LayerDropout>) -> Result<B::Tensor> {
         let x = conv_fwd(b, &self.cv1, xs, drop_at(d, 0), None)?;
         // concat(x, m(x), m(m(x)), m(m(m(x)))) with m the max pool of kernel k.

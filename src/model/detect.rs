@@ -21,6 +21,7 @@ impl Detect {
         self.spec.no()
     }
 
+    /// Number of levels (one per input, one convolution each).
     pub fn nl(&self) -> usize {
         self.convs.len()
     }

@@ -15,9 +15,17 @@ pub enum Fusion {
     /// `vanilla_addition` (VA): `M_m + M_a`.
     VanillaAddition,
     /// `attention_2` (AM): `query_conv(M_m) * softmax_c(att_conv(M_a))`.
-    Attention2 { query: Conv2d, att: Conv2d },
+    Attention2 {
+        /// `query_conv`: Conv 1x1, C -> C (BatchNorm folded, SiLU), on `M_m`.
+        query: Conv2d,
+        /// `att_conv`: Conv 1x1, C -> C (BatchNorm folded, SiLU), on `M_a`.
+        att: Conv2d,
+    },
     /// `attention_1`: `M_m * softmax_c(att_conv(M_a))`.
-    Attention1 { att: Conv2d },
+    Attention1 {
+        /// `att_conv`: Conv 1x1, C -> C (BatchNorm folded, SiLU), on `M_a`.
+        att: Conv2d,
+    },
     /// `main_only`: `M_m`.
     MainOnly,
     /// `vanilla_product`: `M_m * M_a`.
@@ -32,9 +40,13 @@ pub enum Fusion {
 
 /// The mean and variance maps of both branches, each (1, C, h, w).
 pub struct BranchStats<'a, T> {
+    /// `M_m`: the main (thermal) branch's mean over the passes.
     pub main_mean: &'a T,
+    /// `V_m`: the main branch's unbiased variance over the passes (0 with one pass).
     pub main_var: &'a T,
+    /// `M_a`: the auxiliary (radar) branch's mean over the passes.
     pub aux_mean: &'a T,
+    /// `V_a`: the auxiliary branch's unbiased variance over the passes (0 with one pass).
     pub aux_var: &'a T,
 }
 

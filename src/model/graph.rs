@@ -22,23 +22,32 @@ pub enum Src {
 /// What a layer computes.
 #[derive(Clone, Debug)]
 pub enum Module {
+    /// YOLOv5's `Conv`: convolution with BatchNorm folded in, then SiLU.
     Conv(Conv2d),
+    /// YOLOv5's `C3`, the CSP bottleneck block.
     C3(Box<C3>),
+    /// `SPPF`: spatial pyramid pooling, fast.
     Sppf(Sppf),
+    /// `nn.Upsample(None, 2, 'nearest')`: nearest-neighbour upsampling by 2.
     Upsample,
+    /// `Concat(1)`: channel concatenation of the inputs in `from` order.
     Concat,
+    /// The Detect head; always the last layer.
     Detect(Detect),
 }
 
 /// One row of the graph.
 #[derive(Clone, Debug)]
 pub struct Layer {
+    /// The layer's 0-based index: its row in `backbone` followed by `head`.
     pub index: usize,
+    /// The inputs, resolved (several for Concat and Detect).
     pub from: Vec<Src>,
     /// Repeats after the depth multiple (C3 bottlenecks).
     pub n: usize,
     /// The yaml module name, for display.
     pub kind: String,
+    /// What the layer computes, with its folded weights.
     pub module: Module,
     /// Output channels.
     pub c2: usize,
@@ -81,6 +90,8 @@ impl Layer {
         }
     }
 
+    /// Stored parameters: the weights and biases of its convolutions (as folded), plus the Detect
+    /// anchors.
     pub fn params(&self) -> usize {
         let mut n: usize = self.convs().iter().map(|c| c.params()).sum();
         if let Module::Detect(h) = &self.module {
@@ -107,6 +118,7 @@ fn arg_usize(i: usize, args: &[Value], at: usize, default: Option<usize>) -> Res
 
 /// What building a layer needs to know about the graph so far.
 pub struct BuildCtx<'a> {
+    /// The model config being built.
     pub cfg: &'a ModelConfig,
     /// Output channels of layers 0..i.
     pub ch: &'a [usize],

@@ -27,6 +27,7 @@ use graph::{build_layer, run_branch_pair, run_layers, BuildCtx};
 
 /// The input channel each UTM branch reads: thermal for the main branch, radar for the auxiliary one.
 pub const MAIN_CHANNEL: usize = 2;
+/// The input channel the auxiliary (radar) UTM branch reads.
 pub const AUX_CHANNEL: usize = 0;
 
 /// The two-branch part of a UTM model.
@@ -36,10 +37,13 @@ pub struct Utm {
     pub aux: Vec<Layer>,
     /// Number of feature-extractor layers per branch (5 for the paper's model).
     pub split: usize,
+    /// The fusion rule, with its convolutions where it has them.
     pub fusion: Fusion,
     /// The checkpoint's `fusion_method`.
     pub fusion_method: String,
+    /// MC dropout rate `p`, in [0, 1) (the checkpoint's `dropout_rate`).
     pub dropout_rate: f32,
+    /// 0-based layers, each below `split`, whose convolutions get MC dropout (`dropout_on_layer`).
     pub dropout_layers: Vec<usize>,
     /// The checkpoint's number of passes T.
     pub dropout_t: usize,
@@ -53,10 +57,13 @@ pub struct Model {
     /// Unique per [`Model::load`] call (clones share it): what the weights a backend uploads for this
     /// model are bound to, so another model's weights can never be used by mistake.
     pub uid: u64,
+    /// The model yaml (`config` metadata).
     pub config: ModelConfig,
     /// `model.*`; for UTM, `layers[..split]` is the main (thermal) branch with a one-channel layer 0.
     pub layers: Vec<Layer>,
+    /// The two-branch part; `None` for a plain YOLOv5 detector.
     pub utm: Option<Utm>,
+    /// The class names, `nc` of them (`names` metadata, else `class0`, `class1`, ...).
     pub names: Vec<String>,
     /// The training letterbox size from the `imgsz` metadata, if any.
     pub imgsz: Option<u32>,
@@ -73,6 +80,7 @@ pub struct Model {
 pub struct McOptions {
     /// Number of passes T (at least 1).
     pub samples: usize,
+    /// Seed of the dropout masks (docs/model.md section 3, the dropout mask).
     pub seed: u32,
 }
 
@@ -91,6 +99,7 @@ pub struct ForwardOutput<T> {
     pub raw: T,
     /// `layers[i]`: output of layer i (for UTM: main-branch outputs below the split, F at `split - 1`).
     pub layers: Vec<Option<T>>,
+    /// Both branches' mean and variance and F (after `fused_scale`); `None` for a plain detector.
     pub maps: Option<UtmMaps<T>>,
 }
 

@@ -16,6 +16,7 @@ pub struct NmsParams {
     pub conf: f32,
     /// IoU above which a lower-scored box of the same class is suppressed.
     pub iou: f32,
+    /// The most boxes kept after suppression.
     pub max_det: usize,
 }
 
@@ -25,6 +26,8 @@ impl NmsParams {
     /// Evaluation defaults: conf 0.001, IoU 0.6 (the paper's NMS IoU), 300 boxes.
     pub const EVAL: NmsParams = NmsParams { conf: 0.001, iou: 0.6, max_det: 300 };
 
+    /// Checks that `conf` and `iou` lie in [0, 1]: else a [`UtmError::Setting`] naming the one that
+    /// does not.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [("conf", self.conf), ("iou", self.iou)] {
             if !(0.0..=1.0).contains(&v) {
@@ -38,11 +41,17 @@ impl NmsParams {
 /// A detected box in input pixels: corners, score and class.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Box2 {
+    /// Left edge, in pixels.
     pub x1: f32,
+    /// Top edge, in pixels.
     pub y1: f32,
+    /// Right edge, in pixels.
     pub x2: f32,
+    /// Bottom edge, in pixels.
     pub y2: f32,
+    /// Confidence: the best class's score times the objectness.
     pub score: f32,
+    /// 0-based index of the best class (the first on ties).
     pub class: usize,
 }
 

@@ -42,11 +42,17 @@ pub const DEFAULT_MAX_RANGE: f64 = 12.0;
 /// A validated calibration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
+    /// `K`: the thermal camera's 3x3 intrinsic matrix, in pixels.
     pub k: Matrix3<f64>,
+    /// `T`: the 3x4 radar-to-camera extrinsics `[R | t]`, translation in metres.
     pub t: Matrix3x4<f64>,
+    /// Thermal frame width, in pixels (`image_size[0]`).
     pub width: u32,
+    /// Thermal frame height, in pixels (`image_size[1]`).
     pub height: u32,
+    /// The camera-frame depth that maps to 1.0, in metres.
     pub max_range: f64,
+    /// The raw 16-bit thermal counts `(lo, hi)` that map to 0 and 255; `None`: each frame's own minimum and maximum.
     pub thermal_range: Option<(f64, f64)>,
 }
 

@@ -28,7 +28,9 @@ pub struct InputSpec {
 /// A frame's network input (1, 3, H, W) and the letterbox that maps its boxes back.
 #[derive(Clone, Debug)]
 pub struct Prepared {
+    /// The network input (1, 3, H, W), H and W multiples of the model's largest stride.
     pub input: Tensor,
+    /// How the frame was letterboxed (the identity for a tensor frame), to map boxes back.
     pub letterbox: Letterbox,
 }
 

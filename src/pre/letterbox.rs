@@ -18,8 +18,9 @@ pub struct Letterbox {
     pub input: (u32, u32),
     /// Resized (unpadded) width and height.
     pub resized: (u32, u32),
-    /// Left and top padding in pixels.
+    /// Left padding in pixels.
     pub left: u32,
+    /// Top padding in pixels.
     pub top: u32,
 }
 

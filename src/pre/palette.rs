@@ -40,6 +40,7 @@ pub enum Palette {
 const COLOURED: [(Palette, &str); 2] = [(Palette::Spectra, "spectra"), (Palette::Iron, "iron")];
 
 impl Palette {
+    /// The accepted palette names, as one phrase for messages.
     pub const NAMES: &'static str = "auto, white-hot, black-hot, spectra or iron";
 
     /// The palette of a picture: the coloured palette nearest its colours when that one explains

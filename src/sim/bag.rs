@@ -25,13 +25,17 @@ use crate::error::Result;
 /// The topics written: the ones `utm detect --bag` reads by default, and the thermal topic's
 /// sibling `camera_info`.
 pub const THERMAL_TOPIC: &str = crate::bag::DEFAULT_THERMAL_TOPIC;
+/// The thermal camera's `CameraInfo` topic, the thermal topic's sibling.
 pub const CAMERA_INFO_TOPIC: &str = "/thermal/camera_info";
+/// The radar clouds' topic.
 pub const RADAR_TOPIC: &str = crate::bag::DEFAULT_RADAR_TOPIC;
 /// The sensors' frame ids (the camera's optical frame, the radar's own).
 pub const THERMAL_FRAME: &str = "thermal";
+/// The radar's frame id.
 pub const RADAR_FRAME: &str = "radar";
 /// The radar's period (10 Hz) and the most its stamps stray from it.
 pub const RADAR_PERIOD_NS: u64 = 100_000_000;
+/// The most a radar stamp strays from its period's tick, nanoseconds (5 ms).
 pub const RADAR_JITTER_NS: u64 = 5_000_000;
 /// How long after its stamp each message reaches the recorder.
 const THERMAL_DELAY_NS: u64 = 3_000_000;

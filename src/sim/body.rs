@@ -7,13 +7,18 @@ use super::rand::Rng;
 /// What a simulated person is doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pose {
+    /// Upright, feet together or nearly.
     Standing,
+    /// Mid-stride, arms swinging (more radar returns than the other poses).
     Walking,
+    /// On a chair, which the scene adds.
     Sitting,
+    /// Lying on the floor.
     Lying,
 }
 
 impl Pose {
+    /// The pose's name in the frames' meta files (`standing`, `walking`, `sitting`, `lying`).
     pub fn name(self) -> &'static str {
         match self {
             Pose::Standing => "standing",
@@ -27,32 +32,47 @@ impl Pose {
 /// What a body part is, for what covers it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PartKind {
+    /// The head (bare skin).
     Head,
+    /// Hair over the top of the head, cooler than skin.
     Hair,
+    /// The neck (bare skin).
     Neck,
+    /// One of the torso's two side-by-side capsules.
     Torso,
+    /// An upper or lower arm.
     Arm,
+    /// A hand.
     Hand,
+    /// An upper or lower leg.
     Leg,
 }
 
 /// One body part: its shape and surface temperature (degrees C).
 #[derive(Clone, Debug)]
 pub struct Part {
+    /// The part's capsule, world coordinates (metres).
     pub shape: Capsule,
+    /// Surface temperature, degrees C.
     pub temp: f64,
+    /// What the part is.
     pub kind: PartKind,
 }
 
 /// A person placed in the world.
 #[derive(Clone, Debug)]
 pub struct Person {
+    /// What the person is doing.
     pub pose: Pose,
     /// Floor position (X, Z) and facing angle (radians about the vertical, 0 = facing away from the camera).
     pub x: f64,
+    /// Floor position Z (forward of the camera), metres.
     pub z: f64,
+    /// Facing angle, radians about the vertical (0: facing +Z, away from the camera).
     pub facing: f64,
+    /// Standing height, metres.
     pub height: f64,
+    /// The body's parts, placed in the world.
     pub parts: Vec<Part>,
     /// Under a blanket or in thick clothing ([`Person::insulate`]).
     pub insulated: bool,

@@ -7,10 +7,12 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+/// A 3-vector: a point (metres) or a direction, in world, camera or radar coordinates.
 pub type V3 = Vector3<f64>;
 
 /// Thermal frame width and height (FLIR Boson 640).
 pub const WIDTH: u32 = 640;
+/// Thermal frame height, pixels.
 pub const HEIGHT: u32 = 512;
 /// Horizontal field of view of the simulated lens, degrees.
 pub const HFOV_DEG: f64 = 95.0;
@@ -25,15 +27,21 @@ pub fn intrinsics() -> Matrix3<f64> {
 /// The camera's pose in the world.
 #[derive(Clone, Debug)]
 pub struct Camera {
+    /// The optical centre, world coordinates (metres).
     pub centre: V3,
     /// Camera axes in world coordinates.
     pub x: V3,
+    /// The camera's y axis (down the image).
     pub y: V3,
+    /// The camera's z axis (the optical axis, forward).
     pub z: V3,
+    /// The intrinsic matrix, pixels ([`intrinsics`]).
     pub k: Matrix3<f64>,
 }
 
 impl Camera {
+    /// A camera at (0, `height`, 0) (metres) looking along +Z, pitched down by `pitch` (radians),
+    /// with the simulated lens's [`intrinsics`].
     pub fn new(height: f64, pitch: f64) -> Self {
         let (s, c) = pitch.sin_cos();
         Camera {
@@ -76,8 +84,11 @@ impl Camera {
 /// A capsule: the points within `radius` of the segment `a`-`b`.
 #[derive(Clone, Debug)]
 pub struct Capsule {
+    /// One end of the segment, world coordinates (metres).
     pub a: V3,
+    /// The other end (`a` itself for a sphere).
     pub b: V3,
+    /// Radius, metres.
     pub radius: f64,
 }
 
@@ -132,7 +143,9 @@ impl Capsule {
 /// An axis-aligned box.
 #[derive(Clone, Debug)]
 pub struct Cuboid {
+    /// The corner of least X, Y and Z, world coordinates (metres).
     pub lo: V3,
+    /// The corner of greatest X, Y and Z, world coordinates (metres).
     pub hi: V3,
 }
 

@@ -18,13 +18,22 @@ use crate::error::{Result, UtmError};
 /// The added conditions' probabilities per frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Mix {
+    /// A glass partition or plastic sheet in front of one person ([`Scene::add_glass`]).
     pub glass: f64,
+    /// People under blankets or in thick clothing (each with chance 0.7:
+    /// [`super::body::Person::insulate`]).
     pub insulated: f64,
+    /// A curtain over part of one person ([`Scene::add_curtain`]).
     pub curtain: f64,
+    /// A glossy floor (reflectance 0.15-0.4) mirroring people's heat.
     pub reflection: f64,
+    /// One of a real camera's gain curves instead of linear min-max ([`super::agc::CURVES`]).
     pub agc: f64,
+    /// The people who are not walking keeping still (few radar returns).
     pub still: f64,
+    /// In rooms under 4 m wide, bodies' returns smeared into the side walls.
     pub multipath: f64,
+    /// The camera's defects ([`super::render::sensor_defects`]).
     pub sensor: f64,
 }
 

@@ -35,6 +35,8 @@ use scene::{Scene, Sheet};
 pub const EMPTY_SHARE: f64 = 0.08;
 /// People smaller than this (box height in pixels) or more hidden than this are not placed.
 pub const MIN_BOX_HEIGHT: f64 = 14.0;
+/// The least share (0-1) of a person's pixels that the camera sees or that a glass sheet or
+/// curtain hides (the radar sees those) for them to be placed.
 pub const MIN_VISIBLE: f64 = 0.3;
 
 /// One person's ground truth.
@@ -44,6 +46,7 @@ pub struct Label {
     pub class: usize,
     /// The box (x1, y1, x2, y2) in thermal pixels, pixel `u` spanning [u, u + 1).
     pub bbox: [f64; 4],
+    /// What the person is doing.
     pub pose: Pose,
     /// Floor distance from the camera, metres.
     pub distance: f64,
@@ -61,15 +64,22 @@ pub struct Label {
 
 /// One simulated frame: both sensors, the pseudo-RGB image of the dataset, and the labels.
 pub struct SimFrame {
+    /// The scene, less the people too small or too hidden to label.
     pub scene: Scene,
+    /// The thermal frame as the camera's 16-bit counts, centikelvin, 640 x 512.
     pub thermal16: ImageBuffer<Luma<u16>, Vec<u16>>,
+    /// The 8-bit thermal frame made from `thermal16` by the gain curve `agc`.
     pub thermal8: GrayImage,
     /// The camera's gain curve that made `thermal8` (one of [`agc::CURVES`]).
     pub agc: &'static str,
     /// Whether the camera's defects were added ([`render::sensor_defects`]).
     pub sensor_defects: bool,
+    /// The radar point cloud in the radar's frame (x right, y forward, z up), metres.
     pub points: Vec<[f32; 3]>,
+    /// The dataset's pseudo-RGB image: R the radar depth image projected through the rig's
+    /// calibration, G = B = `thermal8`.
     pub pseudo_rgb: RgbImage,
+    /// The ground truth of each person in `scene`, in the same order.
     pub labels: Vec<Label>,
 }
 

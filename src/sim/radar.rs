@@ -24,7 +24,9 @@ const ELEVATION_FOV: f64 = 25.0;
 /// The radar's mounting relative to the thermal camera: `p_cam = r * p_radar + t`.
 #[derive(Clone, Debug)]
 pub struct Rig {
+    /// The rotation from radar axes to camera axes.
     pub r: Matrix3<f64>,
+    /// The radar's origin in camera coordinates, metres.
     pub t: V3,
 }
 
@@ -59,7 +61,9 @@ impl Rig {
 /// One frame's point cloud and, per person, how many of its points came from that body (ghosts
 /// excluded).
 pub struct Cloud {
+    /// Every return (bodies, clutter, ghosts, noise) in the radar's frame, metres.
     pub points: Vec<[f32; 3]>,
+    /// Per person of the scene, in order, how many of `points` their body returned.
     pub body_points: Vec<usize>,
 }
 

@@ -9,15 +9,21 @@ use super::scene::{Scene, Wall};
 /// What a pixel's ray hits first.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Hit {
+    /// A wall, the floor or the ceiling.
     Room,
+    /// The object of that index in [`Scene::objects`].
     Object(usize),
+    /// A lamp.
     Lamp,
+    /// The person of that index in [`Scene::people`].
     Person(usize),
 }
 
 /// A rendered frame: the temperature (degrees C) and what each pixel sees.
 pub struct Render {
+    /// Each pixel's apparent temperature, degrees C, row-major 640 x 512 (`v * WIDTH + u`).
     pub temp: Vec<f64>,
+    /// What each pixel's ray hits first, laid out as `temp`.
     pub hits: Vec<Hit>,
 }
 

@@ -9,15 +9,22 @@ use super::rand::Rng;
 /// The kinds of room the simulator builds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RoomKind {
+    /// An office (5-9 m wide): desks with monitors, sometimes a cabinet.
     Office,
+    /// A corridor (2-3.2 m wide, 10-20 m deep) with doors along its walls.
     Corridor,
+    /// An atrium (12-22 m wide, 6-12 m high): low furniture and a cold window.
     Atrium,
+    /// A kitchen (3-5.5 m wide): a counter with an oven, sometimes a fridge and a small hot
+    /// appliance.
     Kitchen,
 }
 
 impl RoomKind {
+    /// Every kind, as [`Scene::random`] draws from them.
     pub const ALL: [RoomKind; 4] = [RoomKind::Office, RoomKind::Corridor, RoomKind::Atrium, RoomKind::Kitchen];
 
+    /// The kind's name in the frames' meta files (`office`, `corridor`, `atrium`, `kitchen`).
     pub fn name(self) -> &'static str {
         match self {
             RoomKind::Office => "office",
@@ -32,8 +39,12 @@ impl RoomKind {
 /// front face (a monitor's screen, an oven's door).
 #[derive(Clone, Debug)]
 pub struct Object {
+    /// The box, world coordinates (metres).
     pub shape: Cuboid,
+    /// Surface temperature, degrees C.
     pub temp: f64,
+    /// The temperature of the face towards the camera (-Z), degrees C; None: `temp`, like the
+    /// other faces.
     pub front_temp: Option<f64>,
     /// Strong radar reflector (metal): more clutter points.
     pub metal: bool,
@@ -54,9 +65,13 @@ pub enum Sheet {
 /// A rectangle on a wall plane (a radiator, a window, a door), in that wall's (along, Y) coordinates.
 #[derive(Clone, Debug)]
 pub struct Patch {
+    /// The wall it lies on.
     pub wall: Wall,
+    /// Its extent along the wall (from, to), metres: Z on a side wall, X on the back wall.
     pub along: (f64, f64),
+    /// Its extent in height (from, to), metres.
     pub y: (f64, f64),
+    /// Surface temperature, degrees C.
     pub temp: f64,
     /// Radiator fins: a periodic pattern along the wall.
     pub fins: bool,
@@ -65,48 +80,70 @@ pub struct Patch {
 /// The room's planes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Wall {
+    /// The plane X = `left`.
     Left,
+    /// The plane X = `right`.
     Right,
+    /// The plane Z = `depth`.
     Back,
+    /// The plane Y = 0.
     Floor,
+    /// The plane Y = `ceiling`.
     Ceiling,
 }
 
 /// A heated area (a spotlight's warm footprint): Gaussian in distance from `centre`.
 #[derive(Clone, Debug)]
 pub struct Hotspot {
+    /// The centre of the warm area, world coordinates (metres).
     pub centre: V3,
+    /// The Gaussian's standard deviation, metres.
     pub radius: f64,
+    /// The temperature rise at the centre, kelvin.
     pub rise: f64,
 }
 
 /// A small hot source seen directly (a lamp), a sphere.
 #[derive(Clone, Debug)]
 pub struct Lamp {
+    /// The sphere's centre, world coordinates (metres).
     pub centre: V3,
+    /// Radius, metres.
     pub radius: f64,
+    /// Surface temperature, degrees C.
     pub temp: f64,
 }
 
 /// Everything one frame shows.
 #[derive(Clone, Debug)]
 pub struct Scene {
+    /// The kind of room.
     pub kind: RoomKind,
+    /// The thermal camera.
     pub camera: Camera,
     /// Room extent: X from `left` to `right`, Z up to `depth`, Y up to `ceiling`.
     pub left: f64,
+    /// The right wall's X, metres.
     pub right: f64,
+    /// The back wall's Z, metres.
     pub depth: f64,
+    /// The ceiling's height, metres.
     pub ceiling: f64,
+    /// Room temperature, degrees C.
     pub ambient: f64,
     /// Base temperature of each plane (left, right, back, floor, ceiling).
     pub wall_temp: [f64; 5],
     /// Smooth texture of the walls: (amplitude, spatial frequencies, phases).
     pub texture: Vec<(f64, f64, f64, f64)>,
+    /// Furniture, appliances, and any glass sheets and curtains.
     pub objects: Vec<Object>,
+    /// Radiators, windows and doors on the walls.
     pub patches: Vec<Patch>,
+    /// The warm footprints of heated spotlights.
     pub hotspots: Vec<Hotspot>,
+    /// Lamps: heated spotlights and ceiling lights.
     pub lamps: Vec<Lamp>,
+    /// The people in the room.
     pub people: Vec<Person>,
     /// How much of the heat above it a glossy floor mirrors (0: matte; `--conditions reflection`).
     pub floor_reflectance: f64,

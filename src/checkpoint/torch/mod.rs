@@ -2,9 +2,9 @@
 //! torch 1.6 (a zip of `data.pkl` and one record per storage) and what YOLOv5 and UTM training
 //! put in it (a dict holding the model object, its EMA, the training options and epoch).
 //!
-//! - [`archive`]: the zip container, its storages and the tensors the pickle rebuilds from them;
+//! - `archive`: the zip container, its storages and the tensors the pickle rebuilds from them;
 //! - [`pickle`]: the pickle program run as a stack machine that builds values and calls nothing;
-//! - [`yolo`]: from the unpickled dict to a `state_dict` and the metadata of docs/model.md
+//! - `yolo`: from the unpickled dict to a `state_dict` and the metadata of docs/model.md
 //!   section 1 (config, stride, names and the UTM settings).
 //!
 //! [`read`] turns the bytes of a `.pt` file into an [`Imported`] checkpoint; [`is_torch_file`]
@@ -35,19 +35,39 @@ pub enum TorchError {
 
     /// The pickle program uses an opcode the reader does not know.
     #[error("the pickle uses opcode {} (0x{opcode:02x}) at byte {offset}, which the reader does not handle", opcode_name(*opcode))]
-    UnknownOpcode { opcode: u8, offset: usize },
+    UnknownOpcode {
+        /// The opcode byte.
+        opcode: u8,
+        /// Byte offset of the opcode in the pickle program (`data.pkl`).
+        offset: usize,
+    },
 
     /// The pickle calls a function the reader does not build as data; nothing is ever executed.
     #[error("the pickle calls `{name}` at byte {offset}, which the reader does not know (it runs nothing from a file)")]
-    UnknownGlobal { name: String, offset: usize },
+    UnknownGlobal {
+        /// The callable, as `module.name`.
+        name: String,
+        /// Byte offset of the opcode in the pickle program (`data.pkl`).
+        offset: usize,
+    },
 
     /// The pickle program is malformed.
     #[error("the pickle is malformed at byte {offset}: {reason}")]
-    Pickle { offset: usize, reason: String },
+    Pickle {
+        /// Byte offset of the opcode in the pickle program (`data.pkl`).
+        offset: usize,
+        /// What is wrong.
+        reason: String,
+    },
 
     /// A storage record is missing, short, or a tensor reaches past it.
     #[error("storage `{key}`: {reason}")]
-    Storage { key: String, reason: String },
+    Storage {
+        /// The storage's record key (its record is `data/KEY`).
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
 
     /// The file holds no model the engine can take.
     #[error("no model in the file: {0}")]
@@ -59,7 +79,13 @@ pub enum TorchError {
 
     /// The model object lacks something the checkpoint needs, or holds it in a form not understood.
     #[error("the model object's {what}: {reason}")]
-    Model { what: String, reason: String },
+    Model {
+        /// What is at fault: an attribute (`yaml`, `stride`, `names`, a UTM setting) or a module or
+        /// tensor path (`model.0.conv`).
+        what: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 /// Whether `bytes` look like a file `torch.save` wrote: a zip archive, or the legacy formats

@@ -30,6 +30,7 @@ pub enum Source {
 }
 
 impl Source {
+    /// The source's name: `ema`, `model` or `state_dict`.
     pub fn name(self) -> &'static str {
         match self {
             Source::Ema => "ema",
@@ -46,6 +47,7 @@ pub struct Imported {
     pub tensors: Vec<RawTensor>,
     /// The safetensors `__metadata__` (docs/model.md section 1).
     pub metadata: HashMap<String, String>,
+    /// Which entry of the file the weights were read from.
     pub source: Source,
     /// The model object's class, e.g. `models.yolo.DetectionModel` (None for a bare state_dict).
     pub class: Option<String>,

@@ -12,12 +12,16 @@ use crate::gpu::recorder::{Bind, ChannelView, OutSlice, Pending, Recorder};
 
 /// One dispatch, ready to encode.
 pub struct Step {
+    /// A name for messages and the profiler: the convolutions' checkpoint names (joined by ` + `),
+    /// else the op (`concat`, `upsample`).
     pub label: String,
+    /// The kernel it dispatches.
     pub kernel: Kernel,
     /// The model part (layer) it belongs to.
     pub group: String,
     /// Arithmetic (FLOPs) and bytes of the buffers it binds.
     pub flops: u64,
+    /// Bytes of the buffers it binds, each counted once (as if read or written once).
     pub bytes: u64,
     /// A convolution's shape key (what the tuner picked its kernel for).
     pub shape: Option<String>,
@@ -28,7 +32,9 @@ pub struct Step {
 
 /// Finished steps and the buffer of every tensor id (a placeholder for tensors that got none).
 pub struct Steps {
+    /// The dispatches, in recording order.
     pub steps: Vec<Step>,
+    /// The buffer of each tensor id.
     pub buffers: Vec<Arc<wgpu::Buffer>>,
 }
 

@@ -20,11 +20,14 @@ use crate::tensor::Tensor;
 /// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
 /// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
 /// A view is channels of another tensor (`id` is then that tensor's): the convolutions and the
-/// Concat copies read views in place, other launchers take a dense copy ([`Recorder::dense`]).
+/// Concat copies read views in place, other launchers take a dense copy ([`crate::gpu::elementwise::dense`]).
 #[derive(Clone, Debug)]
 pub struct GpuTensor {
+    /// The tensor's id in its recorder (for a view, the viewed tensor's).
     pub id: usize,
+    /// Its shape (for a view, the view's own).
     pub shape: Vec<usize>,
+    /// The channels and batch items of tensor `id` this one is; `None`: the whole tensor.
     pub view: Option<ChannelView>,
 }
 
@@ -33,8 +36,11 @@ pub struct GpuTensor {
 /// grouped (two-branch) tensor.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ChannelView {
+    /// Channels of the viewed tensor.
     pub c_total: usize,
+    /// The view's first channel in it.
     pub c_off: usize,
+    /// The view's first batch item in it.
     pub n_off: usize,
 }
 
@@ -69,14 +75,17 @@ impl GpuTensor {
         GpuTensor { id: self.id, shape, view: Some(ChannelView { c_total, c_off, n_off: self.batch_offset() + n_off }) }
     }
 
+    /// Elements of the tensor (of the view, for a view).
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
 
+    /// Whether it has no elements.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
+    /// `(N, C, H, W)`, or an error for a tensor not of rank 4.
     pub fn dims4(&self) -> Result<(usize, usize, usize, usize)> {
         shapes::dims4(&self.shape)
     }
@@ -94,7 +103,9 @@ pub enum Bind {
 /// Where a step writes its output: channels `c_off..` of a tensor with `c_total` channels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct OutSlice {
+    /// Channels of the tensor written.
     pub c_total: u32,
+    /// The first channel written.
     pub c_off: u32,
 }
 
@@ -103,8 +114,11 @@ pub struct OutSlice {
 /// steps read too): its output binding, its input binding, and how to encode its parameters for
 /// either.
 pub struct Sliceable {
+    /// Index in the step's bindings (`binds`, after the parameters) of its output.
     pub out_binding: usize,
+    /// Index in `binds` of the input that may be read from a Concat's slice; `None`: it may not.
     pub in_binding: Option<usize>,
+    /// The step's parameters for its output slice and input slice.
     pub encode: Encode,
 }
 
@@ -114,9 +128,13 @@ pub type Encode = Box<dyn Fn(Option<OutSlice>, Option<ChannelView>) -> Vec<u8>>;
 /// A Concat's copy of one input: (source tensor, destination tensor, channel offset, same batch).
 #[derive(Clone, Copy, Debug)]
 pub struct ConcatCopy {
+    /// The input copied.
     pub src: usize,
+    /// The Concat's output.
     pub dst: usize,
+    /// The output's first channel the input fills.
     pub off: usize,
+    /// Whether the input has the output's batch (a broadcast batch-1 input keeps its copy).
     pub same_batch: bool,
 }
 
@@ -176,6 +194,7 @@ impl RecorderOptions {
 
 /// Records a frame's steps while the model runs over it.
 pub struct Recorder<'a> {
+    /// The context the steps are recorded for.
     pub ctx: &'a GpuContext,
     /// The model's weights (or an uncached store for stand-alone kernels).
     pub weights: GpuWeights,

@@ -6,7 +6,7 @@
 //! the program names, and `BUILD` stores its state (what `__setstate__` would receive). A function
 //! the program calls (`REDUCE`) must be one the [`Host`] or this module knows how to build as data
 //! (`collections.OrderedDict`, `builtins.set`, torch's tensor rebuilders, ...); any other is
-//! [`TorchError::UnknownGlobal`]. Persistent ids (torch's storages) go to the host.
+//! [`super::TorchError::UnknownGlobal`]. Persistent ids (torch's storages) go to the host.
 
 mod builtins;
 mod machine;

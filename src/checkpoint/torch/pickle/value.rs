@@ -10,31 +10,42 @@ pub type Shared<T> = Rc<RefCell<T>>;
 /// One Python value as the program builds it.
 #[derive(Clone, Debug)]
 pub enum Value {
+    /// Python's `None`.
     None,
+    /// A `bool`.
     Bool(bool),
+    /// An `int` that fits 64 bits.
     Int(i64),
     /// An integer wider than 64 bits (`LONG1`/`LONG4`): its little-endian two's complement bytes.
     BigInt(Rc<[u8]>),
+    /// A `float`.
     Float(f64),
+    /// A `str` (Python 2 byte strings are read as text too).
     Str(Rc<str>),
+    /// A `bytes` or `bytearray`.
     Bytes(Rc<[u8]>),
+    /// A `tuple`.
     Tuple(Rc<[Value]>),
+    /// A `list`.
     List(Shared<Vec<Value>>),
     /// A `dict` or `OrderedDict`, in insertion order.
     Dict(Shared<Vec<(Value, Value)>>),
+    /// A `set` or `frozenset`, in insertion order.
     Set(Shared<Vec<Value>>),
     /// A name the program refers to, such as a class or a constant (`torch.float16`).
     Global(Rc<Global>),
     /// An instance of a class: its constructor arguments and the state `BUILD` gave it.
     Object(Shared<Object>),
-    /// Something the [`Host`] built (a storage, a tensor), opaque to the machine.
+    /// Something the [`super::Host`] built (a storage, a tensor), opaque to the machine.
     Host(Rc<dyn std::any::Any>),
 }
 
 /// `module.name`, as `GLOBAL` or `STACK_GLOBAL` names it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Global {
+    /// The module, e.g. `torch._utils`.
     pub module: String,
+    /// The name within the module, e.g. `_rebuild_tensor_v2`.
     pub name: String,
 }
 
@@ -55,13 +66,17 @@ impl std::fmt::Display for Global {
 /// An instance of a class the reader does not model.
 #[derive(Debug)]
 pub struct Object {
+    /// The class it is an instance of (for numpy values, the function that rebuilds them).
     pub class: Rc<Global>,
+    /// The arguments the program constructed it with (`NEWOBJ`'s or `REDUCE`'s tuple; keyword
+    /// arguments are dropped).
     pub args: Vec<Value>,
     /// What `BUILD` set: for a `torch.nn.Module`, its `__dict__`.
     pub state: Option<Value>,
 }
 
 impl Value {
+    /// The text of a `str`; `None` for any other kind.
     pub fn as_str(&self) -> Option<&str> {
         match self {
             Value::Str(s) => Some(s),
@@ -69,6 +84,8 @@ impl Value {
         }
     }
 
+    /// The value of an `int` or `bool` (as 0 or 1); `None` for any other kind, a wide integer
+    /// included.
     pub fn as_int(&self) -> Option<i64> {
         match self {
             Value::Int(i) => Some(*i),
@@ -77,6 +94,7 @@ impl Value {
         }
     }
 
+    /// The value of a `float` or `int` as `f64`; `None` for any other kind.
     pub fn as_float(&self) -> Option<f64> {
         match self {
             Value::Float(f) => Some(*f),
