@@ -27,6 +27,7 @@ pub mod gpu;
 pub mod model;
 pub mod post;
 pub mod pre;
+pub mod profile;
 pub mod rng;
 pub mod seq;
 pub mod shipped;

@@ -17,6 +17,7 @@
 //! `(c * h + y) * w + x` of the value in that convolution's own output for one pass.
 
 /// The lowbias32 integer finaliser (a bijection on `u32` with good avalanche).
+#[inline]
 pub fn mix(mut x: u32) -> u32 {
     x ^= x >> 16;
     x = x.wrapping_mul(0x7feb_352d);
@@ -45,6 +46,7 @@ pub fn threshold(p: f32) -> u32 {
 }
 
 /// Whether `element` survives dropout in the stream `key` at `threshold`.
+#[inline]
 pub fn keep(key: u32, element: u32, threshold: u32) -> bool {
     (mix(key ^ element) >> 8) >= threshold
 }

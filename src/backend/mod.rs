@@ -7,6 +7,7 @@
 
 pub mod cost;
 pub mod cpu;
+pub mod fast;
 pub mod ops;
 pub mod rewrite;
 pub mod shapes;

@@ -98,9 +98,10 @@ impl UtmDetector {
 }
 
 /// Load a detector. `weights_path`: a safetensors or PyTorch `.pt` checkpoint (told apart by
-/// content), or NULL for the shipped UTM checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
-/// else the CPU reference). Returns NULL on failure (see `utm_last_error`). A detector may be used
-/// from one thread at a time; different detectors from different threads at once.
+/// content), or NULL for the shipped UTM checkpoint; `device`: "cpu" (the fast CPU backend),
+/// "reference" (the CPU reference), "gpu" or "auto" (NULL: "auto", a hardware GPU when there is
+/// one, else "cpu"). Returns NULL on failure (see `utm_last_error`). A detector may be used from
+/// one thread at a time; different detectors from different threads at once.
 ///
 /// # Safety
 /// Both arguments are NULL or NUL-terminated strings.
@@ -171,6 +172,22 @@ pub unsafe extern "C" fn utm_detector_set_size(detector: *mut UtmDetector, size:
 pub unsafe extern "C" fn utm_detector_set_max_det(detector: *mut UtmDetector, max_det: u32) -> c_int {
     guard(|| {
         unsafe { detector_arg(detector) }?.max_det = max_det as usize;
+        Ok(UTM_OK)
+    })
+}
+
+/// Threads of the CPU backends (at least 1; the default is `UTM_THREADS`, else the cores the
+/// process may use). No effect on a GPU detector.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_set_threads(detector: *mut UtmDetector, threads: u32) -> c_int {
+    guard(|| {
+        if threads == 0 {
+            return Err(Failure::new(UTM_ERR_ARGUMENT, "threads must be at least 1"));
+        }
+        unsafe { detector_arg(detector) }?.det.set_threads(threads as usize)?;
         Ok(UTM_OK)
     })
 }

@@ -15,14 +15,16 @@ mod output;
 mod params;
 
 pub use output::{Detection, Detections, MapKind, Uncertainty};
-pub use params::{DetectParams, Device, Mc};
+pub use params::{default_threads, DetectParams, Device, Mc};
 
 use std::path::Path;
+use std::time::Instant;
 
 use crate::backend::cpu::Cpu;
+use crate::backend::fast::FastCpu;
 use crate::backend::Backend;
 use crate::gpu::kernels::Precision;
-use crate::gpu::Profile;
+use crate::profile::Profile;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::{Checkpoint, FusedScale};
 use crate::error::{Result, UtmError};
@@ -33,7 +35,10 @@ use crate::tensor::Tensor;
 
 /// Where a detector runs.
 enum Engine {
-    Cpu(Cpu),
+    /// The CPU reference, the oracle.
+    Reference(Cpu),
+    /// The fast CPU backend.
+    Fast(FastCpu),
     /// The model's weights are uploaded once and shared by its plans.
     Gpu { ctx: Box<GpuContext>, weights: GpuWeights, plans: PlanCache },
 }
@@ -142,17 +147,19 @@ impl Detector {
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
         let model = Model::load(ckpt)?;
         let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), weights: GpuWeights::for_model(model.uid), plans: PlanCache::default() };
+        let threads = default_threads()?;
         let (engine, notice) = match device {
-            Device::Cpu => (Engine::Cpu(Cpu::default()), None),
+            Device::Cpu => (Engine::Fast(FastCpu::new(threads)?), None),
+            Device::Reference => (Engine::Reference(Cpu::with_threads(threads)), None),
             Device::Gpu => (gpu(GpuContext::new()?), None),
             // A software adapter (lavapipe, WARP) shares the CPU's cores: auto leaves it to --device gpu.
             Device::Auto => match GpuContext::new() {
                 Ok(ctx) if ctx.info.device_type == wgpu::DeviceType::Cpu => {
-                    let note = format!("only a software GPU adapter ({}) was found; running on the CPU reference (--device gpu forces it)", ctx.info.name);
-                    (Engine::Cpu(Cpu::default()), Some(note))
+                    let note = format!("only a software GPU adapter ({}) was found; running on the CPU (--device gpu forces it)", ctx.info.name);
+                    (Engine::Fast(FastCpu::new(threads)?), Some(note))
                 }
                 Ok(ctx) => (gpu(ctx), None),
-                Err(e) => (Engine::Cpu(Cpu::default()), Some(format!("{e}; running on the CPU reference"))),
+                Err(e) => (Engine::Fast(FastCpu::new(threads)?), Some(format!("{e}; running on the CPU"))),
             },
         };
         Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()?, fits_budget: None })
@@ -171,7 +178,8 @@ impl Detector {
     /// The backend's device name (for the GPU: adapter, backend and device type).
     pub fn backend_name(&self) -> String {
         match &self.engine {
-            Engine::Cpu(c) => c.name(),
+            Engine::Reference(c) => c.name(),
+            Engine::Fast(c) => c.name(),
             Engine::Gpu { ctx, .. } => ctx.describe(),
         }
     }
@@ -180,8 +188,18 @@ impl Detector {
     pub fn gpu(&self) -> Option<&GpuContext> {
         match &self.engine {
             Engine::Gpu { ctx, .. } => Some(ctx),
-            Engine::Cpu(_) => None,
+            Engine::Reference(_) | Engine::Fast(_) => None,
         }
+    }
+
+    /// Run the CPU backends on `threads` threads (at least 1; a GPU detector is unaffected).
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        match &mut self.engine {
+            Engine::Reference(c) => *c = Cpu::with_threads(threads),
+            Engine::Fast(c) => *c = FastCpu::new(threads)?,
+            Engine::Gpu { .. } => {}
+        }
+        Ok(())
     }
 
     /// A one-line note about the device choice (e.g. an `auto` fallback), if any.
@@ -229,7 +247,7 @@ impl Detector {
     /// Check that a CPU frame of a `w x h` input fits the working-memory budget (a GPU plan checks
     /// its tensors against the device's limits when it is built).
     fn check_memory(&mut self, h: usize, w: usize, mc: Option<McOptions>) -> Result<()> {
-        if !matches!(self.engine, Engine::Cpu(_)) {
+        if matches!(self.engine, Engine::Gpu { .. }) {
             return Ok(());
         }
         let key = (h, w, mc.map(|m| m.samples));
@@ -303,7 +321,8 @@ impl Detector {
         let Prepared { input, letterbox } = prepared;
         let no = self.model.head().no();
         let (input_boxes, raw, uncertainty) = match &mut self.engine {
-            Engine::Cpu(cpu) => run_cpu(&self.model, cpu, &input, params, mc)?,
+            Engine::Reference(cpu) => run_cpu(&self.model, cpu, &input, params, mc)?,
+            Engine::Fast(fast) => run_fast(&self.model, fast, &input, params, mc)?,
             Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &input, params, mc, no)?,
         };
         let detections = input_boxes
@@ -330,16 +349,20 @@ impl Detector {
         Ok((spec.prepare(frame, params.size)?, mc))
     }
 
-    /// GPU time of every dispatch of `frame`'s plan with `params` ([`Plan::profile`], `reps` runs
-    /// each): an input error on the CPU reference, which has no dispatches to time.
+    /// The time of every step of `frame` with `params`, the least of `reps` runs after a warm-up:
+    /// each GPU dispatch of its plan ([`crate::gpu::Plan::profile`]) or each op of the fast CPU
+    /// backend. An input error on the CPU reference, which is not written for speed.
     pub fn profile(&mut self, frame: &Frame, params: &DetectParams, reps: usize) -> Result<Profile> {
         let (prepared, mc) = self.network_input(frame, params)?;
         let input = prepared.input;
-        let Engine::Gpu { ctx, weights, plans } = &mut self.engine else {
-            return Err(UtmError::Input("the profiler times GPU dispatches; this detector runs on the CPU reference".into()));
-        };
-        let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params, mc)?;
-        plan.profile(ctx, &input, params.mc.seed(), params.nms.conf, reps)
+        match &mut self.engine {
+            Engine::Gpu { ctx, weights, plans } => {
+                let plan = gpu_plan(&self.model, ctx, weights, plans, &input, params, mc)?;
+                plan.profile(ctx, &input, params.mc.seed(), params.nms.conf, reps)
+            }
+            Engine::Fast(fast) => profile_fast(&self.model, fast, &input, params, mc, reps),
+            Engine::Reference(_) => Err(UtmError::Input("the profiler times the GPU and the fast CPU backend; this detector runs on the CPU reference".into())),
+        }
     }
 }
 
@@ -352,6 +375,46 @@ fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams, 
     let out = model.forward(cpu, input, &ForwardOptions { mc })?;
     let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
     Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
+}
+
+fn run_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<RunResult> {
+    if params.precision != Precision::F32 {
+        return Err(UtmError::setting("precision", "the CPU computes f32 only; f16 runs on a GPU (--device gpu)"));
+    }
+    let out = model.forward(fast, input, &ForwardOptions { mc })?;
+    let raw = fast.download(&out.raw)?;
+    let boxes = nms(raw.data(), model.head().no(), &params.nms);
+    let maps = match out.maps {
+        None => None,
+        Some(m) => Some(Uncertainty::from(crate::model::UtmMaps {
+            main_mean: fast.download(&m.main_mean)?,
+            main_var: fast.download(&m.main_var)?,
+            aux_mean: fast.download(&m.aux_mean)?,
+            aux_var: fast.download(&m.aux_var)?,
+            fused: fast.download(&m.fused)?,
+        })),
+    };
+    Ok((boxes, params.keep_raw.then_some(raw), maps))
+}
+
+fn profile_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, reps: usize) -> Result<Profile> {
+    run_fast(model, fast, input, params, mc)?;
+    let (mut steps, mut frame_seconds) = (Vec::new(), f64::INFINITY);
+    for _ in 0..reps.max(1) {
+        fast.record();
+        let t0 = Instant::now();
+        run_fast(model, fast, input, params, mc)?;
+        frame_seconds = frame_seconds.min(t0.elapsed().as_secs_f64());
+        let run = fast.recorded();
+        if steps.is_empty() {
+            steps = run;
+        } else {
+            for (kept, s) in steps.iter_mut().zip(run) {
+                kept.seconds = kept.seconds.min(s.seconds);
+            }
+        }
+    }
+    Ok(Profile { adapter: fast.name(), clock: crate::profile::Clock::Ops, steps, frame_seconds })
 }
 
 /// The plan of `input`'s size and `params`, built (and its convolutions tuned) the first time.

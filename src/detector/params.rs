@@ -8,13 +8,15 @@ use crate::post::NmsParams;
 /// Which compute device to run on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Device {
-    /// The CPU reference backend.
+    /// The fast CPU backend ([`crate::backend::fast::FastCpu`]): GEMMs on packed weights, every core.
     Cpu,
+    /// The CPU reference ([`crate::backend::cpu::Cpu`]): readable loops, the oracle of the tests.
+    Reference,
     /// A GPU through wgpu (an error where none is available).
     Gpu,
-    /// A hardware GPU when one is available, else the CPU reference (a software adapter such as
-    /// lavapipe shares the CPU's cores, and whether it beats the CPU reference depends on the
-    /// machine, so `auto` does not pick it).
+    /// A hardware GPU when one is available, else the fast CPU backend (a software adapter such
+    /// as lavapipe shares the CPU's cores and is slower than the fast CPU backend on them, so
+    /// `auto` does not pick it).
     Auto,
 }
 
@@ -23,10 +25,23 @@ impl std::str::FromStr for Device {
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "cpu" => Ok(Device::Cpu),
+            "reference" => Ok(Device::Reference),
             "gpu" => Ok(Device::Gpu),
             "auto" => Ok(Device::Auto),
-            other => Err(UtmError::setting("device", format!("`{other}` is not cpu, gpu or auto"))),
+            other => Err(UtmError::setting("device", format!("`{other}` is not cpu, reference, gpu or auto"))),
         }
+    }
+}
+
+/// The threads CPU backends use unless told otherwise: `UTM_THREADS`, else the cores this process
+/// may use.
+pub fn default_threads() -> Result<usize> {
+    match std::env::var("UTM_THREADS") {
+        Ok(v) => match v.trim().parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(UtmError::setting("UTM_THREADS", format!("`{v}` is not a positive number of threads"))),
+        },
+        Err(_) => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
     }
 }
 

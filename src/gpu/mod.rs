@@ -34,7 +34,7 @@ pub mod tune;
 
 pub use context::{GpuContext, GpuOptions};
 pub use plan::{Plan, PlanOutputs, PlanRequest};
-pub use profile::{GroupTime, Profile, StepTime};
+pub use crate::profile::{GroupTime, Profile, StepTime};
 pub use recorder::finish::Steps;
 pub use recorder::{GpuTensor, Recorder, RecorderOptions};
 pub use weights::GpuWeights;

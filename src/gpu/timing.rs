@@ -8,30 +8,20 @@ use crate::error::Result;
 use crate::gpu::context::GpuContext;
 use crate::gpu::recorder::finish::Step;
 use crate::gpu::recorder::run::{map_all, staging, wait};
+pub use crate::profile::Clock;
 
-/// How step times were measured.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Clock {
-    /// GPU timestamps written at the start and end of each dispatch's pass.
-    Timestamps,
-    /// Host time from submit to completion of each dispatch alone.
-    WallClock,
-}
-
-impl Clock {
-    /// The clock `ctx` measures with.
-    pub fn of(ctx: &GpuContext) -> Clock {
-        if ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) { Clock::Timestamps } else { Clock::WallClock }
-    }
+/// The clock `ctx` measures with.
+pub fn clock_of(ctx: &GpuContext) -> Clock {
+    if ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) { Clock::Timestamps } else { Clock::WallClock }
 }
 
 /// Seconds each step takes, the least of `reps` runs (steps run in order, as in a frame).
 pub fn time_steps(ctx: &GpuContext, steps: &[Step], reps: usize) -> Result<Vec<f64>> {
     let mut best = vec![f64::INFINITY; steps.len()];
     for _ in 0..reps.max(1) {
-        let times = match Clock::of(ctx) {
+        let times = match clock_of(ctx) {
             Clock::Timestamps => timestamps(ctx, steps)?,
-            Clock::WallClock => wall_clock(ctx, steps)?,
+            Clock::WallClock | Clock::Ops => wall_clock(ctx, steps)?,
         };
         for (b, t) in best.iter_mut().zip(times) {
             *b = b.min(t);

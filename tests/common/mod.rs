@@ -63,6 +63,11 @@ pub const CLOSE: Tol = Tol { name: "CLOSE", atol: 1e-5, rtol: 1e-5, relative_to_
 pub const GPU_OP: Tol = Tol { name: "GPU_OP", atol: 2e-5, rtol: 2e-5, relative_to_max: false };
 /// GPU vs CPU over a whole network: float32 drift of two summation orders.
 pub const GPU_NET: Tol = Tol { name: "GPU_NET", atol: 0.0, rtol: 1e-4, relative_to_max: true };
+/// The fast CPU backend vs the reference over a whole network: other summation orders (GEMM
+/// blocking) and a polynomial `exp` within 2 ulp of the platform's.
+pub const FAST_NET: Tol = Tol { name: "FAST_NET", atol: 0.0, rtol: 1e-4, relative_to_max: true };
+/// One fast-backend op against the reference on the same inputs.
+pub const FAST_OP: Tol = Tol { name: "FAST_OP", atol: 2e-5, rtol: 2e-5, relative_to_max: false };
 
 /// A deterministic input in [0, 1) of `shape` (a network input without the fixtures).
 pub fn pattern(shape: &[usize]) -> Tensor {

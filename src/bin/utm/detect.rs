@@ -106,9 +106,13 @@ pub struct DetectArgs {
     /// Seed of the dropout masks.
     #[arg(long, default_value_t = 0, requires = "mc")]
     seed: u32,
-    /// cpu, gpu or auto.
+    /// cpu (the fast CPU backend), reference (the CPU reference, the tests' oracle), gpu, or auto
+    /// (a hardware GPU when there is one, else cpu).
     #[arg(long, default_value = "auto")]
     device: String,
+    /// Threads of the CPU backends (default: UTM_THREADS, else the cores the process may use).
+    #[arg(long)]
+    threads: Option<usize>,
     /// How the GPU stores activations and weights: f32, or f16 on adapters with SHADER_F16
     /// (arithmetic stays f32; see BENCHMARKS.md for the measured differences).
     #[arg(long, default_value = "f32")]
@@ -228,6 +232,9 @@ pub fn run(a: DetectArgs) -> Result<()> {
     let device: Device = a.device.parse()?;
     let t0 = Instant::now();
     let mut det = utm::Detector::open(a.weights.as_deref(), device)?;
+    if let Some(n) = a.threads {
+        det.set_threads(n)?;
+    }
     if let Some(n) = det.notice() {
         eprintln!("utm: {n}");
     }

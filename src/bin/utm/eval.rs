@@ -54,9 +54,13 @@ pub struct EvalArgs {
     /// Letterbox size (default: the checkpoint's training size, else 640).
     #[arg(long)]
     size: Option<u32>,
-    /// cpu, gpu or auto.
+    /// cpu (the fast CPU backend), reference (the CPU reference, the tests' oracle), gpu, or auto
+    /// (a hardware GPU when there is one, else cpu).
     #[arg(long, default_value = "auto")]
     device: String,
+    /// Threads of the CPU backends (default: UTM_THREADS, else the cores the process may use).
+    #[arg(long)]
+    threads: Option<usize>,
     /// How the GPU stores activations and weights: f32, or f16 on adapters with SHADER_F16
     /// (arithmetic stays f32; see BENCHMARKS.md for the measured differences).
     #[arg(long, default_value = "f32")]
@@ -141,6 +145,9 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let Run { checkpoint, mc, save_txt } = run;
     let device: Device = a.device.parse()?;
     let mut det = utm::Detector::open(checkpoint, device)?;
+    if let Some(n) = a.threads {
+        det.set_threads(n)?;
+    }
     if let Some(w) = det.size_warning(a.size) {
         eprintln!("utm: warning: {w}");
     }

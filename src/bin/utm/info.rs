@@ -21,7 +21,7 @@ pub struct InfoArgs {
     /// MC passes to count with dropout on (default: the checkpoint's dropout_T).
     #[arg(long)]
     samples: Option<usize>,
-    /// Where to plan the GPU buffers: gpu, auto (when an adapter exists) or cpu (skip).
+    /// Where to plan the GPU buffers: gpu, auto (when an adapter exists), or cpu / reference (skip).
     #[arg(long, default_value = "auto")]
     device: String,
 }
@@ -126,7 +126,7 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
 /// readbacks), counted by the engine as it creates them.
 fn gpu_report(out: &mut String, device: &str, model: &Model, h: usize, w: usize, samples: Option<usize>) -> Result<()> {
     let device: utm::Device = device.parse()?;
-    if device == utm::Device::Cpu {
+    if matches!(device, utm::Device::Cpu | utm::Device::Reference) {
         return Ok(());
     }
     let ctx = match GpuContext::new() {

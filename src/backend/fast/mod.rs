@@ -1,0 +1,199 @@
+//! The fast CPU backend, written for speed beside the reference (which stays the oracle): the
+//! same [`Backend`] trait, so the model code is the same, over channels-last tensors from a pool
+//! of buffers (nothing is allocated per frame once a size has run). Convolutions are GEMMs on
+//! weights packed once per convolution ([`conv`]), their epilogue fused; the other ops are tight
+//! loops over contiguous channels ([`ops`]); work is split over a pool of threads.
+//!
+//! Results equal the reference's up to summation order and the vectorisable `exp` of [`math`]:
+//! the MC dropout masks are the reference's, drawn by the same counter hash for the same
+//! elements. While [`FastCpu::record`] is on, every op's wall time is kept as a profile step
+//! under the model part the model last named ([`Backend::scope`]).
+
+mod conv;
+mod direct;
+pub mod isa;
+pub mod math;
+mod ops;
+mod tensor;
+
+pub use tensor::{FastTensor, Pool};
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::backend::{Backend, Conv2d, ConvId, DecodeSpec, Epilogue, SoftmaxAxis};
+use crate::error::{Result, UtmError};
+use crate::profile::StepTime;
+use crate::tensor::Tensor;
+
+/// The fast CPU backend. One instance serves one model: packed weights are kept by
+/// [`ConvId`], which numbers one model's convolutions.
+pub struct FastCpu {
+    threads: Arc<rayon::ThreadPool>,
+    pool: Pool,
+    packed: HashMap<ConvId, Arc<direct::Packed>>,
+    /// The profile being recorded: the current model part and the steps so far.
+    recording: Option<(String, Vec<StepTime>)>,
+}
+
+impl FastCpu {
+    /// A backend on `threads` threads (at least 1).
+    pub fn new(threads: usize) -> Result<Self> {
+        let threads = threads.max(1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("utm-cpu-{i}"))
+            .build()
+            .map_err(|e| UtmError::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
+        Ok(FastCpu { threads: Arc::new(pool), pool: Pool::default(), packed: HashMap::new(), recording: None })
+    }
+
+    /// Threads the backend runs on.
+    pub fn threads(&self) -> usize {
+        self.threads.current_num_threads()
+    }
+
+    /// A tensor of the backend as a host tensor (N, C, H, W), or the decode's (1, rows, no).
+    pub fn download(&self, xs: &FastTensor) -> Result<Tensor> {
+        xs.to_host()
+    }
+
+    /// Values held by buffers waiting for reuse (what a frame of this size will take again).
+    pub fn pooled_values(&self) -> usize {
+        self.pool.idle_values()
+    }
+
+    /// Start keeping every op's time (dropping any steps kept before).
+    pub fn record(&mut self) {
+        self.recording = Some((String::new(), Vec::new()));
+    }
+
+    /// The steps kept since [`FastCpu::record`], which stops keeping them.
+    pub fn recorded(&mut self) -> Vec<StepTime> {
+        self.recording.take().map(|(_, steps)| steps).unwrap_or_default()
+    }
+
+    fn packed(&mut self, c: &Conv2d) -> Arc<direct::Packed> {
+        self.packed.entry(c.id).or_insert_with(|| Arc::new(direct::Packed::of(c))).clone()
+    }
+
+    /// Run op `f`, keeping its time as a step while recording. `flops` is its arithmetic; its
+    /// traffic is counted as the values of `inputs` and of its output, each moved once.
+    fn step<T: Outputs>(&mut self, kernel: &'static str, label: &str, flops: u64, inputs: &[&FastTensor], f: impl FnOnce(&mut Self) -> Result<T>) -> Result<T> {
+        if self.recording.is_none() {
+            return f(self);
+        }
+        let t0 = Instant::now();
+        let out = f(self)?;
+        let seconds = t0.elapsed().as_secs_f64();
+        let bytes = 4 * (inputs.iter().map(|x| x.len()).sum::<usize>() + out.values()) as u64;
+        if let Some((group, steps)) = &mut self.recording {
+            steps.push(StepTime { label: label.to_string(), kernel, group: group.clone(), seconds, flops, bytes });
+        }
+        Ok(out)
+    }
+}
+
+/// What an op returns, sized for the profile's traffic.
+trait Outputs {
+    fn values(&self) -> usize;
+}
+
+impl Outputs for FastTensor {
+    fn values(&self) -> usize {
+        self.len()
+    }
+}
+
+impl Outputs for (FastTensor, FastTensor) {
+    fn values(&self) -> usize {
+        self.0.len() + self.1.len()
+    }
+}
+
+/// The kernel name of a `k`x`k` convolution in a profile.
+fn conv_kernel(k: usize) -> &'static str {
+    match k {
+        1 => "conv 1x1",
+        3 => "conv 3x3",
+        6 => "conv 6x6",
+        _ => "conv kxk",
+    }
+}
+
+impl Backend for FastCpu {
+    type Tensor = FastTensor;
+
+    fn name(&self) -> String {
+        format!("CPU ({} threads)", self.threads())
+    }
+
+    fn scope(&mut self, name: &str) {
+        if let Some((group, _)) = &mut self.recording {
+            *group = name.to_string();
+        }
+    }
+
+    fn upload(&mut self, xs: &Tensor) -> Result<FastTensor> {
+        self.step("upload", "input", 0, &[], |b| FastTensor::from_host(&b.pool, xs))
+    }
+
+    fn conv(&mut self, xs: &FastTensor, c: &Conv2d, epi: Epilogue<'_, FastTensor>) -> Result<FastTensor> {
+        let packed = self.packed(c);
+        let flops = 2 * (xs.shape[0] * c.c1 * c.k * c.k * c.c2) as u64 * shapes_out_plane(xs, c) as u64;
+        self.step(conv_kernel(c.k), &c.name, flops, &[xs], |b| conv::conv(&b.threads, &b.pool, xs, c, &packed, &epi))
+    }
+
+    fn take_channel(&mut self, xs: &FastTensor, c: usize) -> Result<FastTensor> {
+        crate::backend::shapes::take_channel(&xs.shape, c)?;
+        // A dense copy (one value per pixel), so that convolutions read it in runs of taps.
+        self.step("take channel", "take channel", 0, &[xs], |b| ops::map(&b.pool, &xs.channels(c, 1), |x| x))
+    }
+
+    fn concat(&mut self, xs: &[&FastTensor]) -> Result<FastTensor> {
+        self.step("concat", "concat", 0, xs, |b| ops::concat(&b.pool, xs))
+    }
+
+    fn max_pool(&mut self, xs: &FastTensor, k: usize) -> Result<FastTensor> {
+        self.step("max pool", "max pool", 0, &[xs], |b| ops::max_pool(&b.pool, xs, k))
+    }
+
+    fn upsample2(&mut self, xs: &FastTensor) -> Result<FastTensor> {
+        self.step("upsample", "upsample", 0, &[xs], |b| ops::upsample2(&b.pool, xs))
+    }
+
+    fn mean_var(&mut self, xs: &FastTensor) -> Result<(FastTensor, FastTensor)> {
+        self.step("mean var", "mean var", 0, &[xs], |b| ops::mean_var(&b.pool, xs))
+    }
+
+    fn sigmoid(&mut self, xs: &FastTensor) -> Result<FastTensor> {
+        self.step("sigmoid", "sigmoid", 0, &[xs], |b| ops::sigmoid(&b.pool, xs))
+    }
+
+    fn softmax(&mut self, xs: &FastTensor, axis: SoftmaxAxis) -> Result<FastTensor> {
+        self.step("softmax", "softmax", 0, &[xs], |b| ops::softmax(&b.pool, xs, axis))
+    }
+
+    fn mul(&mut self, a: &FastTensor, b: &FastTensor) -> Result<FastTensor> {
+        self.step("mul", "mul", 0, &[a, b], |me| ops::zip(&me.pool, a, b, |x, y| x * y))
+    }
+
+    fn add(&mut self, a: &FastTensor, b: &FastTensor) -> Result<FastTensor> {
+        self.step("add", "add", 0, &[a, b], |me| ops::zip(&me.pool, a, b, |x, y| x + y))
+    }
+
+    fn scale(&mut self, xs: &FastTensor, s: f32) -> Result<FastTensor> {
+        self.step("scale", "scale", 0, &[xs], |b| ops::map(&b.pool, xs, |x| x * s))
+    }
+
+    fn decode(&mut self, xs: &[&FastTensor], spec: &DecodeSpec) -> Result<FastTensor> {
+        self.step("decode", "decode", 0, xs, |b| ops::decode(&b.pool, xs, spec))
+    }
+}
+
+/// Output pixels per batch item of `c` on `xs` (0 where the shape is wrong: the op reports it).
+fn shapes_out_plane(xs: &FastTensor, c: &Conv2d) -> usize {
+    let out = |n: usize| (n + 2 * c.p).checked_sub(c.k).map_or(0, |d| d / c.s.max(1) + 1);
+    out(xs.shape[2]) * out(xs.shape[3])
+}

@@ -1,0 +1,160 @@
+//! Every op of the fast CPU backend against the CPU reference on odd shapes (channel counts and
+//! sizes that are not multiples of its tiles, 1x1 / 3x3 / 6x6, stride 2, tiles that cross from one
+//! MC pass into the next, channel views as inputs), on one thread and on three; and its buffer
+//! pool: a second frame of one size allocates nothing.
+
+mod common;
+
+use common::*;
+use utm::backend::cpu::Cpu;
+use utm::backend::fast::{FastCpu, FastTensor};
+use utm::backend::{Backend, Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
+use utm::{rng, Tensor};
+
+fn values(shape: &[usize], seed: u32) -> Tensor {
+    let n: usize = shape.iter().product();
+    let data = (0..n as u32).map(|i| (rng::mix(i ^ rng::mix(seed)) >> 8) as f32 / (1u32 << 23) as f32 - 1.0).collect();
+    Tensor::new(shape.to_vec(), data).unwrap()
+}
+
+fn conv(c1: usize, c2: usize, k: usize, s: usize, p: usize, seed: u32) -> Conv2d {
+    let weight = values(&[c2 * c1 * k * k], seed).into_data();
+    let bias = values(&[c2], seed + 1).into_data();
+    Conv2d { id: ConvId(seed), name: format!("conv{seed}"), c1, c2, k, s, p, act: seed.is_multiple_of(2), weight, bias }
+}
+
+fn fast(threads: usize) -> FastCpu {
+    FastCpu::new(threads).unwrap()
+}
+
+/// Upload host tensors, run `f` on the fast backend, bring its results back.
+fn on_fast(threads: usize, inputs: &[&Tensor], f: impl FnOnce(&mut FastCpu, &[FastTensor]) -> Vec<FastTensor>) -> Vec<Tensor> {
+    let mut b = fast(threads);
+    let xs: Vec<FastTensor> = inputs.iter().map(|t| b.upload(t).unwrap()).collect();
+    let ys = f(&mut b, &xs);
+    ys.iter().map(|y| b.download(y).unwrap()).collect()
+}
+
+#[test]
+fn convolutions_match_the_reference_on_odd_shapes() {
+    // (n, c1, c2, h, w, k, s, p): 1x1 (GEMM on the rows), 3x3 s1 / s2, 6x6 s2 p2, planes of more
+    // pixels than a tile, channel counts that are no power of two.
+    let cases = [(1, 3, 5, 7, 9, 1, 1, 0), (2, 5, 3, 11, 6, 3, 1, 1), (1, 4, 70, 9, 13, 3, 2, 1), (1, 3, 17, 13, 10, 6, 2, 2), (2, 67, 9, 15, 29, 1, 1, 0), (1, 19, 13, 21, 23, 3, 1, 1)];
+    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+        let c = conv(c1, c2, k, s, p, 10 + j as u32);
+        let xs = values(&[n, c1, h, w], j as u32);
+        let want = Cpu::default().conv(&xs, &c, Epilogue::default()).unwrap();
+        for threads in [1, 3] {
+            let got = on_fast(threads, &[&xs], |b, x| vec![b.conv(&x[0], &c, Epilogue::default()).unwrap()]).remove(0);
+            assert_close(&format!("fast conv {k}x{k} s{s} {c1}->{c2} {h}x{w} n{n} threads {threads}"), &got, &want, FAST_OP);
+        }
+    }
+}
+
+#[test]
+fn dropout_and_residuals_draw_the_references_masks() {
+    let d = |branch| Dropout { seed: 77, branch, conv: rng::conv_id(3, 1), p: 0.3, passes: 3 };
+    for (shared_input, k) in [(true, 3), (false, 1), (true, 1), (false, 3)] {
+        let c = conv(6, 11, k, 1, k / 2, 40 + k as u32);
+        // 31 x 17 output pixels: 527, so tiles of the shared case cross from one pass into the next.
+        let xs = values(&[if shared_input { 1 } else { 3 }, 6, 31, 17], 3);
+        for residual_batch in [0, 1, 3] {
+            let r = values(&[residual_batch.max(1), 11, 31, 17], 4);
+            let epi = || Epilogue { dropout: Some(d(1)), residual: (residual_batch > 0).then_some(&r) };
+            let want = Cpu::default().conv(&xs, &c, epi()).unwrap();
+            for threads in [1, 3] {
+                let got = on_fast(threads, &[&xs, &r], |b, t| {
+                    let e = Epilogue { dropout: Some(d(1)), residual: (residual_batch > 0).then_some(&t[1]) };
+                    vec![b.conv(&t[0], &c, e).unwrap()]
+                })
+                .remove(0);
+                assert_close(&format!("fast conv dropout shared {shared_input} k {k} residual batch {residual_batch} threads {threads}"), &got, &want, FAST_OP);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_taken_channel_matches_the_reference() {
+    let xs = values(&[1, 3, 13, 18], 5);
+    let c = conv(1, 8, 6, 2, 2, 6);
+    let mut cpu = Cpu::default();
+    let taken = cpu.take_channel(&xs, 2).unwrap();
+    let want = cpu.conv(&taken, &c, Epilogue::default()).unwrap();
+    let got = on_fast(2, &[&xs], |b, x| {
+        let ch = b.take_channel(&x[0], 2).unwrap();
+        vec![b.conv(&ch, &c, Epilogue::default()).unwrap(), b.sigmoid(&ch).unwrap()]
+    });
+    assert_close("fast conv on channel 2 of 3", &got[0], &want, FAST_OP);
+    let channel = cpu.take_channel(&xs, 2).unwrap();
+    assert_close("fast sigmoid of channel 2", &got[1], &cpu.sigmoid(&channel).unwrap(), FAST_OP);
+}
+
+#[test]
+fn the_other_ops_match_the_reference() {
+    let a = values(&[3, 5, 9, 14], 1);
+    let b = values(&[3, 5, 9, 14], 2);
+    let one = values(&[1, 4, 9, 14], 3);
+    let mut cpu = Cpu::default();
+    let got = on_fast(2, &[&a, &b, &one], |f, t| {
+        vec![
+            f.concat(&[&t[0], &t[2], &t[1]]).unwrap(),
+            f.max_pool(&t[0], 5).unwrap(),
+            f.upsample2(&t[0]).unwrap(),
+            f.mean_var(&t[0]).unwrap().0,
+            f.mean_var(&t[0]).unwrap().1,
+            f.mean_var(&t[2]).unwrap().1,
+            f.sigmoid(&t[0]).unwrap(),
+            f.softmax(&t[0], SoftmaxAxis::Spatial).unwrap(),
+            f.softmax(&t[0], SoftmaxAxis::Channel).unwrap(),
+            f.mul(&t[0], &t[1]).unwrap(),
+            f.add(&t[0], &t[1]).unwrap(),
+            f.scale(&t[0], -0.37).unwrap(),
+        ]
+    });
+    let want = [
+        cpu.concat(&[&a, &one, &b]).unwrap(),
+        cpu.max_pool(&a, 5).unwrap(),
+        cpu.upsample2(&a).unwrap(),
+        cpu.mean_var(&a).unwrap().0,
+        cpu.mean_var(&a).unwrap().1,
+        cpu.mean_var(&one).unwrap().1,
+        cpu.sigmoid(&a).unwrap(),
+        cpu.softmax(&a, SoftmaxAxis::Spatial).unwrap(),
+        cpu.softmax(&a, SoftmaxAxis::Channel).unwrap(),
+        cpu.mul(&a, &b).unwrap(),
+        cpu.add(&a, &b).unwrap(),
+        cpu.scale(&a, -0.37).unwrap(),
+    ];
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_close(&format!("fast op {i}"), g, w, FAST_OP);
+    }
+    assert!(want[5].data().iter().all(|v| *v == 0.0) && got[5].data().iter().all(|v| *v == 0.0), "one pass: variance exactly 0");
+}
+
+#[test]
+fn the_decode_matches_the_reference() {
+    let spec = DecodeSpec { anchors: values(&[3 * 2 * 2], 9).data().iter().map(|v| v.abs() + 0.5).collect(), strides: vec![8.0, 16.0, 32.0], na: 2, nc: 3 };
+    let levels: Vec<Tensor> = [(12, 10), (6, 5), (3, 3)].iter().enumerate().map(|(l, &(h, w))| values(&[1, 2 * 8, h, w], 20 + l as u32)).collect();
+    let want = Cpu::default().decode(&levels.iter().collect::<Vec<_>>(), &spec).unwrap();
+    let got = on_fast(1, &levels.iter().collect::<Vec<_>>(), |f, t| vec![f.decode(&t.iter().collect::<Vec<_>>(), &spec).unwrap()]).remove(0);
+    assert_eq!(got.shape(), want.shape());
+    assert_close("fast decode", &got, &want, DECODED);
+}
+
+/// A second frame of one size takes every buffer from the pool: the pool holds as much after it
+/// as after the first.
+#[test]
+fn frames_of_one_size_reuse_their_buffers() {
+    let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm("spatial_variance_self_guidence", 1)).unwrap()).unwrap();
+    let x = Tensor::zeros(vec![1, 3, 64, 96]);
+    let mut b = fast(2);
+    let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 3, seed: 1 }) };
+    drop(model.forward(&mut b, &x, &mc).unwrap());
+    let after_one = b.pooled_values();
+    assert!(after_one > 0);
+    for _ in 0..2 {
+        drop(model.forward(&mut b, &x, &mc).unwrap());
+        assert_eq!(b.pooled_values(), after_one, "the second frame allocated");
+    }
+}
