@@ -5,15 +5,21 @@ decoded output on utm's own network input (`utm detect --dump`) must equal utm's
 
 Needs torch, onnx, onnxruntime, numpy and safetensors from PyPI (not installed by CI):
 
+    cargo build --release --examples
     python3 benches/ort_pytorch.py --utm target/release/utm --threads 2 \\
-        --checkpoint weights/utm-ugf.safetensors --size 320 [--mc 5]
+        --checkpoint weights/utm-ugf.safetensors --size 320 [--mc 5] \\
+        [--frame target/release/examples/cpu_frame [--reference]]
 
-Prints one JSON object: the agreement with utm, and the median latency of PyTorch and ONNX Runtime
-(with --mc: PyTorch alone with MC dropout on, T passes, as the paper's code runs it).
+Prints one JSON object: the agreement with utm, and the median (and least) latency of PyTorch and
+ONNX Runtime (with --mc: PyTorch also with MC dropout on, T passes, as the paper's code runs it).
+With --frame, utm's fast CPU backend (and with --reference the CPU reference) is timed in the same
+run on the same threads, before and after the others, by `examples/cpu_frame`.
 """
 
 import argparse
 import json
+import os
+import re
 import statistics
 import subprocess
 import sys
@@ -73,14 +79,28 @@ def utm_dump(utm, checkpoint, size, tmp):
     return load_file(str(dump))
 
 
-def median_ms(run, reps):
+def timed_ms(run, reps):
+    """(median, least) of `reps` warm runs, in milliseconds."""
     run()
     times = []
     for _ in range(reps):
         t = time.perf_counter()
         run()
         times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
+    return statistics.median(times), min(times)
+
+
+def utm_frame(frame, checkpoint, size, shape, mc, threads, reps, reference):
+    """utm's warm frame times from examples/cpu_frame: {device: (median, least)} in ms."""
+    w, h = shape[3], shape[2]
+    cmd = [frame, str(checkpoint), f"{w}x{h}", str(mc or 1), str(reps)] + (["--reference"] if reference else [])
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env={**os.environ, "UTM_THREADS": str(threads)}).stdout
+    found = {}
+    for line in out.splitlines():
+        m = re.match(r"(.+?)\s+best\s+([\d.]+) ms\s+median\s+([\d.]+) ms", line)
+        if m:
+            found["utm_reference" if m.group(1).startswith("reference") else "utm_fast_cpu"] = (float(m.group(3)), float(m.group(2)))
+    return found
 
 
 def main():
@@ -90,7 +110,9 @@ def main():
     ap.add_argument("--size", type=int, required=True)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=20)
-    ap.add_argument("--mc", type=int, default=0, help="PyTorch with MC dropout on and this many passes")
+    ap.add_argument("--mc", type=int, default=0, help="PyTorch (and utm) with MC dropout on and this many passes")
+    ap.add_argument("--frame", help="examples/cpu_frame, to time utm in the same run")
+    ap.add_argument("--reference", action="store_true", help="with --frame: the CPU reference too")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     net, meta = load(a.checkpoint)
@@ -111,13 +133,22 @@ def main():
             out["error"] = "the recipe's network does not compute what utm computes; not timed"
             print(json.dumps(out))
             raise SystemExit(1)
+        def record(name, times):
+            out[f"{name}_ms"], out[f"{name}_least_ms"] = round(times[0], 2), round(times[1], 2)
+
+        def utm_run(tag):
+            if a.frame:
+                for name, times in utm_frame(a.frame, a.checkpoint, a.size, list(x.shape), a.mc, a.threads, a.reps, a.reference and tag == "before").items():
+                    record(f"{name}_{tag}", times)
+
+        utm_run("before")
         with torch.no_grad():
-            out["pytorch_ms"] = median_ms(lambda: decoded(x), a.reps)
+            record("pytorch", timed_ms(lambda: decoded(x), a.reps))
         if a.mc:
             net.set_mc(True)
             net.T = a.mc
             with torch.no_grad():
-                out[f"pytorch_mc{a.mc}_ms"] = median_ms(lambda: decoded(x), max(3, a.reps // 4))
+                record(f"pytorch_mc{a.mc}", timed_ms(lambda: decoded(x), max(3, a.reps // 4)))
             net.set_mc(False)
         import onnxruntime as ort
         onnx_path = Path(tmp) / "net.onnx"
@@ -130,7 +161,8 @@ def main():
         xn = x.numpy()
         ort_rows = sess.run(None, {"x": xn})[0]
         out["ort_max_abs_diff_vs_utm"] = float(np.abs(ort_rows - want).max())
-        out["onnxruntime_ms"] = median_ms(lambda: sess.run(None, {"x": xn}), a.reps)
+        record("onnxruntime", timed_ms(lambda: sess.run(None, {"x": xn}), a.reps))
+        utm_run("after")
         out["versions"] = {"torch": torch.__version__, "onnxruntime": ort.__version__}
     print(json.dumps(out))
 

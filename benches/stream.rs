@@ -5,8 +5,11 @@
 //! prepared on another thread). Prints frames/s and latency percentiles per device and mode;
 //! the modes alternate, twice each, and the better round is kept.
 //!
+//! Devices: the fast CPU backend, the CPU reference (`UTM_STREAM_REFERENCE=0` leaves it out) and
+//! a GPU where there is one (lavapipe counts as a GPU here, as with `--device gpu`).
+//!
 //! `cargo bench --bench stream` (`UTM_STREAM_FRAMES=N`, default 24; `UTM_STREAM_MC=T` adds MC
-//! dropout; lavapipe counts as a GPU here, as with `--device gpu`).
+//! dropout).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -73,7 +76,14 @@ fn main() {
     let (items, calib, dir) = recording(frames as u64);
     println!("{frames} frames of 640x512 raw sensor files, shipped UTM at 320, MC {:?}", params.mc);
     println!("| device | mode | frames/s | p50 ms | p90 ms | p99 ms |\n|---|---|---|---|---|---|");
-    let mut devices = vec![("CPU reference".to_string(), Detector::shipped(Device::Cpu).unwrap())];
+    let mut devices: Vec<(String, Detector)> = [Device::Cpu, Device::Reference]
+        .into_iter()
+        .map(|d| Detector::shipped(d).unwrap())
+        .map(|d| (d.backend_name(), d))
+        .collect();
+    if std::env::var("UTM_STREAM_REFERENCE").as_deref() == Ok("0") {
+        devices.pop();
+    }
     match Detector::shipped(Device::Gpu) {
         Ok(d) => devices.push((d.backend_name(), d)),
         Err(e) => eprintln!("no GPU: {e}"),

@@ -88,9 +88,10 @@ extern "C" {
 #endif // __cplusplus
 
 // Load a detector. `weights_path`: a safetensors or PyTorch `.pt` checkpoint (told apart by
-// content), or NULL for the shipped UTM checkpoint; `device`: "cpu", "gpu" or "auto" (NULL: "auto"; a hardware GPU when there is one,
-// else the CPU reference). Returns NULL on failure (see `utm_last_error`). A detector may be used
-// from one thread at a time; different detectors from different threads at once.
+// content), or NULL for the shipped UTM checkpoint; `device`: "cpu" (the fast CPU backend),
+// "reference" (the CPU reference), "gpu" or "auto" (NULL: "auto", a hardware GPU when there is
+// one, else "cpu"). Returns NULL on failure (see `utm_last_error`). A detector may be used from
+// one thread at a time; different detectors from different threads at once.
 //
 // # Safety
 // Both arguments are NULL or NUL-terminated strings.
@@ -127,6 +128,15 @@ int utm_detector_set_size(struct UtmDetector *detector,
 int utm_detector_set_max_det(struct UtmDetector *detector,
                              uint32_t max_det);
 
+// Threads of the CPU backends (at least 1; the default is `UTM_THREADS`, else the cores the
+// process may use). No effect on a GPU detector. A name `utm_detector_backend` returned before
+// is no longer valid after this call.
+//
+// # Safety
+// `detector` is NULL or a live detector.
+int utm_detector_set_threads(struct UtmDetector *detector,
+                             uint32_t threads);
+
 // How a GPU stores activations and weights: "f32" (the default) or "f16".
 //
 // # Safety
@@ -141,8 +151,9 @@ int utm_detector_set_precision(struct UtmDetector *detector,
 const char *utm_detector_class_name(const struct UtmDetector *detector,
                                     int32_t class_id);
 
-// The device the detector runs on (e.g. "CPU reference", or the GPU adapter); valid while the
-// detector lives. NULL for a NULL detector.
+// The device the detector runs on (e.g. "CPU (4 threads)", "CPU reference (4 threads)", or the
+// GPU adapter); valid until the detector is freed or its threads are set. NULL for a NULL
+// detector.
 //
 // # Safety
 // `detector` is NULL or a live detector.

@@ -258,6 +258,19 @@ fn bad_arguments_get_codes_and_messages() {
         assert!(last_error().contains("640x512"), "{}", last_error());
         assert_eq!(utm_detect_sensors(det, frame.as_ptr(), 640, 512, std::ptr::null(), 3, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
         assert_eq!(utm_detector_set_precision(det, c"f8".as_ptr()), UTM_ERR_INPUT);
+        assert_eq!(utm_detector_set_threads(det, 0), UTM_ERR_ARGUMENT);
+        assert!(last_error().contains("threads"), "{}", last_error());
+        let before = rows(&{
+            let mut out = vec![UtmDetection::default(); 300];
+            assert_eq!(utm_detect_image(det, image.as_ptr(), 0.25, 0.45, out.as_mut_ptr(), out.len(), &mut count), UTM_OK);
+            out.truncate(count);
+            out
+        });
+        assert_eq!(utm_detector_set_threads(det, 1), UTM_OK);
+        assert_eq!(CStr::from_ptr(utm_detector_backend(det)).to_str().unwrap(), "CPU (1 thread)");
+        let mut out = vec![UtmDetection::default(); 300];
+        assert_eq!(utm_detect_image(det, image.as_ptr(), 0.25, 0.45, out.as_mut_ptr(), out.len(), &mut count), UTM_OK);
+        assert_same(&rows(&out[..count]), &before, "one thread vs every core");
         utm_detector_free(det);
         utm_detector_free(std::ptr::null_mut());
     }

@@ -215,11 +215,11 @@ fn gpu_request_without_a_matching_adapter() {
     let err = String::from_utf8_lossy(&gpu.stderr);
     assert!(!gpu.status.success());
     assert!(err.lines().any(|l| l.starts_with("utm: error: backend unavailable")), "{err}");
-    // --device auto: the CPU reference, with a one-line notice.
+    // --device auto: the fast CPU backend, with a one-line notice.
     let auto = run("auto");
     let err = String::from_utf8_lossy(&auto.stderr);
     assert!(auto.status.success(), "{err}");
-    assert!(err.lines().any(|l| l.contains("running on the CPU reference")), "{err}");
+    assert!(err.lines().any(|l| l.contains("running on the fast CPU backend")), "{err}");
 }
 
 #[test]

@@ -250,13 +250,23 @@ impl Detector {
 #[pymethods]
 impl Detector {
     /// Load `weights` (a safetensors or PyTorch `.pt` checkpoint, told apart by content; None:
-    /// the shipped UTM checkpoint) on `device`
-    /// ("cpu", "gpu" or "auto": a hardware GPU when there is one, else the CPU reference).
+    /// the shipped UTM checkpoint) on `device` ("cpu": the fast CPU backend, "reference": the CPU
+    /// reference, "gpu", or "auto": a hardware GPU when there is one, else the fast CPU backend),
+    /// the CPU backends on `threads` threads (None: `UTM_THREADS`, else every core).
     #[new]
-    #[pyo3(signature = (weights = None, device = "auto"))]
-    fn new(py: Python<'_>, weights: Option<PathBuf>, device: &str) -> PyResult<Self> {
+    #[pyo3(signature = (weights = None, device = "auto", threads = None))]
+    fn new(py: Python<'_>, weights: Option<PathBuf>, device: &str, threads: Option<usize>) -> PyResult<Self> {
         let device: utm::Device = device.parse().map_err(utm_err)?;
-        let inner = py.detach(|| utm::Detector::open(weights.as_deref(), device));
+        if threads == Some(0) {
+            return Err(PyValueError::new_err("threads must be at least 1"));
+        }
+        let inner = py.detach(|| {
+            let mut det = utm::Detector::open(weights.as_deref(), device)?;
+            if let Some(n) = threads {
+                det.set_threads(n)?;
+            }
+            Ok::<_, utm::UtmError>(det)
+        });
         let inner = inner.map_err(utm_err)?;
         Ok(Detector {
             is_utm: inner.is_utm(),
@@ -304,7 +314,8 @@ impl Detector {
     fn is_utm(&self) -> bool {
         self.is_utm
     }
-    /// The device it runs on (the CPU reference, or the GPU adapter).
+    /// The device it runs on (the fast CPU backend and its threads, the CPU reference, or the GPU
+    /// adapter).
     #[getter]
     fn backend(&self) -> String {
         self.backend.clone()

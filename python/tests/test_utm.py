@@ -59,6 +59,18 @@ def test_shipped_detector_describes_itself(det):
     assert utm.__version__.count(".") == 2
 
 
+def test_devices_and_threads_agree(det):
+    expected = cli_detections("--image", str(IMAGE))
+    one = utm.Detector(device="cpu", threads=1)
+    assert one.backend == "CPU (1 thread)"
+    assert_same(one.detect(IMAGE), expected)
+    reference = utm.Detector(device="reference")
+    assert "reference" in reference.backend
+    assert_same(reference.detect(IMAGE), expected)
+    with pytest.raises(ValueError, match="threads"):
+        utm.Detector(device="cpu", threads=0)
+
+
 def test_picture_path_and_array_match_the_cli(det):
     expected = cli_detections("--image", str(IMAGE))
     assert_same(det.detect(IMAGE), expected)

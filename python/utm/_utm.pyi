@@ -60,10 +60,12 @@ class Detector:
     """A loaded checkpoint bound to a device. Calls from several threads take turns; a frame runs
     with the GIL released."""
 
-    def __init__(self, weights: Optional[_Path] = None, device: str = "auto") -> None:
+    def __init__(self, weights: Optional[_Path] = None, device: str = "auto", threads: Optional[int] = None) -> None:
         """Load `weights` (a safetensors or PyTorch `.pt` checkpoint, told apart by content; None:
-        the shipped UTM checkpoint) on `device`:
-        "cpu", "gpu" or "auto" (a hardware GPU when there is one, else the CPU reference)."""
+        the shipped UTM checkpoint) on `device`: "cpu" (the fast CPU backend), "reference" (the
+        CPU reference, readable and slow), "gpu", or "auto" (a hardware GPU when there is one,
+        else the fast CPU backend). The CPU backends run on `threads` threads (None:
+        `UTM_THREADS`, else every core the process may use)."""
     def detect(
         self,
         image: Union[_Path, npt.NDArray[np.uint8]],

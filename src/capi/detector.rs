@@ -177,7 +177,8 @@ pub unsafe extern "C" fn utm_detector_set_max_det(detector: *mut UtmDetector, ma
 }
 
 /// Threads of the CPU backends (at least 1; the default is `UTM_THREADS`, else the cores the
-/// process may use). No effect on a GPU detector.
+/// process may use). No effect on a GPU detector. A name `utm_detector_backend` returned before
+/// is no longer valid after this call.
 ///
 /// # Safety
 /// `detector` is NULL or a live detector.
@@ -187,7 +188,9 @@ pub unsafe extern "C" fn utm_detector_set_threads(detector: *mut UtmDetector, th
         if threads == 0 {
             return Err(Failure::new(UTM_ERR_ARGUMENT, "threads must be at least 1"));
         }
-        unsafe { detector_arg(detector) }?.det.set_threads(threads as usize)?;
+        let d = unsafe { detector_arg(detector) }?;
+        d.det.set_threads(threads as usize)?;
+        d.backend = CString::new(d.det.backend_name()).unwrap_or_default();
         Ok(UTM_OK)
     })
 }
@@ -222,8 +225,9 @@ pub unsafe extern "C" fn utm_detector_class_name(detector: *const UtmDetector, c
     usize::try_from(class_id).ok().and_then(|i| d.names.get(i)).map_or(std::ptr::null(), |n| n.as_ptr())
 }
 
-/// The device the detector runs on (e.g. "CPU reference", or the GPU adapter); valid while the
-/// detector lives. NULL for a NULL detector.
+/// The device the detector runs on (e.g. "CPU (4 threads)", "CPU reference (4 threads)", or the
+/// GPU adapter); valid until the detector is freed or its threads are set. NULL for a NULL
+/// detector.
 ///
 /// # Safety
 /// `detector` is NULL or a live detector.

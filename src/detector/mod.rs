@@ -155,11 +155,11 @@ impl Detector {
             // A software adapter (lavapipe, WARP) shares the CPU's cores: auto leaves it to --device gpu.
             Device::Auto => match GpuContext::new() {
                 Ok(ctx) if ctx.info.device_type == wgpu::DeviceType::Cpu => {
-                    let note = format!("only a software GPU adapter ({}) was found; running on the CPU (--device gpu forces it)", ctx.info.name);
+                    let note = format!("only a software GPU adapter ({}) was found; running on the fast CPU backend (--device gpu forces it)", ctx.info.name);
                     (Engine::Fast(FastCpu::new(threads)?), Some(note))
                 }
                 Ok(ctx) => (gpu(ctx), None),
-                Err(e) => (Engine::Fast(FastCpu::new(threads)?), Some(format!("{e}; running on the CPU"))),
+                Err(e) => (Engine::Fast(FastCpu::new(threads)?), Some(format!("{e}; running on the fast CPU backend"))),
             },
         };
         Ok(Detector { model, engine, notice, memory_budget: default_memory_budget()?, fits_budget: None })

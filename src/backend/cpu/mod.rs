@@ -36,7 +36,7 @@ impl Backend for Cpu {
     type Tensor = Tensor;
 
     fn name(&self) -> String {
-        format!("CPU reference ({} threads)", self.threads)
+        format!("CPU reference ({})", threads_label(self.threads))
     }
 
     fn upload(&mut self, xs: &Tensor) -> Result<Tensor> {
@@ -90,4 +90,9 @@ impl Backend for Cpu {
     fn decode(&mut self, xs: &[&Tensor], spec: &DecodeSpec) -> Result<Tensor> {
         decode(xs, spec)
     }
+}
+
+/// "1 thread", "2 threads": how the CPU backends' names count their threads.
+pub fn threads_label(n: usize) -> String {
+    format!("{n} thread{}", if n == 1 { "" } else { "s" })
 }

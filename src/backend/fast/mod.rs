@@ -126,7 +126,7 @@ impl Backend for FastCpu {
     type Tensor = FastTensor;
 
     fn name(&self) -> String {
-        format!("CPU ({} threads)", self.threads())
+        format!("CPU ({})", crate::backend::cpu::threads_label(self.threads()))
     }
 
     fn scope(&mut self, name: &str) {
