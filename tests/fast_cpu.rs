@@ -8,7 +8,7 @@ mod common;
 use common::*;
 use utm::backend::cpu::Cpu;
 use utm::backend::fast::{FastCpu, FastTensor};
-use utm::backend::{Backend, Conv2d, ConvId, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
+use utm::backend::{Backend, Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
 use utm::{rng, Tensor};
 
 fn values(shape: &[usize], seed: u32) -> Tensor {
@@ -71,6 +71,31 @@ fn dropout_and_residuals_draw_the_references_masks() {
                 assert_close(&format!("fast conv dropout shared {shared_input} k {k} residual batch {residual_batch} threads {threads}"), &got, &want, FAST_OP);
             }
         }
+    }
+}
+
+#[test]
+fn c3_blocks_with_stacked_cv1_and_cv2_match_the_composition() {
+    // c_ = 5 (no multiple of the register block), two bottlenecks, with and without shortcut;
+    // with dropout the backend leaves the block to the model's composition.
+    for shortcut in [true, false] {
+        let block = CspBlock {
+            cv1: conv(7, 5, 1, 1, 0, 60),
+            cv2: conv(7, 5, 1, 1, 0, 62),
+            cv3: conv(10, 9, 1, 1, 0, 64),
+            m: vec![Bottleneck { cv1: conv(5, 5, 1, 1, 0, 66), cv2: conv(5, 5, 3, 1, 1, 68) }, Bottleneck { cv1: conv(5, 5, 1, 1, 0, 70), cv2: conv(5, 5, 3, 1, 1, 72) }],
+            shortcut,
+        };
+        let xs = values(&[1, 7, 19, 13], 8);
+        let none = vec![None; 7];
+        let want = block.compose(&mut Cpu::default(), &xs, &none).unwrap();
+        for threads in [1, 3] {
+            let got = on_fast(threads, &[&xs], |b, x| vec![b.csp(&x[0], &block, &none).unwrap().expect("the fast backend stacks cv1 and cv2")]).remove(0);
+            assert_close(&format!("fast C3 shortcut {shortcut} threads {threads}"), &got, &want, FAST_OP);
+        }
+        let mut dropped = none.clone();
+        dropped[0] = Some(Dropout { seed: 1, branch: 0, conv: 0, p: 0.2, passes: 2 });
+        assert!(fast(1).csp(&fast(1).upload(&xs).unwrap(), &block, &dropped).unwrap().is_none());
     }
 }
 

@@ -22,7 +22,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::backend::{Backend, Conv2d, ConvId, DecodeSpec, Epilogue, SoftmaxAxis};
+use crate::backend::{rewrite, Backend, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::profile::StepTime;
 use crate::tensor::Tensor;
@@ -33,6 +33,8 @@ pub struct FastCpu {
     threads: Arc<rayon::ThreadPool>,
     pool: Pool,
     packed: HashMap<ConvId, Arc<direct::Packed>>,
+    /// C3 blocks' cv1 and cv2 stacked into one convolution ([`rewrite::stacked`]), by cv1's id.
+    stacked: HashMap<ConvId, Arc<Conv2d>>,
     /// The profile being recorded: the current model part and the steps so far.
     recording: Option<(String, Vec<StepTime>)>,
 }
@@ -46,7 +48,7 @@ impl FastCpu {
             .thread_name(|i| format!("utm-cpu-{i}"))
             .build()
             .map_err(|e| UtmError::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
-        Ok(FastCpu { threads: Arc::new(pool), pool: Pool::default(), packed: HashMap::new(), recording: None })
+        Ok(FastCpu { threads: Arc::new(pool), pool: Pool::default(), packed: HashMap::new(), stacked: HashMap::new(), recording: None })
     }
 
     /// Threads the backend runs on.
@@ -148,11 +150,11 @@ impl Backend for FastCpu {
     fn take_channel(&mut self, xs: &FastTensor, c: usize) -> Result<FastTensor> {
         crate::backend::shapes::take_channel(&xs.shape, c)?;
         // A dense copy (one value per pixel), so that convolutions read it in runs of taps.
-        self.step("take channel", "take channel", 0, &[xs], |b| ops::map(&b.pool, &xs.channels(c, 1), |x| x))
+        self.step("take channel", "take channel", 0, &[xs], |b| ops::map(&b.threads, &b.pool, &xs.channels(c, 1), |x| x))
     }
 
     fn concat(&mut self, xs: &[&FastTensor]) -> Result<FastTensor> {
-        self.step("concat", "concat", 0, xs, |b| ops::concat(&b.pool, xs))
+        self.step("concat", "concat", 0, xs, |b| ops::concat(&b.threads, &b.pool, xs))
     }
 
     fn max_pool(&mut self, xs: &FastTensor, k: usize) -> Result<FastTensor> {
@@ -168,7 +170,7 @@ impl Backend for FastCpu {
     }
 
     fn sigmoid(&mut self, xs: &FastTensor) -> Result<FastTensor> {
-        self.step("sigmoid", "sigmoid", 0, &[xs], |b| ops::sigmoid(&b.pool, xs))
+        self.step("sigmoid", "sigmoid", 0, &[xs], |b| ops::sigmoid(&b.threads, &b.pool, xs))
     }
 
     fn softmax(&mut self, xs: &FastTensor, axis: SoftmaxAxis) -> Result<FastTensor> {
@@ -176,15 +178,41 @@ impl Backend for FastCpu {
     }
 
     fn mul(&mut self, a: &FastTensor, b: &FastTensor) -> Result<FastTensor> {
-        self.step("mul", "mul", 0, &[a, b], |me| ops::zip(&me.pool, a, b, |x, y| x * y))
+        self.step("mul", "mul", 0, &[a, b], |me| ops::zip(&me.threads, &me.pool, a, b, |x, y| x * y))
     }
 
     fn add(&mut self, a: &FastTensor, b: &FastTensor) -> Result<FastTensor> {
-        self.step("add", "add", 0, &[a, b], |me| ops::zip(&me.pool, a, b, |x, y| x + y))
+        self.step("add", "add", 0, &[a, b], |me| ops::zip(&me.threads, &me.pool, a, b, |x, y| x + y))
     }
 
     fn scale(&mut self, xs: &FastTensor, s: f32) -> Result<FastTensor> {
-        self.step("scale", "scale", 0, &[xs], |b| ops::map(&b.pool, xs, |x| x * s))
+        self.step("scale", "scale", 0, &[xs], |b| ops::map(&b.threads, &b.pool, xs, |x| x * s))
+    }
+
+    /// Without dropout, cv1 and cv2 run as one convolution of twice the outputs (one pass over
+    /// the input, full register blocks where `c_` is small); the bottlenecks read its first half
+    /// in place. With dropout: the default composition.
+    fn csp(&mut self, xs: &FastTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Option<FastTensor>> {
+        if drops.iter().any(Option::is_some) {
+            return Ok(None);
+        }
+        let stacked = match self.stacked.get(&block.cv1.id) {
+            Some(c) => c.clone(),
+            None => match rewrite::stacked(&block.cv1, &block.cv2) {
+                Some(c) => self.stacked.entry(block.cv1.id).or_insert(Arc::new(c)).clone(),
+                None => return Ok(None),
+            },
+        };
+        let both = self.conv(xs, &stacked, Epilogue::default())?;
+        let c = block.cv1.c2;
+        let mut a = both.channels(0, c);
+        for m in &block.m {
+            let h = self.conv(&a, &m.cv1, Epilogue::default())?;
+            let residual = block.shortcut.then_some(&a);
+            a = self.conv(&h, &m.cv2, Epilogue { dropout: None, residual })?;
+        }
+        let cat = self.concat(&[&a, &both.channels(c, block.cv2.c2)])?;
+        self.conv(&cat, &block.cv3, Epilogue::default()).map(Some)
     }
 
     fn decode(&mut self, xs: &[&FastTensor], spec: &DecodeSpec) -> Result<FastTensor> {

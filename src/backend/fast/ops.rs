@@ -3,6 +3,8 @@
 //! padding never wins), nearest upsampling, the MC mean and unbiased variance, the elementwise
 //! ops, the softmaxes and the Detect decode.
 
+use rayon::prelude::*;
+
 use super::math;
 use super::tensor::{FastTensor, Pool};
 use crate::backend::{shapes, DecodeSpec, SoftmaxAxis};
@@ -12,16 +14,26 @@ fn dims(shape: &[usize]) -> [usize; 4] {
     [shape[0], shape[1], shape[2], shape[3]]
 }
 
+/// Pixels per task of the elementwise ops: enough work to be worth a thread's wake-up.
+const PIXELS: usize = 2048;
+
+/// `f(first pixel, rows)` over `ys` (rows of `c` values, one per pixel) in tasks on `threads`.
+fn par_pixels(threads: &rayon::ThreadPool, ys: &mut [f32], c: usize, f: impl Fn(usize, &mut [f32]) + Sync) {
+    if c == 0 {
+        return;
+    }
+    threads.install(|| ys.par_chunks_mut(PIXELS * c).enumerate().for_each(|(t, rows)| f(t * PIXELS, rows)));
+}
+
 /// Concatenation along channels; batch-1 inputs broadcast to the largest batch.
-pub fn concat(pool: &Pool, xs: &[&FastTensor]) -> Result<FastTensor> {
+pub fn concat(threads: &rayon::ThreadPool, pool: &Pool, xs: &[&FastTensor]) -> Result<FastTensor> {
     let shape = dims(&shapes::concat(&xs.iter().map(|x| &x.shape[..]).collect::<Vec<_>>())?);
-    let [n, c, h, w] = shape;
+    let [_, c, h, w] = shape;
     let plane = h * w;
     let mut out = FastTensor::new(pool, shape);
-    let ys = out.raw_mut()?;
-    for b in 0..n {
-        for p in 0..plane {
-            let row = &mut ys[(b * plane + p) * c..(b * plane + p + 1) * c];
+    par_pixels(threads, out.raw_mut()?, c, |first, rows| {
+        for (i, row) in rows.chunks_exact_mut(c).enumerate() {
+            let (b, p) = ((first + i) / plane, (first + i) % plane);
             let mut at = 0;
             for x in xs {
                 let src = if x.shape[0] == 1 { 0 } else { b };
@@ -30,41 +42,42 @@ pub fn concat(pool: &Pool, xs: &[&FastTensor]) -> Result<FastTensor> {
                 at += part.len();
             }
         }
-    }
+    });
     Ok(out)
 }
 
 /// `f` of every element, as a dense tensor.
-pub fn map(pool: &Pool, xs: &FastTensor, f: impl Fn(f32) -> f32) -> Result<FastTensor> {
+pub fn map(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, f: impl Fn(f32) -> f32 + Sync) -> Result<FastTensor> {
     let mut out = FastTensor::new(pool, xs.shape);
-    let npix = xs.shape[0] * xs.plane();
     let c = xs.shape[1];
-    let ys = out.raw_mut()?;
-    for p in 0..npix {
-        for (y, x) in ys[p * c..(p + 1) * c].iter_mut().zip(xs.pixel(p)) {
-            *y = f(*x);
+    par_pixels(threads, out.raw_mut()?, c, |first, rows| {
+        for (i, row) in rows.chunks_exact_mut(c).enumerate() {
+            for (y, x) in row.iter_mut().zip(xs.pixel(first + i)) {
+                *y = f(*x);
+            }
         }
-    }
+    });
     Ok(out)
 }
 
 /// `f` of every pair of elements of two tensors of one shape.
-pub fn zip(pool: &Pool, a: &FastTensor, b: &FastTensor, f: impl Fn(f32, f32) -> f32) -> Result<FastTensor> {
+pub fn zip(threads: &rayon::ThreadPool, pool: &Pool, a: &FastTensor, b: &FastTensor, f: impl Fn(f32, f32) -> f32 + Sync) -> Result<FastTensor> {
     let shape = dims(&shapes::binary(&a.shape, &b.shape)?);
     let mut out = FastTensor::new(pool, shape);
-    let (npix, c) = (shape[0] * shape[2] * shape[3], shape[1]);
-    let ys = out.raw_mut()?;
-    for p in 0..npix {
-        for ((y, x), z) in ys[p * c..(p + 1) * c].iter_mut().zip(a.pixel(p)).zip(b.pixel(p)) {
-            *y = f(*x, *z);
+    let c = shape[1];
+    par_pixels(threads, out.raw_mut()?, c, |first, rows| {
+        for (i, row) in rows.chunks_exact_mut(c).enumerate() {
+            for ((y, x), z) in row.iter_mut().zip(a.pixel(first + i)).zip(b.pixel(first + i)) {
+                *y = f(*x, *z);
+            }
         }
-    }
+    });
     Ok(out)
 }
 
 /// The sigmoid of every element.
-pub fn sigmoid(pool: &Pool, xs: &FastTensor) -> Result<FastTensor> {
-    map(pool, xs, math::sigmoid)
+pub fn sigmoid(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor) -> Result<FastTensor> {
+    map(threads, pool, xs, math::sigmoid)
 }
 
 /// Max pool with kernel `k` (odd), stride 1, padding `k / 2` that never wins: rows, then columns.
