@@ -57,11 +57,12 @@ impl Task for ConvTask<'_, '_> {
 
     #[inline(always)]
     fn run<I: Isa>(self) {
-        // Without dropout the bias is added before the products, in the kernel's registers.
-        let bias = self.epi.dropout.is_none().then_some(self.c.bias.as_slice());
-        direct::tile::<I>(self.win, self.packed, bias, self.c.c2, self.first, self.ys);
-        if self.epilogue {
-            epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane, bias.is_some());
+        // Without dropout the bias and the activation are applied in the kernel's registers.
+        let fused = self.epi.dropout.is_none();
+        let bias = fused.then_some(self.c.bias.as_slice());
+        direct::tile::<I>(self.win, self.packed, bias, fused && self.c.act, self.c.c2, self.first, self.ys);
+        if self.epilogue && (!fused || self.epi.residual.is_some()) {
+            epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane, fused);
         }
     }
 }
@@ -97,18 +98,18 @@ fn stream(d: &Dropout, pass: usize) -> (u32, u32, f32) {
 }
 
 /// The epilogue of output rows `first..` (as many as `ys` holds), each output pixel its own pass's;
-/// `biased`: the rows hold the bias already.
+/// `fused`: the rows hold the bias and activation already (no dropout).
 #[inline(always)]
-fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize, biased: bool) {
+fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize, fused: bool) {
     for (i, row) in ys.chunks_exact_mut(c.c2).enumerate() {
         let o = first + i;
-        epilogue_row::<I>(row, c, epi, o / oplane, o % oplane, oplane, biased);
+        epilogue_row::<I>(row, c, epi, o / oplane, o % oplane, oplane, fused);
     }
 }
 
 /// Dropout, bias, SiLU and residual of output pixel `q` of pass `pass` (`row`: its `c2` values).
 #[inline(always)]
-fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, pass: usize, q: usize, oplane: usize, biased: bool) {
+fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, pass: usize, q: usize, oplane: usize, fused: bool) {
     if let Some(d) = &epi.dropout {
         let (key, thr, scale) = stream(d, pass);
         for (m, v) in row.iter_mut().enumerate() {
@@ -117,14 +118,14 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
             *v = if rng::keep(key, e, thr) { *v * scale } else { 0.0 };
         }
     }
-    if !biased {
+    if !fused {
         for (v, b) in row.iter_mut().zip(&c.bias) {
             *v += b;
         }
-    }
-    if c.act {
-        for v in row.iter_mut() {
-            *v = silu(*v);
+        if c.act {
+            for v in row.iter_mut() {
+                *v = silu(*v);
+            }
         }
     }
     if let Some(r) = epi.residual {

@@ -8,6 +8,7 @@
 //! compiled for each instruction set of [`super::isa`].
 
 use super::isa::Isa;
+use super::math::silu;
 use crate::backend::Conv2d;
 
 /// Output pixels of a register block.
@@ -100,10 +101,10 @@ impl Window<'_> {
 }
 
 /// Output pixels `first..first + m` (`m = ys.len() / c2`, at most [`TILE_MAX`]) of the
-/// convolution, into `ys` (rows of `c2`): the products plus `bias` where given, else the bare
-/// products.
+/// convolution, into `ys` (rows of `c2`): the products plus `bias` where given (then SiLU'd
+/// where `act`), else the bare products.
 #[inline(always)]
-pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, bias: Option<&[f32]>, c2: usize, first: usize, ys: &mut [f32]) {
+pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, bias: Option<&[f32]>, act: bool, c2: usize, first: usize, ys: &mut [f32]) {
     let m = ys.len() / c2;
     let taps = win.k * win.k;
     let block_len = taps * win.c1 * NR;
@@ -114,19 +115,31 @@ pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, bias: Option<&[f32]>, c2:
     for b in 0..packed.blocks {
         let wb = &packed.w[b * block_len..(b + 1) * block_len];
         let (j0, nj) = (b * NR, NR.min(c2 - b * NR));
+        let mut init = [0.0f32; NR];
+        if let Some(bias) = bias {
+            init[..nj].copy_from_slice(&bias[j0..j0 + nj]);
+        }
         let mut i0 = 0;
         while i0 < m {
             let mr = MR.min(m - i0);
             let at: [Origin; MR] = std::array::from_fn(|i| origins[i0 + i.min(mr - 1)]);
-            let mut acc = [[0.0f32; NR]; MR];
-            if let Some(bias) = bias {
+            let mut acc = [init; MR];
+            block::<F>(win, wb, &at, &mut acc);
+            if act {
+                // A whole register block at once: straight-line vector code.
                 for row in acc.iter_mut() {
-                    row[..nj].copy_from_slice(&bias[j0..j0 + nj]);
+                    for j in 0..NR {
+                        row[j] = silu(row[j]);
+                    }
                 }
             }
-            block::<F>(win, wb, &at, &mut acc);
             for (i, row) in acc.iter().take(mr).enumerate() {
-                ys[(i0 + i) * c2 + j0..(i0 + i) * c2 + j0 + nj].copy_from_slice(&row[..nj]);
+                let out = &mut ys[(i0 + i) * c2 + j0..(i0 + i) * c2 + j0 + nj];
+                // A whole block is a copy of known length (vector stores, no library call).
+                match <&mut [f32; NR]>::try_from(&mut *out) {
+                    Ok(whole) => *whole = *row,
+                    Err(_) => out.copy_from_slice(&row[..nj]),
+                }
             }
             i0 += mr;
         }
