@@ -25,11 +25,12 @@ pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2
     let zeros = vec![0.0f32; c.k * c.c1];
     let win = Window { xs: xs.raw(), c_total: xs.c_total, c_off: xs.c_off, c1: c.c1, h: s.h, w: s.w, oh: s.oh, ow: s.ow, k: c.k, s: c.s, p: c.p, zeros: &zeros };
     let tile = tile_rows(rows, threads.current_num_threads());
+    let keys: Vec<u32> = epi.dropout.map_or(Vec::new(), |d| (0..s.passes).map(|pass| stream(&d, pass).0).collect());
     {
         let ys = &mut out.raw_mut()?[..rows * c.c2];
         threads.install(|| {
             ys.par_chunks_mut(tile * c.c2).enumerate().for_each(|(t, chunk)| {
-                isa::run(ConvTask { win: &win, packed, c, epi, first: t * tile, ys: chunk, oplane, epilogue: s.n == s.passes });
+                isa::run(ConvTask { win: &win, packed, c, epi, first: t * tile, ys: chunk, oplane, epilogue: s.n == s.passes, keys: &keys });
             });
         });
     }
@@ -50,6 +51,8 @@ struct ConvTask<'a, 'e> {
     ys: &'a mut [f32],
     oplane: usize,
     epilogue: bool,
+    /// The dropout's stream key of each pass.
+    keys: &'a [u32],
 }
 
 impl Task for ConvTask<'_, '_> {
@@ -57,12 +60,16 @@ impl Task for ConvTask<'_, '_> {
 
     #[inline(always)]
     fn run<I: Isa>(self) {
-        // Without dropout the bias and the activation are applied in the kernel's registers.
-        let fused = self.epi.dropout.is_none();
-        let bias = fused.then_some(self.c.bias.as_slice());
-        direct::tile::<I>(self.win, self.packed, bias, fused && self.c.act, self.c.c2, self.first, self.ys);
-        if self.epilogue && (!fused || self.epi.residual.is_some()) {
-            epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane, fused);
+        // Where each output pixel has its own products (always, except a batch-1 input feeding
+        // every pass), the epilogue but the residual runs in the kernel's registers.
+        if !self.epilogue {
+            return direct::tile::<I>(self.win, self.packed, None, self.c.c2, self.first, self.ys);
+        }
+        let dropout = self.epi.dropout.map(|d| direct::Masks { keys: self.keys, threshold: rng::threshold(d.p), scale: 1.0f32 / (1.0f32 - d.p), plane: self.oplane });
+        let post = direct::Post { bias: &self.c.bias, act: self.c.act, dropout };
+        direct::tile::<I>(self.win, self.packed, Some(&post), self.c.c2, self.first, self.ys);
+        if self.epi.residual.is_some() {
+            residual_rows(self.ys, self.c.c2, self.epi, self.first, self.oplane);
         }
     }
 }
@@ -81,7 +88,7 @@ impl Task for SharedTask<'_, '_> {
 
     #[inline(always)]
     fn run<I: Isa>(self) {
-        epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane, false);
+        epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane);
     }
 }
 
@@ -97,19 +104,31 @@ fn stream(d: &Dropout, pass: usize) -> (u32, u32, f32) {
     (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
 }
 
-/// The epilogue of output rows `first..` (as many as `ys` holds), each output pixel its own pass's;
-/// `fused`: the rows hold the bias and activation already (no dropout).
+/// Add the residual to output rows `first..` (as many as `ys` holds).
 #[inline(always)]
-fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize, fused: bool) {
+fn residual_rows(ys: &mut [f32], c2: usize, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize) {
+    let Some(r) = epi.residual else { return };
+    for (i, row) in ys.chunks_exact_mut(c2).enumerate() {
+        let o = first + i;
+        let rp = if r.shape[0] == 1 { 0 } else { o / oplane };
+        for (v, x) in row.iter_mut().zip(r.pixel(rp * oplane + o % oplane)) {
+            *v += x;
+        }
+    }
+}
+
+/// The epilogue of output rows `first..` (as many as `ys` holds), each output pixel its own pass's;
+#[inline(always)]
+fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize) {
     for (i, row) in ys.chunks_exact_mut(c.c2).enumerate() {
         let o = first + i;
-        epilogue_row::<I>(row, c, epi, o / oplane, o % oplane, oplane, fused);
+        epilogue_row::<I>(row, c, epi, o / oplane, o % oplane, oplane);
     }
 }
 
 /// Dropout, bias, SiLU and residual of output pixel `q` of pass `pass` (`row`: its `c2` values).
 #[inline(always)]
-fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, pass: usize, q: usize, oplane: usize, fused: bool) {
+fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, pass: usize, q: usize, oplane: usize) {
     if let Some(d) = &epi.dropout {
         let (key, thr, scale) = stream(d, pass);
         for (m, v) in row.iter_mut().enumerate() {
@@ -118,14 +137,12 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
             *v = if rng::keep(key, e, thr) { *v * scale } else { 0.0 };
         }
     }
-    if !fused {
-        for (v, b) in row.iter_mut().zip(&c.bias) {
-            *v += b;
-        }
-        if c.act {
-            for v in row.iter_mut() {
-                *v = silu(*v);
-            }
+    for (v, b) in row.iter_mut().zip(&c.bias) {
+        *v += b;
+    }
+    if c.act {
+        for v in row.iter_mut() {
+            *v = silu(*v);
         }
     }
     if let Some(r) = epi.residual {

@@ -76,6 +76,10 @@ struct Origin {
     base: usize,
     y: isize,
     x: isize,
+    /// The pixel's batch item (its MC pass where the input has one per pass) and its index in
+    /// the output plane.
+    item: usize,
+    q: usize,
 }
 
 impl Window<'_> {
@@ -84,7 +88,7 @@ impl Window<'_> {
         let oplane = self.oh * self.ow;
         let (b, q) = (o / oplane, o % oplane);
         let (oy, ox) = (q / self.ow, q % self.ow);
-        Origin { base: b * self.h * self.w, y: (oy * self.s) as isize - self.p as isize, x: (ox * self.s) as isize - self.p as isize }
+        Origin { base: b * self.h * self.w, y: (oy * self.s) as isize - self.p as isize, x: (ox * self.s) as isize - self.p as isize, item: b, q }
     }
 
     /// `len` input values from the pixel at `origin` under tap `(ky, kx)` on: zeros in the
@@ -101,37 +105,34 @@ impl Window<'_> {
 }
 
 /// Output pixels `first..first + m` (`m = ys.len() / c2`, at most [`TILE_MAX`]) of the
-/// convolution, into `ys` (rows of `c2`): the products plus `bias` where given (then SiLU'd
-/// where `act`), else the bare products.
+/// convolution, into `ys` (rows of `c2`): with `post`, its epilogue applied in registers, else
+/// the bare products.
 #[inline(always)]
-pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, bias: Option<&[f32]>, act: bool, c2: usize, first: usize, ys: &mut [f32]) {
+pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, post: Option<&Post<'_>>, c2: usize, first: usize, ys: &mut [f32]) {
     let m = ys.len() / c2;
     let taps = win.k * win.k;
     let block_len = taps * win.c1 * NR;
-    let mut origins = [Origin { base: 0, y: 0, x: 0 }; TILE_MAX];
+    let mut origins = [Origin { base: 0, y: 0, x: 0, item: 0, q: 0 }; TILE_MAX];
     for (i, at) in origins.iter_mut().take(m).enumerate() {
         *at = win.origin(first + i);
     }
     for b in 0..packed.blocks {
         let wb = &packed.w[b * block_len..(b + 1) * block_len];
         let (j0, nj) = (b * NR, NR.min(c2 - b * NR));
-        let mut init = [0.0f32; NR];
-        if let Some(bias) = bias {
-            init[..nj].copy_from_slice(&bias[j0..j0 + nj]);
+        let mut bias = [0.0f32; NR];
+        if let Some(post) = post {
+            bias[..nj].copy_from_slice(&post.bias[j0..j0 + nj]);
         }
+        // Without dropout the bias is the accumulators' start; with it, it comes after the mask.
+        let init = if post.is_some_and(|p| p.dropout.is_none()) { bias } else { [0.0; NR] };
         let mut i0 = 0;
         while i0 < m {
             let mr = MR.min(m - i0);
             let at: [Origin; MR] = std::array::from_fn(|i| origins[i0 + i.min(mr - 1)]);
             let mut acc = [init; MR];
             block::<F>(win, wb, &at, &mut acc);
-            if act {
-                // A whole register block at once: straight-line vector code.
-                for row in acc.iter_mut() {
-                    for j in 0..NR {
-                        row[j] = silu(row[j]);
-                    }
-                }
+            if let Some(post) = post {
+                post.apply(&mut acc, &at, &bias, j0);
             }
             for (i, row) in acc.iter().take(mr).enumerate() {
                 let out = &mut ys[(i0 + i) * c2 + j0..(i0 + i) * c2 + j0 + nj];
@@ -142,6 +143,54 @@ pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, bias: Option<&[f32]>, act
                 }
             }
             i0 += mr;
+        }
+    }
+}
+
+/// The epilogue a tile applies to its register blocks: MC dropout (mask and scale, the
+/// reference's counter hash), bias, SiLU. A residual is added after the store.
+pub struct Post<'a> {
+    /// The convolution's bias.
+    pub bias: &'a [f32],
+    /// Whether SiLU follows.
+    pub act: bool,
+    /// The dropout where there is one, each output pixel's pass its batch item.
+    pub dropout: Option<Masks<'a>>,
+}
+
+/// The dropout masks of one convolution's passes.
+pub struct Masks<'a> {
+    /// The stream key of each pass ([`crate::rng::stream_key`]).
+    pub keys: &'a [u32],
+    /// Keep threshold and scale of the kept values.
+    pub threshold: u32,
+    pub scale: f32,
+    /// Pixels of one output plane (the element index is `channel * plane + pixel`).
+    pub plane: usize,
+}
+
+impl Post<'_> {
+    /// The epilogue of one block: output channels `j0..j0 + NR` (`bias`: theirs, added here only
+    /// after a dropout) of the pixels at `at`; whole fixed-size arrays, so straight-line vector
+    /// code.
+    #[inline(always)]
+    fn apply(&self, acc: &mut [[f32; NR]; MR], at: &[Origin; MR], bias: &[f32; NR], j0: usize) {
+        if let Some(m) = &self.dropout {
+            for (row, o) in acc.iter_mut().zip(at) {
+                let key = m.keys[o.item];
+                for j in 0..NR {
+                    let e = ((j0 + j) * m.plane + o.q) as u32;
+                    row[j] = if crate::rng::keep(key, e, m.threshold) { row[j] * m.scale } else { 0.0 };
+                    row[j] += bias[j];
+                }
+            }
+        }
+        if self.act {
+            for row in acc.iter_mut() {
+                for j in 0..NR {
+                    row[j] = silu(row[j]);
+                }
+            }
         }
     }
 }
