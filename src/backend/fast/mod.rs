@@ -1,8 +1,9 @@
 //! The fast CPU backend, written for speed beside the reference (which stays the oracle): the
 //! same [`Backend`] trait, so the model code is the same, over channels-last tensors from a pool
-//! of buffers (nothing is allocated per frame once a size has run). Convolutions are GEMMs on
-//! weights packed once per convolution ([`conv`]), their epilogue fused; the other ops are tight
-//! loops over contiguous channels ([`ops`]); work is split over a pool of threads.
+//! of buffers (nothing is allocated per frame once a size has run). Convolutions are an indirect
+//! GEMM on weights packed once per convolution, their epilogue applied in registers (`conv.rs`,
+//! `direct.rs`, compiled per instruction set by [`isa`]); the other ops are tight loops over
+//! contiguous channels (`ops.rs`); work is split over a pool of threads.
 //!
 //! Results equal the reference's up to summation order and the vectorisable `exp` of [`math`]:
 //! the MC dropout masks are the reference's, drawn by the same counter hash for the same
