@@ -146,6 +146,23 @@ pub struct Dropout {
     pub passes: usize,
 }
 
+impl Dropout {
+    /// The mask stream key of pass `pass` ([`crate::rng::stream_key`]).
+    pub fn key(&self, pass: usize) -> u32 {
+        crate::rng::stream_key(self.seed, pass as u32, self.branch, self.conv)
+    }
+
+    /// The keep threshold of the 24-bit hash ([`crate::rng::threshold`]).
+    pub fn threshold(&self) -> u32 {
+        crate::rng::threshold(self.p)
+    }
+
+    /// The scale of a kept value, `1 / (1 - p)`.
+    pub fn scale(&self) -> f32 {
+        1.0f32 / (1.0f32 - self.p)
+    }
+}
+
 /// What a convolution does after its accumulation, in this order:
 /// `y = acc * mask / (1 - p)` (dropout), `y += bias`, `y = silu(y)` (when the block has an activation),
 /// `y += residual`.
@@ -185,6 +202,13 @@ pub struct UtmMaps<T> {
     pub aux_var: T,
     /// `F`: the fused feature, which takes the place of the extractor's last layer output.
     pub fused: T,
+}
+
+impl<T> UtmMaps<T> {
+    /// Each map through `f` (e.g. a backend tensor to a host one), in field order.
+    pub fn try_map<U>(self, mut f: impl FnMut(T) -> crate::error::Result<U>) -> crate::error::Result<UtmMaps<U>> {
+        Ok(UtmMaps { main_mean: f(self.main_mean)?, main_var: f(self.main_var)?, aux_mean: f(self.aux_mean)?, aux_var: f(self.aux_var)?, fused: f(self.fused)? })
+    }
 }
 
 /// Which variance weights which mean in a variance-guided fusion (docs/model.md section 3), with

@@ -368,33 +368,24 @@ impl Detector {
 
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 
-fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<RunResult> {
+/// A frame on a CPU backend: the network, its outputs as host tensors (`host`), NMS.
+fn run_on_cpu<B: Backend>(model: &Model, b: &mut B, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, host: impl Fn(&B, B::Tensor) -> Result<Tensor>) -> Result<RunResult> {
     if params.precision != Precision::F32 {
-        return Err(UtmError::setting("precision", "the CPU reference computes f32 only; f16 runs on a GPU (--device gpu)"));
+        return Err(UtmError::setting("precision", "the CPU backends compute f32 only; f16 runs on a GPU (--device gpu)"));
     }
-    let out = model.forward(cpu, input, &ForwardOptions { mc })?;
-    let boxes = nms(out.raw.data(), model.head().no(), &params.nms);
-    Ok((boxes, params.keep_raw.then_some(out.raw), out.maps.map(Uncertainty::from)))
+    let out = model.forward(b, input, &ForwardOptions { mc })?;
+    let raw = host(b, out.raw)?;
+    let boxes = nms(raw.data(), model.head().no(), &params.nms);
+    let maps = out.maps.map(|m| m.try_map(|t| host(b, t))).transpose()?;
+    Ok((boxes, params.keep_raw.then_some(raw), maps.map(Uncertainty::from)))
+}
+
+fn run_cpu(model: &Model, cpu: &mut Cpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<RunResult> {
+    run_on_cpu(model, cpu, input, params, mc, |_, t| Ok(t))
 }
 
 fn run_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<RunResult> {
-    if params.precision != Precision::F32 {
-        return Err(UtmError::setting("precision", "the CPU computes f32 only; f16 runs on a GPU (--device gpu)"));
-    }
-    let out = model.forward(fast, input, &ForwardOptions { mc })?;
-    let raw = fast.download(&out.raw)?;
-    let boxes = nms(raw.data(), model.head().no(), &params.nms);
-    let maps = match out.maps {
-        None => None,
-        Some(m) => Some(Uncertainty::from(crate::model::UtmMaps {
-            main_mean: fast.download(&m.main_mean)?,
-            main_var: fast.download(&m.main_var)?,
-            aux_mean: fast.download(&m.aux_mean)?,
-            aux_var: fast.download(&m.aux_var)?,
-            fused: fast.download(&m.fused)?,
-        })),
-    };
-    Ok((boxes, params.keep_raw.then_some(raw), maps))
+    run_on_cpu(model, fast, input, params, mc, |f, t| f.download(&t))
 }
 
 fn profile_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, reps: usize) -> Result<Profile> {

@@ -107,7 +107,7 @@ pub struct DetectParams {
     /// Also return the whole decoded output (on the GPU only the candidates are read back otherwise).
     pub keep_raw: bool,
     /// How the GPU stores activations and weights (f16 on adapters with `SHADER_F16`; the CPU
-    /// reference computes f32 only).
+    /// backends compute f32 only).
     pub precision: Precision,
 }
 

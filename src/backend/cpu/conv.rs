@@ -72,7 +72,7 @@ fn epilogue(ys: &mut [f32], cb: &Conv2d, epi: &Epilogue<'_, Tensor>, pass: usize
 /// uninitialised memory, and the C ABI's test runs the library under valgrind).
 #[inline(never)]
 fn pass_mask(d: Dropout, pass: usize) -> (u32, u32, f32) {
-    (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
+    (d.key(pass), d.threshold(), d.scale())
 }
 
 /// The bias-free convolution of one input `xs` (c1, h, w) into `out` (c2, oh, ow), output channels

@@ -5,16 +5,12 @@
 
 use rayon::prelude::*;
 
-use super::direct::{self, Packed, Window, MR, TILE_MAX};
+use super::direct::{self, Masks, Packed, Window, MR, TILE_MAX};
 use super::isa::{self, Isa, Task};
 use super::math::silu;
 use super::tensor::{FastTensor, Pool};
-use crate::backend::{shapes, Conv2d, Dropout, Epilogue};
+use crate::backend::{shapes, Conv2d, Epilogue};
 use crate::error::Result;
-use crate::rng;
-
-/// The most output pixels of one task.
-const TILE: usize = TILE_MAX;
 
 /// `conv(xs)` with its epilogue, on `threads`; the output has the dropout's passes as batch.
 pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2d, packed: &Packed, epi: &Epilogue<'_, FastTensor>) -> Result<FastTensor> {
@@ -25,17 +21,19 @@ pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2
     let zeros = vec![0.0f32; c.k * c.c1];
     let win = Window { xs: xs.raw(), c_total: xs.c_total, c_off: xs.c_off, c1: c.c1, h: s.h, w: s.w, oh: s.oh, ow: s.ow, k: c.k, s: c.s, p: c.p, zeros: &zeros };
     let tile = tile_rows(rows, threads.current_num_threads());
-    let keys: Vec<u32> = epi.dropout.map_or(Vec::new(), |d| (0..s.passes).map(|pass| stream(&d, pass).0).collect());
+    let keys: Vec<u32> = epi.dropout.map_or(Vec::new(), |d| (0..s.passes).map(|pass| d.key(pass)).collect());
+    let masks = epi.dropout.map(|d| Masks { keys: &keys, threshold: d.threshold(), scale: d.scale(), plane: oplane });
+    let masks = masks.as_ref();
     {
         let ys = &mut out.raw_mut()?[..rows * c.c2];
         threads.install(|| {
             ys.par_chunks_mut(tile * c.c2).enumerate().for_each(|(t, chunk)| {
-                isa::run(ConvTask { win: &win, packed, c, epi, first: t * tile, ys: chunk, oplane, epilogue: s.n == s.passes, keys: &keys });
+                isa::run(ConvTask { win: &win, packed, c, epi, masks, first: t * tile, ys: chunk, oplane, epilogue: s.n == s.passes });
             });
         });
     }
     if s.n != s.passes {
-        shared_passes(threads, &mut out, c, epi, oplane)?;
+        shared_passes(threads, &mut out, c, epi, masks, oplane)?;
     }
     Ok(out)
 }
@@ -47,12 +45,12 @@ struct ConvTask<'a, 'e> {
     packed: &'a Packed,
     c: &'a Conv2d,
     epi: &'a Epilogue<'e, FastTensor>,
+    /// The dropout's masks, if any.
+    masks: Option<&'a Masks<'a>>,
     first: usize,
     ys: &'a mut [f32],
     oplane: usize,
     epilogue: bool,
-    /// The dropout's stream key of each pass.
-    keys: &'a [u32],
 }
 
 impl Task for ConvTask<'_, '_> {
@@ -65,11 +63,13 @@ impl Task for ConvTask<'_, '_> {
         if !self.epilogue {
             return direct::tile::<I>(self.win, self.packed, None, self.c.c2, self.first, self.ys);
         }
-        let dropout = self.epi.dropout.map(|d| direct::Masks { keys: self.keys, threshold: rng::threshold(d.p), scale: 1.0f32 / (1.0f32 - d.p), plane: self.oplane });
-        let post = direct::Post { bias: &self.c.bias, act: self.c.act, dropout };
+        let post = direct::Post { bias: &self.c.bias, act: self.c.act, dropout: self.masks };
         direct::tile::<I>(self.win, self.packed, Some(&post), self.c.c2, self.first, self.ys);
-        if self.epi.residual.is_some() {
-            residual_rows(self.ys, self.c.c2, self.epi, self.first, self.oplane);
+        if let Some(r) = self.epi.residual {
+            for (i, row) in self.ys.chunks_exact_mut(self.c.c2).enumerate() {
+                let o = self.first + i;
+                add_residual(row, r, o / self.oplane, o % self.oplane, self.oplane);
+            }
         }
     }
 }
@@ -78,6 +78,7 @@ impl Task for ConvTask<'_, '_> {
 struct SharedTask<'a, 'e> {
     c: &'a Conv2d,
     epi: &'a Epilogue<'e, FastTensor>,
+    masks: Option<&'a Masks<'a>>,
     first: usize,
     ys: &'a mut [f32],
     oplane: usize,
@@ -88,53 +89,41 @@ impl Task for SharedTask<'_, '_> {
 
     #[inline(always)]
     fn run<I: Isa>(self) {
-        epilogue_rows::<I>(self.ys, self.c, self.epi, self.first, self.oplane);
+        epilogue_rows::<I>(self.ys, self.c, self.epi, self.masks, self.first, self.oplane);
     }
 }
 
-/// Output pixels per task: at most [`TILE`], a multiple of the kernel's [`MR`], and small enough
+/// Output pixels per task: at most [`TILE_MAX`], a multiple of the kernel's [`MR`], and small enough
 /// that every thread gets several tasks on the smallest layers.
 fn tile_rows(rows: usize, threads: usize) -> usize {
     let per = rows.div_ceil(4 * threads.max(1)).div_ceil(MR) * MR;
-    per.clamp(MR, TILE)
+    per.clamp(MR, TILE_MAX)
 }
 
-/// One pass's dropout stream: (key, keep threshold, scale).
-fn stream(d: &Dropout, pass: usize) -> (u32, u32, f32) {
-    (rng::stream_key(d.seed, pass as u32, d.branch, d.conv), rng::threshold(d.p), 1.0f32 / (1.0f32 - d.p))
-}
-
-/// Add the residual to output rows `first..` (as many as `ys` holds).
+/// Add the residual's pixel `q` (of pass `pass`, or its only batch item) to `row`.
 #[inline(always)]
-fn residual_rows(ys: &mut [f32], c2: usize, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize) {
-    let Some(r) = epi.residual else { return };
-    for (i, row) in ys.chunks_exact_mut(c2).enumerate() {
-        let o = first + i;
-        let rp = if r.shape[0] == 1 { 0 } else { o / oplane };
-        for (v, x) in row.iter_mut().zip(r.pixel(rp * oplane + o % oplane)) {
-            *v += x;
-        }
+fn add_residual(row: &mut [f32], r: &FastTensor, pass: usize, q: usize, oplane: usize) {
+    let rp = if r.shape[0] == 1 { 0 } else { pass };
+    for (v, x) in row.iter_mut().zip(r.pixel(rp * oplane + q)) {
+        *v += x;
     }
 }
 
 /// The epilogue of output rows `first..` (as many as `ys` holds), each output pixel its own pass's;
 #[inline(always)]
-fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, first: usize, oplane: usize) {
+fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, first: usize, oplane: usize) {
     for (i, row) in ys.chunks_exact_mut(c.c2).enumerate() {
         let o = first + i;
-        epilogue_row::<I>(row, c, epi, o / oplane, o % oplane, oplane);
+        epilogue_row::<I>(row, c, epi, masks, o / oplane, o % oplane, oplane);
     }
 }
 
 /// Dropout, bias, SiLU and residual of output pixel `q` of pass `pass` (`row`: its `c2` values).
 #[inline(always)]
-fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, pass: usize, q: usize, oplane: usize) {
-    if let Some(d) = &epi.dropout {
-        let (key, thr, scale) = stream(d, pass);
-        for (m, v) in row.iter_mut().enumerate() {
-            // The element's index in the convolution's own (c2, oh, ow) output of this pass.
-            let e = (m * oplane + q) as u32;
-            *v = if rng::keep(key, e, thr) { *v * scale } else { 0.0 };
+fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, pass: usize, q: usize, oplane: usize) {
+    if let Some(m) = masks {
+        for (ch, v) in row.iter_mut().enumerate() {
+            *v = m.apply(pass, ch, q, *v);
         }
     }
     for (v, b) in row.iter_mut().zip(&c.bias) {
@@ -146,28 +135,25 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
         }
     }
     if let Some(r) = epi.residual {
-        let rp = if r.shape[0] == 1 { 0 } else { pass };
-        for (v, x) in row.iter_mut().zip(r.pixel(rp * oplane + q)) {
-            *v += x;
-        }
+        add_residual(row, r, pass, q, oplane);
     }
 }
 
 /// A batch-1 input feeding `passes` outputs: pass 0's rows hold the accumulation; every pass
 /// takes its own epilogue of it (the later passes first, so pass 0 is read before it is changed).
-fn shared_passes(threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, oplane: usize) -> Result<()> {
+fn shared_passes(threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, oplane: usize) -> Result<()> {
     let per = oplane * c.c2;
     let passes = out.shape[0];
     let data = out.raw_mut()?;
     let (acc, rest) = data.split_at_mut(per);
     threads.install(|| {
-        rest[..(passes - 1) * per].par_chunks_mut(TILE * c.c2).enumerate().for_each(|(t, chunk)| {
-            let first = per / c.c2 + t * TILE;
+        rest[..(passes - 1) * per].par_chunks_mut(TILE_MAX * c.c2).enumerate().for_each(|(t, chunk)| {
+            let first = per / c.c2 + t * TILE_MAX;
             let start = (first % oplane) * c.c2;
             copy_wrapping(acc, start, chunk);
-            isa::run(SharedTask { c, epi, first, ys: chunk, oplane });
+            isa::run(SharedTask { c, epi, masks, first, ys: chunk, oplane });
         });
-        acc.par_chunks_mut(TILE * c.c2).enumerate().for_each(|(t, chunk)| isa::run(SharedTask { c, epi, first: t * TILE, ys: chunk, oplane }));
+        acc.par_chunks_mut(TILE_MAX * c.c2).enumerate().for_each(|(t, chunk)| isa::run(SharedTask { c, epi, masks, first: t * TILE_MAX, ys: chunk, oplane }));
     });
     Ok(())
 }

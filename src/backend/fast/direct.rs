@@ -155,7 +155,7 @@ pub struct Post<'a> {
     /// Whether SiLU follows.
     pub act: bool,
     /// The dropout where there is one, each output pixel's pass its batch item.
-    pub dropout: Option<Masks<'a>>,
+    pub dropout: Option<&'a Masks<'a>>,
 }
 
 /// The dropout masks of one convolution's passes.
@@ -169,19 +169,25 @@ pub struct Masks<'a> {
     pub plane: usize,
 }
 
+impl Masks<'_> {
+    /// Output `v` of channel `ch` at plane pixel `q` of pass `pass`, masked and scaled.
+    #[inline(always)]
+    pub fn apply(&self, pass: usize, ch: usize, q: usize, v: f32) -> f32 {
+        let e = (ch * self.plane + q) as u32;
+        if crate::rng::keep(self.keys[pass], e, self.threshold) { v * self.scale } else { 0.0 }
+    }
+}
+
 impl Post<'_> {
     /// The epilogue of one block: output channels `j0..j0 + NR` (`bias`: theirs, added here only
     /// after a dropout) of the pixels at `at`; whole fixed-size arrays, so straight-line vector
     /// code.
     #[inline(always)]
     fn apply(&self, acc: &mut [[f32; NR]; MR], at: &[Origin; MR], bias: &[f32; NR], j0: usize) {
-        if let Some(m) = &self.dropout {
+        if let Some(m) = self.dropout {
             for (row, o) in acc.iter_mut().zip(at) {
-                let key = m.keys[o.item];
                 for j in 0..NR {
-                    let e = ((j0 + j) * m.plane + o.q) as u32;
-                    row[j] = if crate::rng::keep(key, e, m.threshold) { row[j] * m.scale } else { 0.0 };
-                    row[j] += bias[j];
+                    row[j] = m.apply(o.item, j0 + j, o.q, row[j]) + bias[j];
                 }
             }
         }

@@ -144,7 +144,8 @@ impl Backend for FastCpu {
 
     fn conv(&mut self, xs: &FastTensor, c: &Conv2d, epi: Epilogue<'_, FastTensor>) -> Result<FastTensor> {
         let packed = self.packed(c);
-        let flops = 2 * (xs.shape[0] * c.c1 * c.k * c.k * c.c2) as u64 * shapes_out_plane(xs, c) as u64;
+        // A wrong shape is the op's error to report; its step then counts no arithmetic.
+        let flops = c.out_hw(xs.shape[2], xs.shape[3]).map_or(0, |(oh, ow)| 2 * xs.shape[0] as u64 * c.macs(oh, ow));
         self.step(conv_kernel(c.k), &c.name, flops, &[xs], |b| conv::conv(&b.threads, &b.pool, xs, c, &packed, &epi))
     }
 
@@ -221,8 +222,3 @@ impl Backend for FastCpu {
     }
 }
 
-/// Output pixels per batch item of `c` on `xs` (0 where the shape is wrong: the op reports it).
-fn shapes_out_plane(xs: &FastTensor, c: &Conv2d) -> usize {
-    let out = |n: usize| (n + 2 * c.p).checked_sub(c.k).map_or(0, |d| d / c.s.max(1) + 1);
-    out(xs.shape[2]) * out(xs.shape[3])
-}

@@ -89,11 +89,6 @@ impl FastTensor {
         self.shape[2] * self.shape[3]
     }
 
-    /// Whether the tensor is its whole buffer, channels contiguous.
-    pub fn is_dense(&self) -> bool {
-        self.c_off == 0 && self.c_total == self.shape[1]
-    }
-
     /// The whole buffer (rows of `c_total`).
     pub fn raw(&self) -> &[f32] {
         &self.buf.data
