@@ -17,7 +17,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use utm::backend::{Backend, Conv2d, ConvId, Epilogue, SoftmaxAxis};
 use utm::checkpoint::Checkpoint;
 use utm::gpu::kernels::{ConvChoice, Kernel};
-use utm::gpu::timing::{time_steps, Clock};
+use utm::gpu::timing::{clock_of, time_steps, Clock};
 use utm::gpu::{matmul, GpuContext, GpuWeights, Plan, PlanRequest, Recorder, RecorderOptions, Steps};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::synthetic::{random_checkpoint, yolov5_meta};
@@ -76,9 +76,9 @@ fn rate(ctx: &GpuContext, steps: &Steps, flops: u64) -> f64 {
 
 /// The yardstick table (see the module header), printed to stdout.
 fn table(ctx: &GpuContext) {
-    let clock = match Clock::of(ctx) {
+    let clock = match clock_of(ctx) {
         Clock::Timestamps => "GPU timestamps",
-        Clock::WallClock => "wall clock per dispatch",
+        Clock::WallClock | Clock::Ops => "wall clock per dispatch",
     };
     println!("\nyardstick on {} ({clock}, least of 3 runs)", ctx.describe());
     let mut best = (0.0f64, String::new());

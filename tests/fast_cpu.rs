@@ -76,8 +76,10 @@ fn dropout_and_residuals_draw_the_references_masks() {
 
 #[test]
 fn c3_blocks_with_stacked_cv1_and_cv2_match_the_composition() {
-    // c_ = 5 (no multiple of the register block), two bottlenecks, with and without shortcut;
-    // with dropout the backend leaves the block to the model's composition.
+    // c_ = 5 (no multiple of the register block), two bottlenecks, with and without shortcut,
+    // without dropout and with dropout on every convolution (cv1's and cv2's halves of the
+    // stacked convolution each with its own masks) on a shared and a per-pass input; where only
+    // one of cv1 and cv2 drops, the backend leaves the block to the model's composition.
     for shortcut in [true, false] {
         let block = CspBlock {
             cv1: conv(7, 5, 1, 1, 0, 60),
@@ -86,17 +88,41 @@ fn c3_blocks_with_stacked_cv1_and_cv2_match_the_composition() {
             m: vec![Bottleneck { cv1: conv(5, 5, 1, 1, 0, 66), cv2: conv(5, 5, 3, 1, 1, 68) }, Bottleneck { cv1: conv(5, 5, 1, 1, 0, 70), cv2: conv(5, 5, 3, 1, 1, 72) }],
             shortcut,
         };
-        let xs = values(&[1, 7, 19, 13], 8);
         let none = vec![None; 7];
-        let want = block.compose(&mut Cpu::default(), &xs, &none).unwrap();
-        for threads in [1, 3] {
-            let got = on_fast(threads, &[&xs], |b, x| vec![b.csp(&x[0], &block, &none).unwrap().expect("the fast backend stacks cv1 and cv2")]).remove(0);
-            assert_close(&format!("fast C3 shortcut {shortcut} threads {threads}"), &got, &want, FAST_OP);
+        let dropped: Vec<Option<Dropout>> = (0..7).map(|i| Some(Dropout { seed: 5, branch: 1, conv: rng::conv_id(4, i), p: 0.25, passes: 2 })).collect();
+        for (drops, batch) in [(&none, 1), (&dropped, 1), (&dropped, 2)] {
+            let xs = values(&[batch, 7, 19, 13], 8);
+            let want = block.compose(&mut Cpu::default(), &xs, drops).unwrap();
+            for threads in [1, 3] {
+                let got = on_fast(threads, &[&xs], |b, x| vec![b.csp(&x[0], &block, drops).unwrap().expect("the fast backend stacks cv1 and cv2")]).remove(0);
+                let dropout = drops[0].is_some();
+                assert_close(&format!("fast C3 shortcut {shortcut} dropout {dropout} batch {batch} threads {threads}"), &got, &want, FAST_OP);
+            }
         }
-        let mut dropped = none.clone();
-        dropped[0] = Some(Dropout { seed: 1, branch: 0, conv: 0, p: 0.2, passes: 2 });
-        assert!(fast(1).csp(&fast(1).upload(&xs).unwrap(), &block, &dropped).unwrap().is_none());
+        let mut one = none.clone();
+        one[0] = dropped[0];
+        assert!(fast(1).csp(&fast(1).upload(&values(&[1, 7, 19, 13], 8)).unwrap(), &block, &one).unwrap().is_none());
     }
+}
+
+#[test]
+fn masks_are_drawn_once_per_size_and_seed() {
+    // The kept mask tables serve every frame of one size and seed; another seed redraws them
+    // (no table kept for the old seed) and its masks are the reference's.
+    let c = conv(6, 21, 3, 1, 1, 90);
+    let xs = values(&[1, 6, 23, 11], 9);
+    let d = |seed| Dropout { seed, branch: 0, conv: rng::conv_id(3, 0), p: 0.4, passes: 3 };
+    let mut b = fast(2);
+    let x = b.upload(&xs).unwrap();
+    let mut words = Vec::new();
+    for seed in [1, 1, 2] {
+        let y = b.conv(&x, &c, Epilogue { dropout: Some(d(seed)), residual: None }).unwrap();
+        let want = Cpu::default().conv(&xs, &c, Epilogue { dropout: Some(d(seed)), residual: None }).unwrap();
+        assert_close(&format!("fast conv dropout seed {seed}"), &b.download(&y).unwrap(), &want, FAST_OP);
+        words.push(b.mask_words());
+    }
+    // 3 passes x 253 pixels x 2 blocks of 16 channels.
+    assert_eq!(words, vec![3 * 253 * 2; 3]);
 }
 
 #[test]

@@ -40,16 +40,29 @@ pub struct StackedDropout {
     pub second_conv: u32,
 }
 
-/// A C3 block's cv1 and cv2 stacked, with the dropout of the stacked convolution: `Some(None)`
-/// when neither has dropout, `Some(Some(..))` when both draw masks of one seed, branch, rate and
-/// pass count. None where they cannot be stacked.
-pub fn stack_cv12(blk: &CspBlock, d1: Option<Dropout>, d2: Option<Dropout>) -> Option<(Conv2d, Option<StackedDropout>)> {
-    let dropout = match (d1, d2) {
-        (None, None) => None,
+impl StackedDropout {
+    /// The second convolution's dropout, as it would draw its masks alone.
+    pub fn second(&self) -> Dropout {
+        Dropout { conv: self.second_conv, ..self.first }
+    }
+}
+
+/// The dropout of a C3 block's cv1 and cv2 stacked: `Some(None)` when neither has dropout,
+/// `Some(Some(..))` when both draw masks of one seed, branch, rate and pass count, None where
+/// they differ.
+pub fn stacked_dropout(blk: &CspBlock, d1: Option<Dropout>, d2: Option<Dropout>) -> Option<Option<StackedDropout>> {
+    match (d1, d2) {
+        (None, None) => Some(None),
         (Some(a), Some(b)) if (a.seed, a.branch, a.p.to_bits(), a.passes) == (b.seed, b.branch, b.p.to_bits(), b.passes) => {
-            Some(StackedDropout { first: a, split: blk.cv1.c2, second_conv: b.conv })
+            Some(Some(StackedDropout { first: a, split: blk.cv1.c2, second_conv: b.conv }))
         }
-        _ => return None,
-    };
+        _ => None,
+    }
+}
+
+/// A C3 block's cv1 and cv2 stacked, with the dropout of the stacked convolution
+/// ([`stacked_dropout`]). None where they cannot be stacked.
+pub fn stack_cv12(blk: &CspBlock, d1: Option<Dropout>, d2: Option<Dropout>) -> Option<(Conv2d, Option<StackedDropout>)> {
+    let dropout = stacked_dropout(blk, d1, d2)?;
     Some((stacked(&blk.cv1, &blk.cv2)?, dropout))
 }

@@ -1,29 +1,31 @@
 //! Convolutions over channels-last tensors: tiles of output pixels run on the backend's threads,
 //! each through the indirect-GEMM kernel of [`direct`] on weights packed once per convolution,
 //! then through the epilogue while its rows are in cache: MC dropout mask and scale (the
-//! reference's counter hash, element for element), folded bias, SiLU, residual.
+//! reference's masks, from a [`MaskTable`]), folded bias, SiLU, residual.
 
 use rayon::prelude::*;
 
-use super::direct::{self, Masks, Packed, Window, MR, TILE_MAX};
+use super::direct::{self, Packed, Window, MR, NR, TILE_MAX};
 use super::isa::{self, Isa, Task};
+use super::masks::MaskTable;
 use super::math::silu;
 use super::tensor::{FastTensor, Pool};
 use crate::backend::{shapes, Conv2d, Epilogue};
-use crate::error::Result;
+use crate::error::{Result, UtmError};
 
-/// `conv(xs)` with its epilogue, on `threads`; the output has the dropout's passes as batch.
-pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2d, packed: &Packed, epi: &Epilogue<'_, FastTensor>) -> Result<FastTensor> {
+/// `conv(xs)` with its epilogue, on `threads`; the output has the dropout's passes as batch and
+/// `masks` are its masks (present exactly when `epi` has a dropout).
+pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2d, packed: &Packed, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>) -> Result<FastTensor> {
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
+    if epi.dropout.is_some() != masks.is_some() {
+        return Err(UtmError::Internal(format!("{}: a dropout needs its masks", c.name)));
+    }
     let mut out = FastTensor::new(pool, [s.passes, c.c2, s.oh, s.ow]);
     let oplane = s.oh * s.ow;
     let rows = s.n * oplane;
     let zeros = vec![0.0f32; c.k * c.c1];
     let win = Window { xs: xs.raw(), c_total: xs.c_total, c_off: xs.c_off, c1: c.c1, h: s.h, w: s.w, oh: s.oh, ow: s.ow, k: c.k, s: c.s, p: c.p, zeros: &zeros };
     let tile = tile_rows(rows, threads.current_num_threads());
-    let keys: Vec<u32> = epi.dropout.map_or(Vec::new(), |d| (0..s.passes).map(|pass| d.key(pass)).collect());
-    let masks = epi.dropout.map(|d| Masks { keys: &keys, threshold: d.threshold(), scale: d.scale(), plane: oplane });
-    let masks = masks.as_ref();
     {
         let ys = &mut out.raw_mut()?[..rows * c.c2];
         threads.install(|| {
@@ -46,7 +48,7 @@ struct ConvTask<'a, 'e> {
     c: &'a Conv2d,
     epi: &'a Epilogue<'e, FastTensor>,
     /// The dropout's masks, if any.
-    masks: Option<&'a Masks<'a>>,
+    masks: Option<&'a MaskTable>,
     first: usize,
     ys: &'a mut [f32],
     oplane: usize,
@@ -78,7 +80,7 @@ impl Task for ConvTask<'_, '_> {
 struct SharedTask<'a, 'e> {
     c: &'a Conv2d,
     epi: &'a Epilogue<'e, FastTensor>,
-    masks: Option<&'a Masks<'a>>,
+    masks: Option<&'a MaskTable>,
     first: usize,
     ys: &'a mut [f32],
     oplane: usize,
@@ -111,7 +113,7 @@ fn add_residual(row: &mut [f32], r: &FastTensor, pass: usize, q: usize, oplane: 
 
 /// The epilogue of output rows `first..` (as many as `ys` holds), each output pixel its own pass's;
 #[inline(always)]
-fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, first: usize, oplane: usize) {
+fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>, first: usize, oplane: usize) {
     for (i, row) in ys.chunks_exact_mut(c.c2).enumerate() {
         let o = first + i;
         epilogue_row::<I>(row, c, epi, masks, o / oplane, o % oplane, oplane);
@@ -120,10 +122,10 @@ fn epilogue_rows<I: Isa>(ys: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
 
 /// Dropout, bias, SiLU and residual of output pixel `q` of pass `pass` (`row`: its `c2` values).
 #[inline(always)]
-fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, pass: usize, q: usize, oplane: usize) {
+fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>, pass: usize, q: usize, oplane: usize) {
     if let Some(m) = masks {
-        for (ch, v) in row.iter_mut().enumerate() {
-            *v = m.apply(pass, ch, q, *v);
+        for (b, vs) in row.chunks_mut(NR).enumerate() {
+            m.apply(pass, q, b, vs);
         }
     }
     for (v, b) in row.iter_mut().zip(&c.bias) {
@@ -131,7 +133,7 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
     }
     if c.act {
         for v in row.iter_mut() {
-            *v = silu(*v);
+            *v = silu::<I>(*v);
         }
     }
     if let Some(r) = epi.residual {
@@ -141,7 +143,7 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
 
 /// A batch-1 input feeding `passes` outputs: pass 0's rows hold the accumulation; every pass
 /// takes its own epilogue of it (the later passes first, so pass 0 is read before it is changed).
-fn shared_passes(threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&Masks<'_>>, oplane: usize) -> Result<()> {
+fn shared_passes(threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>, oplane: usize) -> Result<()> {
     let per = oplane * c.c2;
     let passes = out.shape[0];
     let data = out.raw_mut()?;

@@ -8,6 +8,7 @@
 //! compiled for each instruction set of [`super::isa`].
 
 use super::isa::Isa;
+use super::masks::{self, MaskTable};
 use super::math::silu;
 use crate::backend::Conv2d;
 
@@ -132,7 +133,7 @@ pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, post: Option<&Post<'_>>, 
             let mut acc = [init; MR];
             block::<F>(win, wb, &at, &mut acc);
             if let Some(post) = post {
-                post.apply(&mut acc, &at, &bias, j0);
+                post.apply::<F>(&mut acc, &at, &bias, b);
             }
             for (i, row) in acc.iter().take(mr).enumerate() {
                 let out = &mut ys[(i0 + i) * c2 + j0..(i0 + i) * c2 + j0 + nj];
@@ -147,54 +148,35 @@ pub fn tile<F: Isa>(win: &Window<'_>, packed: &Packed, post: Option<&Post<'_>>, 
     }
 }
 
-/// The epilogue a tile applies to its register blocks: MC dropout (mask and scale, the
-/// reference's counter hash), bias, SiLU. A residual is added after the store.
+/// The epilogue a tile applies to its register blocks: MC dropout (the mask bits of a
+/// [`MaskTable`] and the scale), bias, SiLU. A residual is added after the store.
 pub struct Post<'a> {
     /// The convolution's bias.
     pub bias: &'a [f32],
     /// Whether SiLU follows.
     pub act: bool,
-    /// The dropout where there is one, each output pixel's pass its batch item.
-    pub dropout: Option<&'a Masks<'a>>,
-}
-
-/// The dropout masks of one convolution's passes.
-pub struct Masks<'a> {
-    /// The stream key of each pass ([`crate::rng::stream_key`]).
-    pub keys: &'a [u32],
-    /// Keep threshold and scale of the kept values.
-    pub threshold: u32,
-    pub scale: f32,
-    /// Pixels of one output plane (the element index is `channel * plane + pixel`).
-    pub plane: usize,
-}
-
-impl Masks<'_> {
-    /// Output `v` of channel `ch` at plane pixel `q` of pass `pass`, masked and scaled.
-    #[inline(always)]
-    pub fn apply(&self, pass: usize, ch: usize, q: usize, v: f32) -> f32 {
-        let e = (ch * self.plane + q) as u32;
-        if crate::rng::keep(self.keys[pass], e, self.threshold) { v * self.scale } else { 0.0 }
-    }
+    /// The dropout's masks where there is one, each output pixel's pass its batch item.
+    pub dropout: Option<&'a MaskTable>,
 }
 
 impl Post<'_> {
-    /// The epilogue of one block: output channels `j0..j0 + NR` (`bias`: theirs, added here only
-    /// after a dropout) of the pixels at `at`; whole fixed-size arrays, so straight-line vector
-    /// code.
+    /// The epilogue of one block: output channels `b * NR..(b + 1) * NR` (`bias`: theirs, added
+    /// here only after a dropout) of the pixels at `at`; whole fixed-size arrays, so straight-line
+    /// vector code.
     #[inline(always)]
-    fn apply(&self, acc: &mut [[f32; NR]; MR], at: &[Origin; MR], bias: &[f32; NR], j0: usize) {
+    fn apply<F: Isa>(&self, acc: &mut [[f32; NR]; MR], at: &[Origin; MR], bias: &[f32; NR], b: usize) {
         if let Some(m) = self.dropout {
             for (row, o) in acc.iter_mut().zip(at) {
+                let word = m.word(o.item, o.q, b);
                 for j in 0..NR {
-                    row[j] = m.apply(o.item, j0 + j, o.q, row[j]) + bias[j];
+                    row[j] = masks::keep(word, j, row[j] * m.scale) + bias[j];
                 }
             }
         }
         if self.act {
             for row in acc.iter_mut() {
                 for j in 0..NR {
-                    row[j] = silu(row[j]);
+                    row[j] = silu::<F>(row[j]);
                 }
             }
         }

@@ -13,6 +13,7 @@
 mod conv;
 mod direct;
 pub mod isa;
+mod masks;
 pub mod math;
 mod ops;
 mod tensor;
@@ -23,6 +24,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
+use masks::{MaskTable, Run, Stamp};
 use crate::backend::{rewrite, Backend, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::profile::StepTime;
@@ -36,6 +38,8 @@ pub struct FastCpu {
     packed: HashMap<ConvId, Arc<direct::Packed>>,
     /// C3 blocks' cv1 and cv2 stacked into one convolution ([`rewrite::stacked`]), by cv1's id.
     stacked: HashMap<ConvId, Arc<Conv2d>>,
+    /// Each dropout convolution's masks for the latest size and seed it ran with.
+    masks: HashMap<ConvId, Arc<MaskTable>>,
     /// The profile being recorded: the current model part and the steps so far.
     recording: Option<(String, Vec<StepTime>)>,
 }
@@ -49,7 +53,7 @@ impl FastCpu {
             .thread_name(|i| format!("utm-cpu-{i}"))
             .build()
             .map_err(|e| UtmError::Backend(format!("cannot start {threads} CPU threads: {e}")))?;
-        Ok(FastCpu { threads: Arc::new(pool), pool: Pool::default(), packed: HashMap::new(), stacked: HashMap::new(), recording: None })
+        Ok(FastCpu { threads: Arc::new(pool), pool: Pool::default(), packed: HashMap::new(), stacked: HashMap::new(), masks: HashMap::new(), recording: None })
     }
 
     /// Threads the backend runs on.
@@ -79,6 +83,30 @@ impl FastCpu {
 
     fn packed(&mut self, c: &Conv2d) -> Arc<direct::Packed> {
         self.packed.entry(c.id).or_insert_with(|| Arc::new(direct::Packed::of(c))).clone()
+    }
+
+    /// Convolution `id`'s masks for `stamp`, drawn where the kept ones are for another.
+    fn masks(&mut self, id: ConvId, stamp: Stamp) -> Arc<MaskTable> {
+        match self.masks.get(&id) {
+            Some(m) if m.is(&stamp) => m.clone(),
+            _ => self.masks.entry(id).insert_entry(Arc::new(MaskTable::draw(stamp))).get().clone(),
+        }
+    }
+
+    /// Mask values (16-bit words) kept for the dropout convolutions.
+    pub fn mask_words(&self) -> usize {
+        self.masks.values().map(|m| m.len()).sum()
+    }
+
+    /// `conv(xs)` with its epilogue, the dropout's masks drawn from `runs` (empty exactly when
+    /// `epi` has no dropout).
+    fn conv_runs(&mut self, xs: &FastTensor, c: &Conv2d, epi: Epilogue<'_, FastTensor>, runs: &[Run]) -> Result<FastTensor> {
+        let packed = self.packed(c);
+        // A wrong shape is the op's error to report; its step then counts no arithmetic.
+        let hw = c.out_hw(xs.shape[2], xs.shape[3]).ok();
+        let flops = hw.map_or(0, |(oh, ow)| 2 * xs.shape[0] as u64 * c.macs(oh, ow));
+        let masks = hw.filter(|_| !runs.is_empty()).map(|(oh, ow)| self.masks(c.id, Stamp::new(runs, c.c2, oh * ow)));
+        self.step(conv_kernel(c.k), &c.name, flops, &[xs], |b| conv::conv(&b.threads, &b.pool, xs, c, &packed, &epi, masks.as_deref()))
     }
 
     /// Run op `f`, keeping its time as a step while recording. `flops` is its arithmetic; its
@@ -143,10 +171,8 @@ impl Backend for FastCpu {
     }
 
     fn conv(&mut self, xs: &FastTensor, c: &Conv2d, epi: Epilogue<'_, FastTensor>) -> Result<FastTensor> {
-        let packed = self.packed(c);
-        // A wrong shape is the op's error to report; its step then counts no arithmetic.
-        let flops = c.out_hw(xs.shape[2], xs.shape[3]).map_or(0, |(oh, ow)| 2 * xs.shape[0] as u64 * c.macs(oh, ow));
-        self.step(conv_kernel(c.k), &c.name, flops, &[xs], |b| conv::conv(&b.threads, &b.pool, xs, c, &packed, &epi))
+        let runs: Vec<Run> = epi.dropout.map(|dropout| Run { start: 0, dropout }).into_iter().collect();
+        self.conv_runs(xs, c, epi, &runs)
     }
 
     fn take_channel(&mut self, xs: &FastTensor, c: usize) -> Result<FastTensor> {
@@ -191,13 +217,12 @@ impl Backend for FastCpu {
         self.step("scale", "scale", 0, &[xs], |b| ops::map(&b.threads, &b.pool, xs, |x| x * s))
     }
 
-    /// Without dropout, cv1 and cv2 run as one convolution of twice the outputs (one pass over
-    /// the input, full register blocks where `c_` is small); the bottlenecks read its first half
-    /// in place. With dropout: the default composition.
+    /// cv1 and cv2 run as one convolution of twice the outputs (one pass over the input, full
+    /// register blocks where `c_` is small), each half with its own convolution's masks; the
+    /// bottlenecks read its first half in place.
     fn csp(&mut self, xs: &FastTensor, block: &CspBlock, drops: &[Option<Dropout>]) -> Result<Option<FastTensor>> {
-        if drops.iter().any(Option::is_some) {
-            return Ok(None);
-        }
+        let d = |i: usize| drops.get(i).copied().flatten();
+        let Some(dropout) = rewrite::stacked_dropout(block, d(0), d(1)) else { return Ok(None) };
         let stacked = match self.stacked.get(&block.cv1.id) {
             Some(c) => c.clone(),
             None => match rewrite::stacked(&block.cv1, &block.cv2) {
@@ -205,16 +230,17 @@ impl Backend for FastCpu {
                 None => return Ok(None),
             },
         };
-        let both = self.conv(xs, &stacked, Epilogue::default())?;
+        let runs: Vec<Run> = dropout.map_or(Vec::new(), |s| vec![Run { start: 0, dropout: s.first }, Run { start: s.split, dropout: s.second() }]);
+        let both = self.conv_runs(xs, &stacked, Epilogue { dropout: dropout.map(|s| s.first), residual: None }, &runs)?;
         let c = block.cv1.c2;
         let mut a = both.channels(0, c);
-        for m in &block.m {
-            let h = self.conv(&a, &m.cv1, Epilogue::default())?;
+        for (j, m) in block.m.iter().enumerate() {
+            let h = self.conv(&a, &m.cv1, Epilogue { dropout: d(3 + 2 * j), residual: None })?;
             let residual = block.shortcut.then_some(&a);
-            a = self.conv(&h, &m.cv2, Epilogue { dropout: None, residual })?;
+            a = self.conv(&h, &m.cv2, Epilogue { dropout: d(4 + 2 * j), residual })?;
         }
         let cat = self.concat(&[&a, &both.channels(c, block.cv2.c2)])?;
-        self.conv(&cat, &block.cv3, Epilogue::default()).map(Some)
+        self.conv(&cat, &block.cv3, Epilogue { dropout: d(2), residual: None }).map(Some)
     }
 
     fn decode(&mut self, xs: &[&FastTensor], spec: &DecodeSpec) -> Result<FastTensor> {

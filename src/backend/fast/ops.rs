@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 
+use super::isa::Baseline;
 use super::math;
 use super::tensor::{FastTensor, Pool};
 use crate::backend::{shapes, DecodeSpec, SoftmaxAxis};
@@ -77,7 +78,7 @@ pub fn zip(threads: &rayon::ThreadPool, pool: &Pool, a: &FastTensor, b: &FastTen
 
 /// The sigmoid of every element.
 pub fn sigmoid(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor) -> Result<FastTensor> {
-    map(threads, pool, xs, math::sigmoid)
+    map(threads, pool, xs, math::sigmoid::<Baseline>)
 }
 
 /// Max pool with kernel `k` (odd), stride 1, padding `k / 2` that never wins: rows, then columns.
@@ -181,7 +182,7 @@ pub fn softmax(pool: &Pool, xs: &FastTensor, axis: SoftmaxAxis) -> Result<FastTe
                 let (row, x) = (&mut ys[p * c..(p + 1) * c], xs.pixel(p));
                 let max = x.iter().fold(f32::NEG_INFINITY, |a, v| a.max(*v));
                 for (y, v) in row.iter_mut().zip(x) {
-                    *y = math::exp(v - max);
+                    *y = math::exp::<Baseline>(v - max);
                 }
                 let sum: f32 = row.iter().sum();
                 row.iter_mut().for_each(|y| *y /= sum);
@@ -200,7 +201,7 @@ pub fn softmax(pool: &Pool, xs: &FastTensor, axis: SoftmaxAxis) -> Result<FastTe
                 for p in b * plane..(b + 1) * plane {
                     let row = &mut ys[p * c..(p + 1) * c];
                     for ((y, v), m) in row.iter_mut().zip(xs.pixel(p)).zip(&max) {
-                        *y = math::exp(v - m);
+                        *y = math::exp::<Baseline>(v - m);
                     }
                     for (s, y) in sum.iter_mut().zip(row.iter()) {
                         *s += y;
@@ -236,7 +237,7 @@ pub fn decode(pool: &Pool, xs: &[&FastTensor], spec: &DecodeSpec) -> Result<Fast
                     let src = &x.pixel(gy * nx + gx)[a * no..(a + 1) * no];
                     let row = &mut ys[r * no..(r + 1) * no];
                     for (y, v) in row.iter_mut().zip(src) {
-                        *y = math::sigmoid(*v);
+                        *y = math::sigmoid::<Baseline>(*v);
                     }
                     row[0] = (row[0] * 2.0 + (gx as f32 - 0.5)) * stride;
                     row[1] = (row[1] * 2.0 + (gy as f32 - 0.5)) * stride;
