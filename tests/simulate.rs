@@ -320,3 +320,35 @@ fn sensor_defects_change_the_counts_only() {
         assert!(utm::sim::conditions::conditions(&b).contains(&"sensor_defects"));
     }
 }
+
+/// `--conditions camera`: the same scene through another camera: labels and radar untouched, the
+/// counts those of its sensor (a 160x120 sensor's frame is piecewise smooth at its own pixel
+/// size), black-hot frames saved inverted, the camera recorded in the frame's conditions.
+#[test]
+fn other_cameras_change_the_frame_only() {
+    let rig = dataset::rig(82);
+    let plain = utm::sim::Mix::default();
+    let other = utm::sim::Mix { camera: 1.0, ..plain };
+    let mut sensors = std::collections::BTreeSet::new();
+    let mut black_hot = 0;
+    for i in 0..12 {
+        let a = simulate_frame(82, i, &rig, &plain);
+        let b = simulate_frame(82, i, &rig, &other);
+        let cam = b.camera.expect("every frame draws a camera");
+        assert!(a.camera.is_none());
+        assert_eq!(a.points, b.points);
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        assert_ne!(a.thermal16.as_raw(), b.thermal16.as_raw(), "frame {i}");
+        assert!(utm::sim::conditions::conditions(&b).contains(&"other_camera"));
+        sensors.insert(cam.sensor);
+        // Neighbouring counts inside one 4x4 sensor pixel differ less than across the frame.
+        if cam.sensor == (160, 120) {
+            let c = b.thermal16.as_raw();
+            let step = |dx: usize| (0..512 * 640 - dx).map(|k| (i32::from(c[k]) - i32::from(c[k + dx])).abs()).sum::<i32>();
+            assert!(step(1) * 2 < step(4), "frame {i}: a 160x120 sensor's pixels are larger");
+        }
+        black_hot += usize::from(cam.black_hot);
+    }
+    assert_eq!(sensors.len(), 3, "12 frames draw every sensor: {sensors:?}");
+    assert!((1..12).contains(&black_hot));
+}

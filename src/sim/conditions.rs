@@ -8,7 +8,7 @@ use image::GrayImage;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 15] = [
+pub const CONDITIONS: [(&str, &str); 16] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -24,6 +24,7 @@ pub const CONDITIONS: [(&str, &str); 15] = [
     ("multipath", "a narrow room smearing the people's radar returns into its side walls (utm simulate --conditions multipath)"),
     ("camera_agc", "the 8-bit frame comes from a real camera's gain curve, not linear min-max (utm simulate --conditions agc)"),
     ("sensor_defects", "fixed-pattern noise drift, dead pixels and motion blur (utm simulate --conditions sensor)"),
+    ("other_camera", "another camera's sensor size, optics, noise, palette or JPEG file (utm simulate --conditions camera)"),
 ];
 
 const WARM_WALLS_C: f64 = 27.0;
@@ -56,6 +57,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         !people.is_empty() && s.multipath > 0.0,
         frame.agc != super::agc::CURVES[0],
         frame.sensor_defects,
+        frame.camera.is_some(),
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()
 }

@@ -77,12 +77,16 @@ fn scene_json(frame: &SimFrame) -> String {
         })
         .collect();
     let s = &frame.scene;
-    let v = serde_json::json!({
+    let mut v = serde_json::json!({
         "room": s.kind.name(), "ambient": s.ambient, "camera_height": s.camera.centre.y,
         "spotlight": !s.hotspots.is_empty(), "radar_points": frame.points.len(), "people": people,
         "agc": frame.agc,
         "conditions": super::conditions::conditions(frame),
     });
+    // Recorded only where another camera was drawn: other frames' records stay as they were.
+    if let (Some(c), Some(map)) = (&frame.camera, v.as_object_mut()) {
+        map.insert("camera".into(), c.json());
+    }
     v.to_string() + "\n"
 }
 

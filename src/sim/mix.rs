@@ -4,7 +4,8 @@
 //! surfaces near room temperature), `curtain` (a curtain over part of someone, which the radar
 //! sees through), `reflection` (a glossy floor mirroring people's heat), `agc`
 //! (a real camera's gain curve instead of linear min-max: `super::agc`), `sensor` (fixed-pattern
-//! noise drift, dead pixels, motion blur: `super::render::sensor_defects`), and for the radar `still`
+//! noise drift, dead pixels, motion blur: `super::render::sensor_defects`), `camera` (another
+//! camera's sensor size, optics, noise, palette and JPEG: `super::camera`), and for the radar `still`
 //! (people keeping still, whom a radar with static clutter removal barely sees) and `multipath`
 //! (in rooms under 4 m wide, bodies smeared into the side walls). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
@@ -35,10 +36,12 @@ pub struct Mix {
     pub multipath: f64,
     /// The camera's defects ([`super::render::sensor_defects`]).
     pub sensor: f64,
+    /// Another camera's sensor, optics, palette and file ([`super::camera::Camera`]).
+    pub camera: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 8] = ["glass", "insulated", "curtain", "reflection", "agc", "sensor", "still", "multipath"];
+pub const NAMES: [&str; 9] = ["glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -58,6 +61,7 @@ impl Mix {
                 "reflection" => mix.reflection = p,
                 "agc" => mix.agc = p,
                 "sensor" => mix.sensor = p,
+                "camera" => mix.camera = p,
                 "still" => mix.still = p,
                 "multipath" => mix.multipath = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
@@ -118,7 +122,8 @@ mod tests {
         assert_eq!(Mix::parse("glass:0.3, insulated").unwrap(), Mix { glass: 0.3, insulated: 1.0, ..Mix::default() });
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, sensor, still, multipath"));
+        assert_eq!(Mix::parse("camera:0.6").unwrap(), Mix { camera: 0.6, ..Mix::default() });
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

@@ -4,6 +4,7 @@
 //! - [`scene`]: rooms, furniture, heat sources, and where the people are;
 //! - [`body`]: people as capsules in four poses with skin and clothing temperatures;
 //! - [`render`]: the thermal camera (ray casting, optics, noise, 16-bit counts) and the boxes;
+//! - [`camera`]: other cameras' sensors, optics, palettes and files (`--conditions camera`);
 //! - [`radar`]: the radar rig, its calibration and its point cloud;
 //! - [`dataset`]: the files a dataset is made of.
 
@@ -11,6 +12,7 @@ pub mod agc;
 #[cfg(feature = "ros")]
 pub mod bag;
 pub mod body;
+pub mod camera;
 pub mod conditions;
 pub mod dataset;
 pub mod geom;
@@ -74,6 +76,8 @@ pub struct SimFrame {
     pub agc: &'static str,
     /// Whether the camera's defects were added ([`render::sensor_defects`]).
     pub sensor_defects: bool,
+    /// The camera drawn for this frame (`--conditions camera`), or None: the simulator's own.
+    pub camera: Option<camera::Camera>,
     /// The radar point cloud in the radar's frame (x right, y forward, z up), metres.
     pub points: Vec<[f32; 3]>,
     /// The dataset's pseudo-RGB image: R the radar depth image projected through the rig's
@@ -153,7 +157,12 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     scene.populate(&mut scene_rng, n);
     mix.apply(&mut scene, &mut mix_rng);
     let (frame, boxes) = settle(&mut scene);
-    let mut counts = render::sensor(&frame.temp, &mut noise_rng);
+    // Its own stream, so that frames without another camera stay the frames they always were.
+    let camera = (mix.camera > 0.0).then(|| rng.fork(5)).and_then(|mut r| r.chance(mix.camera).then(|| camera::Camera::draw(&mut r)));
+    let mut counts = match &camera {
+        Some(c) => c.sensor_counts(&frame.temp, &mut noise_rng),
+        None => render::sensor(&frame.temp, &mut noise_rng),
+    };
     let defects = mix.sensor > 0.0 && mix_rng.chance(mix.sensor);
     if defects {
         render::sensor_defects(&mut counts, &mut mix_rng);
@@ -163,6 +172,10 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     let thermal8 = match curve {
         0 => thermal_to_gray(&DynamicImage::ImageLuma16(thermal16.clone()), None, Palette::WhiteHot),
         c => agc::apply(&thermal16, c, &mut mix_rng),
+    };
+    let thermal8 = match &camera {
+        Some(c) => c.save(thermal8),
+        None => thermal8,
     };
     let cloud = radar::point_cloud(&scene, rig, &mut radar_rng);
     let calib = rig.calibration();
@@ -187,5 +200,5 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, points: cloud.points, pseudo_rgb, labels }
+    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, points: cloud.points, pseudo_rgb, labels }
 }

@@ -31,7 +31,8 @@ pub struct SimulateArgs {
     /// curtain over part of someone, which the radar sees through), `reflection:P`
     /// (a glossy floor mirroring people's heat), `agc:P` (a real camera's gain curve: plateau
     /// equalisation, clipped linear, or a false-colour palette read back), `sensor:P` (fixed-
-    /// pattern noise drift, dead pixels, motion blur), and for the radar
+    /// pattern noise drift, dead pixels, motion blur), `camera:P` (another camera: a 640x512,
+    /// 320x256 or 160x120 sensor, its blur, vignetting and noise, black-hot, JPEG), and for the radar
     /// `still:P` (people keeping still, barely seen with static clutter removal) and
     /// `multipath:P` (narrow rooms smearing bodies into the side walls); e.g.
     /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
