@@ -352,3 +352,38 @@ fn other_cameras_change_the_frame_only() {
     assert_eq!(sensors.len(), 3, "12 frames draw every sensor: {sensors:?}");
     assert!((1..12).contains(&black_hot));
 }
+
+/// `--conditions outdoor`: streets instead of rooms, by day and by night, recorded as such; the
+/// rooms of frames that stay indoors are the rooms they were; the labels fit the people placed
+/// (further away than indoors: some beyond 11 m).
+#[test]
+fn outdoor_frames_are_streets_by_day_and_night() {
+    let rig = dataset::rig(83);
+    let plain = utm::sim::Mix::default();
+    let half = utm::sim::Mix { outdoor: 0.5, ..plain };
+    let (mut day, mut night, mut far, mut indoor) = (0, 0, 0, 0);
+    for i in 0..16 {
+        let b = simulate_frame(83, i, &rig, &half);
+        let c = utm::sim::conditions::conditions(&b);
+        match b.scene.daylight {
+            Some(d) => {
+                assert_eq!(b.scene.kind.name(), "street");
+                let name = if d == utm::sim::street::Daylight::Day { "outdoor_day" } else { "outdoor_night" };
+                assert!(c.contains(&name), "frame {i}: {c:?}");
+                day += usize::from(name == "outdoor_day");
+                night += usize::from(name == "outdoor_night");
+                far += b.labels.iter().filter(|l| l.distance > 11.0).count();
+            }
+            None => {
+                let a = simulate_frame(83, i, &rig, &plain);
+                assert_eq!(a.thermal16.as_raw(), b.thermal16.as_raw(), "frame {i}: an indoor frame is unchanged");
+                assert!(!c.iter().any(|n| n.starts_with("outdoor")));
+                indoor += 1;
+            }
+        }
+        for l in &b.labels {
+            assert!(l.bbox[0] >= 0.0 && l.bbox[2] <= 640.0 && l.bbox[3] - l.bbox[1] >= utm::sim::MIN_BOX_HEIGHT);
+        }
+    }
+    assert!(day > 0 && night > 0 && indoor > 0 && far > 0, "{day} day, {night} night, {indoor} indoor frames, {far} people beyond 11 m");
+}

@@ -5,15 +5,17 @@
 
 use image::GrayImage;
 
+use super::street::Daylight;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 16] = [
+pub const CONDITIONS: [(&str, &str); 19] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
     ("occluded", "a person less than 75% visible"),
     ("far", "a person more than 6 m away"),
+    ("small", "a person whose box is under 32 pixels tall at 640 x 512"),
     ("crowd", "three or more people"),
     ("sparse_radar", "a person with fewer than 5 radar returns"),
     ("glass", "a person at least half hidden from the camera by a glass or plastic sheet (utm simulate --conditions glass)"),
@@ -24,6 +26,8 @@ pub const CONDITIONS: [(&str, &str); 16] = [
     ("multipath", "a narrow room smearing the people's radar returns into its side walls (utm simulate --conditions multipath)"),
     ("camera_agc", "the 8-bit frame comes from a real camera's gain curve, not linear min-max (utm simulate --conditions agc)"),
     ("sensor_defects", "fixed-pattern noise drift, dead pixels and motion blur (utm simulate --conditions sensor)"),
+    ("outdoor_day", "a street by day: sun-warmed ground and facades, people no warmer than their background (utm simulate --conditions outdoor)"),
+    ("outdoor_night", "a street at night: a cold sky, people warmest (utm simulate --conditions outdoor)"),
     ("other_camera", "another camera's sensor size, optics, noise, palette or JPEG file (utm simulate --conditions camera)"),
 ];
 
@@ -32,6 +36,7 @@ const HOT_SOURCE_C: f64 = 50.0;
 const LOW_CONTRAST_GREY: f64 = 25.0;
 const OCCLUDED_VISIBLE: f64 = 0.75;
 const FAR_M: f64 = 6.0;
+const SMALL_PX: f64 = 32.0;
 const CROWD: usize = 3;
 const SPARSE_RADAR: usize = 5;
 
@@ -47,6 +52,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         !people.is_empty() && person_contrast(frame) < LOW_CONTRAST_GREY,
         people.iter().any(|l| l.visible < OCCLUDED_VISIBLE),
         people.iter().any(|l| l.distance > FAR_M),
+        people.iter().any(|l| l.bbox[3] - l.bbox[1] < SMALL_PX),
         people.len() >= CROWD,
         people.iter().any(|l| l.radar_points < SPARSE_RADAR),
         people.iter().any(|l| l.behind_glass >= 0.5),
@@ -57,6 +63,8 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         !people.is_empty() && s.multipath > 0.0,
         frame.agc != super::agc::CURVES[0],
         frame.sensor_defects,
+        s.daylight == Some(Daylight::Day),
+        s.daylight == Some(Daylight::Night),
         frame.camera.is_some(),
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()

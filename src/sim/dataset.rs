@@ -83,9 +83,14 @@ fn scene_json(frame: &SimFrame) -> String {
         "agc": frame.agc,
         "conditions": super::conditions::conditions(frame),
     });
-    // Recorded only where another camera was drawn: other frames' records stay as they were.
-    if let (Some(c), Some(map)) = (&frame.camera, v.as_object_mut()) {
-        map.insert("camera".into(), c.json());
+    // Recorded only where drawn: other frames' records stay as they were.
+    if let Some(map) = v.as_object_mut() {
+        if let Some(c) = &frame.camera {
+            map.insert("camera".into(), c.json());
+        }
+        if let Some(d) = s.daylight {
+            map.insert("daylight".into(), d.name().into());
+        }
     }
     v.to_string() + "\n"
 }

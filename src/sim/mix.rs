@@ -1,5 +1,5 @@
 //! Which of the paper's thermal failures `utm simulate --conditions` adds to scenes, and how
-//! often: `glass` (a glass partition or plastic sheet in front of someone: opaque in LWIR,
+//! often: `outdoor` (a street by day or night instead of a room: `super::street`), `glass` (a glass partition or plastic sheet in front of someone: opaque in LWIR,
 //! transparent to the radar), `insulated` (people under blankets or in thick clothing, their
 //! surfaces near room temperature), `curtain` (a curtain over part of someone, which the radar
 //! sees through), `reflection` (a glossy floor mirroring people's heat), `agc`
@@ -38,10 +38,12 @@ pub struct Mix {
     pub sensor: f64,
     /// Another camera's sensor, optics, palette and file ([`super::camera::Camera`]).
     pub camera: f64,
+    /// A street by day or night instead of a room ([`super::street`]).
+    pub outdoor: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 9] = ["glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath"];
+pub const NAMES: [&str; 10] = ["outdoor", "glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -62,6 +64,7 @@ impl Mix {
                 "agc" => mix.agc = p,
                 "sensor" => mix.sensor = p,
                 "camera" => mix.camera = p,
+                "outdoor" => mix.outdoor = p,
                 "still" => mix.still = p,
                 "multipath" => mix.multipath = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
@@ -123,7 +126,7 @@ mod tests {
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
         assert_eq!(Mix::parse("camera:0.6").unwrap(), Mix { camera: 0.6, ..Mix::default() });
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath"));
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

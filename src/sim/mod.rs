@@ -2,6 +2,7 @@
 //! ground-truth person boxes, deterministic for a seed.
 //!
 //! - [`scene`]: rooms, furniture, heat sources, and where the people are;
+//! - [`street`]: streets outdoors by day and night (`--conditions outdoor`);
 //! - [`body`]: people as capsules in four poses with skin and clothing temperatures;
 //! - [`render`]: the thermal camera (ray casting, optics, noise, 16-bit counts) and the boxes;
 //! - [`camera`]: other cameras' sensors, optics, palettes and files (`--conditions camera`);
@@ -21,6 +22,7 @@ pub mod radar;
 pub mod rand;
 pub mod render;
 pub mod scene;
+pub mod street;
 
 use image::{DynamicImage, GrayImage, ImageBuffer, Luma, RgbImage};
 
@@ -152,9 +154,17 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     let mut noise_rng = rng.fork(2);
     let mut radar_rng = rng.fork(3);
     let mut mix_rng = rng.fork(4);
-    let mut scene = Scene::random(&mut scene_rng);
-    let n = people_count(&mut scene_rng);
-    scene.populate(&mut scene_rng, n);
+    // A street instead of a room, from its own stream, so that rooms stay the rooms they were.
+    let mut street_rng = (mix.outdoor > 0.0).then(|| rng.fork(6)).and_then(|mut r| r.chance(mix.outdoor).then_some(r));
+    let mut scene = match &mut street_rng {
+        Some(r) => Scene::street(r),
+        None => Scene::random(&mut scene_rng),
+    };
+    let n = match &mut street_rng {
+        Some(r) => street::people_count(r),
+        None => people_count(&mut scene_rng),
+    };
+    scene.populate(street_rng.as_mut().unwrap_or(&mut scene_rng), n);
     mix.apply(&mut scene, &mut mix_rng);
     let (frame, boxes) = settle(&mut scene);
     // Its own stream, so that frames without another camera stay the frames they always were.

@@ -1,10 +1,12 @@
 //! Scenes: a room (office, corridor, atrium, kitchen) with walls, furniture and hot or cold things
 //! in it (radiators, monitors, ovens, windows, a heated spotlight, ceiling lights), the camera's
-//! height and pitch, and 0-4 people who stand, walk, sit or lie, sometimes overlapping.
+//! height and pitch, and 0-4 people who stand, walk, sit or lie, sometimes overlapping. Streets
+//! outdoors are built by [`super::street`] on the same planes.
 
 use super::body::{Person, Pose};
 use super::geom::{Camera, Cuboid, V3};
 use super::rand::Rng;
+use super::street::Daylight;
 
 /// The kinds of room the simulator builds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -18,19 +20,23 @@ pub enum RoomKind {
     /// A kitchen (3-5.5 m wide): a counter with an oven, sometimes a fridge and a small hot
     /// appliance.
     Kitchen,
+    /// A street outdoors, by day or night ([`Scene::street`]; not one of [`RoomKind::ALL`]).
+    Street,
 }
 
 impl RoomKind {
     /// Every kind, as [`Scene::random`] draws from them.
     pub const ALL: [RoomKind; 4] = [RoomKind::Office, RoomKind::Corridor, RoomKind::Atrium, RoomKind::Kitchen];
 
-    /// The kind's name in the frames' meta files (`office`, `corridor`, `atrium`, `kitchen`).
+    /// The kind's name in the frames' meta files (`office`, `corridor`, `atrium`, `kitchen`,
+    /// `street`).
     pub fn name(self) -> &'static str {
         match self {
             RoomKind::Office => "office",
             RoomKind::Corridor => "corridor",
             RoomKind::Atrium => "atrium",
             RoomKind::Kitchen => "kitchen",
+            RoomKind::Street => "street",
         }
     }
 }
@@ -150,6 +156,8 @@ pub struct Scene {
     /// Share of body returns smeared along the path to the side walls and through them (0: none;
     /// `--conditions multipath`, in narrow rooms).
     pub multipath: f64,
+    /// Outdoors: by day or by night ([`super::street`]); None indoors.
+    pub daylight: Option<Daylight>,
 }
 
 impl Scene {
@@ -161,6 +169,8 @@ impl Scene {
             RoomKind::Corridor => (rng.range(2.0, 3.2), rng.range(10.0, 20.0), rng.range(2.5, 3.0)),
             RoomKind::Atrium => (rng.range(12.0, 22.0), rng.range(12.0, 25.0), rng.range(6.0, 12.0)),
             RoomKind::Kitchen => (rng.range(3.0, 5.5), rng.range(4.0, 7.0), rng.range(2.5, 3.0)),
+            // Not drawn here (ALL holds the rooms): Scene::street builds streets.
+            RoomKind::Street => (rng.range(12.0, 30.0), rng.range(45.0, 80.0), rng.range(8.0, 30.0)),
         };
         let offset = rng.range(-0.3, 0.3) * width;
         let (left, right) = (offset - width / 2.0, offset + width / 2.0);
@@ -188,6 +198,7 @@ impl Scene {
             people: Vec::new(),
             floor_reflectance: 0.0,
             multipath: 0.0,
+            daylight: None,
         };
         scene.furnish(rng);
         scene.heat_sources(rng);
@@ -292,6 +303,7 @@ impl Scene {
                     self.patches.push(Patch { wall, along: (z, z + 0.9), y: (0.0, 2.05), temp, fins: false });
                 }
             }
+            RoomKind::Street => {}
             RoomKind::Atrium => {
                 for _ in 0..rng.int(0, 3) {
                     let (x0, z0) = (rng.range(self.left + 1.0, self.right - 3.0), rng.range(self.depth * 0.5, self.depth - 1.0));
@@ -362,7 +374,8 @@ impl Scene {
         while self.people.len() < n && tries < 200 {
             tries += 1;
             let pose = [Pose::Standing, Pose::Walking, Pose::Sitting, Pose::Lying][rng.weighted(&[0.35, 0.3, 0.2, 0.15])];
-            let max_z = (self.depth - 0.6).min(11.0);
+            let reach = if self.kind == RoomKind::Street { super::street::REACH_M } else { 11.0 };
+            let max_z = (self.depth - 0.6).min(reach);
             let z = rng.range(1.6, max_z.max(1.7));
             let half = z * 0.9; // about the half-width the 95 degree lens sees at depth z
             let (lo, hi) = ((self.left + 0.4).max(-half), (self.right - 0.4).min(half));

@@ -26,7 +26,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Add the paper's thermal failures to scenes, each with a probability per frame:
-    /// `glass:P` (a glass or plastic sheet in front of someone, opaque to the camera, transparent
+    /// `outdoor:P` (a street by day or night instead of a room), `glass:P` (a glass or plastic sheet in front of someone, opaque to the camera, transparent
     /// to the radar), `insulated:P` (people under blankets or in thick clothing), `curtain:P` (a
     /// curtain over part of someone, which the radar sees through), `reflection:P`
     /// (a glossy floor mirroring people's heat), `agc:P` (a real camera's gain curve: plateau
