@@ -7,7 +7,8 @@
 //!
 //! Results equal the reference's up to summation order and the vectorisable `exp` of [`math`]:
 //! the MC dropout masks are the reference's, drawn by the same counter hash for the same
-//! elements. While [`FastCpu::record`] is on, every op's wall time is kept as a profile step
+//! elements, once per size and seed into bit tables (`masks.rs`: they are the same every frame).
+//! While [`FastCpu::record`] is on, every op's wall time is kept as a profile step
 //! under the model part the model last named ([`Backend::scope`]).
 
 mod conv;
