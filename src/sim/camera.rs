@@ -20,6 +20,7 @@ use image::GrayImage;
 
 use super::geom::{HEIGHT, WIDTH};
 use super::rand::Rng;
+use super::render::separable_blur;
 
 /// The sensors a camera is drawn with (width, height).
 pub const SENSORS: [(u32, u32); 3] = [(640, 512), (320, 256), (160, 120)];
@@ -99,22 +100,7 @@ fn gaussian(src: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
     let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
     let total: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|v| v / total).collect();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0.0;
-                for (j, kj) in k.iter().enumerate() {
-                    let d = j as isize - r;
-                    let (xx, yy) = if horizontal { ((x as isize + d).clamp(0, w as isize - 1) as usize, y) } else { (x, (y as isize + d).clamp(0, h as isize - 1) as usize) };
-                    acc += kj * src[yy * w + xx];
-                }
-                out[y * w + x] = acc;
-            }
-        }
-        out
-    };
-    pass(&pass(src, true), false)
+    separable_blur(src, w, h, &k)
 }
 
 /// `src` (`w` x `h`) averaged onto a `sw` x `sh` grid: each target pixel the mean of the source

@@ -174,22 +174,17 @@ pub fn render(s: &Scene, boxes: &[Option<[f64; 4]>]) -> Render {
     Render { temp, hits }
 }
 
-/// The camera's optics and sensor: a 3x3 blur, vignetting, pixel and column noise; returns
-/// 16-bit counts in centikelvin.
-pub fn sensor(temp: &[f64], rng: &mut Rng) -> Vec<u16> {
-    let (w, h) = (WIDTH as usize, HEIGHT as usize);
-    let k = [0.25, 0.5, 0.25];
-    let blur = |src: &[f64], horizontal: bool| -> Vec<f64> {
+/// `src` (`w` x `h`) blurred by the odd-length kernel `k` along rows, then along columns, the
+/// edges clamped.
+pub fn separable_blur(src: &[f64], w: usize, h: usize, k: &[f64]) -> Vec<f64> {
+    let r = k.len() / 2;
+    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
         let mut out = vec![0.0; w * h];
         for y in 0..h {
             for x in 0..w {
                 let mut acc = 0.0;
                 for (j, kj) in k.iter().enumerate() {
-                    let (xx, yy) = if horizontal {
-                        ((x + j).saturating_sub(1).min(w - 1), y)
-                    } else {
-                        (x, (y + j).saturating_sub(1).min(h - 1))
-                    };
+                    let (xx, yy) = if horizontal { ((x + j).saturating_sub(r).min(w - 1), y) } else { (x, (y + j).saturating_sub(r).min(h - 1)) };
                     acc += kj * src[yy * w + xx];
                 }
                 out[y * w + x] = acc;
@@ -197,7 +192,14 @@ pub fn sensor(temp: &[f64], rng: &mut Rng) -> Vec<u16> {
         }
         out
     };
-    let blurred = blur(&blur(temp, true), false);
+    pass(&pass(src, true), false)
+}
+
+/// The camera's optics and sensor: a 3x3 blur, vignetting, pixel and column noise; returns
+/// 16-bit counts in centikelvin.
+pub fn sensor(temp: &[f64], rng: &mut Rng) -> Vec<u16> {
+    let (w, h) = (WIDTH as usize, HEIGHT as usize);
+    let blurred = separable_blur(temp, w, h, &[0.25, 0.5, 0.25]);
     let netd = rng.range(0.04, 0.09);
     let columns: Vec<f64> = (0..w).map(|_| 0.03 * rng.normal()).collect();
     let vignette = rng.range(0.3, 1.0);

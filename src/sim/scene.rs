@@ -181,9 +181,19 @@ impl Scene {
         let wall = |rng: &mut Rng| if warm_walls { rng.range(27.0, 31.5) } else { ambient + rng.range(-1.5, 1.5) };
         let wall_temp = [wall(rng), wall(rng), wall(rng), ambient + rng.range(-2.0, 0.5), ambient + rng.range(0.0, 2.0)];
         let texture = (0..4).map(|_| (rng.range(0.1, 0.6), rng.range(0.2, 2.0), rng.range(0.2, 2.0), rng.range(0.0, 6.3))).collect();
-        let mut scene = Scene {
+        let mut scene = Scene::bare(kind, Camera::new(height, pitch), [left, right, depth, ceiling], ambient, wall_temp, texture);
+        scene.furnish(rng);
+        scene.heat_sources(rng);
+        scene
+    }
+
+    /// A scene of `kind` with its camera, extent (left, right, depth, ceiling), temperatures and
+    /// wall texture, and nothing in it yet.
+    pub fn bare(kind: RoomKind, camera: Camera, extent: [f64; 4], ambient: f64, wall_temp: [f64; 5], texture: Vec<(f64, f64, f64, f64)>) -> Scene {
+        let [left, right, depth, ceiling] = extent;
+        Scene {
             kind,
-            camera: Camera::new(height, pitch),
+            camera,
             left,
             right,
             depth,
@@ -199,10 +209,7 @@ impl Scene {
             floor_reflectance: 0.0,
             multipath: 0.0,
             daylight: None,
-        };
-        scene.furnish(rng);
-        scene.heat_sources(rng);
-        scene
+        }
     }
 
     /// A glass partition or plastic sheet standing between the camera and person `i` (1-3 m wide,

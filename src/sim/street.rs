@@ -73,25 +73,8 @@ impl Scene {
             }
         };
         let texture = (0..4).map(|_| (rng.range(0.3, 1.5), rng.range(0.05, 0.8), rng.range(0.05, 0.8), rng.range(0.0, 6.3))).collect();
-        let mut scene = Scene {
-            kind: RoomKind::Street,
-            camera,
-            left,
-            right,
-            depth,
-            ceiling,
-            ambient,
-            wall_temp,
-            texture,
-            objects: Vec::new(),
-            patches: Vec::new(),
-            hotspots: Vec::new(),
-            lamps: Vec::new(),
-            people: Vec::new(),
-            floor_reflectance: 0.0,
-            multipath: 0.0,
-            daylight: Some(daylight),
-        };
+        let mut scene = Scene::bare(RoomKind::Street, camera, [left, right, depth, ceiling], ambient, wall_temp, texture);
+        scene.daylight = Some(daylight);
         scene.line_the_sidewalks(rng, daylight);
         scene
     }
