@@ -265,7 +265,8 @@ impl Scene {
         }
     }
 
-    fn add_box(&mut self, lo: V3, hi: V3, temp: f64, front_temp: Option<f64>, metal: bool) {
+    /// Add a box (no sheet) with its temperature, hotter front face and radar reflectivity.
+    pub(super) fn add_box(&mut self, lo: V3, hi: V3, temp: f64, front_temp: Option<f64>, metal: bool) {
         self.objects.push(Object { shape: Cuboid { lo, hi }, temp, front_temp, metal, sheet: None });
     }
 

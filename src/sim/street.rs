@@ -13,8 +13,7 @@
 
 use super::geom::{Camera, V3};
 use super::rand::Rng;
-use super::geom::Cuboid;
-use super::scene::{Lamp, Object, RoomKind, Scene};
+use super::scene::{Lamp, RoomKind, Scene};
 
 /// When an outdoor scene is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -95,7 +94,7 @@ impl Scene {
                         let (x0, x1) = if inward > 0.0 { (curb, curb + 1.8) } else { (curb - 1.8, curb) };
                         let body = if day { a + rng.range(3.0, 20.0) } else { a - rng.range(0.5, 3.0) };
                         let engine = rng.chance(0.3).then(|| a + rng.range(12.0, 40.0));
-                        self.objects.push(object(v(x0, 0.0, z), v(x1, 1.5, z + 4.3), body, engine, true));
+                        self.add_box(v(x0, 0.0, z), v(x1, 1.5, z + 4.3), body, engine, true);
                         4.3 + rng.range(0.8, 3.0)
                     }
                     1 => {
@@ -103,16 +102,16 @@ impl Scene {
                         let x = curb - inward * 0.6;
                         let canopy = if day { a + rng.range(-1.0, 4.0) } else { a + rng.range(-1.5, 0.5) };
                         let top = rng.range(4.5, 8.0);
-                        self.objects.push(object(v(x - 0.15, 0.0, z), v(x + 0.15, 2.6, z + 0.3), a + rng.range(-0.5, 2.0), None, false));
+                        self.add_box(v(x - 0.15, 0.0, z), v(x + 0.15, 2.6, z + 0.3), a + rng.range(-0.5, 2.0), None, false);
                         let r = rng.range(1.2, 2.2);
-                        self.objects.push(object(v(x - r, 2.6, z + 0.15 - r), v(x + r, top, z + 0.15 + r), canopy, None, false));
+                        self.add_box(v(x - r, 2.6, z + 0.15 - r), v(x + r, top, z + 0.15 + r), canopy, None, false);
                         2.0 * r + rng.range(1.0, 4.0)
                     }
                     2 => {
                         // A pole (a street light or a sign), a lamp on top at night.
                         let x = curb - inward * 0.3;
                         let h = rng.range(3.5, 7.0);
-                        self.objects.push(object(v(x - 0.07, 0.0, z), v(x + 0.07, h, z + 0.14), a + if day { rng.range(2.0, 12.0) } else { rng.range(-1.0, 0.5) }, None, true));
+                        self.add_box(v(x - 0.07, 0.0, z), v(x + 0.07, h, z + 0.14), a + if day { rng.range(2.0, 12.0) } else { rng.range(-1.0, 0.5) }, None, true);
                         if !day && rng.chance(0.7) {
                             self.lamps.push(Lamp { centre: v(x + inward * 0.4, h, z + 0.07), radius: 0.15, temp: rng.range(35.0, 70.0) });
                         }
@@ -121,7 +120,7 @@ impl Scene {
                     3 => {
                         let x = side + inward * 0.8;
                         let (x0, x1) = if inward > 0.0 { (x, x + 0.5) } else { (x - 0.5, x) };
-                        self.objects.push(object(v(x0, 0.0, z), v(x1, 0.45, z + 1.6), a + if day { rng.range(2.0, 15.0) } else { rng.range(-1.0, 1.0) }, None, true));
+                        self.add_box(v(x0, 0.0, z), v(x1, 0.45, z + 1.6), a + if day { rng.range(2.0, 15.0) } else { rng.range(-1.0, 1.0) }, None, true);
                         1.6 + rng.range(1.0, 4.0)
                     }
                     _ => rng.range(3.0, 10.0),
@@ -130,10 +129,6 @@ impl Scene {
             }
         }
     }
-}
-
-fn object(lo: V3, hi: V3, temp: f64, front_temp: Option<f64>, metal: bool) -> Object {
-    Object { shape: Cuboid { lo, hi }, temp, front_temp, metal, sheet: None }
 }
 
 #[cfg(test)]

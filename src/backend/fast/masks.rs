@@ -27,26 +27,13 @@ pub fn keep(word: u16, j: usize, v: f32) -> f32 {
     f32::from_bits(v.to_bits() & spread)
 }
 
-/// What a table was drawn for: runs, output channels and plane.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Stamp {
-    runs: Vec<Run>,
-    c2: usize,
-    plane: usize,
-}
-
-impl Stamp {
-    /// The masks of output channels `0..c2` (split into `runs`, the first starting at 0) over
-    /// output planes of `plane` pixels.
-    pub fn new(runs: &[Run], c2: usize, plane: usize) -> Self {
-        Stamp { runs: runs.to_vec(), c2, plane }
-    }
-}
-
 /// The masks of one convolution's passes: bit `j` of word `(pass * plane + q) * blocks + b`
 /// keeps output channel `b * NR + j` at plane pixel `q` of pass `pass`.
 pub struct MaskTable {
-    stamp: Stamp,
+    /// What the table was drawn for: the runs of output channels, their count and the plane.
+    runs: Vec<Run>,
+    c2: usize,
+    plane: usize,
     words: Vec<u16>,
     blocks: usize,
     /// Scale of the kept values, `1 / (1 - p)`.
@@ -54,14 +41,15 @@ pub struct MaskTable {
 }
 
 impl MaskTable {
-    /// Draw the masks of `stamp` (every run has one rate and pass count: the first's).
-    pub fn draw(stamp: Stamp) -> Self {
-        let first = stamp.runs.first().map(|r| r.dropout);
+    /// Draw the masks of output channels `0..c2` (split into `runs`, the first starting at 0;
+    /// every run has one rate and pass count: the first's) over output planes of `plane` pixels.
+    pub fn draw(runs: &[Run], c2: usize, plane: usize) -> Self {
+        let first = runs.first().map(|r| r.dropout);
         let (passes, scale) = first.map_or((0, 1.0), |d| (d.passes, d.scale()));
-        let (plane, blocks) = (stamp.plane, stamp.c2.div_ceil(NR));
+        let blocks = c2.div_ceil(NR);
         let mut words = vec![0u16; passes * plane * blocks];
-        for (i, run) in stamp.runs.iter().enumerate() {
-            let end = stamp.runs.get(i + 1).map_or(stamp.c2, |r| r.start);
+        for (i, run) in runs.iter().enumerate() {
+            let end = runs.get(i + 1).map_or(c2, |r| r.start);
             let threshold = run.dropout.threshold();
             for pass in 0..passes {
                 let key = run.dropout.key(pass);
@@ -76,18 +64,18 @@ impl MaskTable {
                 }
             }
         }
-        MaskTable { stamp, words, blocks, scale }
+        MaskTable { runs: runs.to_vec(), c2, plane, words, blocks, scale }
     }
 
-    /// Whether the table holds the masks of `stamp`.
-    pub fn is(&self, stamp: &Stamp) -> bool {
-        self.stamp == *stamp
+    /// Whether the table holds the masks [`MaskTable::draw`] draws for these arguments.
+    pub fn is(&self, runs: &[Run], c2: usize, plane: usize) -> bool {
+        (self.runs.as_slice(), self.c2, self.plane) == (runs, c2, plane)
     }
 
     /// The mask word of output channels `b * NR..` at plane pixel `q` of pass `pass`.
     #[inline(always)]
     pub fn word(&self, pass: usize, q: usize, b: usize) -> u16 {
-        self.words[(pass * self.stamp.plane + q) * self.blocks + b]
+        self.words[(pass * self.plane + q) * self.blocks + b]
     }
 
     /// `vs` (output channels `b * NR..`, at most [`NR`], of pixel `q` of pass `pass`) masked and

@@ -25,7 +25,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
 
-use masks::{MaskTable, Run, Stamp};
+use masks::{MaskTable, Run};
 use crate::backend::{rewrite, Backend, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::profile::StepTime;
@@ -86,11 +86,12 @@ impl FastCpu {
         self.packed.entry(c.id).or_insert_with(|| Arc::new(direct::Packed::of(c))).clone()
     }
 
-    /// Convolution `id`'s masks for `stamp`, drawn where the kept ones are for another.
-    fn masks(&mut self, id: ConvId, stamp: Stamp) -> Arc<MaskTable> {
+    /// Convolution `id`'s masks ([`MaskTable::draw`]), drawn where the kept ones are for other
+    /// arguments (nothing is allocated when they are kept).
+    fn masks(&mut self, id: ConvId, runs: &[Run], c2: usize, plane: usize) -> Arc<MaskTable> {
         match self.masks.get(&id) {
-            Some(m) if m.is(&stamp) => m.clone(),
-            _ => self.masks.entry(id).insert_entry(Arc::new(MaskTable::draw(stamp))).get().clone(),
+            Some(m) if m.is(runs, c2, plane) => m.clone(),
+            _ => self.masks.entry(id).insert_entry(Arc::new(MaskTable::draw(runs, c2, plane))).get().clone(),
         }
     }
 
@@ -106,7 +107,7 @@ impl FastCpu {
         // A wrong shape is the op's error to report; its step then counts no arithmetic.
         let hw = c.out_hw(xs.shape[2], xs.shape[3]).ok();
         let flops = hw.map_or(0, |(oh, ow)| 2 * xs.shape[0] as u64 * c.macs(oh, ow));
-        let masks = hw.filter(|_| !runs.is_empty()).map(|(oh, ow)| self.masks(c.id, Stamp::new(runs, c.c2, oh * ow)));
+        let masks = hw.filter(|_| !runs.is_empty()).map(|(oh, ow)| self.masks(c.id, runs, c.c2, oh * ow));
         self.step(conv_kernel(c.k), &c.name, flops, &[xs], |b| conv::conv(&b.threads, &b.pool, xs, c, &packed, &epi, masks.as_deref()))
     }
 
@@ -172,8 +173,8 @@ impl Backend for FastCpu {
     }
 
     fn conv(&mut self, xs: &FastTensor, c: &Conv2d, epi: Epilogue<'_, FastTensor>) -> Result<FastTensor> {
-        let runs: Vec<Run> = epi.dropout.map(|dropout| Run { start: 0, dropout }).into_iter().collect();
-        self.conv_runs(xs, c, epi, &runs)
+        let run = epi.dropout.map(|dropout| Run { start: 0, dropout });
+        self.conv_runs(xs, c, epi, run.as_slice())
     }
 
     fn take_channel(&mut self, xs: &FastTensor, c: usize) -> Result<FastTensor> {
@@ -231,8 +232,9 @@ impl Backend for FastCpu {
                 None => return Ok(None),
             },
         };
-        let runs: Vec<Run> = dropout.map_or(Vec::new(), |s| vec![Run { start: 0, dropout: s.first }, Run { start: s.split, dropout: s.second() }]);
-        let both = self.conv_runs(xs, &stacked, Epilogue { dropout: dropout.map(|s| s.first), residual: None }, &runs)?;
+        let runs = dropout.map(|s| [Run { start: 0, dropout: s.first }, Run { start: s.split, dropout: s.second() }]);
+        let runs = runs.as_ref().map_or(&[][..], |r| &r[..]);
+        let both = self.conv_runs(xs, &stacked, Epilogue { dropout: dropout.map(|s| s.first), residual: None }, runs)?;
         let c = block.cv1.c2;
         let mut a = both.channels(0, c);
         for (j, m) in block.m.iter().enumerate() {
