@@ -60,7 +60,7 @@ fn stats(b: u32, i: u32) -> vec2<f32> {
 fn fuse_channel(ch: u32, li: u32) {
     let base = ch * params.plane;
     // Pass 1: statistics, and the largest sigmoid of each variance.
-    var mx = vec2<f32>(-3.4028235e38);
+    var mx = vec2<f32>(-0x1.fffffep+127f);
     for (var e = li; e < params.plane; e += 256u) {
         let i = base + e;
         let sm = stats(0u, i);

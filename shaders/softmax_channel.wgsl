@@ -20,7 +20,7 @@ fn element_count() -> u32 {
 fn element(i: u32) {
     let e = i % params.plane;
     let base = (i / params.plane) * params.c * params.plane + e;
-    var m = -3.4028235e38;
+    var m = -0x1.fffffep+127f;
     for (var c = 0u; c < params.c; c++) {
         m = max(m, f32(xs[base + c * params.plane]));
     }

@@ -22,7 +22,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let base = pl * params.plane;
-    var m = -3.4028235e38;
+    var m = -0x1.fffffep+127f;
     for (var e = li; e < params.plane; e += 256u) {
         m = max(m, f32(xs[base + e]));
     }

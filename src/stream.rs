@@ -6,7 +6,7 @@
 
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::thread::JoinHandle;
-use std::time::Instant;
+use web_time::Instant;
 
 use crate::detector::{DetectParams, Detections, Detector};
 use crate::error::{Result, UtmError};

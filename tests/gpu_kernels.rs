@@ -68,6 +68,43 @@ fn every_composed_shader_validates_with_naga() {
     }
 }
 
+/// Decimal float literals of `src` (digits, a point, an exponent), as written.
+fn float_literals(src: &str) -> Vec<&str> {
+    let bytes = src.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        let starts = (bytes[i].is_ascii_digit() || bytes[i] == b'.') && (i == 0 || !(bytes[i - 1].is_ascii_alphanumeric() || bytes[i - 1] == b'_'));
+        if !starts {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'.' || ((bytes[i] == b'-' || bytes[i] == b'+') && matches!(bytes[i - 1], b'e' | b'E'))) {
+            i += 1;
+        }
+        let tok = &src[start..i];
+        if !tok.starts_with("0x") && tok.contains(['e', 'E']) {
+            out.push(tok.trim_end_matches(['f', 'h']));
+        }
+    }
+    out
+}
+
+/// Chrome's WGSL compiler (Tint) rejects a decimal literal beyond f32's range where naga rounds it
+/// (`-3.4028235e38` broke the guided fusion in the browser): every literal must be representable.
+#[test]
+fn every_float_literal_is_representable_as_f32() {
+    for k in Kernel::ALL {
+        let src = k.source();
+        for lit in float_literals(&src) {
+            let v: f64 = lit.parse().unwrap_or_else(|e| panic!("{}: literal {lit}: {e}", k.name()));
+            assert!(v.abs() <= f64::from(f32::MAX), "{}: {lit} exceeds f32::MAX (write -0x1.fffffep+127f)", k.name());
+        }
+    }
+    assert_eq!(float_literals("x = -3.4028235e38; y = 1e-3f; 0x1.fp+12f; a1e5"), ["3.4028235e38", "1e-3"]);
+}
+
 #[test]
 fn conv_matches_cpu_on_odd_shapes() {
     let Some(ctx) = gpu() else { return };

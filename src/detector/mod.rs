@@ -18,7 +18,7 @@ pub use output::{Detection, Detections, MapKind, Uncertainty};
 pub use params::{default_threads, DetectParams, Device, Mc};
 
 use std::path::Path;
-use std::time::Instant;
+use web_time::Instant;
 
 use crate::backend::cpu::Cpu;
 use crate::backend::fast::FastCpu;
@@ -145,20 +145,38 @@ impl Detector {
     }
 
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
-        let model = Model::load(ckpt)?;
-        let gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), weights: GpuWeights::for_model(model.uid), plans: PlanCache::default() };
+        let gpu = matches!(device, Device::Gpu | Device::Auto).then(open_gpu);
+        Self::assemble(Model::load(ckpt)?, device, gpu)
+    }
+
+    /// [`Detector::from_bytes`] opening the GPU without blocking: how a browser builds one, where
+    /// the adapter and device arrive as promises. `None` takes the shipped checkpoint.
+    pub async fn from_bytes_async(bytes: Option<&[u8]>, device: Device) -> Result<Self> {
+        let ckpt = Checkpoint::from_bytes(bytes.unwrap_or(crate::shipped::UTM_UGF))?;
+        let model = Model::load(&ckpt)?;
+        let gpu = match device {
+            Device::Gpu | Device::Auto => Some(GpuContext::open(&gpu_options()).await),
+            Device::Cpu | Device::Reference => None,
+        };
+        Self::assemble(model, device, gpu)
+    }
+
+    /// The detector of `model` on `device`; `gpu` is the opened context where `device` wants one.
+    fn assemble(model: Model, device: Device, gpu: Option<Result<GpuContext>>) -> Result<Self> {
+        let on_gpu = |ctx| Engine::Gpu { ctx: Box::new(ctx), weights: GpuWeights::for_model(model.uid), plans: PlanCache::default() };
         let threads = default_threads()?;
+        let no_gpu = || UtmError::Internal("no GPU context was opened".into());
         let (engine, notice) = match device {
             Device::Cpu => (Engine::Fast(FastCpu::new(threads)?), None),
             Device::Reference => (Engine::Reference(Cpu::with_threads(threads)), None),
-            Device::Gpu => (gpu(GpuContext::new()?), None),
+            Device::Gpu => (on_gpu(gpu.ok_or_else(no_gpu)??), None),
             // A software adapter (lavapipe, WARP) shares the CPU's cores: auto leaves it to --device gpu.
-            Device::Auto => match GpuContext::new() {
+            Device::Auto => match gpu.ok_or_else(no_gpu)? {
                 Ok(ctx) if ctx.info.device_type == wgpu::DeviceType::Cpu => {
                     let note = format!("only a software GPU adapter ({}) was found; running on the fast CPU backend (--device gpu forces it)", ctx.info.name);
                     (Engine::Fast(FastCpu::new(threads)?), Some(note))
                 }
-                Ok(ctx) => (gpu(ctx), None),
+                Ok(ctx) => (on_gpu(ctx), None),
                 Err(e) => (Engine::Fast(FastCpu::new(threads)?), Some(format!("{e}; running on the fast CPU backend"))),
             },
         };
@@ -317,14 +335,31 @@ impl Detector {
         self.run_prepared(prepared, params, mc)
     }
 
-    fn run_prepared(&mut self, prepared: Prepared, params: &DetectParams, mc: Option<McOptions>) -> Result<Detections> {
-        let Prepared { input, letterbox } = prepared;
+    /// [`Detector::detect`] without blocking on the GPU's readback: what a browser calls (natively
+    /// the same frame, ready when the GPU has finished).
+    pub async fn detect_async(&mut self, frame: &Frame, params: &DetectParams) -> Result<Detections> {
+        let (prepared, mc) = self.network_input(frame, params)?;
         let no = self.model.head().no();
-        let (input_boxes, raw, uncertainty) = match &mut self.engine {
-            Engine::Reference(cpu) => run_cpu(&self.model, cpu, &input, params, mc)?,
-            Engine::Fast(fast) => run_fast(&self.model, fast, &input, params, mc)?,
-            Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &input, params, mc, no)?,
+        let result = match &mut self.engine {
+            Engine::Gpu { ctx, weights, plans } => run_gpu(&self.model, ctx, weights, plans, &prepared.input, params, mc, no).await?,
+            Engine::Reference(_) | Engine::Fast(_) => return self.run_prepared(prepared, params, mc),
         };
+        Ok(self.detections(prepared, result))
+    }
+
+    fn run_prepared(&mut self, prepared: Prepared, params: &DetectParams, mc: Option<McOptions>) -> Result<Detections> {
+        let no = self.model.head().no();
+        let result = match &mut self.engine {
+            Engine::Reference(cpu) => run_cpu(&self.model, cpu, &prepared.input, params, mc)?,
+            Engine::Fast(fast) => run_fast(&self.model, fast, &prepared.input, params, mc)?,
+            Engine::Gpu { ctx, weights, plans } => crate::gpu::block_on(run_gpu(&self.model, ctx, weights, plans, &prepared.input, params, mc, no))?,
+        };
+        Ok(self.detections(prepared, result))
+    }
+
+    /// The boxes of a run in the frame's pixels, with what else it produced.
+    fn detections(&self, prepared: Prepared, (input_boxes, raw, uncertainty): RunResult) -> Detections {
+        let Prepared { input, letterbox } = prepared;
         let detections = input_boxes
             .iter()
             .map(|b| {
@@ -332,7 +367,25 @@ impl Detector {
                 Detection { x1: m.x1, y1: m.y1, x2: m.x2, y2: m.y2, score: m.score, class_id: m.class, name: self.model.names[m.class].clone() }
             })
             .collect();
-        Ok(Detections { detections, input_boxes, input, raw, letterbox, uncertainty })
+        Detections { detections, input_boxes, input, raw, letterbox, uncertainty }
+    }
+}
+
+/// The GPU context a blocking constructor opens (natively; a browser opens one only asynchronously).
+fn open_gpu() -> Result<GpuContext> {
+    #[cfg(not(target_arch = "wasm32"))]
+    return GpuContext::new();
+    #[cfg(target_arch = "wasm32")]
+    Err(UtmError::Backend("in a browser the GPU opens asynchronously: build the detector with Detector::from_bytes_async".into()))
+}
+
+/// How a context keeps what it learns: natively the user's cache and `UTM_TUNE`; in a browser
+/// nothing is kept and nothing measured (a trial run would have to block).
+fn gpu_options() -> crate::gpu::GpuOptions {
+    if cfg!(target_arch = "wasm32") {
+        crate::gpu::GpuOptions { cache_dir: None, tune: crate::gpu::tune::TuneMode::Off }
+    } else {
+        crate::gpu::GpuOptions::from_env()
     }
 }
 
@@ -418,10 +471,10 @@ fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, no: usize) -> Result<RunResult> {
+async fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, no: usize) -> Result<RunResult> {
     let plan = gpu_plan(model, ctx, weights, plans, input, params, mc)?;
     let seed = mc.map_or(0, |m| m.seed);
-    let out = plan.run(ctx, input, seed, params.nms.conf)?;
+    let out = plan.run_async(ctx, input, seed, params.nms.conf).await?;
     let boxes = nms(&out.candidates, no, &params.nms);
     Ok((boxes, out.raw, out.maps.map(Uncertainty::from)))
 }

@@ -27,6 +27,9 @@ pub struct GpuContext {
     /// buffer binding and buffer size, 8 storage buffers per stage. Tensors and grids are checked against them.
     pub limits: wgpu::Limits,
     lost: Arc<AtomicBool>,
+    /// The first GPU error raised outside an error scope (in a browser every synchronous call is
+    /// outside one: scopes there are popped asynchronously).
+    uncaptured: Arc<Mutex<Option<String>>>,
     allocated: AtomicU64,
     pipelines: Mutex<HashMap<(Kernel, Precision), Arc<wgpu::ComputePipeline>>>,
     /// The driver's pipeline cache and its file, where the adapter has `PIPELINE_CACHE`.
@@ -104,10 +107,10 @@ fn gpu_err(what: &str, e: impl std::fmt::Display) -> UtmError {
 /// Pick an adapter: `WGPU_ADAPTER_NAME` (a case-insensitive substring) when set, else wgpu's
 /// default for `WGPU_POWER_PREF` (high performance unless told otherwise). Software adapters
 /// (lavapipe) are allowed: CI runs the kernels on one.
-fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
+async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
     if let Ok(want) = std::env::var("WGPU_ADAPTER_NAME") {
         let want = want.to_lowercase();
-        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
         let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
         return adapters
             .into_iter()
@@ -116,7 +119,7 @@ fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
     }
     let power = wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance);
     let opts = wgpu::RequestAdapterOptions { power_preference: power, ..Default::default() };
-    pollster::block_on(instance.request_adapter(&opts)).map_err(|e| UtmError::Backend(format!("no GPU adapter: {e}")))
+    instance.request_adapter(&opts).await.map_err(|e| UtmError::Backend(format!("no GPU adapter: {e}")))
 }
 
 /// What the engine needs beyond WebGPU's defaults: the largest storage buffers the adapter allows.
@@ -137,14 +140,22 @@ fn required_limits(adapter: &wgpu::Adapter) -> Result<wgpu::Limits> {
 
 impl GpuContext {
     /// Open the adapter the environment selects, with [`GpuOptions::from_env`]; an error when there is none.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new() -> Result<Self> {
         Self::with_options(&GpuOptions::from_env())
     }
 
     /// Open the adapter the environment selects, keeping caches and tuning as `opts` say.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn with_options(opts: &GpuOptions) -> Result<Self> {
+        pollster::block_on(Self::open(opts))
+    }
+
+    /// Open the adapter without blocking: what a browser needs, where the adapter and device
+    /// arrive as promises ([`GpuContext::with_options`] waits for this natively).
+    pub async fn open(opts: &GpuOptions) -> Result<Self> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pick_adapter(&instance)?;
+        let adapter = pick_adapter(&instance).await?;
         let limits = required_limits(&adapter)?;
         // Optional features the engine uses where the adapter has them: timestamps for the
         // profiler and the tuner, the driver's pipeline cache for fast second starts, f16 storage,
@@ -157,12 +168,19 @@ impl GpuContext {
             required_limits: limits.clone(),
             ..Default::default()
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| gpu_err("request_device", e))?;
+        let (device, queue) = adapter.request_device(&desc).await.map_err(|e| gpu_err("request_device", e))?;
         let lost = Arc::new(AtomicBool::new(false));
         let flag = lost.clone();
         device.set_device_lost_callback(move |_, _| flag.store(true, Ordering::SeqCst));
-        // Errors outside our scopes must not panic the host application.
-        device.on_uncaptured_error(Arc::new(|e| eprintln!("utm: uncaptured GPU error: {e}")));
+        // Errors outside our scopes must not panic the host application; the first is kept.
+        let uncaptured = Arc::new(Mutex::new(None));
+        let first = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e| {
+            eprintln!("utm: uncaptured GPU error: {e}");
+            if let Ok(mut f) = first.lock() {
+                f.get_or_insert_with(|| e.to_string());
+            }
+        }));
         let info = adapter.get_info();
         let pipeline_cache = opts.cache_dir.as_deref().and_then(|dir| DiskPipelineCache::open(&device, &info, dir));
         let tuner = Tuner::new(&info, opts.cache_dir.as_deref(), opts.tune);
@@ -172,6 +190,7 @@ impl GpuContext {
             info,
             limits,
             lost,
+            uncaptured,
             allocated: AtomicU64::new(0),
             pipelines: Mutex::new(HashMap::new()),
             pipeline_cache,
@@ -195,22 +214,51 @@ impl GpuContext {
         self.allocated.fetch_sub(bytes, Ordering::Relaxed);
     }
 
-    /// An error when the device has been lost (destroyed, reset, removed).
+    /// An error when the device has been lost (destroyed, reset, removed). In a browser also the
+    /// first GPU error raised since the last check outside an error scope.
     pub fn check_alive(&self) -> Result<()> {
         if self.lost.load(Ordering::SeqCst) {
             return Err(UtmError::Gpu("the GPU device was lost".into()));
+        }
+        if cfg!(target_arch = "wasm32")
+            && let Some(e) = self.uncaptured.lock().ok().and_then(|mut e| e.take())
+        {
+            return Err(UtmError::Gpu(e));
         }
         Ok(())
     }
 
     /// Run `f` inside validation and out-of-memory error scopes; any captured error is returned.
+    /// In a browser, where a scope can only be popped asynchronously, `f` runs unscoped and its
+    /// errors are those [`GpuContext::check_alive`] reports.
     pub fn scoped<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
         self.check_alive()?;
+        if cfg!(target_arch = "wasm32") {
+            let out = f();
+            self.check_alive().map_err(|e| gpu_err(what, e))?;
+            return out;
+        }
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let out = f();
         let v = pollster::block_on(validation.pop());
         let o = pollster::block_on(oom.pop());
+        self.check_alive()?;
+        if let Some(e) = v.or(o) {
+            return Err(gpu_err(what, e));
+        }
+        out
+    }
+
+    /// [`GpuContext::scoped`] for work that awaits (a frame's readback): the scopes are popped
+    /// without blocking, on every platform.
+    pub async fn scoped_async<T>(&self, what: &str, f: impl Future<Output = Result<T>>) -> Result<T> {
+        self.check_alive()?;
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let out = f.await;
+        let v = validation.pop().await;
+        let o = oom.pop().await;
         self.check_alive()?;
         if let Some(e) = v.or(o) {
             return Err(gpu_err(what, e));

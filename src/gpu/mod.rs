@@ -38,3 +38,4 @@ pub use crate::profile::{GroupTime, Profile, StepTime};
 pub use recorder::finish::Steps;
 pub use recorder::{GpuTensor, Recorder, RecorderOptions};
 pub use weights::GpuWeights;
+pub(crate) use recorder::run::block_on;

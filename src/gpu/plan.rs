@@ -9,7 +9,7 @@ use crate::error::{Result, UtmError};
 use crate::gpu::context::GpuContext;
 use crate::gpu::context::to_f16_bytes;
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Precision};
-use crate::gpu::recorder::run::{decode_values, encode_steps, floats, map_all, staging, stored_bytes};
+use crate::gpu::recorder::run::{block_on, decode_values, encode_steps, floats, map_all_async, staging, stored_bytes};
 use crate::gpu::recorder::finish::Step;
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, RecorderOptions};
 use crate::gpu::weights::GpuWeights;
@@ -178,50 +178,58 @@ impl Plan {
 
     /// Run one frame: `input` must have the planned shape.
     pub fn run(&self, ctx: &GpuContext, input: &Tensor, seed: u32, conf: f32) -> Result<PlanOutputs> {
+        block_on(self.run_async(ctx, input, seed, conf))
+    }
+
+    /// [`Plan::run`] without blocking on the readback (a browser's GPU answers with promises);
+    /// natively it is ready as soon as the GPU has finished.
+    pub async fn run_async(&self, ctx: &GpuContext, input: &Tensor, seed: u32, conf: f32) -> Result<PlanOutputs> {
         if input.shape() != self.input_shape {
             return Err(UtmError::Input(format!("plan for input {:?} got {:?}", self.input_shape, input.shape())));
         }
-        ctx.scoped("running a GPU frame", || {
-            match self.precision {
-                Precision::F32 => ctx.queue.write_buffer(&self.input, 0, bytemuck::cast_slice(input.data())),
-                Precision::F16 => ctx.queue.write_buffer(&self.input, 0, &to_f16_bytes(input.data())),
-            }
-            ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
-            ctx.queue.submit([self.encode(ctx)]);
-            let row = self.no + 1;
-            let mut bufs: Vec<(&wgpu::Buffer, u64)> = vec![(&self.count_staging, 4)];
+        ctx.scoped_async("running a GPU frame", self.frame(ctx, input, seed, conf)).await
+    }
+
+    async fn frame(&self, ctx: &GpuContext, input: &Tensor, seed: u32, conf: f32) -> Result<PlanOutputs> {
+        match self.precision {
+            Precision::F32 => ctx.queue.write_buffer(&self.input, 0, bytemuck::cast_slice(input.data())),
+            Precision::F16 => ctx.queue.write_buffer(&self.input, 0, &to_f16_bytes(input.data())),
+        }
+        ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
+        ctx.queue.submit([self.encode(ctx)]);
+        let row = self.no + 1;
+        let mut data = {
             let cand = self.cand_staging.borrow();
-            bufs.push((&cand, (4 * self.cap.get() * row) as u64));
+            let mut bufs: Vec<(&wgpu::Buffer, u64)> = vec![(&self.count_staging, 4), (&cand, (4 * self.cap.get() * row) as u64)];
             for r in &self.reads {
                 bufs.push((&r.staging, r.bytes()));
             }
-            let mut data = map_all(ctx, &bufs)?;
-            drop(cand);
-            let count = u32::from_le_bytes([data[0][0], data[0][1], data[0][2], data[0][3]]) as usize;
-            let mut cands = floats(&data[1]);
-            cands.truncate(count.min(self.cap.get()) * row);
-            if count > self.cap.get() {
-                cands = self.read_all_candidates(ctx, count)?;
-            }
-            let read: Vec<(ReadKind, Tensor)> = self
-                .reads
-                .iter()
-                .zip(data.drain(2..))
-                .map(|(r, bytes)| Ok((r.kind, Tensor::new(r.shape.clone(), decode_values(&bytes, r.dtype, r.len()))?)))
-                .collect::<Result<_>>()?;
-            Ok(outputs(sort_candidates(cands, row), read))
-        })
+            map_all_async(ctx, &bufs).await?
+        };
+        let count = u32::from_le_bytes([data[0][0], data[0][1], data[0][2], data[0][3]]) as usize;
+        let mut cands = floats(&data[1]);
+        cands.truncate(count.min(self.cap.get()) * row);
+        if count > self.cap.get() {
+            cands = self.read_all_candidates(ctx, count).await?;
+        }
+        let read: Vec<(ReadKind, Tensor)> = self
+            .reads
+            .iter()
+            .zip(data.drain(2..))
+            .map(|(r, bytes)| Ok((r.kind, Tensor::new(r.shape.clone(), decode_values(&bytes, r.dtype, r.len()))?)))
+            .collect::<Result<_>>()?;
+        Ok(outputs(sort_candidates(cands, row), read))
     }
 
     /// More candidates than the readback holds: copy them all, and keep the larger capacity.
-    fn read_all_candidates(&self, ctx: &GpuContext, count: usize) -> Result<Vec<f32>> {
+    async fn read_all_candidates(&self, ctx: &GpuContext, count: usize) -> Result<Vec<f32>> {
         let row = self.no + 1;
         let bytes = (4 * count * row) as u64;
         let big = staging(ctx, "candidate readback", bytes)?;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candidates") });
         enc.copy_buffer_to_buffer(&self.candidates, 0, &big, 0, bytes);
         ctx.queue.submit([enc.finish()]);
-        let data = map_all(ctx, &[(&big, bytes)])?;
+        let data = map_all_async(ctx, &[(&big, bytes)]).await?;
         self.cap.set(count);
         *self.cand_staging.borrow_mut() = big;
         Ok(floats(&data[0]))

@@ -1,7 +1,7 @@
 //! The GPU profiler: the time of every dispatch of a planned frame ([`Plan::profile`]) as a
 //! [`Profile`].
 
-use std::time::Instant;
+use web_time::Instant;
 
 use crate::error::Result;
 use crate::gpu::context::GpuContext;

@@ -2,7 +2,7 @@
 //! dispatch (each in its own compute pass) where the adapter has `TIMESTAMP_QUERY`, else the wall
 //! clock of one submit per dispatch (which then includes the submit's own cost).
 
-use std::time::Instant;
+use web_time::Instant;
 
 use crate::error::Result;
 use crate::gpu::context::GpuContext;

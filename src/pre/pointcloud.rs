@@ -9,9 +9,13 @@ use crate::error::{Result, UtmError};
 /// Read a point cloud, choosing the format from the extension (`.pcd`, otherwise CSV).
 pub fn read_points(path: &Path) -> Result<Vec<[f32; 3]>> {
     let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-    let name = path.display().to_string();
-    let is_pcd = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
-    if is_pcd { parse_pcd(&bytes, &name) } else { parse_csv(&bytes, &name) }
+    parse_points(&bytes, &path.display().to_string())
+}
+
+/// A point cloud file's bytes, the format chosen by `name`'s extension (`.pcd`, otherwise CSV).
+pub fn parse_points(bytes: &[u8], name: &str) -> Result<Vec<[f32; 3]>> {
+    let is_pcd = Path::new(name).extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+    if is_pcd { parse_pcd(bytes, name) } else { parse_csv(bytes, name) }
 }
 
 fn err(path: &str, line: Option<usize>, reason: impl Into<String>) -> UtmError {

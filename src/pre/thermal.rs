@@ -16,10 +16,16 @@ use crate::pre::palette::Palette;
 /// libjpeg-turbo does.
 pub fn open_image(path: &Path) -> Result<DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| UtmError::io(path, e))?;
-    if jpeg::is_jpeg(&bytes) {
-        return Ok(DynamicImage::ImageRgb8(jpeg::decode_jpeg(&bytes, &path.display().to_string())?));
+    decode_image(&bytes, &path.display().to_string())
+}
+
+/// Decode a picture file's bytes (PNG, TIFF, JPEG; the format from its first bytes), naming it
+/// `name` in errors: what a front end without files (a browser) hands in.
+pub fn decode_image(bytes: &[u8], name: &str) -> Result<DynamicImage> {
+    if jpeg::is_jpeg(bytes) {
+        return Ok(DynamicImage::ImageRgb8(jpeg::decode_jpeg(bytes, name)?));
     }
-    let bad = |reason: String| UtmError::Image { path: path.display().to_string(), reason };
+    let bad = |reason: String| UtmError::Image { path: name.to_string(), reason };
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| bad(e.to_string()))?;
     reader.decode().map_err(|e| bad(e.to_string()))
 }

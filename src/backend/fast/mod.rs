@@ -23,7 +23,7 @@ pub use tensor::{FastTensor, Pool};
 
 use std::collections::HashMap;
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 
 use masks::{MaskTable, Run};
 use crate::backend::{rewrite, Backend, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};

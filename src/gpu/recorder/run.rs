@@ -1,8 +1,13 @@
 //! Running recorded steps: every dispatch in one compute pass of one command buffer, staging
 //! buffers for readback, and mapping them after the submit. [`Recorder::execute`] runs a recording
 //! once (kernel tests); [`Steps::submit_and_wait`] runs finished steps again and again (benchmarks).
+//! Readback is a future ([`map_all_async`]): natively it is ready once the device is polled, in a
+//! browser it resolves when the maps do.
 
-use std::sync::Arc;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll, Waker};
 
 use crate::error::{Result, UtmError};
 use crate::gpu::context::{from_f16_bytes, GpuContext};
@@ -33,21 +38,36 @@ pub(crate) fn wait(ctx: &GpuContext) -> Result<()> {
         .map_err(|e| UtmError::Gpu(format!("waiting for the GPU: {e}")))
 }
 
+/// Wait for a GPU future natively. In a browser nothing may block: a blocking call (kernel tests,
+/// the profiler, the tuner's trials, [`crate::gpu::Plan::run`]) is an error there naming the
+/// asynchronous way.
+pub(crate) fn block_on<T>(f: impl Future<Output = Result<T>>) -> Result<T> {
+    #[cfg(not(target_arch = "wasm32"))]
+    return pollster::block_on(f);
+    #[cfg(target_arch = "wasm32")]
+    {
+        drop(f);
+        Err(UtmError::Backend("a blocking GPU call is not available in a browser; frames run with the async API (detect_async)".into()))
+    }
+}
+
 /// Map every buffer of `bufs` (after the submit that filled them) and copy `len` bytes of each.
 pub(crate) fn map_all(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>> {
-    let status = Arc::new(std::sync::Mutex::new(Vec::new()));
+    block_on(map_all_async(ctx, bufs))
+}
+
+/// [`map_all`] without blocking: natively the device is polled until the maps are done, so the
+/// future is ready at once; in a browser it resolves when the GPU process has mapped them.
+pub(crate) async fn map_all_async(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>> {
+    let maps = Maps::new(bufs.len());
     for (b, len) in bufs {
-        let s = status.clone();
-        b.slice(..(*len).max(4)).map_async(wgpu::MapMode::Read, move |r| {
-            if let Ok(mut v) = s.lock() {
-                v.push(r);
-            }
-        });
+        let m = maps.clone();
+        b.slice(..(*len).max(4)).map_async(wgpu::MapMode::Read, move |r| m.done(r));
     }
     wait(ctx)?;
+    let results = maps.await;
     ctx.check_alive()?;
-    let results = std::mem::take(&mut *status.lock().map_err(|_| UtmError::Internal("map status poisoned".into()))?);
-    if results.len() != bufs.len() || results.iter().any(|r| r.is_err()) {
+    if results.iter().any(|r| r.is_err()) {
         return Err(UtmError::Gpu("reading results back from the GPU failed".into()));
     }
     let mut out = Vec::with_capacity(bufs.len());
@@ -59,6 +79,48 @@ pub(crate) fn map_all(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)]) -> Result
         out.push(bytes);
     }
     Ok(out)
+}
+
+/// The outcome of `n` buffer maps: a future ready when every map callback has run.
+#[derive(Clone)]
+struct Maps(Arc<Mutex<MapState>>);
+
+struct MapState {
+    n: usize,
+    results: Vec<std::result::Result<(), wgpu::BufferAsyncError>>,
+    waker: Option<Waker>,
+}
+
+impl Maps {
+    fn new(n: usize) -> Self {
+        Maps(Arc::new(Mutex::new(MapState { n, results: Vec::with_capacity(n), waker: None })))
+    }
+
+    /// A map callback reported `r`.
+    fn done(&self, r: std::result::Result<(), wgpu::BufferAsyncError>) {
+        if let Ok(mut s) = self.0.lock() {
+            s.results.push(r);
+            if s.results.len() == s.n
+                && let Some(w) = s.waker.take()
+            {
+                w.wake();
+            }
+        }
+    }
+}
+
+impl Future for Maps {
+    type Output = Vec<std::result::Result<(), wgpu::BufferAsyncError>>;
+
+    fn poll(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
+        // A poisoned lock means a callback panicked: report every map as failed.
+        let Ok(mut s) = self.0.lock() else { return Poll::Ready(vec![Err(wgpu::BufferAsyncError)]) };
+        if s.results.len() == s.n {
+            return Poll::Ready(std::mem::take(&mut s.results));
+        }
+        s.waker = Some(cx.waker().clone());
+        Poll::Pending
+    }
 }
 
 /// Bytes a buffer of `len` values at `dtype` holds (whole 4-byte words).

@@ -1,4 +1,4 @@
-//! JPEG decoding that matches libjpeg-turbo bit for bit (islow IDCT, fancy upsampling), which is
+//! Native JPEG decoding that matches libjpeg-turbo bit for bit (islow IDCT, fancy upsampling), which is
 //! what OpenCV and PIL decode with: the pure-Rust decoder differs by up to 4 levels on 13% of the
 //! pixels of the fixtures' photo, enough to move detection scores by 2e-3.
 //!
@@ -16,11 +16,6 @@ use image::RgbImage;
 use mozjpeg_sys as ffi;
 
 use crate::error::{Result, UtmError};
-
-/// Whether `bytes` start like a JPEG file (SOI marker).
-pub fn is_jpeg(bytes: &[u8]) -> bool {
-    bytes.starts_with(&[0xFF, 0xD8, 0xFF])
-}
 
 /// What made libjpeg stop: the message code and its text.
 struct JpegFault(String);
