@@ -201,7 +201,9 @@ impl GpuContext {
 
     /// "name (backend, device type)".
     pub fn describe(&self) -> String {
-        format!("{} ({:?}, {:?})", self.info.name, self.info.backend, self.info.device_type)
+        // A browser's WebGPU may not name its adapter.
+        let name = if self.info.name.is_empty() { "unnamed adapter" } else { &self.info.name };
+        format!("{name} ({:?}, {:?})", self.info.backend, self.info.device_type)
     }
 
     /// Bytes of every buffer the engine created on this device.

@@ -179,6 +179,25 @@ def test_damaged_file_is_an_error_not_an_empty_scene(page):
     assert v["shown"] and "broken.png" in v["text"] and not v["outputs"] and v["result"], v
 
 
+def test_reference_fallback_matches_the_cli(page):
+    """`?device=reference`: the CPU reference the page falls back to without WebGPU, in wasm."""
+    wd, _ = page
+    got = wd.run("const { Detector, Frame } = await import('./pkg/utm_web.js'); await window.utmPage.ready;"
+                 " const d = await Detector.create(undefined, 'reference');"
+                 " const r = await fetch('sample/thermal.png'); const f = Frame.fromThermal(new Uint8Array(await r.arrayBuffer()), 'thermal.png');"
+                 " const out = await d.detect(f, {}); return {onGpu: d.onGpu, dets: out.detections};")
+    assert got["ok"], got.get("error")
+    assert not got["value"]["onGpu"]
+    exe = cli()
+    need("the utm CLI (cargo build)", exe)
+    args = [exe, "detect", "--thermal", str(EXAMPLE / "thermal/example.png"), "--device", "reference", "--json"]
+    want = json.loads(subprocess.run(args, check=True, capture_output=True, text=True).stdout)
+    page_dets = got["value"]["dets"]
+    assert len(page_dets) == len(want) and want
+    for p, w in zip(page_dets, want):
+        assert abs(p["score"] - w["score"]) <= 1e-4 and all(abs(p[k] - w[k]) <= 0.1 for k in ("x1", "y1", "x2", "y2")), (p, w)
+
+
 def test_bad_settings_are_errors(page):
     wd, _ = page
     got = wd.run("const { Detector, Frame } = await import('./pkg/utm_web.js'); const d = await window.utmPage.ready;"

@@ -206,11 +206,20 @@ function wire() {
 async function start() {
   wire();
   await init();
+  // ?device=gpu|reference|auto (default auto: the GPU, else the CPU reference).
+  const device = new URLSearchParams(location.search).get("device") || "auto";
   const t0 = performance.now();
-  state.detector = await Detector.create();
+  state.detector = await Detector.create(undefined, device);
   const ms = performance.now() - t0;
   const d = state.detector;
-  $("backend").textContent = `${d.onGpu ? "GPU" : "CPU"}: ${d.backend} (model ready in ${ms.toFixed(0)} ms)` + (d.notice ? ` — ${d.notice}` : "");
+  let name = d.backend;
+  if (d.onGpu && navigator.gpu) {
+    const a = await navigator.gpu.requestAdapter();
+    const i = a && a.info;
+    if (i) name = [i.vendor, i.architecture, i.description].filter(Boolean).join(" ") + ` (WebGPU: ${d.backend})`;
+  }
+  const where = d.onGpu ? "GPU" : "CPU reference (no WebGPU here: slower)";
+  $("backend").textContent = `${where}: ${name}; model ready in ${ms.toFixed(0)} ms` + (d.notice ? ` (${d.notice})` : "");
   $("f16").disabled = !d.hasF16;
   $("run").disabled = false;
   return d;
