@@ -198,14 +198,13 @@ impl Plan {
         ctx.queue.write_buffer(&self.frame, 0, bytemuck::bytes_of(&FrameUniform { seed, conf, pad: [0; 2] }));
         ctx.queue.submit([self.encode(ctx)]);
         let row = self.no + 1;
-        let mut data = {
-            let cand = self.cand_staging.borrow();
-            let mut bufs: Vec<(&wgpu::Buffer, u64)> = vec![(&self.count_staging, 4), (&cand, (4 * self.cap.get() * row) as u64)];
-            for r in &self.reads {
-                bufs.push((&r.staging, r.bytes()));
-            }
-            map_all_async(ctx, &bufs).await?
-        };
+        // A handle of the staging buffer, not a borrow held across the await.
+        let cand = self.cand_staging.borrow().clone();
+        let mut bufs: Vec<(&wgpu::Buffer, u64)> = vec![(&self.count_staging, 4), (&cand, (4 * self.cap.get() * row) as u64)];
+        for r in &self.reads {
+            bufs.push((&r.staging, r.bytes()));
+        }
+        let mut data = map_all_async(ctx, &bufs).await?;
         let count = u32::from_le_bytes([data[0][0], data[0][1], data[0][2], data[0][3]]) as usize;
         let mut cands = floats(&data[1]);
         cands.truncate(count.min(self.cap.get()) * row);

@@ -211,10 +211,10 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
         }
         "Concat" => {
             if a.first().and_then(Value::as_i64).unwrap_or(1) != 1 {
-                return Err(UtmError::config(Some(i), format!("Concat only along channels (dimension 1)")));
+                return Err(UtmError::config(Some(i), "Concat only along channels (dimension 1)"));
             }
             if from.iter().any(|s| ctx.stride(*s) != s_in) {
-                return Err(UtmError::config(Some(i), format!("Concat inputs have different strides")));
+                return Err(UtmError::config(Some(i), "Concat inputs have different strides"));
             }
             (Module::Concat, from.iter().map(|s| ctx.channels(*s)).sum(), s_in)
         }

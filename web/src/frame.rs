@@ -17,9 +17,12 @@ pub struct Frame {
     pub(crate) inner: Rc<utm::Frame>,
 }
 
+/// A radar cloud and the calibration that projects it.
+type Radar = (Vec<[f32; 3]>, Calibration);
+
 /// The radar half of a frame: a CSV/PCD cloud's bytes (the format from `name`'s extension) and a
 /// calibration JSON.
-fn radar(points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>) -> Result<Option<(Vec<[f32; 3]>, Calibration)>, JsError> {
+fn radar(points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>) -> Result<Option<Radar>, JsError> {
     match (points, calib) {
         (None, None) => Ok(None),
         (Some(p), Some(c)) => {
@@ -37,7 +40,7 @@ fn palette(name: Option<String>) -> Result<Palette, JsError> {
 }
 
 /// A thermal frame (8-bit grey) with an empty radar channel, or with `radar` projected into it.
-fn sensors(grey: impl Fn(Option<(f64, f64)>) -> GrayImage, radar: Option<(Vec<[f32; 3]>, Calibration)>) -> Result<utm::Frame, JsError> {
+fn sensors(grey: impl Fn(Option<(f64, f64)>) -> GrayImage, radar: Option<Radar>) -> Result<utm::Frame, JsError> {
     match radar {
         None => Ok(utm::Frame::from_thermal(&grey(None))),
         Some((pts, calib)) => utm::Frame::from_sensors(&grey(calib.thermal_range), &pts, &calib).map_err(js_err),

@@ -101,6 +101,9 @@ impl Detector {
 
     /// `await det.detect(frame, options?)`: `{detections, maps, input}` (see `options.rs` for
     /// the settings, `result.rs` for what comes back).
+    // The detector stays borrowed across the frame's await on purpose: a second `detect` before
+    // the first resolves finds it borrowed and is refused (`try_borrow_mut`), never interleaved.
+    #[allow(clippy::await_holding_refcell_ref)]
     pub fn detect(&self, frame: &Frame, options: JsValue) -> js_sys::Promise {
         let inner = self.inner.clone();
         let frame = frame.inner.clone();
