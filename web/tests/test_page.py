@@ -179,12 +179,15 @@ def test_damaged_file_is_an_error_not_an_empty_scene(page):
     assert v["shown"] and "broken.png" in v["text"] and not v["outputs"] and v["result"], v
 
 
+# Page script: the bindings, and the sample's thermal picture alone as `f` (radar channel empty).
+THERMAL_FRAME = ("const { Detector, Frame } = await import('./pkg/utm_web.js'); await window.utmPage.ready;"
+                 " const r = await fetch('sample/thermal.png'); const f = Frame.fromThermal(new Uint8Array(await r.arrayBuffer()), 'thermal.png');")
+
+
 def test_reference_fallback_matches_the_cli(page):
     """`?device=reference`: the CPU reference the page falls back to without WebGPU, in wasm."""
     wd, _ = page
-    got = wd.run("const { Detector, Frame } = await import('./pkg/utm_web.js'); await window.utmPage.ready;"
-                 " const d = await Detector.create(undefined, 'reference');"
-                 " const r = await fetch('sample/thermal.png'); const f = Frame.fromThermal(new Uint8Array(await r.arrayBuffer()), 'thermal.png');"
+    got = wd.run(THERMAL_FRAME + " const d = await Detector.create(undefined, 'reference');"
                  " const out = await d.detect(f, {}); return {onGpu: d.onGpu, dets: out.detections};")
     assert got["ok"], got.get("error")
     assert not got["value"]["onGpu"]
@@ -200,8 +203,7 @@ def test_reference_fallback_matches_the_cli(page):
 
 def test_bad_settings_are_errors(page):
     wd, _ = page
-    got = wd.run("const { Detector, Frame } = await import('./pkg/utm_web.js'); const d = await window.utmPage.ready;"
-                 " const r = await fetch('sample/thermal.png'); const f = Frame.fromThermal(new Uint8Array(await r.arrayBuffer()), 'thermal.png');"
+    got = wd.run(THERMAL_FRAME + " const d = await window.utmPage.ready;"
                  " const errs = []; for (const o of [{conf: 2}, {samples: 3}, {precision: 'f64'}]) {"
                  " try { await d.detect(f, o); errs.push(null); } catch (e) { errs.push(String(e.message)); } } return errs;")
     assert got["ok"], got.get("error")
