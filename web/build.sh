@@ -21,4 +21,5 @@ cp web/www/index.html web/www/app.js web/www/style.css web/dist/
 cp weights/example/thermal/example.png web/dist/sample/thermal.png
 cp weights/example/radar/example.csv web/dist/sample/radar.csv
 cp weights/example/calib.json web/dist/sample/calib.json
+cp weights/example/images/example.png web/dist/sample/pseudo-rgb.png
 echo "built web/dist ($(du -sh web/dist | cut -f1)); serve it: python3 -m http.server -d web/dist 8000"

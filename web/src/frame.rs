@@ -68,6 +68,17 @@ impl Frame {
         Ok(Frame { inner: Rc::new(frame) })
     }
 
+    /// Whether a picture file looks like a pseudo-RGB frame of the dataset: colour, G = B at every
+    /// pixel and R (the radar depth) differing somewhere. A grey thermal frame has R = G = B, a
+    /// false-colour one G != B; the page's "auto" reads the file as this says.
+    #[wasm_bindgen(js_name = isPseudoRgb)]
+    pub fn is_pseudo_rgb(bytes: &[u8], name: &str) -> Result<bool, JsError> {
+        let img = decode_image(bytes, name).map_err(js_err)?;
+        let DynamicImage::ImageRgb8(rgb) = img else { return Ok(false) };
+        let gb_equal = rgb.pixels().all(|p| p[1] == p[2]);
+        Ok(gb_equal && rgb.pixels().any(|p| p[0] != p[1]))
+    }
+
     /// A canvas's pixels (`ImageData.data`, RGBA, `width * height * 4` bytes) as a picture; alpha
     /// is ignored.
     #[wasm_bindgen(js_name = fromImageData)]

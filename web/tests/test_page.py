@@ -121,13 +121,28 @@ def page():
         server.shutdown()
 
 
-def native_detections():
+SENSORS = ["--thermal", str(EXAMPLE / "thermal/example.png"), "--radar", str(EXAMPLE / "radar/example.csv"), "--calib", str(EXAMPLE / "calib.json")]
+
+
+def native_detections(frame=SENSORS):
+    """`utm detect --json` on `frame` (CLI arguments) with the page's default settings."""
     exe = cli()
     need("the utm CLI (cargo build)", exe)
-    args = [exe, "detect", "--thermal", str(EXAMPLE / "thermal/example.png"), "--radar", str(EXAMPLE / "radar/example.csv"),
-            "--calib", str(EXAMPLE / "calib.json"), "--mc", "--samples", str(SAMPLES), "--device", "cpu", "--json"]
+    args = [exe, "detect", *frame, "--mc", "--samples", str(SAMPLES), "--device", "cpu", "--json"]
     out = subprocess.run(args, check=True, capture_output=True, text=True).stdout
     return json.loads(out)
+
+
+def assert_same_people(page_dets, want):
+    """The page's detections are the CLI's, within the native GPU tests' tolerances."""
+    assert want, "the CLI found nobody: the comparison would prove nothing"
+    assert len(page_dets) == len(want), f"page {len(page_dets)} detections, CLI {len(want)}"
+    for w in want:
+        best = max(page_dets, key=lambda p: iou(p, w))
+        assert best["name"] == w["name"]
+        assert abs(best["score"] - w["score"]) <= 1e-3, (best, w)
+        for k in ("x1", "y1", "x2", "y2"):
+            assert abs(best[k] - w[k]) <= 0.5, (k, best, w)
 
 
 def iou(a, b):
@@ -144,15 +159,8 @@ def test_sample_frame_matches_the_cli(page):
     got = wd.run("const out = await window.utmPage.loadSample(); return {dets: out.detections, maps: Object.keys(out.maps || {}),"
                  " shown: !document.getElementById('outputs').hidden, rows: document.querySelectorAll('#detections tbody tr').length};")
     assert got["ok"], got.get("error")
-    page_dets, want = got["value"]["dets"], native_detections()
-    assert want, "the CLI found nobody on the sample frame: the comparison would prove nothing"
-    assert len(page_dets) == len(want), f"page {len(page_dets)} detections, CLI {len(want)}"
-    for w in want:
-        best = max(page_dets, key=lambda p: iou(p, w))
-        assert best["name"] == w["name"]
-        assert abs(best["score"] - w["score"]) <= 1e-3, (best, w)
-        for k in ("x1", "y1", "x2", "y2"):
-            assert abs(best[k] - w[k]) <= 0.5, (k, best, w)
+    want = native_detections()
+    assert_same_people(got["value"]["dets"], want)
     v = got["value"]
     assert v["shown"] and v["rows"] == len(want)
     assert {"thermal_variance", "radar_variance", "fused"} <= set(v["maps"])
@@ -161,6 +169,17 @@ def test_sample_frame_matches_the_cli(page):
                        " await window.utmPage.run(); t.push(performance.now() - t0); } return t;")
         assert times["ok"], times.get("error")
         pathlib.Path(BENCH).write_text(json.dumps({"adapter": started["backend"], "frame_ms": times["value"], "samples": SAMPLES}))
+
+
+def test_dropped_pseudo_rgb_frame_matches_the_cli(page):
+    """A pseudo-RGB picture dropped alone is recognised as one (the page's "auto") and detected
+    as `utm detect --image` does."""
+    wd, _ = page
+    got = wd.run("await window.utmPage.ready; const r = await fetch('sample/pseudo-rgb.png');"
+                 " const out = await window.utmPage.handleFiles([new File([await r.arrayBuffer()], 'example.png')]);"
+                 " return out.detections;")
+    assert got["ok"], got.get("error")
+    assert_same_people(got["value"], native_detections(["--image", str(EXAMPLE / "images/example.png")]))
 
 
 def test_damaged_file_is_an_error_not_an_empty_scene(page):

@@ -54,7 +54,9 @@ async function handleFiles(list) {
 function makeFrame() {
   const f = state.files;
   if (!f.image) throw new Error("no frame loaded: drop or pick a picture first");
-  if ($("kind").value === "picture") {
+  let kind = $("kind").value;
+  if (kind === "auto") kind = !f.points && Frame.isPseudoRgb(f.image.bytes, f.image.name) ? "picture" : "thermal";
+  if (kind === "picture") {
     if (f.points || f.calib) throw new Error("a pseudo-RGB frame already holds its radar channel; drop the cloud and calibration with a thermal frame");
     return Frame.fromPicture(f.image.bytes, f.image.name);
   }
@@ -185,7 +187,6 @@ async function loadSample() {
     if (!r.ok) throw new Error(`cannot fetch ${n}: ${r.status}`);
     return new File([await r.arrayBuffer()], n.split("/").pop());
   }));
-  $("kind").value = "thermal";
   return handleFiles(files);
 }
 
