@@ -145,8 +145,9 @@ impl Detector {
     }
 
     fn from_checkpoint(ckpt: &Checkpoint, device: Device) -> Result<Self> {
+        let model = Model::load(ckpt)?;
         let gpu = matches!(device, Device::Gpu | Device::Auto).then(open_gpu);
-        Self::assemble(Model::load(ckpt)?, device, gpu)
+        Self::assemble(model, device, gpu)
     }
 
     /// [`Detector::from_bytes`] opening the GPU without blocking: how a browser builds one, where
