@@ -5,6 +5,7 @@ detections must equal `utm detect --json` on the same files (scores within 1e-3,
 empty scene. Needs `web/build.sh` run first, `chromium` and `chromedriver`; skipped without them
 unless UTM_REQUIRE_BROWSER=1 (CI), when their absence fails."""
 
+import base64
 import functools
 import http.server
 import json
@@ -220,9 +221,34 @@ def test_reference_fallback_matches_the_cli(page):
         assert abs(p["score"] - w["score"]) <= 1e-4 and all(abs(p[k] - w[k]) <= 0.1 for k in ("x1", "y1", "x2", "y2")), (p, w)
 
 
+def test_dropped_checkpoints_replace_the_model_or_are_errors(page):
+    """A dropped checkpoint replaces the built-in one (the shipped bytes again, so the sample's
+    people stay the CLI's); a damaged one is an error naming the file, and the old model stays."""
+    wd, _ = page
+    shipped = (ROOT / "weights/utm-ugf.safetensors").read_bytes()
+    got = wd.run("await window.utmPage.ready; const b64 = " + json.dumps(base64.b64encode(shipped[:4096]).decode()) + ";"
+                 " const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0)); let rejected = null;"
+                 " try { await window.utmPage.handleFiles([new File([bytes], 'cut.safetensors')]); } catch (e) { rejected = String(e.message); }"
+                 " const out = await window.utmPage.loadSample(); return {rejected, text: document.getElementById('error').textContent,"
+                 " backend: document.getElementById('backend').textContent, dets: out.detections};")
+    assert got["ok"], got.get("error")
+    v = got["value"]
+    assert v["rejected"] and "cut.safetensors" in v["rejected"], v
+    assert v["backend"].startswith("The built-in UTM"), v["backend"]
+    assert_same_people(v["dets"], native_detections())
+    got = wd.run("const b64 = " + json.dumps(base64.b64encode(shipped).decode()) + ";"
+                 " const bytes = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));"
+                 " await window.utmPage.handleFiles([new File([bytes], 'mine.safetensors')]);"
+                 " const out = await window.utmPage.loadSample();"
+                 " return {backend: document.getElementById('backend').textContent, dets: out.detections};")
+    assert got["ok"], got.get("error")
+    assert got["value"]["backend"].startswith("mine.safetensors"), got["value"]["backend"]
+    assert_same_people(got["value"]["dets"], native_detections())
+
+
 def test_bad_settings_are_errors(page):
     wd, _ = page
-    got = wd.run(THERMAL_FRAME + " const d = await window.utmPage.ready;"
+    got = wd.run(THERMAL_FRAME + " const d = window.utmPage.detector();"
                  " const errs = []; for (const o of [{conf: 2}, {samples: 3}, {precision: 'f64'}]) {"
                  " try { await d.detect(f, o); errs.push(null); } catch (e) { errs.push(String(e.message)); } } return errs;")
     assert got["ok"], got.get("error")

@@ -4,7 +4,7 @@
 import init, { Detector, Frame } from "./pkg/utm_web.js";
 
 const $ = (id) => document.getElementById(id);
-const state = { detector: null, files: {}, lastSize: null };
+const state = { detector: null, device: "auto", files: {}, lastSize: null };
 
 function showError(message) {
   $("error").textContent = message;
@@ -22,6 +22,7 @@ function roleOf(name) {
   const ext = name.toLowerCase().split(".").pop();
   if (ext === "csv" || ext === "pcd") return "points";
   if (ext === "json") return "calib";
+  if (ext === "safetensors" || ext === "pt") return "weights";
   return "image";
 }
 
@@ -43,6 +44,10 @@ async function handleFiles(list) {
   for (const file of list) {
     const role = roleOf(file.name);
     const read = await readFile(file);
+    if (role === "weights") {
+      await useWeights(read);
+      continue;
+    }
     if (role === "calib") read.text = new TextDecoder().decode(read.bytes);
     state.files[role] = read;
   }
@@ -204,14 +209,22 @@ function wire() {
   $("run").addEventListener("click", () => run().catch(() => {}));
 }
 
-async function start() {
-  wire();
-  await init();
-  // ?device=gpu|reference|auto (default auto: the GPU, else the CPU reference).
-  const device = new URLSearchParams(location.search).get("device") || "auto";
-  const t0 = performance.now();
-  state.detector = await Detector.create(undefined, device);
-  const ms = performance.now() - t0;
+// A dropped checkpoint (safetensors or the training's .pt) replaces the built-in one.
+async function useWeights(file) {
+  try {
+    const d = await Detector.create(file.bytes, state.device);
+    if (state.detector) state.detector.free();
+    state.detector = d;
+    state.lastSize = null;
+    await describeBackend(`${file.name}`);
+  } catch (e) {
+    const message = `${file.name}: ${e && e.message ? e.message : e}`;
+    showError(message);
+    throw new Error(message);
+  }
+}
+
+async function describeBackend(model, ms) {
   const d = state.detector;
   let name = d.backend;
   if (d.onGpu && navigator.gpu) {
@@ -220,14 +233,26 @@ async function start() {
     if (i) name = [i.vendor, i.architecture, i.description].filter(Boolean).join(" ") + ` (WebGPU: ${d.backend})`;
   }
   const where = d.onGpu ? "GPU" : "CPU reference (no WebGPU here: slower)";
-  $("backend").textContent = `${where}: ${name}; model ready in ${ms.toFixed(0)} ms` + (d.notice ? ` (${d.notice})` : "");
+  const ready = ms === undefined ? "" : `; ready in ${ms.toFixed(0)} ms`;
+  $("backend").textContent = `${model} on the ${where}: ${name}${ready}` + (d.notice ? ` (${d.notice})` : "");
   $("f16").disabled = !d.hasF16;
+  if (!d.hasF16) $("f16").checked = false;
+}
+
+async function start() {
+  wire();
+  await init();
+  // ?device=gpu|reference|auto (default auto: the GPU, else the CPU reference).
+  state.device = new URLSearchParams(location.search).get("device") || "auto";
+  const t0 = performance.now();
+  state.detector = await Detector.create(undefined, state.device);
+  await describeBackend("The built-in UTM", performance.now() - t0);
   $("run").disabled = false;
-  return d;
+  return state.detector;
 }
 
 const ready = start().catch((e) => {
   showError(`utm could not start: ${e && e.message ? e.message : e}`);
   throw e;
 });
-window.utmPage = { ready, handleFiles, loadSample, run, options };
+window.utmPage = { ready, handleFiles, loadSample, run, options, detector: () => state.detector };
