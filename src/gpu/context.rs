@@ -240,16 +240,7 @@ impl GpuContext {
             self.check_alive().map_err(|e| gpu_err(what, e))?;
             return out;
         }
-        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let out = f();
-        let v = pollster::block_on(validation.pop());
-        let o = pollster::block_on(oom.pop());
-        self.check_alive()?;
-        if let Some(e) = v.or(o) {
-            return Err(gpu_err(what, e));
-        }
-        out
+        crate::gpu::block_on(self.scoped_async(what, async { f() }))
     }
 
     /// [`GpuContext::scoped`] for work that awaits (a frame's readback): the scopes are popped

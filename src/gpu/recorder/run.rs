@@ -65,6 +65,10 @@ pub(crate) async fn map_all_async(ctx: &GpuContext, bufs: &[(&wgpu::Buffer, u64)
         b.slice(..(*len).max(4)).map_async(wgpu::MapMode::Read, move |r| m.done(r));
     }
     wait(ctx)?;
+    // Natively the poll has run every callback; one missing would leave the future pending forever.
+    if cfg!(not(target_arch = "wasm32")) && !maps.all_reported() {
+        return Err(UtmError::Gpu("reading results back from the GPU failed".into()));
+    }
     let results = maps.await;
     ctx.check_alive()?;
     if results.iter().any(|r| r.is_err()) {
@@ -94,6 +98,11 @@ struct MapState {
 impl Maps {
     fn new(n: usize) -> Self {
         Maps(Arc::new(Mutex::new(MapState { n, results: Vec::with_capacity(n), waker: None })))
+    }
+
+    /// Whether every map callback has run.
+    fn all_reported(&self) -> bool {
+        self.0.lock().is_ok_and(|s| s.results.len() == s.n)
     }
 
     /// A map callback reported `r`.
