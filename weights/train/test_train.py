@@ -319,6 +319,14 @@ def test_distillation_is_nothing_where_the_student_is_the_teacher_and_pulls_it_b
     assert nearer.item() < far.item()
 
 
+def test_distillation_covers_the_named_folders_or_every_one() -> None:
+    specs = ["runs/simout:0.3", "data/real-train:0.2", "hit/train"]
+    assert train.distill_sources(specs, []).tolist() == [True, True, True]
+    assert train.distill_sources(specs, ["real-train", "simout"]).tolist() == [True, True, False]
+    with pytest.raises(SystemExit, match="no --data folder of that name"):
+        train.distill_sources(specs, ["hit"])
+
+
 def test_data_specs_take_a_weight_after_the_last_colon() -> None:
     assert train.parse_data("data/train:0.8") == ("data/train", 0.8)
     assert train.parse_data("data/train") == ("data/train", 1.0)
@@ -410,6 +418,19 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert held_meta["distill"] == "tod.safetensors" and held_meta["distill_weight"] == 1.0
     not_tod = subprocess.run(args + ["--out", str(tmp_path / "n"), "--init", str(out), "--distill", str(out)], capture_output=True, text=True)
     assert not_tod.returncode != 0 and "is a ugf checkpoint, not tod" in not_tod.stderr
+    # Distillation on one folder's frames only: recorded; a folder name that is no --data's is refused.
+    only_run, only_out = tmp_path / "only", tmp_path / "only.safetensors"
+    only = subprocess.run(args + ["--out", str(only_run), "--init", str(out), "--distill", str(tod_out), "--distill-on", "real"],
+                          capture_output=True, text=True)
+    assert only.returncode == 0 and "on frames of real with an empty radar channel" in only.stdout, only.stderr
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(only_run), "--export", str(only_out)], check=True,
+                   capture_output=True)
+    assert json.loads(train.read_checkpoint(str(only_out))[0]["training"])["distill_on"] == ["real"]
+    no_such = subprocess.run(args + ["--out", str(tmp_path / "ns"), "--init", str(out), "--distill", str(tod_out),
+                                     "--distill-on", "streets"], capture_output=True, text=True)
+    assert no_such.returncode != 0 and "--distill-on streets: no --data folder" in no_such.stderr, no_such.stderr
+    untaught = subprocess.run(args + ["--out", str(tmp_path / "ut"), "--distill-on", "real"], capture_output=True, text=True)
+    assert untaught.returncode != 0 and "--distill-on goes with --distill" in untaught.stderr
     tod_taught = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--distill", str(tod_out)],
                                 capture_output=True, text=True)
     assert tod_taught.returncode != 0 and "--distill is for ugf or va" in tod_taught.stderr

@@ -525,10 +525,25 @@ def model_input(kind, batch):
     return x[:, TOD_INPUT] if kind == "tod" else x
 
 
+def data_name(spec):
+    """The name of a `--data` spec's folder, as `--distill-on` and the checkpoint give it."""
+    return os.path.basename(os.path.normpath(parse_data(spec)[0]))
+
+
+def distill_sources(specs, names):
+    """Which of the datasets `specs` are distilled: those named in `names` (`--distill-on`), every
+    one where none is named. A name that is no dataset's is an error, not a silent no-op."""
+    have = [data_name(d) for d in specs]
+    unknown = sorted(set(names) - set(have))
+    if unknown:
+        raise SystemExit(f"--distill-on {', '.join(unknown)}: no --data folder of that name (there are {', '.join(have)})")
+    return np.array([not names or h in names for h in have], bool)
+
+
 def short(spec):
     """A `--data` spec as the checkpoint records it: the folder's name and weight, not its path."""
     path, weight = parse_data(spec)
-    return f"{os.path.basename(os.path.normpath(path))}:{weight:g}"
+    return f"{data_name(path)}:{weight:g}"
 
 
 def recalibrate_on(model, a, specs, batches, cache_dir):
@@ -572,7 +587,8 @@ def export(run, path, recal_batches=100, data_specs=None):
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
             | ({"init_radar": os.path.basename(a["init_radar"])} if a.get("init_radar") else {})
-            | ({"distill": os.path.basename(a["distill"]), "distill_weight": a.get("distill_weight", 1.0)} if a.get("distill") else {})),
+            | ({"distill": os.path.basename(a["distill"]), "distill_weight": a.get("distill_weight", 1.0)} if a.get("distill") else {})
+            | ({"distill_on": a["distill_on"]} if a.get("distill") and a.get("distill_on") else {})),
     }
     if a["model"] == "tod":
         meta["input_channels"] = json.dumps(TOD_INPUT)
@@ -663,6 +679,7 @@ def train(a):
     if ck:  # a resumed run keeps the thermal path as it began (frozen or not) and its teacher
         a.freeze_thermal = ck["args"].get("freeze_thermal", False)
         a.distill, a.distill_weight = ck["args"].get("distill"), ck["args"].get("distill_weight", 1.0)
+        a.distill_on = ck["args"].get("distill_on") or []
     elif a.freeze_thermal and not from_thermal:
         raise SystemExit("--freeze-thermal goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init.anchors if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
@@ -687,8 +704,10 @@ def train(a):
         print("thermal path frozen: the radar branch alone is trained")
     model.to(device)
     teacher = teacher_of(a.distill, anchors).to(device) if a.distill else None
+    taught = distill_sources(a.data, a.distill_on)
     if teacher is not None:
-        print(f"distilling from {a.distill} on frames with an empty radar channel, weight {a.distill_weight:g}")
+        where = f" of {', '.join(a.distill_on)}" if a.distill_on else ""
+        print(f"distilling from {a.distill} on frames{where} with an empty radar channel, weight {a.distill_weight:g}")
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)
     decay, no_decay = [], []
@@ -732,11 +751,13 @@ def train(a):
     running = None
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
-        batch, sel, rects, area, empty = data.batch(data.picks(step, epoch, k, a.batch), preparer(a, step))
+        picks = data.picks(step, epoch, k, a.batch)
+        batch, sel, rects, area, empty = data.batch(picks, preparer(a, step))
+        held_on = empty & taught[[d for d, _ in picks]]
         valid = fusion_mask(a.model, area, data.shape)
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
-        batch, sel, empty = batch[share], sel[share], empty[share]
+        batch, sel, empty, held_on = batch[share], sel[share], empty[share], held_on[share]
         if valid is not None:
             valid = torch.from_numpy(valid[share]).to(device)
         for bi, t in enumerate(sel):
@@ -752,7 +773,7 @@ def train(a):
         out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
         if teacher is not None:
-            held, held_parts = distilled(out, teacher, batch, empty, loss_fn, device)
+            held, held_parts = distilled(out, teacher, batch, held_on, loss_fn, device)
             if held is not None:
                 loss = loss + a.distill_weight * held
             parts = torch.cat((parts, held_parts[:2].to(parts.device)))
@@ -804,6 +825,9 @@ def main():
                         "those of this tod checkpoint on the frame's thermal channel (the same anchors)")
     p.add_argument("--distill-weight", type=float, default=1.0, metavar="W",
                    help="with --distill: that loss times W (1: a frame weighs as in the detection loss)")
+    p.add_argument("--distill-on", action="append", default=[], metavar="NAME",
+                   help="with --distill, repeatable: distil only the frames of the --data folders of these names (the "
+                        "ones the teacher knows); default every folder")
     p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
                    "the paper's); the checkpoint records it for the engine's --mc")
     p.add_argument("--dropout-off-share", type=float, default=0.0, metavar="S",
@@ -834,6 +858,8 @@ def main():
         p.error("--dropout-off-share is a share of the steps, from 0 to 1")
     elif a.distill and a.model == "tod":
         p.error("--distill is for ugf or va: it holds their radar-less outputs to a tod's")
+    elif a.distill_on and not a.distill:
+        p.error("--distill-on goes with --distill")
     elif a.distill_weight < 0:
         p.error("--distill-weight is a loss weight, at least 0")
     elif a.dropout_rate is not None and not 0.0 <= a.dropout_rate < 1.0:
