@@ -327,6 +327,11 @@ def test_distillation_covers_the_named_folders_or_every_one() -> None:
         train.distill_sources(specs, ["hit"])
 
 
+def test_a_run_is_its_steps_where_given_else_its_epochs_of_frames() -> None:
+    assert train.run_steps(163, 2) == 326
+    assert train.run_steps(200, 2, 326) == 326
+
+
 def test_data_specs_take_a_weight_after_the_last_colon() -> None:
     assert train.parse_data("data/train:0.8") == ("data/train", 0.8)
     assert train.parse_data("data/train") == ("data/train", 1.0)

@@ -639,6 +639,12 @@ def reexport(src, path, recal_batches, data_specs):
     print(f"wrote {path}: {src} with BatchNorm measured again")
 
 
+def run_steps(steps_per_epoch, epochs, steps=None):
+    """A run's steps: `--steps` where given (a budget that stays fixed when datasets are added),
+    else `--epochs` passes of the frames."""
+    return steps if steps else steps_per_epoch * epochs
+
+
 def dropout_off_step(seed, step, share):
     """Whether training step `step` runs a UTM with its MC dropout off, as the engine runs it by
     default (for UGF: uniform fusion weights), in about `share` of the steps. Decided by the seed
@@ -718,7 +724,7 @@ def train(a):
                             lr=a.lr, betas=(0.937, 0.999))
     ema = EMA(model)
     steps_per_epoch = n // a.batch
-    total = steps_per_epoch * a.epochs
+    total = run_steps(steps_per_epoch, a.epochs, a.steps)
     step, elapsed = 0, 0.0
     if ck:
         model.load_state_dict(ck["model"])
@@ -806,6 +812,8 @@ def main():
     p.add_argument("--out", help="run folder (checkpoints, log)")
     p.add_argument("--model", choices=["ugf", "va", "tod"], default="ugf")
     p.add_argument("--epochs", type=int, default=6)
+    p.add_argument("--steps", type=int, metavar="N",
+                   help="train this many steps (batches), whatever the frames number; default --epochs passes of them")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--imgsz", type=int, default=320)
     p.add_argument("--lr", type=float, default=0.002)
@@ -858,6 +866,8 @@ def main():
         p.error("--dropout-off-share is a share of the steps, from 0 to 1")
     elif a.distill and a.model == "tod":
         p.error("--distill is for ugf or va: it holds their radar-less outputs to a tod's")
+    elif a.steps is not None and a.steps < 1:
+        p.error("--steps is a number of training steps, at least 1")
     elif a.distill_on and not a.distill:
         p.error("--distill-on goes with --distill")
     elif a.distill_weight < 0:
