@@ -525,15 +525,15 @@ def model_input(kind, batch):
     return x[:, TOD_INPUT] if kind == "tod" else x
 
 
-def data_name(spec):
-    """The name of a `--data` spec's folder, as `--distill-on` and the checkpoint give it."""
-    return os.path.basename(os.path.normpath(parse_data(spec)[0]))
+def data_name(path):
+    """The name of a `--data` folder, as `--distill-on` and the checkpoint give it."""
+    return os.path.basename(os.path.normpath(path))
 
 
 def distill_sources(specs, names):
     """Which of the datasets `specs` are distilled: those named in `names` (`--distill-on`), every
     one where none is named. A name that is no dataset's is an error, not a silent no-op."""
-    have = [data_name(d) for d in specs]
+    have = [data_name(parse_data(d)[0]) for d in specs]
     unknown = sorted(set(names) - set(have))
     if unknown:
         raise SystemExit(f"--distill-on {', '.join(unknown)}: no --data folder of that name (there are {', '.join(have)})")
@@ -759,11 +759,11 @@ def train(a):
         epoch, k = divmod(step, steps_per_epoch)
         picks = data.picks(step, epoch, k, a.batch)
         batch, sel, rects, area, empty = data.batch(picks, preparer(a, step))
-        held_on = empty & taught[[d for d, _ in picks]]
+        held_on = empty & taught[[d for d, _ in picks]]  # the frames distilled
         valid = fusion_mask(a.model, area, data.shape)
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
-        batch, sel, empty, held_on = batch[share], sel[share], empty[share], held_on[share]
+        batch, sel, held_on = batch[share], sel[share], held_on[share]
         if valid is not None:
             valid = torch.from_numpy(valid[share]).to(device)
         for bi, t in enumerate(sel):
