@@ -121,7 +121,7 @@ int utm_detector_set_mc(struct UtmDetector *detector,
 int utm_detector_set_size(struct UtmDetector *detector,
                           uint32_t size);
 
-// The most detections NMS keeps (default 300).
+// The most detections NMS keeps (at least 1: 0 makes the next detect fail; default 300).
 //
 // # Safety
 // `detector` is NULL or a live detector.

@@ -1,7 +1,7 @@
 // compact.wgsl: one invocation per decoded row: rows whose objectness and best class score
 // (cls * obj) exceed the frame's confidence are appended, with their row index, to a candidate
 // list, so only candidates are read back for NMS. The order of the list is arbitrary; the host
-// sorts it (score, then row index).
+// sorts it by row index, so NMS sees the rows in the order the CPU backends give them.
 
 struct Params {
     rows: u32,

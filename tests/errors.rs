@@ -137,6 +137,9 @@ fn bad_frames_and_options() {
     let mut conf = DetectParams::default();
     conf.nms.conf = 2.0;
     assert!(matches!(det.detect(&ok, &conf), Err(UtmError::Setting { name, .. }) if name == "conf"));
+    let mut none = DetectParams::default();
+    none.nms.max_det = 0;
+    assert!(matches!(det.detect(&ok, &none), Err(UtmError::Setting { name, .. }) if name == "max_det"));
     let mut plain = Detector::from_bytes(&tiny_plain(1), Device::Cpu).unwrap();
     let mc = DetectParams { mc: Mc::Samples { samples: 3, seed: 0 }, ..Default::default() };
     assert!(matches!(plain.detect(&ok, &mc), Err(UtmError::Setting { name, .. }) if name == "mc"));

@@ -164,7 +164,7 @@ pub unsafe extern "C" fn utm_detector_set_size(detector: *mut UtmDetector, size:
     })
 }
 
-/// The most detections NMS keeps (default 300).
+/// The most detections NMS keeps (at least 1: 0 makes the next detect fail; default 300).
 ///
 /// # Safety
 /// `detector` is NULL or a live detector.

@@ -16,7 +16,7 @@ pub struct NmsParams {
     pub conf: f32,
     /// IoU above which a lower-scored box of the same class is suppressed.
     pub iou: f32,
-    /// The most boxes kept after suppression.
+    /// The most boxes kept after suppression (at least 1).
     pub max_det: usize,
 }
 
@@ -26,13 +26,16 @@ impl NmsParams {
     /// Evaluation defaults: conf 0.001, IoU 0.6 (the paper's NMS IoU), 300 boxes.
     pub const EVAL: NmsParams = NmsParams { conf: 0.001, iou: 0.6, max_det: 300 };
 
-    /// Checks that `conf` and `iou` lie in [0, 1]: else a [`UtmError::Setting`] naming the one that
-    /// does not.
+    /// Checks that `conf` and `iou` lie in [0, 1] and that `max_det` keeps at least one box: else a
+    /// [`UtmError::Setting`] naming the one that does not.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [("conf", self.conf), ("iou", self.iou)] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(UtmError::setting(name, format!("{v} does not lie in [0, 1]")));
             }
+        }
+        if self.max_det == 0 {
+            return Err(UtmError::setting("max_det", "0 would keep no detection (at least 1)"));
         }
         Ok(())
     }
