@@ -28,7 +28,12 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let rec = Recording::open(&path, &topics, 50_000_000, false).unwrap();
             let calib = rec.calibration(12.0).unwrap();
-            assert_eq!(rec.frames(&calib).map(|(_, f)| f.unwrap()).count(), frames as usize);
+            let mut decoded = 0;
+            for (_, frame) in rec.frames(&calib) {
+                std::hint::black_box(frame.unwrap());
+                decoded += 1;
+            }
+            assert_eq!(decoded, frames as usize);
         })
     });
     g.bench_function("Bag::open + messages (all CRCs checked)", |b| {

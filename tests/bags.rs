@@ -235,10 +235,13 @@ fn records(bytes: &[u8]) -> Vec<(u8, usize, std::ops::Range<usize>)> {
     out
 }
 
+/// A decoded thermal frame: its index, its radar cloud's stamp (ns) if any, its picture bytes.
+type DecodedFrame = (usize, Option<u64>, Vec<u8>);
+
 /// Every thermal frame of a bag, decoded (index, picture bytes), or the error; with `skip_bad`,
 /// also how many frames were left out. The rig comes from the bag, else from `calib` (a damaged
 /// chunk may have held the camera info).
-fn decoded(path: &Path, skip_bad: bool, calib: Option<&utm::pre::Calibration>) -> utm::Result<(Vec<(usize, Option<u64>, Vec<u8>)>, usize)> {
+fn decoded(path: &Path, skip_bad: bool, calib: Option<&utm::pre::Calibration>) -> utm::Result<(Vec<DecodedFrame>, usize)> {
     let topics = utm::bag::Topics { thermal: "/thermal/image".into(), radar: "/radar/points".into(), camera_info: None };
     let rec = utm::bag::Recording::open(path, &topics, 50_000_000, skip_bad)?;
     let calib = match calib {

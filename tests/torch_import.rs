@@ -30,8 +30,11 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// A tensor's dtype, shape and bytes.
+type Stored = (Dtype, Vec<usize>, Vec<u8>);
+
 /// Every tensor of a safetensors file by name, and its metadata.
-fn read_safetensors(bytes: &[u8]) -> (HashMap<String, (Dtype, Vec<usize>, Vec<u8>)>, HashMap<String, String>) {
+fn read_safetensors(bytes: &[u8]) -> (HashMap<String, Stored>, HashMap<String, String>) {
     let (_, header) = SafeTensors::read_metadata(bytes).unwrap();
     let st = SafeTensors::deserialize(bytes).unwrap();
     let tensors = st.iter().map(|(n, v)| (n.to_string(), (v.dtype(), v.shape().to_vec(), v.data().to_vec()))).collect();

@@ -164,6 +164,7 @@ impl Post<'_> {
     /// here only after a dropout) of the pixels at `at`; whole fixed-size arrays, so straight-line
     /// vector code.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // j is the bit of the mask word as well as the column
     fn apply<F: Isa>(&self, acc: &mut [[f32; NR]; MR], at: &[Origin; MR], bias: &[f32; NR], b: usize) {
         if let Some(m) = self.dropout {
             for (row, o) in acc.iter_mut().zip(at) {

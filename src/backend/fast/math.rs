@@ -17,6 +17,7 @@ const ROUND: f32 = 12_582_912.0;
 /// `e^x`, saturating below -87.3 (to about 1e-38) and above 88.3 (to about 2e38): no infinities
 /// for finite `x`. Branch-free, min/max and integer bit operations only, so loops vectorise.
 #[inline(always)]
+#[allow(clippy::manual_clamp)] // max/min map NaN to the lower bound, where clamp would keep it: exp stays finite
 pub fn exp<I: Isa>(x: f32) -> f32 {
     let x = x.max(-87.3).min(88.3);
     // kf = k + 1.5 * 2^23 for the integer k nearest x log2(e): k sits in kf's low mantissa bits.
