@@ -84,6 +84,41 @@ def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_are
     assert not torch.allclose(softmax_hw(v)[:1, :, 4:16], alone, atol=1e-3), "the plain softmax differs on a padded frame"
 
 
+def test_a_multi_scale_step_letterboxes_each_frame_down_and_its_people_move_with_it() -> None:
+    """`--multi-scale LO`: a step's size is a multiple of 32 from LO * imgsz to imgsz, fixed by the
+    seed and the step; at that size each frame's content is letterboxed down (aspect kept, radar
+    by nearest depth) and centred, its labels still on its people, and UGF's gain scales as the
+    engine scales F."""
+    import scales
+    assert {scales.step_size(0, s, 1.0, 320) for s in range(50)} == {320}
+    drawn = [scales.step_size(0, s, 0.5, 320) for s in range(200)]
+    assert set(drawn) == set(range(160, 321, 32)) and drawn == [scales.step_size(0, s, 0.5, 320) for s in range(200)]
+    wide = np.full((1, 3, 96, 160), 20, np.uint8)
+    wide[0, 1:, 40:56, 60:76] = 200  # a warm person, 16 px square, centred at (68, 48)
+    wide[0, 0] = 0
+    wide[0, 0, 10, 10], wide[0, 0, 11, 11] = 50, 30  # two radar returns a pixel apart
+    person = np.array([[0, 0, 68 / 160, 48 / 96, 16 / 160, 16 / 96]], np.float32)
+    square = (np.full((1, 3, 160, 160), 9, np.uint8), np.zeros((0, 6), np.float32), np.array([[0, 0, 160, 160]], np.int32))
+    data = train.Datasets.__new__(train.Datasets)
+    data.arrange([(wide, person, np.array([[0, 0, 96, 160]], np.int32)), square], [0.5, 0.5], seed=0)
+    batch = data.batch([(0, 0), (1, 0)], lambda im, lab, rc: (rc, np.zeros(len(im), bool)))[:4]
+    assert scales.rescale(*batch, 160)[0] is batch[0], "the loaded size is left as it is"
+    images, labels, rects, area = scales.rescale(*batch, 96)
+    assert images.shape == (2, 3, 96, 96)
+    assert area.tolist() == [[16, 0, 64, 96], [0, 0, 96, 96]] and rects.tolist() == [[19, 0, 58, 96], [0, 0, 96, 96]]
+    cx, cy, bw, bh = labels[0][0, 2:] * 96
+    ky = 58 / 96  # the content's 96 rows became 58
+    assert np.isclose(cx, 68 * 0.6) and np.isclose(cy, 19 + 48 * ky) and np.isclose(bw, 16 * 0.6) and np.isclose(bh, 16 * ky)
+    assert images[0, 1, round(cy), round(cx)] == 200 and images[0, 1, round(cy + bh), round(cx)] == 20, "the box is on the person"
+    assert (images[0, :, :19] == 114).all() and (images[0, :, 77:] == 114).all(), "padding outside the content"
+    radar = images[0, 0, 19:77]
+    assert set(np.unique(radar)) == {0, 30}, "the two returns fall on one pixel; the nearer depth wins, nothing is blended"
+    assert (images[1] == 9).all() and len(labels[1]) == 0
+    valid = train.valid_positions(area, images.shape[2:])
+    assert valid.shape == (2, 1, 12, 12) and valid[0, 0, 2:10].all() and not valid[0, 0, :2].any() and valid[1].all()
+    assert np.isclose(scales.gain_at(1600.0, (256, 320), 160), 400.0) and scales.gain_at(1600.0, (256, 320), 320) == 1600.0
+
+
 def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
     """`recalibrate` leaves every BatchNorm with the mean and unbiased variance of its input over
     the batches, measured with MC dropout off; with dropout on they would differ."""
@@ -442,6 +477,23 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr
+
+
+def test_a_multi_scale_run_exports_a_checkpoint_that_records_it(tmp_path: Path) -> None:
+    sim = tmp_path / "sim"
+    subprocess.run([cli(), "simulate", "--out", str(sim), "--count", "6", "--seed", "4"], check=True, capture_output=True)
+    run, out = tmp_path / "run", tmp_path / "run.safetensors"
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--data", str(sim), "--model", "ugf", "--steps", "4", "--batch", "2",
+                    "--imgsz", "160", "--multi-scale", "0.5", "--out", str(run)], check=True, capture_output=True)
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(run), "--export", str(out)], check=True, capture_output=True)
+    subprocess.run([cli(), "info", "--weights", str(out)], check=True, capture_output=True)
+    from safetensors import safe_open
+    with safe_open(str(out), "pt") as f:
+        meta = f.metadata()
+    assert meta["imgsz"] == "160" and json.loads(meta["training"])["multi_scale"] == 0.5
+    bad = subprocess.run([sys.executable, str(HERE / "train.py"), "--data", str(sim), "--out", str(run), "--multi-scale", "0"],
+                         capture_output=True, text=True)
+    assert bad.returncode != 0 and "--multi-scale" in bad.stderr
 
 
 def test_dropout_off_steps_are_a_share_fixed_by_seed_and_step() -> None:

@@ -59,6 +59,7 @@ from augment import augment
 from frames import PAD, RADAR_RESIZE, letterbox
 from loss import YoloLoss, distillation
 from model import BN_MOMENTUM, DROPOUT_RATE, UTM, YOLOv5, adopt_fused_gain, scale_fused_readers, yolov5_config
+from scales import gain_at, rescale, step_size
 
 # The thermal channel the TOD baseline reads (the pseudo-RGB's channel 2, as UTM's main branch).
 TOD_INPUT = [2, 2, 2]
@@ -582,7 +583,7 @@ def export(run, path, recal_batches=100, data_specs=None):
         "stride": "[8, 16, 32]",
         "names": json.dumps(["person"]),
         "imgsz": str(a["imgsz"]),
-        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate", "dropout_off_share", "freeze_thermal")} | {
+        "training": json.dumps({k: a.get(k) for k in ("model", "epochs", "batch", "imgsz", "seed", "lr", "augment", "radar_dropout", "dropout_rate", "dropout_off_share", "freeze_thermal", "multi_scale")} | {
             "data": [short(d) for d in a.get("data") or []], "init": a.get("init") and os.path.basename(a["init"]),
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
@@ -750,6 +751,7 @@ def train(a):
         torch.save(state, last + ".tmp")
         os.replace(last + ".tmp", last)
 
+    base_gain = getattr(model, "fused_gain", 1.0)  # a step of another size trains with gain_at of it
     model.train()
     hold_frozen(model, a.freeze_thermal)
     warmup = min(300, total // 5)
@@ -759,8 +761,10 @@ def train(a):
         epoch, k = divmod(step, steps_per_epoch)
         picks = data.picks(step, epoch, k, a.batch)
         batch, sel, rects, area, empty = data.batch(picks, preparer(a, step))
+        side = step_size(a.seed, step, a.multi_scale, max(data.shape))
+        batch, sel, rects, area = rescale(batch, sel, rects, area, side)
         held_on = empty & taught[[d for d, _ in picks]]  # the frames distilled
-        valid = fusion_mask(a.model, area, data.shape)
+        valid = fusion_mask(a.model, area, batch.shape[2:])
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel, held_on = batch[share], sel[share], held_on[share]
@@ -776,6 +780,8 @@ def train(a):
         x = model_input(a.model, batch).to(device)
         if a.dropout_off_share:
             model.set_mc(not dropout_off_step(a.seed, step, a.dropout_off_share))
+        if a.model == "ugf":
+            model.fused_gain = gain_at(base_gain, data.shape, side)
         out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
         if teacher is not None:
@@ -787,6 +793,8 @@ def train(a):
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
         opt.step()
+        if a.model == "ugf":
+            model.fused_gain = base_gain
         ema.update(model)
         step += 1
         now = time.time()
@@ -816,6 +824,9 @@ def main():
                    help="train this many steps (batches), whatever the frames number; default --epochs passes of them")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--imgsz", type=int, default=320)
+    p.add_argument("--multi-scale", type=float, default=1.0, metavar="LO",
+                   help="train each step at its own size, a multiple of 32 from LO * imgsz to imgsz drawn by the step "
+                        "(frames load at imgsz and are letterboxed down); 1 keeps every step at imgsz")
     p.add_argument("--lr", type=float, default=0.002)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
@@ -866,6 +877,8 @@ def main():
         p.error("--dropout-off-share is a share of the steps, from 0 to 1")
     elif a.distill and a.model == "tod":
         p.error("--distill is for ugf or va: it holds their radar-less outputs to a tod's")
+    elif not 0.0 < a.multi_scale <= 1.0:
+        p.error("--multi-scale is the smallest size as a share of --imgsz, above 0 and at most 1")
     elif a.steps is not None and a.steps < 1:
         p.error("--steps is a number of training steps, at least 1")
     elif a.distill_on and not a.distill:
