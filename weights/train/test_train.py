@@ -119,6 +119,15 @@ def test_a_multi_scale_step_letterboxes_each_frame_down_and_its_people_move_with
     assert np.isclose(scales.gain_at(1600.0, (256, 320), 160), 400.0) and scales.gain_at(1600.0, (256, 320), 320) == 1600.0
 
 
+def test_a_ugf_fine_tuned_at_another_size_starts_with_the_gain_the_engine_gives_it_there() -> None:
+    """From a checkpoint that folded gain 1600 at 320, training at 320 unfolds 1600; at 640 it
+    trains with 6400, the engine's F at 640 ((640 / 320)^2 times), not with 1600."""
+    for imgsz, want in ((320, 1600.0), (640, 6400.0)):
+        model = train.make_model("ugf", None)
+        train.set_fused_gain(model, imgsz, {"fused_gain": 1600.0, "imgsz": 320})
+        assert model.fused_gain == want
+
+
 def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
     """`recalibrate` leaves every BatchNorm with the mean and unbiased variance of its input over
     the batches, measured with MC dropout off; with dropout on they would differ."""

@@ -498,13 +498,15 @@ def set_fused_gain(model, imgsz, trained):
     (model.py `fused_readers` says why). From a checkpoint that folded a gain into its weights,
     that gain is unfolded; from one trained without a gain, the gain is adopted in a way that leaves
     what the network computes unchanged (`trained`: the checkpoint's training metadata; None for a
-    network trained from scratch)."""
+    network trained from scratch). A checkpoint trained at another size trains on with its gain
+    times (imgsz / its size)^2, what the engine's `input_area` scaling gives F at imgsz, so the
+    network starts where the checkpoint is at that size."""
     gain = fused_gain_for(imgsz)
     if trained is None:
         model.fused_gain = gain
     elif trained.get("fused_gain"):
         scale_fused_readers(model, 1.0 / trained["fused_gain"])
-        model.fused_gain = float(trained["fused_gain"])
+        model.fused_gain = float(trained["fused_gain"]) * (imgsz / int(trained.get("imgsz", imgsz))) ** 2
     else:
         adopt_fused_gain(model, gain)
 
