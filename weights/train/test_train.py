@@ -128,6 +128,25 @@ def test_a_ugf_fine_tuned_at_another_size_starts_with_the_gain_the_engine_gives_
         assert model.fused_gain == want
 
 
+def test_a_multi_scale_run_measures_its_batchnorm_over_its_sizes() -> None:
+    """`recalibrate` of a `--multi-scale` run feeds batches at the sizes training drew, each with
+    UGF's gain at that size, and leaves the gain as it was."""
+    rng = np.random.default_rng(2)
+    frames = (rng.integers(0, 255, (8, 3, 64, 96), dtype=np.uint8), np.zeros((0, 6), np.float32), np.tile(np.array([[0, 0, 64, 96]], np.int32), (8, 1)))
+    data = train.Datasets.__new__(train.Datasets)
+    data.arrange([frames], [1.0], seed=0)
+    model = train.make_model("ugf", None)
+    model.fused_gain = 96.0
+    seen = []
+    model.model[0].register_forward_hook(lambda m, i, o: seen.append((tuple(i[0].shape[2:]), model.fused_gain)))
+    a = {"batch": 4, "seed": 0, "radar_dropout": 0.0, "augment": False, "model": "ugf", "multi_scale": 0.5}
+    train.recalibrate(model, data, a, 12)
+    assert set(seen) == {((64, 96), 96.0), ((64, 64), 96.0 * (64 / 96) ** 2)} and model.fused_gain == 96.0
+    seen.clear()
+    train.recalibrate(model, data, a | {"multi_scale": None}, 3)
+    assert set(seen) == {((64, 96), 96.0)}, "a run without it is measured at its one size"
+
+
 def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
     """`recalibrate` leaves every BatchNorm with the mean and unbiased variance of its input over
     the batches, measured with MC dropout off; with dropout on they would differ."""

@@ -274,7 +274,8 @@ def recalibrate(model, data, a, batches):
     there, and UGF's fusion weights (uniform without dropout), describe the dropout-on network; the
     engine runs dropout off by default (docs/model.md section 3), and the statistics are then measured on
     that network. Weights are unchanged; so are the statistics of a thermal path frozen in training
-    (`freeze_thermal`), which are the TOD's."""
+    (`freeze_thermal`), which are the TOD's. A multi-scale run (`multi_scale`) is measured over its
+    sizes, as it trained."""
     model.set_mc(False)
     frozen = a.get("freeze_thermal", False)
     norms = [m for m in learnt_part(model, frozen).modules() if isinstance(m, torch.nn.BatchNorm2d)]
@@ -284,13 +285,21 @@ def recalibrate(model, data, a, batches):
     model.train()
     hold_frozen(model, frozen)
     args, per_epoch = argparse.Namespace(**a), max(1, data.n // a["batch"])
+    base_gain = getattr(model, "fused_gain", 1.0)
     with torch.no_grad():
         for step in range(batches):
             picks = data.picks(step, *divmod(step, per_epoch), a["batch"])
-            batch, _, _, area, _ = data.batch(picks, preparer(args, step))
-            valid = fusion_mask(a["model"], area, data.shape)
+            batch, labels, rects, area, _ = data.batch(picks, preparer(args, step))
+            # a multi-scale run is measured over the sizes it trained at, drawn as training drew them
+            side = step_size(a["seed"], step, a.get("multi_scale") or 1.0, max(data.shape))
+            batch, _, _, area = rescale(batch, labels, rects, area, side)
+            valid = fusion_mask(a["model"], area, batch.shape[2:])
+            if a["model"] == "ugf":
+                model.fused_gain = gain_at(base_gain, data.shape, side)
             x = model_input(a["model"], batch)
             model(x) if valid is None else model(x, valid=torch.from_numpy(valid))
+    if a["model"] == "ugf":
+        model.fused_gain = base_gain
     for m in norms:
         m.momentum = BN_MOMENTUM
     model.eval()
