@@ -41,6 +41,7 @@ default. The run folder holds `last.pt` (written every `--save-every` steps and 
 end; a rerun of the same command resumes from it) and `log.csv`.
 """
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -164,6 +165,31 @@ def fusion_mask(kind, area, shape):
     return None if valid.all() else valid
 
 
+def sized_batch(data, picks, prepare, kind, seed, step, lo):
+    """The batch of `picks` (`Datasets.batch`) at step `step`'s size (`scales.step_size`: the
+    canvas as loaded unless `lo` < 1), with UGF's valid mask at that size: images, per-frame
+    labels, which frames have an empty radar channel, the mask (or None), the canvas' long side."""
+    batch, labels, rects, area, empty = data.batch(picks, prepare)
+    side = step_size(seed, step, lo, max(data.shape))
+    batch, labels, _, area = rescale(batch, labels, rects, area, side)
+    return batch, labels, empty, fusion_mask(kind, area, batch.shape[2:]), side
+
+
+@contextlib.contextmanager
+def fused_gain_at(model, kind, shape, side):
+    """Within the block, a UGF's fused gain is `scales.gain_at` the canvas' long side `side` (a
+    canvas loaded at `shape`); after it, the gain the model had. Other models are left alone."""
+    if kind != "ugf":
+        yield
+        return
+    base = model.fused_gain
+    model.fused_gain = gain_at(base, shape, side)
+    try:
+        yield
+    finally:
+        model.fused_gain = base
+
+
 def valid_positions(area, shape, stride=8):
     """(N, 1, H/stride, W/stride) bool: each frame's own letterbox area in the canvas, at the
     resolution of UGF's fusion (letterbox sizes are multiples of 32, so the area falls on cells)."""
@@ -285,21 +311,15 @@ def recalibrate(model, data, a, batches):
     model.train()
     hold_frozen(model, frozen)
     args, per_epoch = argparse.Namespace(**a), max(1, data.n // a["batch"])
-    base_gain = getattr(model, "fused_gain", 1.0)
     with torch.no_grad():
         for step in range(batches):
             picks = data.picks(step, *divmod(step, per_epoch), a["batch"])
-            batch, labels, rects, area, _ = data.batch(picks, preparer(args, step))
             # a multi-scale run is measured over the sizes it trained at, drawn as training drew them
-            side = step_size(a["seed"], step, a.get("multi_scale") or 1.0, max(data.shape))
-            batch, _, _, area = rescale(batch, labels, rects, area, side)
-            valid = fusion_mask(a["model"], area, batch.shape[2:])
-            if a["model"] == "ugf":
-                model.fused_gain = gain_at(base_gain, data.shape, side)
+            batch, _, _, valid, side = sized_batch(data, picks, preparer(args, step), a["model"], a["seed"], step,
+                                                   a.get("multi_scale") or 1.0)
             x = model_input(a["model"], batch)
-            model(x) if valid is None else model(x, valid=torch.from_numpy(valid))
-    if a["model"] == "ugf":
-        model.fused_gain = base_gain
+            with fused_gain_at(model, a["model"], data.shape, side):
+                model(x) if valid is None else model(x, valid=torch.from_numpy(valid))
     for m in norms:
         m.momentum = BN_MOMENTUM
     model.eval()
@@ -762,7 +782,6 @@ def train(a):
         torch.save(state, last + ".tmp")
         os.replace(last + ".tmp", last)
 
-    base_gain = getattr(model, "fused_gain", 1.0)  # a step of another size trains with gain_at of it
     model.train()
     hold_frozen(model, a.freeze_thermal)
     warmup = min(300, total // 5)
@@ -771,11 +790,8 @@ def train(a):
     while step < total:
         epoch, k = divmod(step, steps_per_epoch)
         picks = data.picks(step, epoch, k, a.batch)
-        batch, sel, rects, area, empty = data.batch(picks, preparer(a, step))
-        side = step_size(a.seed, step, a.multi_scale, max(data.shape))
-        batch, sel, rects, area = rescale(batch, sel, rects, area, side)
+        batch, sel, empty, valid, side = sized_batch(data, picks, preparer(a, step), a.model, a.seed, step, a.multi_scale)
         held_on = empty & taught[[d for d, _ in picks]]  # the frames distilled
-        valid = fusion_mask(a.model, area, batch.shape[2:])
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel, held_on = batch[share], sel[share], held_on[share]
@@ -791,9 +807,8 @@ def train(a):
         x = model_input(a.model, batch).to(device)
         if a.dropout_off_share:
             model.set_mc(not dropout_off_step(a.seed, step, a.dropout_off_share))
-        if a.model == "ugf":
-            model.fused_gain = gain_at(base_gain, data.shape, side)
-        out = net(x, valid=valid) if valid is not None else net(x)
+        with fused_gain_at(model, a.model, data.shape, side):
+            out = net(x, valid=valid) if valid is not None else net(x)
         loss, parts = loss_fn(out, targets)
         if teacher is not None:
             held, held_parts = distilled(out, teacher, batch, held_on, loss_fn, device)
@@ -804,8 +819,6 @@ def train(a):
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
         opt.step()
-        if a.model == "ugf":
-            model.fused_gain = base_gain
         ema.update(model)
         step += 1
         now = time.time()
