@@ -390,6 +390,12 @@ def test_distillation_covers_the_named_folders_or_every_one() -> None:
         train.distill_sources(specs, ["hit"])
 
 
+def test_distillation_stops_above_the_largest_side_asked() -> None:
+    assert train.distills_at(640, None)
+    assert train.distills_at(384, 384) and train.distills_at(320, 384)
+    assert not train.distills_at(416, 384)
+
+
 def test_a_run_is_its_steps_where_given_else_its_epochs_of_frames() -> None:
     assert train.run_steps(163, 2) == 326
     assert train.run_steps(200, 2, 326) == 326

@@ -572,6 +572,12 @@ def distill_sources(specs, names):
     return np.array([not names or h in names for h in have], bool)
 
 
+def distills_at(side, max_side):
+    """Whether a step whose canvas' long side is `side` is distilled (`--distill-max-side`: a
+    teacher trained at one size misleads at sizes far from it; None: every step)."""
+    return max_side is None or side <= max_side
+
+
 def short(spec):
     """A `--data` spec as the checkpoint records it: the folder's name and weight, not its path."""
     path, weight = parse_data(spec)
@@ -619,6 +625,7 @@ def export(run, path, recal_batches=100, data_specs=None):
             "images": ck["n_images"], "steps": ck["step"], "hours": round(ck["elapsed"] / 3600, 3),
             "bn_recalibrated_batches": recal_batches} | ({"fused_gain": gain} if gain != 1.0 else {})
             | ({"init_radar": os.path.basename(a["init_radar"])} if a.get("init_radar") else {})
+            | ({"distill_max_side": a["distill_max_side"]} if a.get("distill_max_side") else {})
             | ({"distill": os.path.basename(a["distill"]), "distill_weight": a.get("distill_weight", 1.0)} if a.get("distill") else {})
             | ({"distill_on": a["distill_on"]} if a.get("distill") and a.get("distill_on") else {})),
     }
@@ -718,6 +725,7 @@ def train(a):
         a.freeze_thermal = ck["args"].get("freeze_thermal", False)
         a.distill, a.distill_weight = ck["args"].get("distill"), ck["args"].get("distill_weight", 1.0)
         a.distill_on = ck["args"].get("distill_on") or []
+        a.distill_max_side = ck["args"].get("distill_max_side")
     elif a.freeze_thermal and not from_thermal:
         raise SystemExit("--freeze-thermal goes with --init of a tod checkpoint, for a ugf or va model")
     anchors = ck["anchors"] if ck else init.anchors if init else kmeans_anchors(data.label_sizes(), seed=a.seed)
@@ -791,7 +799,7 @@ def train(a):
         epoch, k = divmod(step, steps_per_epoch)
         picks = data.picks(step, epoch, k, a.batch)
         batch, sel, empty, valid, side = sized_batch(data, picks, preparer(a, step), a.model, a.seed, step, a.multi_scale)
-        held_on = empty & taught[[d for d, _ in picks]]  # the frames distilled
+        held_on = empty & taught[[d for d, _ in picks]] & distills_at(side, a.distill_max_side)  # the frames distilled
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel, held_on = batch[share], sel[share], held_on[share]
@@ -871,6 +879,9 @@ def main():
     p.add_argument("--distill-on", action="append", default=[], metavar="NAME",
                    help="with --distill, repeatable: distil only the frames of the --data folders of these names (the "
                         "ones the teacher knows); default every folder")
+    p.add_argument("--distill-max-side", type=int, metavar="N",
+                   help="with --distill and --multi-scale: distil only at steps whose canvas' long side is at most N "
+                        "(the teacher's own size, say); default every step")
     p.add_argument("--dropout-rate", type=float, help=f"a UTM's MC dropout rate p in training (default {DROPOUT_RATE}, "
                    "the paper's); the checkpoint records it for the engine's --mc")
     p.add_argument("--dropout-off-share", type=float, default=0.0, metavar="S",
