@@ -918,6 +918,8 @@ def main():
         p.error("--steps is a number of training steps, at least 1")
     elif a.distill_on and not a.distill:
         p.error("--distill-on goes with --distill")
+    elif a.distill_max_side is not None and not a.distill:
+        p.error("--distill-max-side goes with --distill")
     elif a.distill_weight < 0:
         p.error("--distill-weight is a loss weight, at least 0")
     elif a.dropout_rate is not None and not 0.0 <= a.dropout_rate < 1.0:
