@@ -390,6 +390,12 @@ def test_distillation_covers_the_named_folders_or_every_one() -> None:
         train.distill_sources(specs, ["hit"])
 
 
+def test_a_checkpoint_records_a_split_folder_with_its_parent() -> None:
+    assert train.short("runs/hit/train:0.2") == "hit/train:0.2"
+    assert train.short("data/simout:0.3") == "simout:0.3"
+    assert train.short("train") == "train:1"
+
+
 def test_distillation_stops_above_the_largest_side_asked() -> None:
     assert train.distills_at(640, None)
     assert train.distills_at(384, 384) and train.distills_at(320, 384)

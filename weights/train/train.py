@@ -558,8 +558,19 @@ def model_input(kind, batch):
 
 
 def data_name(path):
-    """The name of a `--data` folder, as `--distill-on` and the checkpoint give it."""
+    """The name of a `--data` folder, as `--distill-on` gives it."""
     return os.path.basename(os.path.normpath(path))
+
+
+SPLIT_NAMES = ("train", "val", "valid", "test")
+
+
+def recorded_name(path):
+    """A `--data` folder as the checkpoint records it: its name, or `parent/name` where the name
+    is only a split's (`hit/train`, not `train`), so that the metadata says which data it was."""
+    name = data_name(path)
+    parent = os.path.basename(os.path.dirname(os.path.normpath(path)))
+    return f"{parent}/{name}" if name in SPLIT_NAMES and parent else name
 
 
 def distill_sources(specs, names):
@@ -581,7 +592,7 @@ def distills_at(side, max_side):
 def short(spec):
     """A `--data` spec as the checkpoint records it: the folder's name and weight, not its path."""
     path, weight = parse_data(spec)
-    return f"{data_name(path)}:{weight:g}"
+    return f"{recorded_name(path)}:{weight:g}"
 
 
 def recalibrate_on(model, a, specs, batches, cache_dir):
