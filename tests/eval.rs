@@ -351,3 +351,41 @@ fn eval_reads_a_yolov5_data_yaml_as_its_folder() {
     assert!(!ok && err.contains("no `test` split") && err.contains("val"), "{err}");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// `--size 320,640`: each size scored as a run at that one size scores it, in the order asked,
+/// with the first frame's input and GFLOPs growing with the size; what a comparison of sizes
+/// cannot take (a baseline, a size twice) is refused in one line.
+#[test]
+fn eval_compares_sizes_on_the_same_frames() {
+    let dir = std::env::temp_dir().join(format!("utm-eval-sizes-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    utm::sim::dataset::write_dataset(&dir, 6, 61, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let eval = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()]).args(extra).output().unwrap()
+    };
+    let json = |extra: &[&str]| -> serde_json::Value {
+        let out = eval(&[&["--json"], extra].concat());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let both = json(&["--size", "320,256"]);
+    let sizes = both["sizes"].as_array().unwrap();
+    assert_eq!(sizes.iter().map(|s| s["size"].as_u64().unwrap()).collect::<Vec<_>>(), [320, 256]);
+    for s in sizes {
+        let alone = json(&["--size", &s["size"].to_string()]);
+        assert_eq!(s["report"], alone["report"], "size {} scores as a run at that size alone", s["size"]);
+        assert_eq!(s["conditions"], alone["conditions"]);
+    }
+    assert_eq!(sizes[0]["input"], serde_json::json!([320, 256]), "a 640x512 frame letterboxes to 320x256");
+    assert!(sizes[0]["gflops"].as_f64().unwrap() > sizes[1]["gflops"].as_f64().unwrap(), "{both}");
+    let text = String::from_utf8_lossy(&eval(&["--size", "320,256"]).stdout).into_owned();
+    assert!(text.contains("at 2 sizes") && text.contains("best size by mAP50:95: ") && text.contains("by condition and size"), "{text}");
+    assert!(text.lines().any(|l| l.starts_with("320 ") && l.contains("320x256")), "{text}");
+    let weights = format!("{}/weights/tod.safetensors", env!("CARGO_MANIFEST_DIR"));
+    for (extra, says) in [(vec!["--size", "320,256", "--baseline", weights.as_str()], "--baseline goes with one --size"), (vec!["--size", "320,320"], "--size lists 320 twice")] {
+        let out = eval(&extra);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says) && err.trim().lines().count() == 1, "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,7 @@
 //! `utm eval`: the paper's table for a checkpoint over a dataset folder (`--data`), or for saved
 //! predictions against labels (`--labels` + `--predictions`); optionally the precision-recall plot,
-//! bootstrap intervals (`--bootstrap`) and a paired comparison with a second checkpoint (`--baseline`).
+//! bootstrap intervals (`--bootstrap`) and a paired comparison with a second checkpoint (`--baseline`);
+//! several `--size`s compare input sizes on the same frames (`crate::sizes`).
 
 use std::path::{Path, PathBuf};
 
@@ -9,6 +10,7 @@ use clap::Args;
 use utm::eval::bootstrap::{self, Difference, Interval, Paired, Spread};
 use utm::eval::dataset::{ClassMap, Dataset, Item};
 use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
+use utm::model::ForwardOptions;
 use utm::{DetectParams, Device, Frame, Mc, NmsParams};
 
 use crate::output::{emit, progress};
@@ -20,22 +22,22 @@ pub struct EvalArgs {
     /// YOLO layout), or a YOLOv5 data yaml (its --task split). Where the dataset's class names
     /// are not the checkpoint's, only its `person` boxes are scored, as class 0.
     #[arg(long, conflicts_with_all = ["labels", "predictions"], required_unless_present = "labels")]
-    data: Option<PathBuf>,
+    pub(crate) data: Option<PathBuf>,
     /// --data D.yaml: the split to evaluate (train, val or test), as YOLOv5's val.py --task.
     #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
     task: String,
     /// Label folder (YOLO txt) to evaluate saved predictions against.
     #[arg(long, requires = "predictions")]
-    labels: Option<PathBuf>,
+    pub(crate) labels: Option<PathBuf>,
     /// Prediction folder (YOLO txt with a confidence column, as `utm detect --save-txt` writes).
     #[arg(long, requires = "labels")]
     predictions: Option<PathBuf>,
     /// Checkpoint (default: the shipped UTM checkpoint).
     #[arg(long)]
-    weights: Option<PathBuf>,
+    pub(crate) weights: Option<PathBuf>,
     /// Test-time MC dropout (UTM).
     #[arg(long)]
-    mc: bool,
+    pub(crate) mc: bool,
     /// MC passes T (default: the checkpoint's dropout_T); with --mc or --baseline-mc.
     #[arg(long)]
     samples: Option<usize>,
@@ -51,9 +53,11 @@ pub struct EvalArgs {
     /// Maximum detections per image.
     #[arg(long, default_value_t = NmsParams::EVAL.max_det)]
     max_det: usize,
-    /// Letterbox size (default: the checkpoint's training size, else 640).
-    #[arg(long)]
-    size: Option<u32>,
+    /// Letterbox size (default: the checkpoint's training size, else 640). Several, comma-separated
+    /// (`--size 320,480,640`): score the checkpoint at each on the same frames, a row per size with
+    /// its GFLOPs per frame, and mAP50:95 per condition; which size suits a camera and its scenes.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) size: Vec<u32>,
     /// cpu (the fast CPU backend), reference (the CPU reference, the tests' oracle), gpu, or auto
     /// (a hardware GPU when there is one, else cpu).
     #[arg(long, default_value = "auto")]
@@ -67,13 +71,13 @@ pub struct EvalArgs {
     precision: String,
     /// AP integration: coco (101-point, the default) or yolov5 (YOLOv5's trapezoid variant).
     #[arg(long, default_value = "coco")]
-    ap_method: String,
+    pub(crate) ap_method: String,
     /// Print the report as JSON.
     #[arg(long)]
-    json: bool,
+    pub(crate) json: bool,
     /// Write the precision-recall curve (PNG).
     #[arg(long)]
-    plot: Option<PathBuf>,
+    pub(crate) plot: Option<PathBuf>,
     /// --data: the images are thermal frames (grey, 16-bit, or false colour: see --palette), run
     /// with an empty radar channel, instead of pseudo-RGB.
     #[arg(long, requires = "data")]
@@ -86,16 +90,16 @@ pub struct EvalArgs {
     palette: String,
     /// Also write each image's predictions (YOLO txt with confidence) into this folder.
     #[arg(long, requires = "data")]
-    save_txt: Option<PathBuf>,
+    pub(crate) save_txt: Option<PathBuf>,
     /// Resample the images this many times for 95% intervals of AP50 and mAP50:95 (percentile
     /// bootstrap, deterministic; 0: none). With --baseline the two share the resamples.
     #[arg(long, default_value_t = 0)]
-    bootstrap: usize,
+    pub(crate) bootstrap: usize,
     /// --data: also run this checkpoint on the same frames, read the same way (dropout off unless
     /// --baseline-mc), and report the difference of the --weights model from it, overall and per
     /// condition.
     #[arg(long, requires = "data")]
-    baseline: Option<PathBuf>,
+    pub(crate) baseline: Option<PathBuf>,
     /// Run the --baseline checkpoint with test-time MC dropout (UTM; --samples and --seed as for
     /// --weights).
     #[arg(long, requires = "baseline")]
@@ -105,7 +109,7 @@ pub struct EvalArgs {
 /// The seed of the bootstrap's draws (fixed, so the intervals of two runs can be compared).
 const BOOTSTRAP_SEED: u32 = 0;
 
-fn ap_method(s: &str) -> Result<ApMethod> {
+pub(crate) fn ap_method(s: &str) -> Result<ApMethod> {
     match s {
         "coco" => Ok(ApMethod::Coco101),
         "yolov5" => Ok(ApMethod::Yolov5),
@@ -113,20 +117,24 @@ fn ap_method(s: &str) -> Result<ApMethod> {
     }
 }
 
-/// What was evaluated: each image's result, its conditions where the dataset records them, and
-/// a line saying what ran.
-struct Evaluated {
-    results: Vec<ImageResult>,
-    conditions: Option<Vec<Vec<String>>>,
-    what: String,
+/// What was evaluated: each image's result, its conditions where the dataset records them, a
+/// line saying what ran, and the first frame's network input (width, height) with its GFLOPs
+/// (None: no model ran, or no frame).
+pub(crate) struct Evaluated {
+    pub(crate) results: Vec<ImageResult>,
+    pub(crate) conditions: Option<Vec<Vec<String>>>,
+    pub(crate) what: String,
+    pub(crate) input: Option<((u32, u32), f64)>,
 }
 
 /// How one checkpoint runs over the dataset: which (`None`: the shipped UTM), with test-time
-/// dropout or not, and where its predictions are saved.
-struct Run<'a> {
-    checkpoint: Option<&'a Path>,
-    mc: bool,
-    save_txt: Option<&'a Path>,
+/// dropout or not, at which letterbox size (`None`: the checkpoint's), and where its predictions
+/// are saved.
+pub(crate) struct Run<'a> {
+    pub(crate) checkpoint: Option<&'a Path>,
+    pub(crate) mc: bool,
+    pub(crate) size: Option<u32>,
+    pub(crate) save_txt: Option<&'a Path>,
 }
 
 /// The dataset `--data` names: a folder, or a data yaml's `--task` split.
@@ -141,14 +149,14 @@ fn dataset(a: &EvalArgs, data: &Path) -> Result<Dataset> {
 }
 
 /// Run a checkpoint over a dataset, reading the frames as the arguments say.
-fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
-    let Run { checkpoint, mc, save_txt } = run;
+pub(crate) fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
+    let Run { checkpoint, mc, size, save_txt } = run;
     let device: Device = a.device.parse()?;
     let mut det = utm::Detector::open(checkpoint, device)?;
     if let Some(n) = a.threads {
         det.set_threads(n)?;
     }
-    if let Some(w) = det.size_warning(a.size) {
+    if let Some(w) = det.size_warning(size) {
         eprintln!("utm: warning: {w}");
     }
     if let Some(n) = det.notice() {
@@ -158,7 +166,7 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let mc = Mc::from_flags(mc, a.samples.filter(|_| mc), a.seed)?;
     let passes = det.mc_passes(mc)?;
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
-    let params = DetectParams { nms, size: a.size, mc, keep_raw: false, precision: a.precision.parse()? };
+    let params = DetectParams { nms, size, mc, keep_raw: false, precision: a.precision.parse()? };
     let data = dataset(a, dir)?;
     let classes = data.class_map(&det.model().names)?;
     let palette: utm::Palette = a.palette.parse()?;
@@ -168,11 +176,13 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
     let bar = progress(data.items.len() as u64, "evaluating");
     let mut results = Vec::with_capacity(data.items.len());
     let mut conditions = Vec::with_capacity(data.items.len());
+    let mut input = None;
     for Item { image, label, meta } in &data.items {
         conditions.push(files::read_conditions(meta)?);
         let frame = if a.thermal_only { Frame::from_thermal_path(image, palette)? } else { Frame::from_path(image)? };
         let frame = if a.no_radar { frame.without_radar() } else { frame };
         let out = det.detect(&frame, &params)?;
+        input.get_or_insert(out.letterbox.input);
         let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
         let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
         if let Some(dir) = save_txt {
@@ -206,7 +216,11 @@ fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
         ClassMap::AsIs => String::new(),
         ClassMap::PersonOnly(c) => format!(", only the dataset's person boxes (its class {c})"),
     };
-    Ok(Evaluated { results, conditions, what: format!("{what} on {on} ({mode}, {}{read}{scored})", det.backend_name()) })
+    let input = match input {
+        Some((w, h)) => Some(((w, h), det.model().frame_cost(h as usize, w as usize, &ForwardOptions { mc: passes })?.conv_flops as f64 / 1e9)),
+        None => None,
+    };
+    Ok(Evaluated { results, conditions, what: format!("{what} on {on} ({mode}, {}{read}{scored})", det.backend_name()), input })
 }
 
 fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {
@@ -215,7 +229,7 @@ fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {
     for (_, l, p) in &pairs {
         results.push(ImageResult { labels: files::read_labels(l)?, preds: files::read_predictions(p)? });
     }
-    Ok(Evaluated { results, conditions: None, what: format!("{} against {}", predictions.display(), labels.display()) })
+    Ok(Evaluated { results, conditions: None, what: format!("{} against {}", predictions.display(), labels.display()), input: None })
 }
 
 const HEAD: [&str; 12] = ["P", "R", "AP50", "AP65", "AP75", "AP95", "mAP50:95", "mF1_50", "mF1_65", "mF1_75", "mF1_95", "mmF1"];
@@ -288,7 +302,7 @@ struct Baseline {
 }
 
 fn baseline(a: &EvalArgs, dir: &Path, checkpoint: &Path, model: &[ImageResult], method: ApMethod) -> Result<Baseline> {
-    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: a.baseline_mc, save_txt: None })?;
+    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: a.baseline_mc, size: a.size.first().copied(), save_txt: None })?;
     let report = eval::evaluate(&base.results, method);
     let paired = bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method);
     let split = base.conditions.as_ref().map(|c| eval::conditions::by_condition(&base.results, c, method));
@@ -329,8 +343,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
     if a.samples.is_some() && !a.mc && !a.baseline_mc {
         bail!("--samples needs --mc or --baseline-mc");
     }
-    let Evaluated { results, conditions, what } = match (&a.data, &a.labels, &a.predictions) {
-        (Some(d), _, _) => run_dataset(&a, d, Run { checkpoint: a.weights.as_deref(), mc: a.mc, save_txt: a.save_txt.as_deref() })?,
+    if a.size.len() > 1 {
+        return crate::sizes::run(&a, method);
+    }
+    let size = a.size.first().copied();
+    let Evaluated { results, conditions, what, .. } = match (&a.data, &a.labels, &a.predictions) {
+        (Some(d), _, _) => run_dataset(&a, d, Run { checkpoint: a.weights.as_deref(), mc: a.mc, size, save_txt: a.save_txt.as_deref() })?,
         (None, Some(l), Some(p)) => run_saved(l, p)?,
         _ => bail!("give --data DIR, or --labels DIR with --predictions DIR"),
     };

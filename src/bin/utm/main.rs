@@ -8,6 +8,7 @@ mod import;
 mod info;
 mod output;
 mod sequence;
+mod sizes;
 mod simulate;
 mod weights;
 
