@@ -155,6 +155,11 @@ fn prediction_files_round_trip_and_bad_lines_name_themselves() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `utm eval --device cpu --data DIR` with `extra` arguments, as the command line runs it.
+fn utm_eval(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()]).args(extra).output().unwrap()
+}
+
 /// `utm eval --data` on a simulated split: a table per condition the frames' meta files record,
 /// each over exactly the images that have it; a meta file that is not JSON is an error naming it.
 #[test]
@@ -162,9 +167,7 @@ fn eval_splits_the_table_by_the_conditions_in_meta() {
     let dir = std::env::temp_dir().join(format!("utm-eval-cond-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     utm::sim::dataset::write_dataset(&dir, 8, 55, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
-    let eval = |extra: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()]).args(extra).output().unwrap()
-    };
+    let eval = |extra: &[&str]| utm_eval(&dir, extra);
     let out = eval(&["--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -253,11 +256,7 @@ fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
     utm::sim::dataset::write_dataset(&dir, 12, 57, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
     let weights = |name: &str| format!("{}/weights/{name}.safetensors", env!("CARGO_MANIFEST_DIR"));
     let eval = |extra: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
-            .args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()])
-            .args(extra)
-            .output()
-            .unwrap();
+        let out = utm_eval(&dir, extra);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
@@ -360,9 +359,7 @@ fn eval_compares_sizes_on_the_same_frames() {
     let dir = std::env::temp_dir().join(format!("utm-eval-sizes-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     utm::sim::dataset::write_dataset(&dir, 6, 61, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
-    let eval = |extra: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()]).args(extra).output().unwrap()
-    };
+    let eval = |extra: &[&str]| utm_eval(&dir, extra);
     let json = |extra: &[&str]| -> serde_json::Value {
         let out = eval(&[&["--json"], extra].concat());
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

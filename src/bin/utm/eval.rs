@@ -234,11 +234,11 @@ fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {
 
 const HEAD: [&str; 12] = ["P", "R", "AP50", "AP65", "AP75", "AP95", "mAP50:95", "mF1_50", "mF1_65", "mF1_75", "mF1_95", "mmF1"];
 
-fn head() -> String {
+pub(crate) fn head() -> String {
     HEAD.iter().map(|s| format!("{s:>9}")).collect()
 }
 
-fn values(r: &Report) -> String {
+pub(crate) fn values(r: &Report) -> String {
     let vals = [r.precision, r.recall, r.ap[0], r.ap[3], r.ap[5], r.ap[9], r.map50_95, r.f1[0], r.f1[3], r.f1[5], r.f1[9], r.mmf1];
     vals.iter().map(|x| format!("{x:>9.3}")).collect()
 }
@@ -334,7 +334,7 @@ fn condition_differences(model: &[(String, Report)], base: &Baseline) -> String 
 }
 
 /// A JSON object of values keyed by condition name, in the given order.
-fn by_name<'a, T: serde::Serialize + 'a>(items: impl Iterator<Item = (&'a String, &'a T)>) -> serde_json::Value {
+pub(crate) fn by_name<'a, T: serde::Serialize + 'a>(items: impl Iterator<Item = (&'a String, &'a T)>) -> serde_json::Value {
     items.map(|(name, value)| (name.clone(), serde_json::json!(value))).collect::<serde_json::Map<_, _>>().into()
 }
 

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{bail, Result};
 use utm::eval::{self, ApMethod, Report};
 
-use crate::eval::{run_dataset, table, EvalArgs, Evaluated, Run};
+use crate::eval::{by_name, head, run_dataset, values, EvalArgs, Evaluated, Run};
 use crate::output::emit;
 
 /// One size's scores: the size asked, the first frame's network input and its GFLOPs, the report
@@ -58,33 +58,29 @@ fn input_text(input: Option<((u32, u32), f64)>) -> (String, String) {
 
 /// The row per size, the best size by mAP50:95 and by AP50, and mAP50:95 per condition and size.
 fn text(what: &str, rows: &[Scored]) -> String {
-    let mut out = format!("{what}, at {} sizes\n{:<6}{:>10}{:>8}  {}\n", rows.len(), "size", "input", "GFLOP", table(&rows[0].report).lines().next().unwrap_or(""));
+    let mut out = format!("{what}, at {} sizes\n{:<6}{:>10}{:>8}  {}\n", rows.len(), "size", "input", "GFLOP", head());
     for r in rows {
         let (input, gflops) = input_text(r.input);
-        let values = table(&r.report).lines().nth(1).unwrap_or("").to_string();
-        out += &format!("{:<6}{input:>10}{gflops:>8}  {values}\n", r.size);
+        out += &format!("{:<6}{input:>10}{gflops:>8}  {}\n", r.size, values(&r.report));
     }
     let best = |key: fn(&Report) -> f64| rows.iter().max_by(|x, y| key(&x.report).total_cmp(&key(&y.report))).map_or(0, |r| r.size);
     out += &format!("best size by mAP50:95: {}, by AP50: {}\n", best(|r| r.map50_95), best(|r| r.ap[0]));
-    if let Some(first) = &rows[0].split {
-        out += &format!("\nmAP50:95 by condition and size (an image counts in each condition it has):\n{:<18}{:>7}", "condition", "images");
+    let Some(first) = &rows[0].split else { return out };
+    out += &format!("\nmAP50:95 by condition and size (an image counts in each condition it has):\n{:<18}{:>7}", "condition", "images");
+    out += &rows.iter().map(|r| format!("{:>9}", r.size)).collect::<String>();
+    out += "\n";
+    // "all" first, then each condition; a size lacking a condition shows NaN.
+    let lines = std::iter::once(("all", rows[0].report.images, None)).chain(first.iter().map(|(n, c)| (n.as_str(), c.images, Some(n))));
+    for (name, images, condition) in lines {
+        out += &format!("{name:<18}{images:>7}");
         for r in rows {
-            out += &format!("{:>9}", r.size);
+            let v = match condition {
+                None => r.report.map50_95,
+                Some(n) => r.split.iter().flatten().find(|(m, _)| m == n).map_or(f64::NAN, |(_, c)| c.map50_95),
+            };
+            out += &format!("{v:>9.3}");
         }
         out += "\n";
-        out += &format!("{:<18}{:>7}", "all", rows[0].report.images);
-        for r in rows {
-            out += &format!("{:>9.3}", r.report.map50_95);
-        }
-        out += "\n";
-        for (name, c) in first {
-            out += &format!("{name:<18}{:>7}", c.images);
-            for r in rows {
-                let v = r.split.iter().flatten().find(|(n, _)| n == name).map_or(f64::NAN, |(_, c)| c.map50_95);
-                out += &format!("{v:>9.3}");
-            }
-            out += "\n";
-        }
     }
     out
 }
@@ -99,7 +95,7 @@ fn json(a: &EvalArgs, what: &str, rows: &[Scored]) -> serde_json::Value {
                 v["gflops"] = serde_json::json!(g);
             }
             if let Some(split) = &r.split {
-                v["conditions"] = split.iter().map(|(n, c)| (n.clone(), serde_json::json!(c))).collect::<serde_json::Map<_, _>>().into();
+                v["conditions"] = by_name(split.iter().map(|(n, c)| (n, c)));
             }
             v
         })
