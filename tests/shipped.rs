@@ -1,6 +1,7 @@
 //! The shipped checkpoints in weights/: the UTM default finds the people in simulated frames it
 //! never saw (a split seed used nowhere else) and in the README's example frame; the baselines
-//! (UTM with vanilla addition, thermal-only TOD) load and detect too.
+//! (UTM with vanilla addition, thermal-only TOD) load and detect too; the far-scene checkpoint runs at
+//! 640 and finds the people of unseen street frames that the default loses.
 
 use std::path::{Path, PathBuf};
 
@@ -26,10 +27,16 @@ fn weights(name: &str) -> PathBuf {
 
 /// (found labels, labels, unmatched detections) over frames of the `SEED` split.
 fn score(det: &mut Detector, frames: u64) -> (usize, usize, usize) {
-    let rig = dataset::rig(SEED);
+    score_mix(det, SEED, frames, &utm::sim::Mix::default())
+}
+
+/// (found labels, labels, unmatched detections) over the first `frames` frames of split `seed` with
+/// the conditions `mix`, at the checkpoint's own size.
+fn score_mix(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix) -> (usize, usize, usize) {
+    let rig = dataset::rig(seed);
     let (mut found, mut labels, mut spurious) = (0, 0, 0);
     for i in 0..frames {
-        let f = simulate_frame(SEED, i, &rig, &utm::sim::Mix::default());
+        let f = simulate_frame(seed, i, &rig, mix);
         let out = det.detect(&Frame::Picture(f.pseudo_rgb.clone()), &DetectParams::default()).unwrap();
         let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
         labels += f.labels.len();
@@ -99,4 +106,30 @@ fn simulate_then_eval_from_the_command_line() {
     assert!(labels >= 1 && v["report"]["ap"][0].as_f64().unwrap() > 0.5, "{v}");
     assert!(image::open(&plot).is_ok());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Split seed of the far-scene test's street frames (used nowhere else).
+const STREET_SEED: u64 = 4646;
+/// Share of the street frames' people the far-scene checkpoint must find at its own size (the
+/// stage-21 one finds 44 of this test's 82 at conf 0.25: 0.54; one person is 0.012).
+const FAR_MIN_RECALL: f64 = 0.45;
+/// How many more of them, as a share of the people, it must find than the default checkpoint at its
+/// own size, 320 (which finds 18: the stage-21 far checkpoint finds 0.32 more).
+const FAR_MIN_GAIN: f64 = 0.2;
+
+#[test]
+fn shipped_far_checkpoint_runs_at_640_and_finds_street_people_the_default_loses() {
+    let mut far = Detector::from_file(&weights("utm-ugf-far.safetensors"), Device::Cpu).unwrap();
+    assert!(far.is_utm());
+    assert_eq!(far.default_size(), 640, "the far-scene checkpoint runs at 640 unless told otherwise");
+    let mut default = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
+    let streets = utm::sim::Mix { outdoor: 1.0, camera: 0.5, ..Default::default() };
+    let frames = 40;
+    let (found, labels, spurious) = score_mix(&mut far, STREET_SEED, frames, &streets);
+    let (found_default, _, _) = score_mix(&mut default, STREET_SEED, frames, &streets);
+    println!("far-scene UTM: found {found} of {labels} street people in {frames} frames ({spurious} unmatched); the default {found_default}");
+    assert!(labels >= 60, "{labels} people in the street frames");
+    assert!(found as f64 >= FAR_MIN_RECALL * labels as f64, "found {found} of {labels}");
+    assert!(found as f64 >= found_default as f64 + FAR_MIN_GAIN * labels as f64, "found {found}, the default {found_default}, of {labels}");
+    assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
 }
