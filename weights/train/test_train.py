@@ -536,6 +536,26 @@ def test_a_multi_scale_run_exports_a_checkpoint_that_records_it(tmp_path: Path) 
     assert bad.returncode != 0 and "--multi-scale" in bad.stderr
 
 
+def test_parity_finds_the_engine_and_pytorch_agree_on_an_export_at_its_size_and_another_and_few_boxes_are_refused(tmp_path: Path) -> None:
+    import parity
+    few = tmp_path / "few"
+    subprocess.run([cli(), "simulate", "--out", str(few), "--count", "2", "--seed", "5"], check=True, capture_output=True)
+    args = [sys.executable, str(HERE / "train.py"), "--model", "ugf", "--steps", "2", "--batch", "2", "--imgsz", "160"]
+    refused = subprocess.run(args + ["--data", str(few), "--out", str(tmp_path / "few-run")], capture_output=True, text=True)
+    assert refused.returncode != 0 and "fitting 9 anchors needs at least 9" in refused.stderr, refused.stderr
+    sim = tmp_path / "sim"
+    subprocess.run([cli(), "simulate", "--out", str(sim), "--count", "6", "--seed", "4"], check=True, capture_output=True)
+    run, out = tmp_path / "run", tmp_path / "run.safetensors"
+    subprocess.run(args + ["--data", str(sim), "--out", str(run)], check=True, capture_output=True)
+    subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(run), "--export", str(out)], check=True, capture_output=True)
+    image = next((sim / "images").iterdir())
+    for size in ("160", "224"):
+        assert parity.main([str(out), "--size", size, "--image", str(image), "--cli", cli()]) == 0
+    tiny = torch.zeros(1, 3, 256, 320)
+    assert parity.fused_gain({"fused_scale": "input_area", "imgsz": "640"}, tiny) == 0.25
+    assert parity.fused_gain({"imgsz": "640"}, tiny) == 1.0
+
+
 def test_dropout_off_steps_are_a_share_fixed_by_seed_and_step() -> None:
     """`--dropout-off-share`: which steps run with MC dropout off depends on the seed and the step
     only (a resumed run and every torchrun process agree), and about the share asked for do."""

@@ -471,6 +471,9 @@ def start_misreads(shapes, canvas):
 def kmeans_anchors(wh, k=9, iters=50, seed=0):
     """Anchors (pixels of the training input) by k-means on the boxes' pixel sizes `wh` with
     1 - IoU distance."""
+    if len(wh) < k:
+        raise SystemExit(f"the training frames hold {len(wh)} labelled boxes; fitting {k} anchors needs at least {k} "
+                         "(add frames, or start from a checkpoint with --init, which brings its anchors)")
     rng = np.random.default_rng(seed)
     centres = wh[rng.choice(len(wh), k, replace=False)]
     for _ in range(iters):
