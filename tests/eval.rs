@@ -160,13 +160,20 @@ fn utm_eval(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_utm")).args(["eval", "--device", "cpu", "--data", dir.to_str().unwrap()]).args(extra).output().unwrap()
 }
 
+/// A fresh simulated split of `frames` frames of seed `seed` (plain conditions) in a temporary
+/// folder named by `tag` and this process.
+fn sim_split(tag: &str, frames: u64, seed: u64) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("utm-eval-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    utm::sim::dataset::write_dataset(&dir, frames, seed, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    dir
+}
+
 /// `utm eval --data` on a simulated split: a table per condition the frames' meta files record,
 /// each over exactly the images that have it; a meta file that is not JSON is an error naming it.
 #[test]
 fn eval_splits_the_table_by_the_conditions_in_meta() {
-    let dir = std::env::temp_dir().join(format!("utm-eval-cond-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    utm::sim::dataset::write_dataset(&dir, 8, 55, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let dir = sim_split("cond", 8, 55);
     let eval = |extra: &[&str]| utm_eval(&dir, extra);
     let out = eval(&["--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -251,9 +258,7 @@ fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
 /// and a checkpoint against itself differing by exactly nothing.
 #[test]
 fn eval_compares_two_checkpoints_on_the_same_resampled_frames() {
-    let dir = std::env::temp_dir().join(format!("utm-eval-paired-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    utm::sim::dataset::write_dataset(&dir, 12, 57, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let dir = sim_split("paired", 12, 57);
     let weights = |name: &str| format!("{}/weights/{name}.safetensors", env!("CARGO_MANIFEST_DIR"));
     let eval = |extra: &[&str]| {
         let out = utm_eval(&dir, extra);
@@ -356,9 +361,7 @@ fn eval_reads_a_yolov5_data_yaml_as_its_folder() {
 /// cannot take (a baseline, a size twice) is refused in one line.
 #[test]
 fn eval_compares_sizes_on_the_same_frames() {
-    let dir = std::env::temp_dir().join(format!("utm-eval-sizes-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    utm::sim::dataset::write_dataset(&dir, 6, 61, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    let dir = sim_split("sizes", 6, 61);
     let eval = |extra: &[&str]| utm_eval(&dir, extra);
     let json = |extra: &[&str]| -> serde_json::Value {
         let out = eval(&[&["--json"], extra].concat());

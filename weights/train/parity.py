@@ -37,7 +37,9 @@ def fused_gain(meta, x):
     with `fused_scale` `input_area`, (long side / imgsz)^2; else nothing."""
     if meta.get("fused_scale") != "input_area":
         return 1.0
-    return (max(x.shape[2:]) / int(meta["imgsz"])) ** 2
+    import scales
+    imgsz = int(meta["imgsz"])
+    return scales.gain_at(1.0, (imgsz, imgsz), max(x.shape[2:]))
 
 
 def torch_output(weights, x):
