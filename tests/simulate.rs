@@ -387,3 +387,38 @@ fn outdoor_frames_are_streets_by_day_and_night() {
     }
     assert!(day > 0 && night > 0 && indoor > 0 && far > 0, "{day} day, {night} night, {indoor} indoor frames, {far} people beyond 11 m");
 }
+
+/// `--conditions longrange`: on the same streets, the 77 GHz radar returns points from people
+/// beyond the room radar's 12 m (none of whom the room radar sees), fewer per body the farther
+/// they are, and leaves the camera's frame and the labels' boxes as they were.
+#[test]
+fn the_long_range_radar_sees_people_the_room_radar_cannot() {
+    let rig = dataset::rig(84);
+    let street = utm::sim::Mix { outdoor: 1.0, ..utm::sim::Mix::default() };
+    let long = utm::sim::Mix { longrange: 1.0, ..street };
+    let (mut room_far, mut long_far, mut far_people) = (0, 0, 0);
+    let (mut near_points, mut near_people, mut far_points) = (0, 0, 0);
+    for i in 0..24 {
+        let a = simulate_frame(84, i, &rig, &street);
+        let b = simulate_frame(84, i, &rig, &long);
+        assert_eq!(a.thermal16.as_raw(), b.thermal16.as_raw(), "frame {i}: the camera is unchanged");
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        assert!(utm::sim::conditions::conditions(&b).contains(&"long_range_radar"));
+        assert!(!utm::sim::conditions::conditions(&a).contains(&"long_range_radar"));
+        for (la, lb) in a.labels.iter().zip(&b.labels) {
+            if la.distance > 13.0 {
+                far_people += 1;
+                room_far += la.radar_points;
+                long_far += usize::from(lb.radar_points > 0);
+                far_points += lb.radar_points;
+            } else if la.distance < 8.0 {
+                near_people += 1;
+                near_points += lb.radar_points;
+            }
+        }
+    }
+    assert!(far_people >= 10 && near_people >= 3, "{far_people} people beyond 13 m, {near_people} within 8 m");
+    assert_eq!(room_far, 0, "the room radar sees nobody beyond its range");
+    assert!(long_far * 2 >= far_people, "the long-range radar sees most of them: {long_far} of {far_people}");
+    assert!(near_points * far_people > 4 * far_points * near_people, "fewer points per body far away: {near_points}/{near_people} near, {far_points}/{far_people} far");
+}

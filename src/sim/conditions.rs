@@ -9,7 +9,7 @@ use super::street::Daylight;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 19] = [
+pub const CONDITIONS: [(&str, &str); 20] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -29,6 +29,7 @@ pub const CONDITIONS: [(&str, &str); 19] = [
     ("outdoor_day", "a street by day: sun-warmed ground and facades, people no warmer than their background (utm simulate --conditions outdoor)"),
     ("outdoor_night", "a street at night: a cold sky, people warmest (utm simulate --conditions outdoor)"),
     ("other_camera", "another camera's sensor size, optics, noise, palette or JPEG file (utm simulate --conditions camera)"),
+    ("long_range_radar", "a 77 GHz long-range radar seeing to 50 m instead of the 12 m room radar (utm simulate --conditions longrange)"),
 ];
 
 const WARM_WALLS_C: f64 = 27.0;
@@ -66,6 +67,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         s.daylight == Some(Daylight::Day),
         s.daylight == Some(Daylight::Night),
         frame.camera.is_some(),
+        frame.radar == super::radar::Profile::LONG,
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()
 }

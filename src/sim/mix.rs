@@ -7,7 +7,8 @@
 //! noise drift, dead pixels, motion blur: `super::render::sensor_defects`), `camera` (another
 //! camera's sensor size, optics, noise, palette and JPEG: `super::camera`), and for the radar `still`
 //! (people keeping still, whom a radar with static clutter removal barely sees) and `multipath`
-//! (in rooms under 4 m wide, bodies smeared into the side walls). Each is a
+//! (in rooms under 4 m wide, bodies smeared into the side walls) and `longrange` (a 77 GHz
+//! long-range radar seeing to 50 m instead of the 12 m room radar: `super::radar::Profile`). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
 //! from its own random stream).
 
@@ -40,10 +41,12 @@ pub struct Mix {
     pub camera: f64,
     /// A street by day or night instead of a room ([`super::street`]).
     pub outdoor: f64,
+    /// The long-range radar instead of the room radar ([`super::radar::Profile::LONG`]).
+    pub longrange: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 10] = ["outdoor", "glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath"];
+pub const NAMES: [&str; 11] = ["outdoor", "glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath", "longrange"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -67,6 +70,7 @@ impl Mix {
                 "outdoor" => mix.outdoor = p,
                 "still" => mix.still = p,
                 "multipath" => mix.multipath = p,
+                "longrange" => mix.longrange = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
             }
         }
@@ -126,7 +130,8 @@ mod tests {
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
         assert_eq!(Mix::parse("camera:0.6").unwrap(), Mix { camera: 0.6, ..Mix::default() });
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath, longrange"));
+        assert_eq!(Mix::parse("outdoor,longrange:0.5").unwrap(), Mix { outdoor: 1.0, longrange: 0.5, ..Mix::default() });
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));
     }

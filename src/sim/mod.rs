@@ -6,7 +6,7 @@
 //! - [`body`]: people as capsules in four poses with skin and clothing temperatures;
 //! - [`render`]: the thermal camera (ray casting, optics, noise, 16-bit counts) and the boxes;
 //! - [`camera`]: other cameras' sensors, optics, palettes and files (`--conditions camera`);
-//! - [`radar`]: the radar rig, its calibration and its point cloud;
+//! - [`radar`]: the radar rig, its calibration, the two kinds of radar and their point clouds;
 //! - [`dataset`]: the files a dataset is made of.
 
 pub mod agc;
@@ -80,6 +80,8 @@ pub struct SimFrame {
     pub sensor_defects: bool,
     /// The camera drawn for this frame (`--conditions camera`), or None: the simulator's own.
     pub camera: Option<camera::Camera>,
+    /// The kind of radar that made `points` (`--conditions longrange`: [`radar::Profile::LONG`]).
+    pub radar: radar::Profile,
     /// The radar point cloud in the radar's frame (x right, y forward, z up), metres.
     pub points: Vec<[f32; 3]>,
     /// The dataset's pseudo-RGB image: R the radar depth image projected through the rig's
@@ -187,7 +189,10 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
         Some(c) => c.save(thermal8),
         None => thermal8,
     };
-    let cloud = radar::point_cloud(&scene, rig, &mut radar_rng);
+    // Its own stream too, so that frames with the room radar stay the frames they always were.
+    let long = (mix.longrange > 0.0).then(|| rng.fork(7)).is_some_and(|mut r| r.chance(mix.longrange));
+    let profile = if long { radar::Profile::LONG } else { radar::Profile::ROOM };
+    let cloud = radar::point_cloud(&scene, rig, &profile, &mut radar_rng);
     let calib = rig.calibration();
     let pseudo_rgb = match Frame::from_sensors(&thermal8, &cloud.points, &calib) {
         Ok(Frame::Picture(img)) => img,
@@ -210,5 +215,5 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, points: cloud.points, pseudo_rgb, labels }
+    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, radar: profile, points: cloud.points, pseudo_rgb, labels }
 }

@@ -1,9 +1,12 @@
-//! The radar: a single-chip 60-69 GHz sensor beside the camera. Its point cloud holds returns from
-//! the people's bodies (more for moving people, fewer with distance), static clutter on walls and
-//! furniture, multipath ghosts of the bodies mirrored through walls and the floor, and a little
-//! uniform noise; every point carries range and (coarser in elevation) angle noise. With the
-//! `still` and `multipath` conditions, people keeping still return few points (static clutter
-//! removal) and bodies smear into the side walls of narrow rooms.
+//! The radar: a sensor beside the camera, by default a single-chip 60-69 GHz one seeing to 12 m
+//! (the paper's indoor radar: [`Profile::ROOM`]); with `--conditions longrange` a 77 GHz
+//! long-range one seeing to 50 m ([`Profile::LONG`]). Its point cloud holds returns from the
+//! people's bodies (more for moving people, fewer with distance), static clutter on walls,
+//! furniture and cars, multipath ghosts of the bodies mirrored through walls and the floor (the
+//! ground alone for the long-range radar), and a little uniform noise; every point
+//! carries range and (coarser in elevation) angle noise. With the `still` and `multipath`
+//! conditions, people keeping still return few points (static clutter removal) and bodies smear
+//! into the side walls of narrow rooms.
 //!
 //! Radar frame: x right, y forward (boresight), z up, metres.
 
@@ -15,11 +18,43 @@ use super::rand::Rng;
 use super::scene::{Scene, Sheet};
 use crate::pre::calib::Calibration;
 
-/// Largest range the radar reports, metres: the calibration's default `max_range`.
+/// The depth, metres, that the simulated calibration maps to 1.0 (its `max_range`): the room
+/// radar's range. Returns from farther (the long-range radar's) are clamped to 1 in the image.
 pub const MAX_RANGE: f64 = crate::pre::calib::DEFAULT_MAX_RANGE;
-const MIN_RANGE: f64 = 0.3;
 const AZIMUTH_FOV: f64 = 60.0;
-const ELEVATION_FOV: f64 = 25.0;
+
+/// What kind of radar made a frame's point cloud: its field of view and how many returns a body
+/// gives at a distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Profile {
+    /// The nearest and farthest range reported, metres.
+    pub range: (f64, f64),
+    /// Half the elevation field of view, degrees (azimuth is +-60 for both).
+    pub elevation_fov: f64,
+    /// Returns per unit of sensitivity from a standing body at `d` metres: `min((scale / d)^power, cap)`,
+    /// floored at `floor` (the room radar's CFAR keeps a few points at any range it sees).
+    falloff: (f64, f64, f64, f64),
+    /// The range of the per-frame sensitivity (returns from a standing body at the reference distance).
+    sensitivity: (f64, f64),
+    /// Whether ghosts are mirrored through walls (rooms) or through the ground only.
+    walls_mirror: bool,
+}
+
+impl Profile {
+    /// A single-chip 60-69 GHz radar (the paper's Vayyar-class sensor): 0.3-12 m, +-25 degrees in
+    /// elevation, many points per body up close.
+    pub const ROOM: Profile = Profile { range: (0.3, MAX_RANGE), elevation_fov: 25.0, falloff: (4.0, 1.0, 2.5, 0.4), sensitivity: (60.0, 220.0), walls_mirror: true };
+    /// A 77 GHz long-range radar as street and traffic sensors carry (AWR1843-class, not a
+    /// measured one): 0.5-50 m, +-15 degrees in elevation, returns falling with the square of
+    /// range (a few from a person at 30-40 m), ghosts through the ground only outdoors.
+    pub const LONG: Profile = Profile { range: (0.5, 50.0), elevation_fov: 15.0, falloff: (6.0, 2.0, 2.0, 0.0), sensitivity: (40.0, 140.0), walls_mirror: false };
+
+    /// Body returns per unit of sensitivity at `d` metres.
+    fn density(&self, d: f64) -> f64 {
+        let (scale, power, cap, floor) = self.falloff;
+        (scale / d).powf(power).clamp(floor, cap)
+    }
+}
 
 /// The radar's mounting relative to the thermal camera: `p_cam = r * p_radar + t`.
 #[derive(Clone, Debug)]
@@ -68,14 +103,14 @@ pub struct Cloud {
 }
 
 /// Spherical (range, azimuth, elevation) noise, and the field-of-view test.
-fn observe(p: &V3, rng: &mut Rng) -> Option<[f32; 3]> {
+fn observe(p: &V3, radar: &Profile, rng: &mut Rng) -> Option<[f32; 3]> {
     let r = p.norm();
     let az = p.x.atan2(p.y);
     let el = (p.z / r).asin();
     let r = r + 0.04 * rng.normal();
     let az = az + 1.2f64.to_radians() * rng.normal();
     let el = el + 3.0f64.to_radians() * rng.normal();
-    if !(MIN_RANGE..MAX_RANGE).contains(&r) || az.abs() > AZIMUTH_FOV.to_radians() || el.abs() > ELEVATION_FOV.to_radians() {
+    if !(radar.range.0..radar.range.1).contains(&r) || az.abs() > AZIMUTH_FOV.to_radians() || el.abs() > radar.elevation_fov.to_radians() {
         return None;
     }
     let ground = r * el.cos();
@@ -98,10 +133,10 @@ fn body_point(scene: &Scene, i: usize, radar: &V3, rng: &mut Rng) -> Option<V3> 
 }
 
 /// A random point on a wall, the floor or a piece of furniture (world coordinates).
-fn clutter_point(scene: &Scene, rng: &mut Rng) -> V3 {
-    let far = scene.depth.min(MAX_RANGE);
+fn clutter_point(scene: &Scene, reach: f64, rng: &mut Rng) -> V3 {
+    let far = scene.depth.min(reach);
     let (side, back) = (far * scene.ceiling.min(3.0), (scene.right - scene.left) * scene.ceiling.min(3.0));
-    let mut weights = vec![side, side, if scene.depth < MAX_RANGE { back } else { 0.0 }, 0.3 * side];
+    let mut weights = vec![side, side, if scene.depth < reach { back } else { 0.0 }, 0.3 * side];
     for o in &scene.objects {
         let e = o.shape.hi - o.shape.lo;
         weights.push((e.x * e.y + e.z * e.y + e.x * e.z) * match (o.metal, o.sheet) {
@@ -139,26 +174,26 @@ fn mirror(scene: &Scene, p: &V3, which: usize) -> V3 {
 
 /// Corridor multipath: a share of the body's returns arrive by a side wall, so the radar places
 /// them on the way to the wall, on it, or behind it (the person smeared into the wall).
-fn smear(scene: &Scene, rig: &Rig, body: &[V3], rng: &mut Rng, points: &mut Vec<[f32; 3]>) {
+fn smear(scene: &Scene, rig: &Rig, radar: &Profile, body: &[V3], rng: &mut Rng, points: &mut Vec<[f32; 3]>) {
     for p in body {
         if !rng.chance(scene.multipath) {
             continue;
         }
         let wall = if p.x - scene.left < scene.right - p.x { scene.left } else { scene.right };
         let x = p.x + (wall - p.x) * rng.range(0.3, 1.6);
-        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), rng) {
+        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), radar, rng) {
             points.push(q);
         }
     }
 }
 
-/// The radar point cloud of a scene.
-pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
+/// The point cloud that a radar of kind `profile` makes of a scene.
+pub fn point_cloud(scene: &Scene, rig: &Rig, profile: &Profile, rng: &mut Rng) -> Cloud {
     let radar = rig.origin(scene);
     let mut points = Vec::new();
     let mut body_points = Vec::new();
     let mut bodies = Vec::new();
-    let sensitivity = rng.range(60.0, 220.0);
+    let sensitivity = rng.range(profile.sensitivity.0, profile.sensitivity.1);
     for (i, person) in scene.people.iter().enumerate() {
         let dist = (V3::new(person.x, 1.0, person.z) - radar).norm();
         let motion = match person.pose {
@@ -167,23 +202,23 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
             Pose::Sitting => 0.7,
             Pose::Lying => 0.5,
         } * if person.still { rng.range(0.02, 0.12) } else { 1.0 };
-        let n = rng.poisson(sensitivity * motion * (4.0 / dist).clamp(0.4, 2.5));
+        let n = rng.poisson(sensitivity * motion * profile.density(dist));
         let mut kept = 0;
         let mut body = Vec::new();
         for _ in 0..n {
             let Some(p) = body_point(scene, i, &radar, rng) else { continue };
             body.push(p);
-            if let Some(q) = observe(&rig.to_radar(scene, &p), rng) {
+            if let Some(q) = observe(&rig.to_radar(scene, &p), profile, rng) {
                 points.push(q);
                 kept += 1;
             }
         }
         body_points.push(kept);
         if rng.chance(0.5) && !body.is_empty() {
-            let which = rng.int(0, 3);
+            let which = if profile.walls_mirror { rng.int(0, 3) } else { 3 };
             let share = rng.range(0.1, 0.35);
             for p in body.iter().filter(|_| rng.chance(share)).copied().collect::<Vec<_>>() {
-                if let Some(q) = observe(&rig.to_radar(scene, &mirror(scene, &p, which)), rng) {
+                if let Some(q) = observe(&rig.to_radar(scene, &mirror(scene, &p, which)), profile, rng) {
                     points.push(q);
                 }
             }
@@ -191,22 +226,22 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, rng: &mut Rng) -> Cloud {
         bodies.push(body);
     }
     for _ in 0..rng.int(80, 1200) {
-        let p = clutter_point(scene, rng);
-        if let Some(q) = observe(&rig.to_radar(scene, &p), rng) {
+        let p = clutter_point(scene, profile.range.1, rng);
+        if let Some(q) = observe(&rig.to_radar(scene, &p), profile, rng) {
             points.push(q);
         }
     }
     for _ in 0..rng.int(10, 80) {
-        let r = rng.range(MIN_RANGE, MAX_RANGE);
+        let r = rng.range(profile.range.0, profile.range.1);
         let p = V3::new(r * rng.range(-0.8, 0.8), r, r * rng.range(-0.4, 0.4));
-        if let Some(q) = observe(&p, rng) {
+        if let Some(q) = observe(&p, profile, rng) {
             points.push(q);
         }
     }
     // Last, so a frame's other points are those it has without multipath.
     if scene.multipath > 0.0 {
         for body in &bodies {
-            smear(scene, rig, body, rng, &mut points);
+            smear(scene, rig, profile, body, rng, &mut points);
         }
     }
     Cloud { points, body_points }
