@@ -15,6 +15,11 @@ use crate::error::UtmError;
 
 /// A picture whose channels differ by less than this on average is grey.
 const GREY_CHROMA: f64 = 10.0;
+/// A colour picture whose G and B differ by less than this on average, and whose R is at most
+/// `SPARSE_R` on at least half its pixels, is a pseudo-RGB frame (R the radar depth, G = B the
+/// thermal frame; JPEG may have blurred both a little): its thermal frame is G.
+const PSEUDO_GB: f64 = 2.0;
+const SPARSE_R: u8 = 8;
 /// The largest mean distance (RGB units) from a picture's colours to a palette it is read in.
 const MAX_FIT: f64 = 25.0;
 const LEVELS: usize = 32;
@@ -23,7 +28,8 @@ const LEVELS: usize = 32;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Palette {
     /// Find out per picture ([`Palette::detect`]): grey pictures, and colour pictures no known
-    /// palette explains, are read as luma.
+    /// palette explains, are read as luma; a pseudo-RGB frame (a `utm simulate` or training
+    /// picture: R radar, G = B thermal) as its thermal channel G.
     #[default]
     Auto,
     /// Grey, hotter is brighter (a colour picture's sRGB luma, as `image` computes it).
@@ -60,6 +66,7 @@ impl Palette {
     /// The picture as 8-bit grey in this palette ([`Palette::Auto`]: in the detected one).
     pub fn to_grey(self, img: &RgbImage) -> GrayImage {
         let data: Vec<u8> = match self {
+            Palette::Auto if pseudo_rgb(img) => img.as_raw().chunks_exact(3).map(|c| c[1]).collect(),
             Palette::Auto => return Palette::detect(img).to_grey(img),
             Palette::WhiteHot => return image::imageops::grayscale(img),
             Palette::BlackHot => image::imageops::grayscale(img).into_raw().into_iter().map(|v| 255 - v).collect(),
@@ -110,6 +117,17 @@ impl fmt::Display for Palette {
         };
         f.write_str(name)
     }
+}
+
+/// Whether a picture is a pseudo-RGB frame: a colour picture (not grey) whose G and B agree and
+/// whose R, the radar depth image, is empty on most pixels.
+fn pseudo_rgb(img: &RgbImage) -> bool {
+    let px = img.as_raw().chunks_exact(3);
+    let n = px.len().max(1) as f64;
+    let chroma: f64 = px.clone().map(|p| f64::from(p.iter().max().unwrap() - p.iter().min().unwrap())).sum::<f64>() / n;
+    let gb: f64 = px.clone().map(|p| f64::from(p[1].abs_diff(p[2]))).sum::<f64>() / n;
+    let empty_r = px.filter(|p| p[0] <= SPARSE_R).count() as f64;
+    chroma >= GREY_CHROMA && gb < PSEUDO_GB && empty_r * 2.0 >= n
 }
 
 fn key(c: &[u8]) -> usize {
@@ -198,6 +216,22 @@ mod tests {
         let photo = RgbImage::from_fn(8, 8, |x, _| if x % 2 == 0 { Rgb([255, 0, 255]) } else { Rgb([0, 128, 128]) });
         assert_eq!(Palette::detect(&photo), Palette::WhiteHot);
         assert_eq!(Palette::BlackHot.to_grey(&grey).get_pixel(0, 0).0[0], 255);
+    }
+
+    /// A pseudo-RGB frame (R a few radar returns, G = B the thermal frame) reads as G under
+    /// auto, not as its luma (which would dim the thermal frame by a fifth).
+    #[test]
+    fn pseudo_rgb_frames_read_as_their_thermal_channel() {
+        let frame = RgbImage::from_fn(32, 8, |x, y| {
+            let t = 40 + 6 * x as u8;
+            Rgb([if (x + y) % 9 == 0 { 200 } else { 0 }, t, t])
+        });
+        assert!(pseudo_rgb(&frame));
+        assert_eq!(Palette::Auto.to_grey(&frame).into_raw(), frame.pixels().map(|p| p.0[1]).collect::<Vec<_>>());
+        // A grey picture, and a colour one with a dense red channel, are not pseudo-RGB.
+        let grey = RgbImage::from_fn(8, 8, |x, _| Rgb([x as u8 * 30; 3]));
+        let red = RgbImage::from_fn(8, 8, |x, _| Rgb([250, x as u8 * 20, x as u8 * 20]));
+        assert!(!pseudo_rgb(&grey) && !pseudo_rgb(&red));
     }
 
     #[test]

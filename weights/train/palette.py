@@ -65,8 +65,20 @@ def quantise(rgb):
     return r * 1024 + g * 32 + b
 
 
+def pseudo_rgb(rgb):
+    """Whether a picture is a pseudo-RGB frame (R radar depth, mostly empty; G = B thermal), as
+    the engine's `palette.rs` decides: colour, G and B within 2 on average, R <= 8 on half the
+    pixels or more."""
+    c = rgb.astype(np.int16)
+    chroma = np.abs(c.max(2) - c.min(2)).mean()
+    return chroma >= GREY_CHROMA and np.abs(c[..., 1] - c[..., 2]).mean() < 2 and (c[..., 0] <= 8).mean() >= 0.5
+
+
 def to_grey(rgb, palette="auto"):
-    """A thermal picture as 8-bit grey: through `palette` ("auto": the one `detect` finds)."""
+    """A thermal picture as 8-bit grey: through `palette` ("auto": the one `detect` finds; a
+    pseudo-RGB frame: its thermal channel G)."""
+    if palette == "auto" and pseudo_rgb(rgb):
+        return rgb[..., 1].copy()
     if palette == "auto":
         palette = detect(rgb)
     if palette == "grey":

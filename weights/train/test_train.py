@@ -565,3 +565,16 @@ def test_dropout_off_steps_are_a_share_fixed_by_seed_and_step() -> None:
     assert steps != [train.dropout_off_step(1, s, 0.3) for s in range(2000)]
     assert not any(train.dropout_off_step(0, s, 0.0) for s in range(100))
     assert all(train.dropout_off_step(0, s, 1.0) for s in range(100))
+
+
+def test_a_pseudo_rgb_frame_reads_as_its_thermal_channel_as_the_engine_reads_it() -> None:
+    import palette
+    x = np.arange(32, dtype=np.uint8)[None, :].repeat(8, 0)
+    t = (40 + 6 * x).astype(np.uint8)
+    r = np.where((x + np.arange(8)[:, None]) % 9 == 0, 200, 0).astype(np.uint8)
+    frame = np.stack([r, t, t], 2)
+    assert palette.pseudo_rgb(frame)
+    assert (palette.to_grey(frame) == t).all()
+    grey = np.stack([t, t, t], 2)
+    red = np.stack([np.full_like(t, 250), t, t], 2)
+    assert not palette.pseudo_rgb(grey) and not palette.pseudo_rgb(red)
