@@ -1,7 +1,8 @@
 //! The shipped checkpoints in weights/: the UTM default finds the people in simulated frames it
 //! never saw (a split seed used nowhere else) and in the README's example frame; the baselines
 //! (UTM with vanilla addition, thermal-only TOD) load and detect too; the far-scene checkpoint runs at
-//! 640 and finds the people of unseen street frames that the default loses.
+//! 640, finds the people of unseen street frames that the default loses, and makes fewer false
+//! detections on streets with a long-range radar than with its channel emptied.
 
 use std::path::{Path, PathBuf};
 
@@ -33,11 +34,20 @@ fn score(det: &mut Detector, frames: u64) -> (usize, usize, usize) {
 /// (found labels, labels, unmatched detections) over the first `frames` frames of split `seed` with
 /// the conditions `mix`, at the checkpoint's own size.
 fn score_mix(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix) -> (usize, usize, usize) {
+    score_frames(det, seed, frames, mix, false)
+}
+
+/// [`score_mix`], with every frame's radar channel emptied where `no_radar`.
+fn score_frames(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix, no_radar: bool) -> (usize, usize, usize) {
     let rig = dataset::rig(seed);
     let (mut found, mut labels, mut spurious) = (0, 0, 0);
     for i in 0..frames {
         let f = simulate_frame(seed, i, &rig, mix);
-        let out = det.detect(&Frame::Picture(f.pseudo_rgb.clone()), &DetectParams::default()).unwrap();
+        let mut picture = f.pseudo_rgb.clone();
+        if no_radar {
+            picture.pixels_mut().for_each(|p| p.0[0] = 0);
+        }
+        let out = det.detect(&Frame::Picture(picture), &DetectParams::default()).unwrap();
         let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
         labels += f.labels.len();
         found += f.labels.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
@@ -110,8 +120,11 @@ fn simulate_then_eval_from_the_command_line() {
 
 /// Split seed of the far-scene test's street frames (used nowhere else).
 const STREET_SEED: u64 = 4646;
+/// Split seed of the far-scene test's streets seen by the long-range radar (used nowhere else).
+const LONG_RADAR_SEED: u64 = 4747;
 /// Share of the street frames' people the far-scene checkpoint must find at its own size (the
-/// stage-21 one finds 44 of this test's 82 at conf 0.25: 0.54; one person is 0.012).
+/// stage-22 one finds 48 of this test's 82 at conf 0.25, the stage-21 one 44: 0.59 and 0.54; one
+/// person is 0.012).
 const FAR_MIN_RECALL: f64 = 0.45;
 /// How many more of them, as a share of the people, it must find than the default checkpoint at its
 /// own size, 320 (which finds 18: the stage-21 far checkpoint finds 0.32 more).
@@ -132,4 +145,21 @@ fn shipped_far_checkpoint_runs_at_640_and_finds_street_people_the_default_loses(
     assert!(found as f64 >= FAR_MIN_RECALL * labels as f64, "found {found} of {labels}");
     assert!(found as f64 >= found_default as f64 + FAR_MIN_GAIN * labels as f64, "found {found}, the default {found_default}, of {labels}");
     assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
+}
+
+/// The far-scene checkpoint was trained on streets seen by a long-range radar as well: on unseen
+/// ones (`--conditions longrange`) the radar makes its detections surer: fewer false ones than
+/// with the radar channel emptied, for about as many people found (stage 22's: 5 against 9 false,
+/// 52 and 55 of 97 found; on 300 such frames mAP50:95 0.331 against 0.314 emptied).
+#[test]
+fn shipped_far_checkpoint_uses_a_long_range_radar_on_streets() {
+    let mut far = Detector::from_file(&weights("utm-ugf-far.safetensors"), Device::Cpu).unwrap();
+    let streets = utm::sim::Mix { outdoor: 1.0, camera: 0.5, longrange: 1.0, ..Default::default() };
+    let frames = 40;
+    let (found, labels, spurious) = score_frames(&mut far, LONG_RADAR_SEED, frames, &streets, false);
+    let (found_thermal, _, spurious_thermal) = score_frames(&mut far, LONG_RADAR_SEED, frames, &streets, true);
+    println!("far-scene UTM, long-range radar: found {found} of {labels} ({spurious} unmatched); radar emptied {found_thermal} ({spurious_thermal} unmatched)");
+    assert!(labels >= 60, "{labels} people in the street frames");
+    assert!(found as f64 + 0.05 * labels as f64 >= found_thermal as f64, "found {found} with the radar, {found_thermal} without");
+    assert!(spurious < spurious_thermal, "{spurious} unmatched detections with the radar, {spurious_thermal} without");
 }
