@@ -33,8 +33,9 @@ pub struct SimulateArgs {
     /// equalisation, clipped linear, or a false-colour palette read back), `sensor:P` (fixed-
     /// pattern noise drift, dead pixels, motion blur), `camera:P` (another camera: a 640x512,
     /// 320x256 or 160x120 sensor, its blur, vignetting and noise, black-hot, JPEG), and for the radar
-    /// `still:P` (people keeping still, barely seen with static clutter removal) and
-    /// `multipath:P` (narrow rooms smearing bodies into the side walls); e.g.
+    /// `still:P` (people keeping still, barely seen with static clutter removal),
+    /// `multipath:P` (narrow rooms smearing bodies into the side walls) and `longrange:P` (a 77 GHz
+    /// long-range radar seeing to 50 m instead of the 12 m room radar); e.g.
     /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
     #[arg(long, default_value = "")]
     conditions: String,
