@@ -36,7 +36,7 @@ pub struct Profile {
     falloff: (f64, f64, f64, f64),
     /// The range of the per-frame sensitivity (returns from a standing body at the reference distance).
     sensitivity: (f64, f64),
-    /// Whether ghosts are mirrored through walls (rooms) or through the ground only.
+    /// Whether ghosts are mirrored through the walls and the ground, or through the ground only.
     walls_mirror: bool,
 }
 
@@ -46,7 +46,7 @@ impl Profile {
     pub const ROOM: Profile = Profile { range: (0.3, MAX_RANGE), elevation_fov: 25.0, falloff: (4.0, 1.0, 2.5, 0.4), sensitivity: (60.0, 220.0), walls_mirror: true };
     /// A 77 GHz long-range radar as street and traffic sensors carry (AWR1843-class, not a
     /// measured one): 0.5-50 m, +-15 degrees in elevation, returns falling with the square of
-    /// range (a few from a person at 30-40 m), ghosts through the ground only outdoors.
+    /// range (a few from a person at 30-40 m), ghosts through the ground only.
     pub const LONG: Profile = Profile { range: (0.5, 50.0), elevation_fov: 15.0, falloff: (6.0, 2.0, 2.0, 0.0), sensitivity: (40.0, 140.0), walls_mirror: false };
 
     /// Body returns per unit of sensitivity at `d` metres.
