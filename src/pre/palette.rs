@@ -52,12 +52,16 @@ impl Palette {
     /// The palette of a picture: the coloured palette nearest its colours when that one explains
     /// them (mean distance at most 25 RGB units), else white-hot.
     pub fn detect(img: &RgbImage) -> Palette {
-        let px = img.as_raw().chunks_exact(3);
-        let n = px.len().max(1) as f64;
-        let chroma: f64 = px.clone().map(|p| f64::from(p.iter().max().unwrap() - p.iter().min().unwrap())).sum::<f64>() / n;
+        Palette::detect_with(img, mean_chroma(img))
+    }
+
+    /// [`Palette::detect`] for a picture whose [`mean_chroma`] is `chroma`.
+    fn detect_with(img: &RgbImage, chroma: f64) -> Palette {
         if chroma < GREY_CHROMA {
             return Palette::WhiteHot;
         }
+        let px = img.as_raw().chunks_exact(3);
+        let n = px.len().max(1) as f64;
         let fit = |t: &Table| px.clone().map(|p| f64::from(t.dist[key(p)])).sum::<f64>() / n;
         let (best, err) = COLOURED.iter().map(|(p, _)| (*p, fit(table(*p)))).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
         if err <= MAX_FIT { best } else { Palette::WhiteHot }
@@ -66,8 +70,13 @@ impl Palette {
     /// The picture as 8-bit grey in this palette ([`Palette::Auto`]: in the detected one).
     pub fn to_grey(self, img: &RgbImage) -> GrayImage {
         let data: Vec<u8> = match self {
-            Palette::Auto if pseudo_rgb(img) => img.as_raw().chunks_exact(3).map(|c| c[1]).collect(),
-            Palette::Auto => return Palette::detect(img).to_grey(img),
+            Palette::Auto => {
+                let chroma = mean_chroma(img);
+                if !pseudo_rgb(img, chroma) {
+                    return Palette::detect_with(img, chroma).to_grey(img);
+                }
+                img.as_raw().chunks_exact(3).map(|c| c[1]).collect()
+            }
             Palette::WhiteHot => return image::imageops::grayscale(img),
             Palette::BlackHot => image::imageops::grayscale(img).into_raw().into_iter().map(|v| 255 - v).collect(),
             p => {
@@ -119,15 +128,23 @@ impl fmt::Display for Palette {
     }
 }
 
-/// Whether a picture is a pseudo-RGB frame: a colour picture (not grey) whose G and B agree and
-/// whose R, the radar depth image, is empty on most pixels.
-fn pseudo_rgb(img: &RgbImage) -> bool {
+/// The mean over a picture's pixels of how far apart their channels lie (largest minus smallest).
+fn mean_chroma(img: &RgbImage) -> f64 {
     let px = img.as_raw().chunks_exact(3);
     let n = px.len().max(1) as f64;
-    let chroma: f64 = px.clone().map(|p| f64::from(p.iter().max().unwrap() - p.iter().min().unwrap())).sum::<f64>() / n;
-    let gb: f64 = px.clone().map(|p| f64::from(p[1].abs_diff(p[2]))).sum::<f64>() / n;
-    let empty_r = px.filter(|p| p[0] <= SPARSE_R).count() as f64;
-    chroma >= GREY_CHROMA && gb < PSEUDO_GB && empty_r * 2.0 >= n
+    px.map(|p| f64::from(p.iter().max().unwrap() - p.iter().min().unwrap())).sum::<f64>() / n
+}
+
+/// Whether a picture of [`mean_chroma`] `chroma` is a pseudo-RGB frame: a colour picture (not
+/// grey) whose G and B agree and whose R, the radar depth image, is empty on most pixels.
+fn pseudo_rgb(img: &RgbImage, chroma: f64) -> bool {
+    if chroma < GREY_CHROMA {
+        return false;
+    }
+    let px = img.as_raw().chunks_exact(3);
+    let n = px.len().max(1) as f64;
+    let (gb, empty_r) = px.fold((0.0, 0.0), |(gb, r), p| (gb + f64::from(p[1].abs_diff(p[2])), r + f64::from(u8::from(p[0] <= SPARSE_R))));
+    gb / n < PSEUDO_GB && empty_r * 2.0 >= n
 }
 
 fn key(c: &[u8]) -> usize {
@@ -226,12 +243,12 @@ mod tests {
             let t = 40 + 6 * x as u8;
             Rgb([if (x + y) % 9 == 0 { 200 } else { 0 }, t, t])
         });
-        assert!(pseudo_rgb(&frame));
+        assert!(pseudo_rgb(&frame, mean_chroma(&frame)));
         assert_eq!(Palette::Auto.to_grey(&frame).into_raw(), frame.pixels().map(|p| p.0[1]).collect::<Vec<_>>());
         // A grey picture, and a colour one with a dense red channel, are not pseudo-RGB.
         let grey = RgbImage::from_fn(8, 8, |x, _| Rgb([x as u8 * 30; 3]));
         let red = RgbImage::from_fn(8, 8, |x, _| Rgb([250, x as u8 * 20, x as u8 * 20]));
-        assert!(!pseudo_rgb(&grey) && !pseudo_rgb(&red));
+        assert!(!pseudo_rgb(&grey, mean_chroma(&grey)) && !pseudo_rgb(&red, mean_chroma(&red)));
     }
 
     #[test]

@@ -10,6 +10,10 @@ import numpy as np
 PALETTES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "src", "pre", "palettes.json")
 # A picture whose channels differ by less than this on average is grey.
 GREY_CHROMA = 10.0
+# A colour picture whose G and B lie this close on average, and whose R is at most SPARSE_R on half
+# its pixels or more, is a pseudo-RGB frame (R radar depth, G = B thermal).
+PSEUDO_GB = 2.0
+SPARSE_R = 8
 # The largest mean distance (RGB units) from a picture's colours to a palette it is read in.
 MAX_FIT = 25.0
 
@@ -49,10 +53,15 @@ def luma(rgb):
     return np.clip(np.round(grey), 0, 255).astype(np.uint8)
 
 
+def mean_chroma(rgb):
+    """The mean over a picture's pixels of how far apart their channels lie."""
+    c = rgb.astype(np.int16)
+    return np.abs(c.max(2) - c.min(2)).mean()
+
+
 def detect(rgb):
     """The palette a picture (H, W, 3 uint8 RGB) is in: a name of palettes.json, or "grey"."""
-    c = rgb.astype(np.int16)
-    if np.abs(c.max(2) - c.min(2)).mean() < GREY_CHROMA:
+    if mean_chroma(rgb) < GREY_CHROMA:
         return "grey"
     key = quantise(rgb)
     fits = {name: dist[key].mean() for name, (_, dist) in palette_tables().items()}
@@ -70,8 +79,7 @@ def pseudo_rgb(rgb):
     the engine's `palette.rs` decides: colour, G and B within 2 on average, R <= 8 on half the
     pixels or more."""
     c = rgb.astype(np.int16)
-    chroma = np.abs(c.max(2) - c.min(2)).mean()
-    return chroma >= GREY_CHROMA and np.abs(c[..., 1] - c[..., 2]).mean() < 2 and (c[..., 0] <= 8).mean() >= 0.5
+    return mean_chroma(rgb) >= GREY_CHROMA and np.abs(c[..., 1] - c[..., 2]).mean() < PSEUDO_GB and (c[..., 0] <= SPARSE_R).mean() >= 0.5
 
 
 def to_grey(rgb, palette="auto"):
