@@ -2,7 +2,8 @@
 //! never saw (a split seed used nowhere else) and in the README's example frame; the baselines
 //! (UTM with vanilla addition, thermal-only TOD) load and detect too; the far-scene checkpoint runs at
 //! 640, finds the people of unseen street frames that the default loses, and makes fewer false
-//! detections on streets with a long-range radar than with its channel emptied.
+//! detections on streets with a long-range radar than with its channel emptied; its thermal-only
+//! twin finds those street people from the thermal channel alone.
 
 use std::path::{Path, PathBuf};
 
@@ -162,4 +163,24 @@ fn shipped_far_checkpoint_uses_a_long_range_radar_on_streets() {
     assert!(labels >= 60, "{labels} people in the street frames");
     assert!(found as f64 + 0.05 * labels as f64 >= found_thermal as f64, "found {found} with the radar, {found_thermal} without");
     assert!(spurious < spurious_thermal, "{spurious} unmatched detections with the radar, {spurious_thermal} without");
+}
+
+/// The far-scene checkpoint's thermal-only twin, for far scenes seen by a thermal camera alone:
+/// it runs at 640 and finds the street people the default loses, reading the thermal channel only
+/// (TOD 22, shipped by stage 23's rule, finds 45 of this test's 82 people at conf 0.25, 2 unmatched;
+/// the default, radar emptied, 18).
+#[test]
+fn shipped_far_thermal_checkpoint_finds_street_people_without_a_radar() {
+    let mut tod = Detector::from_file(&weights("tod-far.safetensors"), Device::Cpu).unwrap();
+    assert!(!tod.is_utm(), "the far TOD reads the thermal channel only");
+    assert_eq!(tod.default_size(), 640, "the far TOD runs at 640 unless told otherwise");
+    let mut default = Detector::from_file(&weights("utm-ugf.safetensors"), Device::Cpu).unwrap();
+    let streets = utm::sim::Mix { outdoor: 1.0, camera: 0.5, ..Default::default() };
+    let frames = 40;
+    let (found, labels, spurious) = score_frames(&mut tod, STREET_SEED, frames, &streets, true);
+    let (found_default, _, _) = score_frames(&mut default, STREET_SEED, frames, &streets, true);
+    println!("far-scene TOD: found {found} of {labels} street people in {frames} frames ({spurious} unmatched); the default, radar emptied, {found_default}");
+    assert!(found as f64 >= FAR_MIN_RECALL * labels as f64, "found {found} of {labels}");
+    assert!(found as f64 >= found_default as f64 + FAR_MIN_GAIN * labels as f64, "found {found}, the default {found_default}, of {labels}");
+    assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
 }
