@@ -128,6 +128,37 @@ fn cli_detect_on_sensor_files() {
 }
 
 #[test]
+fn cli_detect_says_when_a_thermal_only_checkpoint_is_given_a_radar() {
+    let dir = std::env::temp_dir().join(format!("utm-sensors-tod-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (tod, ugf) = (dir.join("tod.safetensors"), dir.join("ugf.safetensors"));
+    std::fs::write(&tod, tiny_plain(5)).unwrap();
+    std::fs::write(&ugf, tiny_utm("spatial_variance_self_guidence", 5)).unwrap();
+    let t = dir.join("thermal.png");
+    GrayImage::from_fn(640, 512, |x, y| Luma([((x + y) % 256) as u8])).save(&t).unwrap();
+    let r = dir.join("points.csv");
+    std::fs::write(&r, "x,y,z\n3,0.2,0\n").unwrap();
+    let c = dir.join("calib.json");
+    std::fs::write(&c, CALIB).unwrap();
+    let p = |p: &std::path::Path| p.display().to_string();
+    let detect = |w: &std::path::Path, radar: bool| {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_utm"));
+        cmd.args(["detect", "--weights", &p(w), "--thermal", &p(&t), "--device", "cpu", "--size", "64"]);
+        if radar {
+            cmd.args(["--radar", &p(&r), "--calib", &p(&c)]);
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let unused = "--radar is not used";
+    assert!(detect(&tod, true).contains(unused), "a plain checkpoint given --radar says so");
+    assert!(!detect(&tod, false).contains(unused));
+    assert!(!detect(&ugf, true).contains(unused), "a UTM reads the radar");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn thermal_frames_from_png_and_tiff_files() {
     let dir = std::env::temp_dir().join(format!("utm-thermal-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -216,6 +216,15 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
     Ok(())
 }
 
+/// A radar given to a checkpoint that reads the thermal channel only (a plain YOLOv5, TOD): said
+/// once, so that nobody takes its detections for fused ones. A bag's radar topic has a default
+/// and is not counted as given.
+fn radar_unused(det: &utm::Detector, a: &DetectArgs) -> Option<String> {
+    let given = [("--radar", a.radar.is_some()), ("--radar-dir", a.radar_dir.is_some())];
+    let (flag, _) = given.into_iter().find(|(_, set)| *set)?;
+    (!det.is_utm()).then(|| format!("the checkpoint reads the thermal channel only: {flag} is not used (a UTM checkpoint fuses it)"))
+}
+
 /// What a sequence refuses: one-frame outputs, a negative skew.
 fn check_sequence_flags(a: &DetectArgs) -> Result<()> {
     let single = [("--save", a.save.is_some()), ("--save-uncertainty", a.save_uncertainty.is_some()), ("--save-txt", a.save_txt.is_some()), ("--dump", a.dump.is_some()), ("--profile", a.profile)];
@@ -239,6 +248,9 @@ pub fn run(a: DetectArgs) -> Result<()> {
         eprintln!("utm: {n}");
     }
     if let Some(w) = det.size_warning(a.size) {
+        eprintln!("utm: warning: {w}");
+    }
+    if let Some(w) = radar_unused(&det, &a) {
         eprintln!("utm: warning: {w}");
     }
     let mc = Mc::from_flags(a.mc, a.samples, a.seed)?;
