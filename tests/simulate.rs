@@ -422,3 +422,54 @@ fn the_long_range_radar_sees_people_the_room_radar_cannot() {
     assert!(long_far * 2 >= far_people, "the long-range radar sees most of them: {long_far} of {far_people}");
     assert!(near_points * far_people > 4 * far_points * near_people, "fewer points per body far away: {near_points}/{near_people} near, {far_points}/{far_people} far");
 }
+
+/// `--conditions fog`: on the same streets, the radar and the labels stay as they were, and the
+/// camera loses its people's contrast against the air, the more the farther they are.
+#[test]
+fn fog_hides_far_people_from_the_camera_but_not_from_the_radar() {
+    let rig = dataset::rig(85);
+    let street = utm::sim::Mix { outdoor: 1.0, longrange: 1.0, ..utm::sim::Mix::default() };
+    let foggy = utm::sim::Mix { fog: 1.0, ..street };
+    // A person's box mean against the air, in the 16-bit counts (centikelvin).
+    let contrast = |f: &utm::sim::SimFrame, b: [f64; 4]| {
+        let g = f.thermal16.as_raw();
+        let air = (f.scene.ambient + 273.15) * 100.0;
+        let [x1, y1, x2, y2] = b.map(|v| v.clamp(0.0, 639.0) as usize);
+        let (mut sum, mut n) = (0.0, 0.0);
+        for y in y1..y2.max(y1 + 1).min(512) {
+            for x in x1..x2.max(x1 + 1) {
+                sum += f64::from(g[y * 640 + x]);
+                n += 1.0;
+            }
+        }
+        (sum / n - air).abs()
+    };
+    let (mut near, mut far) = (Vec::new(), Vec::new());
+    for i in 0..16 {
+        let a = simulate_frame(85, i, &rig, &street);
+        let b = simulate_frame(85, i, &rig, &foggy);
+        assert_eq!(a.points, b.points, "frame {i}: the radar is unchanged");
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        assert!(a.fog.is_none() && b.fog.is_some());
+        assert!(utm::sim::conditions::conditions(&b).contains(&"fog") && !utm::sim::conditions::conditions(&a).contains(&"fog"));
+        let meta: serde_json::Value = serde_json::from_str(&dataset::scene_json(&b)).unwrap();
+        assert!(meta["fog_visibility"].as_f64().is_some_and(|v| (20.0..80.0).contains(&v)), "{meta}");
+        for l in &a.labels {
+            let kept = contrast(&b, l.bbox) / contrast(&a, l.bbox).max(1.0);
+            if l.distance < 8.0 {
+                near.push(kept);
+            } else if l.distance > 15.0 {
+                far.push(kept);
+            }
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    assert!(near.len() >= 3 && far.len() >= 5, "{} people within 8 m, {} beyond 15 m", near.len(), far.len());
+    let (near, far) = (median(&mut near), median(&mut far));
+    println!("fog: people within 8 m keep {near:.2} of their contrast against the air, beyond 15 m {far:.2} (medians)");
+    assert!(far < 0.7 * near, "far people keep less of their contrast than near ones: {far:.2} against {near:.2}");
+    assert!(far < 0.6, "beyond 15 m fog takes most of a person's contrast: {far:.2} kept");
+}

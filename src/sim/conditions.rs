@@ -9,7 +9,7 @@ use super::street::Daylight;
 use super::SimFrame;
 
 /// Each condition's name and what puts a frame in it.
-pub const CONDITIONS: [(&str, &str); 20] = [
+pub const CONDITIONS: [(&str, &str); 21] = [
     ("warm_surroundings", "walls at 27 C or more: a flat temperature field, people near their surroundings"),
     ("hot_sources", "a radiator, oven, lamp or heated spot at 50 C or more in the room, which the automatic gain scales to"),
     ("low_contrast", "people stand out from the frame's median by fewer than 25 of 255 grey levels (median over people)"),
@@ -30,6 +30,7 @@ pub const CONDITIONS: [(&str, &str); 20] = [
     ("outdoor_night", "a street at night: a cold sky, people warmest (utm simulate --conditions outdoor)"),
     ("other_camera", "another camera's sensor size, optics, noise, palette or JPEG file (utm simulate --conditions camera)"),
     ("long_range_radar", "a 77 GHz long-range radar seeing to 50 m instead of the 12 m room radar (utm simulate --conditions longrange)"),
+    ("fog", "fog or mist: thermal contrast falls with distance (5% left at 20-80 m), the radar unaffected (utm simulate --conditions fog)"),
 ];
 
 const WARM_WALLS_C: f64 = 27.0;
@@ -68,6 +69,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         s.daylight == Some(Daylight::Night),
         frame.camera.is_some(),
         frame.radar == super::radar::Profile::LONG,
+        frame.fog.is_some(),
     ];
     CONDITIONS.iter().zip(checks).filter(|(_, on)| *on).map(|((name, _), _)| *name).collect()
 }

@@ -64,7 +64,8 @@ pub fn calibration_json(rig: &Rig) -> String {
     serde_json::to_string_pretty(&v).expect("plain values") + "\n"
 }
 
-fn scene_json(frame: &SimFrame) -> String {
+/// The `meta/NAME.json` of a frame: the scene, its people and its conditions.
+pub fn scene_json(frame: &SimFrame) -> String {
     let people: Vec<_> = frame
         .labels
         .iter()
@@ -90,6 +91,9 @@ fn scene_json(frame: &SimFrame) -> String {
         }
         if let Some(d) = s.daylight {
             map.insert("daylight".into(), d.name().into());
+        }
+        if let Some(f) = &frame.fog {
+            map.insert("fog_visibility".into(), f.visibility.into());
         }
     }
     v.to_string() + "\n"

@@ -8,7 +8,8 @@
 //! camera's sensor size, optics, noise, palette and JPEG: `super::camera`), and for the radar `still`
 //! (people keeping still, whom a radar with static clutter removal barely sees) and `multipath`
 //! (in rooms under 4 m wide, bodies smeared into the side walls) and `longrange` (a 77 GHz
-//! long-range radar seeing to 50 m instead of the 12 m room radar: `super::radar::Profile`). Each is a
+//! long-range radar seeing to 50 m instead of the 12 m room radar: `super::radar::Profile`), and
+//! for both `fog` (LWIR contrast fading with distance, the radar unaffected: `super::fog`). Each is a
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
 //! from its own random stream).
 
@@ -43,10 +44,12 @@ pub struct Mix {
     pub outdoor: f64,
     /// The long-range radar instead of the room radar ([`super::radar::Profile::LONG`]).
     pub longrange: f64,
+    /// Fog or mist between the camera and the scene ([`super::fog::Fog`]).
+    pub fog: f64,
 }
 
 /// The names `--conditions` takes.
-pub const NAMES: [&str; 11] = ["outdoor", "glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath", "longrange"];
+pub const NAMES: [&str; 12] = ["outdoor", "glass", "insulated", "curtain", "reflection", "agc", "sensor", "camera", "still", "multipath", "longrange", "fog"];
 
 impl Mix {
     /// Parse `name:probability,...` (a name alone means every frame), e.g. `glass:0.3,insulated`.
@@ -71,6 +74,7 @@ impl Mix {
                 "still" => mix.still = p,
                 "multipath" => mix.multipath = p,
                 "longrange" => mix.longrange = p,
+                "fog" => mix.fog = p,
                 other => return Err(bad(format!("`{other}` is not one of {}", NAMES.join(", ")))),
             }
         }
@@ -130,7 +134,7 @@ mod tests {
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
         assert_eq!(Mix::parse("camera:0.6").unwrap(), Mix { camera: 0.6, ..Mix::default() });
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath, longrange"));
+        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath, longrange, fog"));
         assert_eq!(Mix::parse("outdoor,longrange:0.5").unwrap(), Mix { outdoor: 1.0, longrange: 0.5, ..Mix::default() });
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));

@@ -16,6 +16,7 @@ pub mod body;
 pub mod camera;
 pub mod conditions;
 pub mod dataset;
+pub mod fog;
 pub mod geom;
 pub mod mix;
 pub mod radar;
@@ -82,6 +83,8 @@ pub struct SimFrame {
     pub camera: Option<camera::Camera>,
     /// The kind of radar that made `points` (`--conditions longrange`: [`radar::Profile::LONG`]).
     pub radar: radar::Profile,
+    /// The fog between the camera and the scene (`--conditions fog`), or None: clear air.
+    pub fog: Option<fog::Fog>,
     /// The radar point cloud in the radar's frame (x right, y forward, z up), metres.
     pub points: Vec<[f32; 3]>,
     /// The dataset's pseudo-RGB image: R the radar depth image projected through the rig's
@@ -168,7 +171,13 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
     };
     scene.populate(street_rng.as_mut().unwrap_or(&mut scene_rng), n);
     mix.apply(&mut scene, &mut mix_rng);
-    let (frame, boxes) = settle(&mut scene);
+    let (mut frame, boxes) = settle(&mut scene);
+    // Its own stream, so that frames in clear air stay the frames they always were. Labels are
+    // kept whatever the fog hides: the radar still sees those people, as behind glass.
+    let fog = (mix.fog > 0.0).then(|| rng.fork(8)).and_then(|mut r| r.chance(mix.fog).then(|| fog::Fog::draw(&mut r)));
+    if let Some(f) = &fog {
+        f.apply(&mut frame.temp, &frame.dist, scene.ambient);
+    }
     // Its own stream, so that frames without another camera stay the frames they always were.
     let camera = (mix.camera > 0.0).then(|| rng.fork(5)).and_then(|mut r| r.chance(mix.camera).then(|| camera::Camera::draw(&mut r)));
     let mut counts = match &camera {
@@ -215,5 +224,5 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, radar: profile, points: cloud.points, pseudo_rgb, labels }
+    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, radar: profile, fog, points: cloud.points, pseudo_rgb, labels }
 }

@@ -25,6 +25,8 @@ pub struct Render {
     pub temp: Vec<f64>,
     /// What each pixel's ray hits first, laid out as `temp`.
     pub hits: Vec<Hit>,
+    /// How far along each pixel's ray that surface lies, metres, laid out as `temp`.
+    pub dist: Vec<f64>,
 }
 
 fn room_hit(s: &Scene, o: &V3, d: &V3) -> (f64, Wall) {
@@ -153,6 +155,7 @@ pub fn render(s: &Scene, boxes: &[Option<[f64; 4]>]) -> Render {
     let (w, h) = (WIDTH as usize, HEIGHT as usize);
     let mut temp = vec![0.0; w * h];
     let mut hits = vec![Hit::Room; w * h];
+    let mut dist = vec![0.0; w * h];
     let o = s.camera.centre;
     for v in 0..h {
         for u in 0..w {
@@ -166,12 +169,13 @@ pub fn render(s: &Scene, boxes: &[Option<[f64; 4]>]) -> Render {
                 }
             }
             let d = s.camera.ray(x, y);
-            let (hit, _, t) = cast(s, &o, &d, people);
+            let (hit, along, t) = cast(s, &o, &d, people);
             temp[v * w + u] = t;
             hits[v * w + u] = hit;
+            dist[v * w + u] = along;
         }
     }
-    Render { temp, hits }
+    Render { temp, hits, dist }
 }
 
 /// `src` (`w` x `h`) blurred by the odd-length kernel `k` along rows, then along columns, the

@@ -35,7 +35,8 @@ pub struct SimulateArgs {
     /// 320x256 or 160x120 sensor, its blur, vignetting and noise, black-hot, JPEG), and for the radar
     /// `still:P` (people keeping still, barely seen with static clutter removal),
     /// `multipath:P` (narrow rooms smearing bodies into the side walls) and `longrange:P` (a 77 GHz
-    /// long-range radar seeing to 50 m instead of the 12 m room radar); e.g.
+    /// long-range radar seeing to 50 m instead of the 12 m room radar), and for both `fog:P` (fog or
+    /// mist: thermal contrast fading with distance, 5% left at 20-80 m, the radar unaffected); e.g.
     /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
     #[arg(long, default_value = "")]
     conditions: String,
