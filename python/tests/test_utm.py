@@ -96,6 +96,23 @@ def test_sensor_arrays_match_the_cli(det):
     assert isinstance(det.detect_sensors(frame, None, calib).detections, list)
 
 
+def test_a_thermal_only_checkpoint_warns_that_it_does_not_read_radar_points(det, recwarn):
+    radar = EXAMPLE / "radar" / "example.csv"
+    calib = EXAMPLE / "calib.json"
+    points = np.loadtxt(radar, delimiter=",", skiprows=1, dtype=np.float32)
+    frame = np.asarray(Image.open(EXAMPLE / "thermal8" / "example.png"))
+    det.detect_sensors(frame, points, calib)
+    assert not recwarn.list, "a UTM checkpoint fuses the points"
+    tod = utm.Detector(ROOT / "weights" / "tod.safetensors", device="cpu")
+    assert not tod.is_utm
+    alone = tod.detect_sensors(frame, None, calib)
+    assert not recwarn.list, "no points, nothing to warn about"
+    with pytest.warns(UserWarning, match="thermal channel only: the radar points are not used"):
+        fused = tod.detect_sensors(frame, points, calib)
+    # It says so because it is true: the points change nothing.
+    assert [(d.x1, d.y1, d.x2, d.y2, d.score) for d in fused] == [(d.x1, d.y1, d.x2, d.y2, d.score) for d in alone]
+
+
 def test_thermal_alone_matches_the_cli_in_grey_and_in_false_colour(det, tmp_path):
     path = EXAMPLE / "thermal8" / "example.png"
     grey = np.asarray(Image.open(path))
