@@ -2,8 +2,9 @@
 //! never saw (a split seed used nowhere else) and in the README's example frame; the baselines
 //! (UTM with vanilla addition, thermal-only TOD) load and detect too; the far-scene checkpoint runs at
 //! 640, finds the people of unseen street frames that the default loses, and makes fewer false
-//! detections on streets with a long-range radar than with its channel emptied; its thermal-only
-//! twin finds those street people from the thermal channel alone.
+//! detections on streets with a long-range radar than with its channel emptied, and finds people
+//! in coats or behind glass that the camera loses; its thermal-only twin finds the street people
+//! from the thermal channel alone.
 
 use std::path::{Path, PathBuf};
 
@@ -124,7 +125,7 @@ const STREET_SEED: u64 = 4646;
 /// Split seed of the far-scene test's streets seen by the long-range radar (used nowhere else).
 const LONG_RADAR_SEED: u64 = 4747;
 /// Share of the street frames' people the far-scene checkpoint must find at its own size (the
-/// stage-22 one finds 48 of this test's 82 at conf 0.25, the stage-21 one 44: 0.59 and 0.54; one
+/// stage-24 one finds 45 of this test's 82 at conf 0.25, the stage-22 one 48, the stage-21 one 44; one
 /// person is 0.012).
 const FAR_MIN_RECALL: f64 = 0.45;
 /// How many more of them, as a share of the people, it must find than the default checkpoint at its
@@ -150,8 +151,10 @@ fn shipped_far_checkpoint_runs_at_640_and_finds_street_people_the_default_loses(
 
 /// The far-scene checkpoint was trained on streets seen by a long-range radar as well: on unseen
 /// ones (`--conditions longrange`) the radar makes its detections surer: fewer false ones than
-/// with the radar channel emptied, for about as many people found (stage 22's: 5 against 9 false,
-/// 52 and 55 of 97 found; on 300 such frames mAP50:95 0.331 against 0.314 emptied).
+/// with the radar channel emptied, for about as many people found (stage 24's: 4 against 9 false,
+/// 53 and 54 of 97 found; stage 22's 5 against 9, 52 and 55; on 300 such frames stage 24's
+/// mAP50:95 is 0.336 against 0.337 emptied: the radar removes false detections more than it adds
+/// people).
 #[test]
 fn shipped_far_checkpoint_uses_a_long_range_radar_on_streets() {
     let mut far = Detector::from_file(&weights("utm-ugf-far.safetensors"), Device::Cpu).unwrap();
@@ -167,7 +170,7 @@ fn shipped_far_checkpoint_uses_a_long_range_radar_on_streets() {
 
 /// The far-scene checkpoint's thermal-only twin, for far scenes seen by a thermal camera alone:
 /// it runs at 640 and finds the street people the default loses, reading the thermal channel only
-/// (TOD 22, shipped by stage 23's rule, finds 45 of this test's 82 people at conf 0.25, 2 unmatched;
+/// (TOD 24, shipped by stage 24's rule, finds 44 of this test's 82 people at conf 0.25, 4 unmatched;
 /// the default, radar emptied, 18).
 #[test]
 fn shipped_far_thermal_checkpoint_finds_street_people_without_a_radar() {
@@ -183,4 +186,48 @@ fn shipped_far_thermal_checkpoint_finds_street_people_without_a_radar() {
     assert!(found as f64 >= FAR_MIN_RECALL * labels as f64, "found {found} of {labels}");
     assert!(found as f64 >= found_default as f64 + FAR_MIN_GAIN * labels as f64, "found {found}, the default {found_default}, of {labels}");
     assert!(spurious as f64 <= MAX_FALSE_PER_FRAME * frames as f64, "{spurious} detections match nobody");
+}
+
+/// Split seed of the far-scene test's winter streets (coats and glass; used nowhere else).
+const WINTER_SEED: u64 = 4848;
+
+/// (found, count) of the people the thermal camera loses (a coat hides their heat, or glass hides
+/// half of them or more) over the first `frames` frames of the winter-street split, and the
+/// detections matching nobody.
+fn score_hidden(det: &mut Detector, frames: u64, mix: &utm::sim::Mix, no_radar: bool) -> (usize, usize, usize) {
+    let rig = dataset::rig(WINTER_SEED);
+    let (mut found, mut hidden, mut spurious) = (0, 0, 0);
+    for i in 0..frames {
+        let f = simulate_frame(WINTER_SEED, i, &rig, mix);
+        let mut picture = f.pseudo_rgb.clone();
+        if no_radar {
+            picture.pixels_mut().for_each(|p| p.0[0] = 0);
+        }
+        let out = det.detect(&Frame::Picture(picture), &DetectParams::default()).unwrap();
+        let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
+        let lost: Vec<_> = f.labels.iter().filter(|l| l.insulated || l.behind_glass >= 0.5).collect();
+        hidden += lost.len();
+        found += lost.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
+        spurious += boxes.iter().filter(|b| f.labels.iter().all(|l| iou(b, &l.bbox) < FOUND_IOU)).count();
+    }
+    (found, hidden, spurious)
+}
+
+/// Where the thermal camera loses people outdoors (coats, glass), the far UGF's long-range radar
+/// finds some of them back: more than the far UGF with its radar emptied and more than `tod-far`,
+/// with fewer false detections than emptied (UGF 24: 15 of 53 such people, 8 unmatched; emptied
+/// 13, 12 unmatched; `tod-far` 13).
+#[test]
+fn shipped_far_checkpoint_finds_people_in_coats_and_behind_glass_with_its_radar() {
+    let mut far = Detector::from_file(&weights("utm-ugf-far.safetensors"), Device::Cpu).unwrap();
+    let mut tod = Detector::from_file(&weights("tod-far.safetensors"), Device::Cpu).unwrap();
+    let winter = utm::sim::Mix { outdoor: 1.0, camera: 0.5, longrange: 1.0, insulated: 0.5, glass: 0.5, ..Default::default() };
+    let frames = 60;
+    let (found, hidden, spurious) = score_hidden(&mut far, frames, &winter, false);
+    let (found_emptied, _, spurious_emptied) = score_hidden(&mut far, frames, &winter, true);
+    let (found_tod, _, spurious_tod) = score_hidden(&mut tod, frames, &winter, true);
+    println!("winter streets: of {hidden} people in coats or behind glass the far UGF finds {found} ({spurious} unmatched), radar emptied {found_emptied} ({spurious_emptied}), tod-far {found_tod} ({spurious_tod})");
+    assert!(hidden >= 40, "{hidden} people in coats or behind glass");
+    assert!(found > found_emptied && found > found_tod, "found {found} with the radar, {found_emptied} emptied, tod-far {found_tod}");
+    assert!(spurious < spurious_emptied, "{spurious} unmatched detections with the radar, {spurious_emptied} without");
 }
