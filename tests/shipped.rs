@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use utm::eval::metrics::iou;
 use utm::eval::PredBox;
-use utm::sim::{dataset, simulate_frame};
+use utm::sim::{dataset, simulate_frame, Label};
 use utm::{DetectParams, Detector, Device, Frame};
 
 /// A label counts as found by a detection (at the detect default conf 0.25) with at least this IoU.
@@ -41,8 +41,14 @@ fn score_mix(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix) ->
 
 /// [`score_mix`], with every frame's radar channel emptied where `no_radar`.
 fn score_frames(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix, no_radar: bool) -> (usize, usize, usize) {
+    score_people(det, seed, frames, mix, no_radar, |_| true)
+}
+
+/// (found, counted, unmatched detections) over the first `frames` frames of split `seed`: the
+/// people found among those that `counts` picks, and the detections matching nobody at all.
+fn score_people(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix, no_radar: bool, counts: impl Fn(&Label) -> bool) -> (usize, usize, usize) {
     let rig = dataset::rig(seed);
-    let (mut found, mut labels, mut spurious) = (0, 0, 0);
+    let (mut found, mut counted, mut spurious) = (0, 0, 0);
     for i in 0..frames {
         let f = simulate_frame(seed, i, &rig, mix);
         let mut picture = f.pseudo_rgb.clone();
@@ -51,11 +57,12 @@ fn score_frames(det: &mut Detector, seed: u64, frames: u64, mix: &utm::sim::Mix,
         }
         let out = det.detect(&Frame::Picture(picture), &DetectParams::default()).unwrap();
         let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
-        labels += f.labels.len();
-        found += f.labels.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
+        let picked: Vec<&Label> = f.labels.iter().filter(|l| counts(l)).collect();
+        counted += picked.len();
+        found += picked.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
         spurious += boxes.iter().filter(|b| f.labels.iter().all(|l| iou(b, &l.bbox) < FOUND_IOU)).count();
     }
-    (found, labels, spurious)
+    (found, counted, spurious)
 }
 
 #[test]
@@ -191,26 +198,10 @@ fn shipped_far_thermal_checkpoint_finds_street_people_without_a_radar() {
 /// Split seed of the far-scene test's winter streets (coats and glass; used nowhere else).
 const WINTER_SEED: u64 = 4848;
 
-/// (found, count) of the people the thermal camera loses (a coat hides their heat, or glass hides
-/// half of them or more) over the first `frames` frames of the winter-street split, and the
-/// detections matching nobody.
-fn score_hidden(det: &mut Detector, frames: u64, mix: &utm::sim::Mix, no_radar: bool) -> (usize, usize, usize) {
-    let rig = dataset::rig(WINTER_SEED);
-    let (mut found, mut hidden, mut spurious) = (0, 0, 0);
-    for i in 0..frames {
-        let f = simulate_frame(WINTER_SEED, i, &rig, mix);
-        let mut picture = f.pseudo_rgb.clone();
-        if no_radar {
-            picture.pixels_mut().for_each(|p| p.0[0] = 0);
-        }
-        let out = det.detect(&Frame::Picture(picture), &DetectParams::default()).unwrap();
-        let boxes: Vec<[f64; 4]> = out.detections.iter().map(|d| PredBox::from(d).bbox).collect();
-        let lost: Vec<_> = f.labels.iter().filter(|l| l.insulated || l.behind_glass >= 0.5).collect();
-        hidden += lost.len();
-        found += lost.iter().filter(|l| boxes.iter().any(|b| iou(b, &l.bbox) >= FOUND_IOU)).count();
-        spurious += boxes.iter().filter(|b| f.labels.iter().all(|l| iou(b, &l.bbox) < FOUND_IOU)).count();
-    }
-    (found, hidden, spurious)
+/// Whether the thermal camera loses this person: a coat hides their heat, or glass half of them or
+/// more.
+fn hidden_from_the_camera(l: &Label) -> bool {
+    l.insulated || l.behind_glass >= 0.5
 }
 
 /// Where the thermal camera loses people outdoors (coats, glass), the far UGF's long-range radar
@@ -223,9 +214,9 @@ fn shipped_far_checkpoint_finds_people_in_coats_and_behind_glass_with_its_radar(
     let mut tod = Detector::from_file(&weights("tod-far.safetensors"), Device::Cpu).unwrap();
     let winter = utm::sim::Mix { outdoor: 1.0, camera: 0.5, longrange: 1.0, insulated: 0.5, glass: 0.5, ..Default::default() };
     let frames = 60;
-    let (found, hidden, spurious) = score_hidden(&mut far, frames, &winter, false);
-    let (found_emptied, _, spurious_emptied) = score_hidden(&mut far, frames, &winter, true);
-    let (found_tod, _, spurious_tod) = score_hidden(&mut tod, frames, &winter, true);
+    let (found, hidden, spurious) = score_people(&mut far, WINTER_SEED, frames, &winter, false, hidden_from_the_camera);
+    let (found_emptied, _, spurious_emptied) = score_people(&mut far, WINTER_SEED, frames, &winter, true, hidden_from_the_camera);
+    let (found_tod, _, spurious_tod) = score_people(&mut tod, WINTER_SEED, frames, &winter, true, hidden_from_the_camera);
     println!("winter streets: of {hidden} people in coats or behind glass the far UGF finds {found} ({spurious} unmatched), radar emptied {found_emptied} ({spurious_emptied}), tod-far {found_tod} ({spurious_tod})");
     assert!(hidden >= 40, "{hidden} people in coats or behind glass");
     assert!(found > found_emptied && found > found_tod, "found {found} with the radar, {found_emptied} emptied, tod-far {found_tod}");
