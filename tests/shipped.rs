@@ -198,10 +198,10 @@ fn shipped_far_thermal_checkpoint_finds_street_people_without_a_radar() {
 /// Split seed of the far-scene test's winter streets (coats and glass; used nowhere else).
 const WINTER_SEED: u64 = 4848;
 
-/// Whether the thermal camera loses this person: a coat hides their heat, or glass half of them or
-/// more.
+/// Whether the thermal camera loses this person: a coat hides their heat, or glass hides as much
+/// of them as makes a frame count as `glass` in `utm eval`.
 fn hidden_from_the_camera(l: &Label) -> bool {
-    l.insulated || l.behind_glass >= 0.5
+    l.insulated || l.behind_glass >= utm::sim::conditions::BEHIND_GLASS
 }
 
 /// Where the thermal camera loses people outdoors (coats, glass), the far UGF's long-range radar

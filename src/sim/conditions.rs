@@ -41,6 +41,8 @@ const FAR_M: f64 = 6.0;
 const SMALL_PX: f64 = 32.0;
 const CROWD: usize = 3;
 const SPARSE_RADAR: usize = 5;
+/// The share of a person's pixels a glass sheet hides for the frame to count as `glass`.
+pub const BEHIND_GLASS: f64 = 0.5;
 
 /// The conditions of `frame`, in [`CONDITIONS`] order.
 pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
@@ -57,7 +59,7 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
         people.iter().any(|l| l.bbox[3] - l.bbox[1] < SMALL_PX),
         people.len() >= CROWD,
         people.iter().any(|l| l.radar_points < SPARSE_RADAR),
-        people.iter().any(|l| l.behind_glass >= 0.5),
+        people.iter().any(|l| l.behind_glass >= BEHIND_GLASS),
         people.iter().any(|l| l.insulated),
         people.iter().any(|l| l.behind_curtain >= 0.2),
         !people.is_empty() && s.floor_reflectance > 0.0,
