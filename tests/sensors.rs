@@ -151,7 +151,7 @@ fn cli_detect_says_when_a_thermal_only_checkpoint_is_given_a_radar() {
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
-    let unused = "--radar is not used";
+    let unused = "thermal channel only and ignores --radar";
     assert!(detect(&tod, true).contains(unused), "a plain checkpoint given --radar says so");
     assert!(!detect(&tod, false).contains(unused));
     assert!(!detect(&ugf, true).contains(unused), "a UTM reads the radar");

@@ -5,6 +5,7 @@
 // The detection methods take the keyword arguments the stubs promise.
 #![allow(clippy::too_many_arguments)]
 
+use std::ffi::CString;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -213,6 +214,8 @@ struct Detector {
     names: Vec<String>,
     default_size: u32,
     notice: Option<String>,
+    /// The library's warning for radar points given to a thermal-only checkpoint.
+    radar_unused: Option<CString>,
 }
 
 fn lock(m: &Mutex<utm::Detector>) -> std::sync::MutexGuard<'_, utm::Detector> {
@@ -223,9 +226,6 @@ fn lock(m: &Mutex<utm::Detector>) -> std::sync::MutexGuard<'_, utm::Detector> {
 // The signatures' defaults are written as literals so that Python shows them (and the stubs
 // repeat them); they are YOLOv5's, the library's `NmsParams::DETECT`.
 const _: () = assert!(NmsParams::DETECT.conf == 0.25 && NmsParams::DETECT.iou == 0.45 && NmsParams::DETECT.max_det == 300);
-
-/// What a thermal-only checkpoint says when it is given radar points (the CLI's warning).
-const RADAR_UNUSED: &std::ffi::CStr = c"the checkpoint reads the thermal channel only: the radar points are not used (a UTM checkpoint fuses them)";
 
 /// The keyword arguments of a detection call, as the library's settings.
 fn params(conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<DetectParams> {
@@ -277,6 +277,7 @@ impl Detector {
             names: inner.model().names.clone(),
             default_size: inner.default_size(),
             notice: inner.notice().map(str::to_string),
+            radar_unused: inner.radar_warning("the radar points").and_then(|w| CString::new(w).ok()),
             inner: Mutex::new(inner),
         })
     }
@@ -293,14 +294,15 @@ impl Detector {
     /// Detect on raw sensor data with a UTM checkpoint: an (H, W) uint8 or uint16 thermal frame,
     /// an (N, 3) float array of radar points (x, y, z in metres, the radar's frame; None: an
     /// empty radar channel) and the calibration (a dict of its JSON fields or a path to it).
-    /// A thermal-only checkpoint (TOD, a plain YOLOv5) given points warns that it does not read
-    /// them, as the command line does, so its detections are not taken for fused ones.
+    /// A thermal-only checkpoint (TOD, a plain YOLOv5) given points (not None, not empty) warns
+    /// that it ignores them, in the words of the command line, so its detections are not taken
+    /// for fused ones.
     #[pyo3(signature = (thermal, points, calib, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_sensors(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, points: Option<&Bound<'_, PyAny>>, calib: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let (t, pts, cal) = (self::thermal(thermal)?, self::points(points)?, calibration(calib)?);
-        if !self.is_utm && points.is_some_and(|p| !p.is_none()) {
-            PyErr::warn(py, &py.get_type::<PyUserWarning>(), RADAR_UNUSED, 1)?;
+        if let Some(w) = self.radar_unused.as_deref().filter(|_| !pts.is_empty()) {
+            PyErr::warn(py, &py.get_type::<PyUserWarning>(), w, 1)?;
         }
         let frame = Frame::from_thermal_input(&t, Some((&pts, &cal)), utm::Palette::Auto).map_err(utm_err)?;
         self.run(py, frame, opts)

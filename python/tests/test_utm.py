@@ -107,7 +107,9 @@ def test_a_thermal_only_checkpoint_warns_that_it_does_not_read_radar_points(det,
     assert not tod.is_utm
     alone = tod.detect_sensors(frame, None, calib)
     assert not recwarn.list, "no points, nothing to warn about"
-    with pytest.warns(UserWarning, match="thermal channel only: the radar points are not used"):
+    tod.detect_sensors(frame, np.zeros((0, 3), np.float32), calib)
+    assert not recwarn.list, "an empty cloud is no radar either"
+    with pytest.warns(UserWarning, match="thermal channel only and ignores the radar points"):
         fused = tod.detect_sensors(frame, points, calib)
     # It says so because it is true: the points change nothing.
     assert [(d.x1, d.y1, d.x2, d.y2, d.score) for d in fused] == [(d.x1, d.y1, d.x2, d.y2, d.score) for d in alone]

@@ -102,8 +102,8 @@ class Detector:
         """Detect on raw sensor data with a UTM checkpoint: an (H, W) uint8 or uint16 thermal
         frame, an (N, 3) array of radar points (x, y, z in metres, the radar's frame; None: an
         empty radar channel) and the calibration (a dict of its JSON fields, or a path to it).
-        A thermal-only checkpoint (TOD, a plain YOLOv5) given points warns (UserWarning) that it
-        does not read them."""
+        A thermal-only checkpoint (TOD, a plain YOLOv5) given points (not None, not empty) warns
+        (UserWarning) that it ignores them."""
     def detect_thermal(
         self,
         thermal: Union[npt.NDArray[np.uint8], npt.NDArray[np.uint16], _Path],

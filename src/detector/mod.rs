@@ -263,6 +263,13 @@ impl Detector {
         })
     }
 
+    /// A warning when `radar` (what the caller gave: "--radar", "the radar points") is handed to a
+    /// checkpoint that reads the thermal channel only (a plain YOLOv5, TOD), else None: every
+    /// front end says it in these words, so that nobody takes such detections for fused ones.
+    pub fn radar_warning(&self, radar: &str) -> Option<String> {
+        (!self.is_utm()).then(|| format!("this checkpoint reads the thermal channel only and ignores {radar} (a UTM checkpoint fuses the radar)"))
+    }
+
     /// Check that a CPU frame of a `w x h` input fits the working-memory budget (a GPU plan checks
     /// its tensors against the device's limits when it is built).
     fn check_memory(&mut self, h: usize, w: usize, mc: Option<McOptions>) -> Result<()> {

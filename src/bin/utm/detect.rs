@@ -216,13 +216,12 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
     Ok(())
 }
 
-/// A radar given to a checkpoint that reads the thermal channel only (a plain YOLOv5, TOD): said
-/// once, so that nobody takes its detections for fused ones. A bag's radar topic has a default
-/// and is not counted as given.
+/// A radar given to a checkpoint that reads the thermal channel only: said once, in the library's
+/// words. A bag's radar topic has a default and is not counted as given.
 fn radar_unused(det: &utm::Detector, a: &DetectArgs) -> Option<String> {
     let given = [("--radar", a.radar.is_some()), ("--radar-dir", a.radar_dir.is_some())];
     let (flag, _) = given.into_iter().find(|(_, set)| *set)?;
-    (!det.is_utm()).then(|| format!("the checkpoint reads the thermal channel only: {flag} is not used (a UTM checkpoint fuses it)"))
+    det.radar_warning(flag)
 }
 
 /// What a sequence refuses: one-frame outputs, a negative skew.
