@@ -10,7 +10,6 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use utm::bag::{Recording, Topics};
 
-
 fn bench(c: &mut Criterion) {
     let frames: u64 = std::env::var("UTM_BAG_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
     let dir = std::env::temp_dir().join(format!("utm-bench-bag-{}", std::process::id()));
@@ -42,7 +41,9 @@ fn bench(c: &mut Criterion) {
             bag.messages().map(|m| m.unwrap().data.len()).sum::<usize>()
         })
     });
-    g.bench_function("mcap's MessageStream, no CRC checked", |b| b.iter(|| mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap().data.len()).sum::<usize>()));
+    g.bench_function("mcap's MessageStream, no CRC checked", |b| {
+        b.iter(|| mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap().data.len()).sum::<usize>())
+    });
     g.bench_function("CRC-32 of the file", |b| b.iter(|| crc32fast::hash(&bytes)));
     g.bench_function("CRC-32 of the messages (as chunk CRCs cover them)", |b| b.iter(|| crc32fast::hash(&chunks)));
     g.finish();

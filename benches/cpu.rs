@@ -22,7 +22,10 @@ fn input(w: usize, h: usize) -> Tensor {
 
 fn bench(c: &mut Criterion) {
     let ugf = Model::load(&Checkpoint::from_bytes(utm::shipped::UTM_UGF).unwrap()).unwrap();
-    let utm_s = Model::load(&Checkpoint::from_bytes(&random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 7).unwrap()).unwrap()).unwrap();
+    let utm_s = Model::load(
+        &Checkpoint::from_bytes(&random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 7).unwrap()).unwrap(),
+    )
+    .unwrap();
     let off = ForwardOptions::default();
     let mc = ForwardOptions { mc: Some(McOptions { samples: 5, seed: 1 }) };
     let rows: [(&str, &Model, usize, usize, &ForwardOptions); 3] =

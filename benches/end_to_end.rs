@@ -12,9 +12,9 @@ use utm::backend::cpu::Cpu;
 use utm::backend::Backend;
 use utm::checkpoint::Checkpoint;
 use utm::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
-use utm::synthetic::{random_checkpoint, yolov5_meta};
 use utm::model::{ForwardOptions, McOptions, Model};
 use utm::post::{nms, NmsParams};
+use utm::synthetic::{random_checkpoint, yolov5_meta};
 use utm::Tensor;
 
 fn model(fusion: Option<&str>) -> Model {

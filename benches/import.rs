@@ -24,7 +24,9 @@ fn bench(c: &mut Criterion) {
     let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/reference/utm-ugf-n.pt");
     match std::fs::read(&fixture) {
         Ok(bytes) => {
-            g.bench_function(format!("training checkpoint utm-ugf-n.pt ({:.1} MB)", bytes.len() as f64 / 1e6), |b| b.iter(|| torch::read(&bytes, None).unwrap()));
+            g.bench_function(format!("training checkpoint utm-ugf-n.pt ({:.1} MB)", bytes.len() as f64 / 1e6), |b| {
+                b.iter(|| torch::read(&bytes, None).unwrap())
+            });
         }
         Err(_) => eprintln!("skipping the fixture: {} is absent", fixture.display()),
     }

@@ -29,7 +29,18 @@ fn filled(shape: &[usize]) -> Tensor {
 }
 
 fn conv_block(c1: usize, c2: usize, k: usize, s: usize) -> Conv2d {
-    Conv2d { id: ConvId(0), name: format!("bench {c1}->{c2} k{k} s{s}"), c1, c2, k, s, p: if k == 6 { 2 } else { k / 2 }, act: true, weight: filled(&[c2 * c1 * k * k]).into_data(), bias: vec![0.01; c2] }
+    Conv2d {
+        id: ConvId(0),
+        name: format!("bench {c1}->{c2} k{k} s{s}"),
+        c1,
+        c2,
+        k,
+        s,
+        p: if k == 6 { 2 } else { k / 2 },
+        act: true,
+        weight: filled(&[c2 * c1 * k * k]).into_data(),
+        bias: vec![0.01; c2],
+    }
 }
 
 /// (label, batch, c1, c2, h, w, k, s).

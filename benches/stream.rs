@@ -76,11 +76,8 @@ fn main() {
     let (items, calib, dir) = recording(frames as u64);
     println!("{frames} frames of 640x512 raw sensor files, shipped UTM at 320, MC {:?}", params.mc);
     println!("| device | mode | frames/s | p50 ms | p90 ms | p99 ms |\n|---|---|---|---|---|---|");
-    let mut devices: Vec<(String, Detector)> = [Device::Cpu, Device::Reference]
-        .into_iter()
-        .map(|d| Detector::shipped(d).unwrap())
-        .map(|d| (d.backend_name(), d))
-        .collect();
+    let mut devices: Vec<(String, Detector)> =
+        [Device::Cpu, Device::Reference].into_iter().map(|d| Detector::shipped(d).unwrap()).map(|d| (d.backend_name(), d)).collect();
     if std::env::var("UTM_STREAM_REFERENCE").as_deref() == Ok("0") {
         devices.pop();
     }

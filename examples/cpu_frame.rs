@@ -24,7 +24,11 @@ fn main() -> anyhow::Result<()> {
     let (w, h) = args.get(1).and_then(|s| s.split_once('x')).map_or(Ok((640, 512)), |(w, h)| Ok::<_, anyhow::Error>((w.parse()?, h.parse()?)))?;
     let t: usize = args.get(2).map_or(Ok(1), |s| s.parse())?;
     let frames: usize = args.get(3).map_or(Ok(10), |s| s.parse())?;
-    let bytes = if which.as_str() == "utm-s" { random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 7)? } else { std::fs::read(which)? };
+    let bytes = if which.as_str() == "utm-s" {
+        random_checkpoint(yolov5_meta(0.33, 0.5, 1, Some("spatial_variance_self_guidence")), Some(5), 7)?
+    } else {
+        std::fs::read(which)?
+    };
     let model = Model::load(&Checkpoint::from_bytes(&bytes)?)?;
     let opts = ForwardOptions { mc: (t > 1).then_some(McOptions { samples: t, seed: 1 }) };
     let gflop = model.frame_cost(h, w, &opts)?.conv_flops as f64 / 1e9;

@@ -29,6 +29,10 @@ fn main() -> anyhow::Result<()> {
     }
     times.sort_by(f64::total_cmp);
     let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-    println!("{}: {n} people; first frame {first:.0} ms, {frames} warm frames least {:.1} ms, median {median:.1} ms", det.backend_name(), times.first().copied().unwrap_or(f64::NAN));
+    println!(
+        "{}: {n} people; first frame {first:.0} ms, {frames} warm frames least {:.1} ms, median {median:.1} ms",
+        det.backend_name(),
+        times.first().copied().unwrap_or(f64::NAN)
+    );
     Ok(())
 }

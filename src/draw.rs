@@ -9,8 +9,16 @@ use crate::tensor::Tensor;
 
 /// Box colours, one per class modulo the palette.
 const PALETTE: [[u8; 3]; 10] = [
-    [255, 56, 56], [255, 157, 151], [255, 112, 31], [255, 178, 29], [207, 210, 49],
-    [72, 249, 10], [146, 204, 23], [61, 219, 134], [26, 147, 52], [0, 212, 187],
+    [255, 56, 56],
+    [255, 157, 151],
+    [255, 112, 31],
+    [255, 178, 29],
+    [207, 210, 49],
+    [72, 249, 10],
+    [146, 204, 23],
+    [61, 219, 134],
+    [26, 147, 52],
+    [0, 212, 187],
 ];
 
 /// A pseudo-RGB frame (R radar, G = B thermal) as the paper shows it: R = G = thermal, B = radar.
@@ -73,8 +81,7 @@ pub fn annotate(img: &mut RgbImage, dets: &[Detection]) {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     let t = i64::from((img.width().max(img.height()) / 320).max(2));
     let scale = if img.width().max(img.height()) >= 640 { 2 } else { 1 };
-    let boxes: Vec<Rect> =
-        dets.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(|v| v.round() as i64)).collect();
+    let boxes: Vec<Rect> = dets.iter().map(|d| [d.x1, d.y1, d.x2, d.y2].map(|v| v.round() as i64)).collect();
     for (d, &[x1, y1, x2, y2]) in dets.iter().zip(&boxes) {
         let c = Rgb(PALETTE[d.class_id % PALETTE.len()]);
         fill(img, x1, y1, x2, y1 + t, c);

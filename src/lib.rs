@@ -58,4 +58,3 @@ pub struct ReadmeDoctests;
 #[cfg(doctest)]
 #[doc = include_str!("../docs/cli.md")]
 pub struct CliReferenceDoctests;
-

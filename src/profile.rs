@@ -111,7 +111,16 @@ impl Profile {
 fn row(f: &mut fmt::Formatter<'_>, g: &GroupTime, total: f64) -> fmt::Result {
     let rate = |x: u64| if g.seconds > 0.0 { x as f64 / g.seconds / 1e9 } else { 0.0 };
     let gflops = if g.flops > 0 { format!("{:>9.2}", rate(g.flops)) } else { format!("{:>9}", "-") };
-    writeln!(f, "{:<20} {:>5} {:>10.3} {:>6.1}% {} {:>8.2}", g.group, g.dispatches, g.seconds * 1e3, 100.0 * g.seconds / total.max(1e-12), gflops, rate(g.bytes))
+    writeln!(
+        f,
+        "{:<20} {:>5} {:>10.3} {:>6.1}% {} {:>8.2}",
+        g.group,
+        g.dispatches,
+        g.seconds * 1e3,
+        100.0 * g.seconds / total.max(1e-12),
+        gflops,
+        rate(g.bytes)
+    )
 }
 
 impl fmt::Display for Profile {
@@ -139,4 +148,3 @@ impl fmt::Display for Profile {
         write!(f, "{frame}: {:.3} ms; {:.2} GFLOP", self.frame_seconds * 1e3, total.flops as f64 / 1e9)
     }
 }
-

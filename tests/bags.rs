@@ -51,7 +51,8 @@ fn a_simulated_bag_gives_the_detections_of_its_pictures_and_a_results_bag() {
     let (from_source, _) = json_lines(&["--source", s(&pictures.join("images"))]);
     assert_eq!(from_bag.len(), FRAMES as usize);
     let mut det = Detector::shipped(Device::Cpu).unwrap();
-    let mut names: Vec<PathBuf> = std::fs::read_dir(pictures.join("images")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
+    let mut names: Vec<PathBuf> =
+        std::fs::read_dir(pictures.join("images")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
     names.sort();
     let mut people = 0;
     for (i, ((b, src), picture)) in from_bag.iter().zip(&from_source).zip(&names).enumerate() {
@@ -94,7 +95,11 @@ fn a_simulated_bag_gives_the_detections_of_its_pictures_and_a_results_bag() {
     let folder = dir.join("rosbag2");
     std::fs::create_dir_all(&folder).unwrap();
     std::fs::copy(&bag, folder.join("rosbag2_0.mcap")).unwrap();
-    std::fs::write(folder.join("metadata.yaml"), "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n  - rosbag2_0.mcap\n").unwrap();
+    std::fs::write(
+        folder.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n  - rosbag2_0.mcap\n",
+    )
+    .unwrap();
     let (from_folder, _) = json_lines(&["--bag", s(&folder)]);
     assert_eq!(from_folder, from_bag);
     let _ = std::fs::remove_dir_all(&dir);
@@ -120,7 +125,11 @@ fn handmade(path: &Path, n: u64, bad_image: Option<u64>, bad_cloud: Option<u64>)
         let image = if bad_image == Some(i) { rgb_image(&h) } else { write_image(&h, &ThermalImage::Grey(grey)) };
         out.write("/thermal/image", schemas::IMAGE, t, &image).unwrap();
         let r = header(t + 4_000_000, "radar");
-        let cloud = if bad_cloud == Some(i) { write_cloud_layout(&r, &[("range", 0)], false, 4, &[0; 4]) } else { write_cloud(&r, &[[0.1, 2.0, 0.0], [-0.3, 3.0, 0.2]]) };
+        let cloud = if bad_cloud == Some(i) {
+            write_cloud_layout(&r, &[("range", 0)], false, 4, &[0; 4])
+        } else {
+            write_cloud(&r, &[[0.1, 2.0, 0.0], [-0.3, 3.0, 0.2]])
+        };
         out.write("/radar/points", schemas::POINT_CLOUD2, t + 4_000_000, &cloud).unwrap();
     }
     out.finish().unwrap();
@@ -155,7 +164,12 @@ fn bad_recordings_name_the_topic_and_message_and_skip_bad_goes_on() {
     assert_eq!(lines.len(), 4);
     // A topic the bag lacks: the error lists the topics it has.
     let err = refused(&[s(&good), "--calib", s(&calib), "--thermal-topic", "/boson/image_raw"]);
-    assert!(err.contains("/boson/image_raw") && err.contains("/thermal/image (sensor_msgs/msg/Image)") && err.contains("/radar/points (sensor_msgs/msg/PointCloud2)"), "{err}");
+    assert!(
+        err.contains("/boson/image_raw")
+            && err.contains("/thermal/image (sensor_msgs/msg/Image)")
+            && err.contains("/radar/points (sensor_msgs/msg/PointCloud2)"),
+        "{err}"
+    );
     // A topic of another type.
     let err = refused(&[s(&good), "--calib", s(&calib), "--thermal-topic", "/radar/points", "--radar-topic", "/thermal/image"]);
     assert!(err.contains("topic /thermal/image message 0") && err.contains("has type `sensor_msgs/msg/Image`, not sensor_msgs/msg/PointCloud2"), "{err}");
@@ -316,7 +330,10 @@ fn crc_covered_damage_is_never_passed_off_as_a_scene() {
                     let (_, intact_radar, intact_pixels) = intact.iter().find(|f| f.0 == *index).unwrap();
                     let thermal = |p: &[u8]| p.chunks_exact(3).map(|c| c[1]).collect::<Vec<u8>>();
                     assert!(thermal(pixels) == thermal(intact_pixels), "{what} at {at}: frame {index}'s thermal pixels differ");
-                    assert!(pixels == intact_pixels || (radar.is_none() && intact_radar.is_some()), "{what} at {at}: frame {index} differs from the intact bag's");
+                    assert!(
+                        pixels == intact_pixels || (radar.is_none() && intact_radar.is_some()),
+                        "{what} at {at}: frame {index} differs from the intact bag's"
+                    );
                 }
             }
             (Ok((frames, 0)), "summary" | "footer") => assert_eq!(frames, intact, "{what} at {at}: the summary is not used"),

@@ -251,12 +251,27 @@ fn bad_arguments_get_codes_and_messages() {
         // Sensor buffers: NULL frame, zero size, bad calibration JSON.
         let calib = CString::new(std::fs::read_to_string(example("calib.json")).unwrap()).unwrap();
         let frame = vec![0u16; 640 * 512];
-        assert_eq!(utm_detect_sensors(det, std::ptr::null(), 640, 512, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
-        assert_eq!(utm_detect_sensors(det, frame.as_ptr(), 0, 512, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
-        assert_eq!(utm_detect_sensors(det, frame.as_ptr(), 640, 512, std::ptr::null(), 0, c"{\"K\": 1}".as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_CALIBRATION);
-        assert_eq!(utm_detect_sensors(det, frame.as_ptr(), 320, 256, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_INPUT);
+        assert_eq!(
+            utm_detect_sensors(det, std::ptr::null(), 640, 512, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_ARGUMENT
+        );
+        assert_eq!(
+            utm_detect_sensors(det, frame.as_ptr(), 0, 512, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_ARGUMENT
+        );
+        assert_eq!(
+            utm_detect_sensors(det, frame.as_ptr(), 640, 512, std::ptr::null(), 0, c"{\"K\": 1}".as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_CALIBRATION
+        );
+        assert_eq!(
+            utm_detect_sensors(det, frame.as_ptr(), 320, 256, std::ptr::null(), 0, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_INPUT
+        );
         assert!(last_error().contains("640x512"), "{}", last_error());
-        assert_eq!(utm_detect_sensors(det, frame.as_ptr(), 640, 512, std::ptr::null(), 3, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
+        assert_eq!(
+            utm_detect_sensors(det, frame.as_ptr(), 640, 512, std::ptr::null(), 3, calib.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_ARGUMENT
+        );
         assert_eq!(utm_detector_set_precision(det, c"f8".as_ptr()), UTM_ERR_INPUT);
         assert_eq!(utm_detector_set_threads(det, 0), UTM_ERR_ARGUMENT);
         assert!(last_error().contains("threads"), "{}", last_error());
@@ -332,7 +347,8 @@ fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
     let from_file = detect_rows(|out, cap, count| unsafe { utm_detect_thermal(det, c.as_ptr(), std::ptr::null(), 0.25, 0.45, out, cap, count) });
     assert_same(&from_file, &want, "thermal file vs CLI");
     let grey = image::open(&path).unwrap().into_luma8();
-    let from_grey = detect_rows(|out, cap, count| unsafe { utm_detect_thermal8(det, grey.as_raw().as_ptr(), grey.width(), grey.height(), 0.25, 0.45, out, cap, count) });
+    let from_grey =
+        detect_rows(|out, cap, count| unsafe { utm_detect_thermal8(det, grey.as_raw().as_ptr(), grey.width(), grey.height(), 0.25, 0.45, out, cap, count) });
     assert_same(&from_grey, &want, "grey buffer vs CLI");
     // The same frame in the Spectra palette, as the camera's video shows it: read back through it,
     // by name and recognised, it detects what its grey detects through the palette's lookup.
@@ -342,7 +358,9 @@ fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
     let found = rust.detect(&back, &utm::DetectParams::default()).unwrap().detections;
     let rust_rows = rows(&found.iter().map(UtmDetection::from).collect::<Vec<_>>());
     for palette in [c"spectra".as_ptr(), std::ptr::null()] {
-        let rows = detect_rows(|out, cap, count| unsafe { utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), colour.width(), colour.height(), palette, 0.25, 0.45, out, cap, count) });
+        let rows = detect_rows(|out, cap, count| unsafe {
+            utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), colour.width(), colour.height(), palette, 0.25, 0.45, out, cap, count)
+        });
         assert_same(&rows, &rust_rows, "false-colour buffer vs the Rust API");
     }
     unsafe {
@@ -350,7 +368,10 @@ fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
         assert_eq!(utm_detect_thermal(det, c.as_ptr(), c"rainbow".as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_INPUT);
         assert!(last_error().contains("rainbow") && last_error().contains("spectra"), "{}", last_error());
         assert_eq!(utm_detect_thermal8(det, std::ptr::null(), 4, 4, 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
-        assert_eq!(utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), 0, 4, std::ptr::null(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count), UTM_ERR_ARGUMENT);
+        assert_eq!(
+            utm_detect_thermal_rgb(det, colour.as_raw().as_ptr(), 0, 4, std::ptr::null(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count),
+            UTM_ERR_ARGUMENT
+        );
         utm_detector_free(det);
     }
 }

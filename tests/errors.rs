@@ -89,7 +89,11 @@ fn f16_and_bf16_weights_load() {
                 .chunks_exact(4)
                 .flat_map(|b| {
                     let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                    if dtype == safetensors::Dtype::F16 { half::f16::from_f32(v).to_le_bytes() } else { half::bf16::from_f32(v).to_le_bytes() }
+                    if dtype == safetensors::Dtype::F16 {
+                        half::f16::from_f32(v).to_le_bytes()
+                    } else {
+                        half::bf16::from_f32(v).to_le_bytes()
+                    }
                 })
                 .collect();
             r.dtype = dtype;
@@ -110,13 +114,48 @@ fn bad_metadata_is_named() {
         Err(UtmError::Metadata { key, .. }) => key,
         other => panic!("{:?}", other.err()),
     };
-    assert_eq!(key(with_meta(|m| { m.remove("config"); })), "config");
-    assert_eq!(key(with_meta(|m| { m.insert("config".into(), "{not json".into()); })), "config");
-    assert_eq!(key(with_meta(|m| { m.insert("fusion_method".into(), "magic".into()); })), "fusion_method");
-    assert_eq!(key(with_meta(|m| { m.insert("dropout_rate".into(), "1.5".into()); })), "dropout_rate");
-    assert_eq!(key(with_meta(|m| { m.insert("dropout_on_layer".into(), "[7]".into()); })), "dropout_on_layer");
-    assert_eq!(key(with_meta(|m| { m.insert("stride".into(), "[8, 16, 64]".into()); })), "stride");
-    assert_eq!(key(with_meta(|m| { m.insert("names".into(), "[\"a\"]".into()); })), "names");
+    assert_eq!(
+        key(with_meta(|m| {
+            m.remove("config");
+        })),
+        "config"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("config".into(), "{not json".into());
+        })),
+        "config"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("fusion_method".into(), "magic".into());
+        })),
+        "fusion_method"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("dropout_rate".into(), "1.5".into());
+        })),
+        "dropout_rate"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("dropout_on_layer".into(), "[7]".into());
+        })),
+        "dropout_on_layer"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("stride".into(), "[8, 16, 64]".into());
+        })),
+        "stride"
+    );
+    assert_eq!(
+        key(with_meta(|m| {
+            m.insert("names".into(), "[\"a\"]".into());
+        })),
+        "names"
+    );
     let cfg = with_meta(|m| {
         m.insert("config".into(), m["config"].replace("\"SPPF\"", "\"Focus\""));
     });

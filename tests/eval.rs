@@ -39,7 +39,8 @@ fn perfect_predictions_score_one() {
 
 #[test]
 fn a_missed_label_halves_recall() {
-    let images = vec![ImageResult { labels: vec![gt([0.0, 0.0, 50.0, 50.0]), gt([100.0, 100.0, 150.0, 180.0])], preds: vec![pred([0.0, 0.0, 50.0, 50.0], 0.9)] }];
+    let images =
+        vec![ImageResult { labels: vec![gt([0.0, 0.0, 50.0, 50.0]), gt([100.0, 100.0, 150.0, 180.0])], preds: vec![pred([0.0, 0.0, 50.0, 50.0], 0.9)] }];
     let r = evaluate(&images, ApMethod::Coco101);
     close(r.recall, 0.5, "recall");
     close(r.precision, 1.0, "precision");
@@ -185,7 +186,8 @@ fn eval_splits_the_table_by_the_conditions_in_meta() {
             *want.entry(c.as_str().unwrap().to_string()).or_default() += 1;
         }
     }
-    let got: std::collections::BTreeMap<String, u64> = v["conditions"].as_object().unwrap().iter().map(|(k, r)| (k.clone(), r["images"].as_u64().unwrap())).collect();
+    let got: std::collections::BTreeMap<String, u64> =
+        v["conditions"].as_object().unwrap().iter().map(|(k, r)| (k.clone(), r["images"].as_u64().unwrap())).collect();
     assert!(!want.is_empty());
     assert_eq!(got, want);
     assert_eq!(v["report"]["images"], 8);
@@ -326,7 +328,11 @@ fn eval_reads_a_yolov5_data_yaml_as_its_folder() {
     }
     std::fs::write(root.join("val.txt"), list).unwrap();
     let yaml = base.join("fusion.yaml");
-    std::fs::write(&yaml, "# as train_fusionc.py reads it\npath: datasets/fusion\ntrain: images/train\nval: val.txt\ntest: [images/test]\nnames:\n  0: person\n").unwrap();
+    std::fs::write(
+        &yaml,
+        "# as train_fusionc.py reads it\npath: datasets/fusion\ntrain: images/train\nval: val.txt\ntest: [images/test]\nnames:\n  0: person\n",
+    )
+    .unwrap();
     let weights = concat!(env!("CARGO_MANIFEST_DIR"), "/weights/tod.safetensors");
     let eval = |data: &std::path::Path, extra: &[&str]| {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_utm"))
@@ -382,7 +388,9 @@ fn eval_compares_sizes_on_the_same_frames() {
     assert!(text.contains("at 2 sizes") && text.contains("best size by mAP50:95: ") && text.contains("by condition and size"), "{text}");
     assert!(text.lines().any(|l| l.starts_with("320 ") && l.contains("320x256")), "{text}");
     let weights = format!("{}/weights/tod.safetensors", env!("CARGO_MANIFEST_DIR"));
-    for (extra, says) in [(vec!["--size", "320,256", "--baseline", weights.as_str()], "--baseline goes with one --size"), (vec!["--size", "320,320"], "--size lists 320 twice")] {
+    for (extra, says) in
+        [(vec!["--size", "320,256", "--baseline", weights.as_str()], "--baseline goes with one --size"), (vec!["--size", "320,320"], "--size lists 320 twice")]
+    {
         let out = eval(&extra);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(says) && err.trim().lines().count() == 1, "{err}");

@@ -39,7 +39,14 @@ fn on_fast(threads: usize, inputs: &[&Tensor], f: impl FnOnce(&mut FastCpu, &[Fa
 fn convolutions_match_the_reference_on_odd_shapes() {
     // (n, c1, c2, h, w, k, s, p): 1x1 (GEMM on the rows), 3x3 s1 / s2, 6x6 s2 p2, planes of more
     // pixels than a tile, channel counts that are no power of two.
-    let cases = [(1, 3, 5, 7, 9, 1, 1, 0), (2, 5, 3, 11, 6, 3, 1, 1), (1, 4, 70, 9, 13, 3, 2, 1), (1, 3, 17, 13, 10, 6, 2, 2), (2, 67, 9, 15, 29, 1, 1, 0), (1, 19, 13, 21, 23, 3, 1, 1)];
+    let cases = [
+        (1, 3, 5, 7, 9, 1, 1, 0),
+        (2, 5, 3, 11, 6, 3, 1, 1),
+        (1, 4, 70, 9, 13, 3, 2, 1),
+        (1, 3, 17, 13, 10, 6, 2, 2),
+        (2, 67, 9, 15, 29, 1, 1, 0),
+        (1, 19, 13, 21, 23, 3, 1, 1),
+    ];
     for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
         let c = conv(c1, c2, k, s, p, 10 + j as u32);
         let xs = values(&[n, c1, h, w], j as u32);
@@ -85,7 +92,10 @@ fn c3_blocks_with_stacked_cv1_and_cv2_match_the_composition() {
             cv1: conv(7, 5, 1, 1, 0, 60),
             cv2: conv(7, 5, 1, 1, 0, 62),
             cv3: conv(10, 9, 1, 1, 0, 64),
-            m: vec![Bottleneck { cv1: conv(5, 5, 1, 1, 0, 66), cv2: conv(5, 5, 3, 1, 1, 68) }, Bottleneck { cv1: conv(5, 5, 1, 1, 0, 70), cv2: conv(5, 5, 3, 1, 1, 72) }],
+            m: vec![
+                Bottleneck { cv1: conv(5, 5, 1, 1, 0, 66), cv2: conv(5, 5, 3, 1, 1, 68) },
+                Bottleneck { cv1: conv(5, 5, 1, 1, 0, 70), cv2: conv(5, 5, 3, 1, 1, 72) },
+            ],
             shortcut,
         };
         let none = vec![None; 7];
@@ -197,7 +207,8 @@ fn the_decode_matches_the_reference() {
 /// as after the first.
 #[test]
 fn frames_of_one_size_reuse_their_buffers() {
-    let model = utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm("spatial_variance_self_guidence", 1)).unwrap()).unwrap();
+    let model =
+        utm::model::Model::load(&utm::checkpoint::Checkpoint::from_bytes(&common::synth::tiny_utm("spatial_variance_self_guidence", 1)).unwrap()).unwrap();
     let x = Tensor::zeros(vec![1, 3, 64, 96]);
     let mut b = fast(2);
     let mc = utm::model::ForwardOptions { mc: Some(utm::McOptions { samples: 3, seed: 1 }) };

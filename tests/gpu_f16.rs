@@ -204,4 +204,3 @@ fn f16_is_refused_where_it_cannot_run() {
     let e = det.detect(&frame, &params).unwrap_err();
     assert!(matches!(e, utm::UtmError::Setting { ref name, ref reason } if name == "precision" && reason.contains("f32 only")), "{e}");
 }
-

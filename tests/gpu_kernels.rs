@@ -8,10 +8,10 @@ use common::gpu::gpu;
 use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, Guidance, GuidedFusion, SoftmaxAxis};
+use utm::backend::{Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec};
 use utm::gpu::conv::Variant;
 use utm::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Slot};
 use utm::gpu::{Recorder, RecorderOptions};
-use utm::backend::{Bottleneck, Conv2d, ConvId, CspBlock, DecodeSpec};
 use utm::{rng, Tensor};
 
 /// GPU vs CPU: same formula, other summation hardware and `exp`.
@@ -80,7 +80,9 @@ fn float_literals(src: &str) -> Vec<&str> {
             continue;
         }
         let start = i;
-        while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'.' || ((bytes[i] == b'-' || bytes[i] == b'+') && matches!(bytes[i - 1], b'e' | b'E'))) {
+        while i < bytes.len()
+            && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'.' || ((bytes[i] == b'-' || bytes[i] == b'+') && matches!(bytes[i - 1], b'e' | b'E')))
+        {
             i += 1;
         }
         let tok = &src[start..i];
@@ -174,9 +176,8 @@ fn csp_block_matches_cpu() {
         let (cv1, cv2) = (conv(c1, c_, 1, 1, 0, 30), conv(c1, c_, 1, 1, 0, 32));
         let blk = CspBlock { cv1, cv2, cv3: conv(2 * c_, c2, 1, 1, 0, 32), m, shortcut };
         let xs = values(&[1, c1, 7, 12], 5);
-        let drops: Vec<Option<Dropout>> = (0..3 + 2 * n as usize)
-            .map(|i| dropout.then_some(Dropout { seed: 77, branch: 0, conv: rng::conv_id(2, i), p: 0.25, passes: 3 }))
-            .collect();
+        let drops: Vec<Option<Dropout>> =
+            (0..3 + 2 * n as usize).map(|i| dropout.then_some(Dropout { seed: 77, branch: 0, conv: rng::conv_id(2, i), p: 0.25, passes: 3 })).collect();
         let mut cpu = Cpu::default();
         assert!(cpu.csp(&xs, &blk, &drops).unwrap().is_none(), "the reference composes the block as it is written");
         let want = blk.compose(&mut cpu, &xs, &drops).unwrap();
@@ -212,14 +213,16 @@ fn grouped_convolution_pairs_match_two_convolutions() {
         };
         let r = values(&[6, c2, oh, ow], 2);
         let half = r.data().len() / 2;
-        let (r0, r1) = (Tensor::new(vec![3, c2, oh, ow], r.data()[..half].to_vec()).unwrap(), Tensor::new(vec![3, c2, oh, ow], r.data()[half..].to_vec()).unwrap());
+        let (r0, r1) =
+            (Tensor::new(vec![3, c2, oh, ow], r.data()[..half].to_vec()).unwrap(), Tensor::new(vec![3, c2, oh, ow], r.data()[half..].to_vec()).unwrap());
         let mut cpu = Cpu::default();
         let want0 = cpu.conv(&x0, &a, Epilogue { dropout: Some(d(0)), residual: Some(&r0) }).unwrap();
         let want1 = cpu.conv(&x1, &b, Epilogue { dropout: Some(d(1)), residual: Some(&r1) }).unwrap();
         for kernel in Variant::candidates(&a, oh * ow) {
             let mut rec = Recorder::with(&ctx, RecorderOptions { conv: ConvChoice::Kernel(kernel), ..RecorderOptions::for_adapter(&ctx) }).unwrap();
             let gx = rec.constant("x", &x).unwrap();
-            let (g0, g1) = if shared { (rec.take_channel(&gx, 2).unwrap(), rec.take_channel(&gx, 0).unwrap()) } else { (gx.batch_view(0, 3), gx.batch_view(3, 3)) };
+            let (g0, g1) =
+                if shared { (rec.take_channel(&gx, 2).unwrap(), rec.take_channel(&gx, 0).unwrap()) } else { (gx.batch_view(0, 3), gx.batch_view(3, 3)) };
             let gr = rec.constant("r", &r).unwrap();
             let (gr0, gr1) = (gr.batch_view(0, 3), gr.batch_view(3, 3));
             let (e0, e1) = (Epilogue { dropout: Some(d(0)), residual: Some(&gr0) }, Epilogue { dropout: Some(d(1)), residual: Some(&gr1) });
@@ -257,7 +260,12 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
     }
 }
 
-fn run1(ctx: &utm::gpu::GpuContext, options: &RecorderOptions, inputs: &[&Tensor], f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>) -> Vec<Tensor> {
+fn run1(
+    ctx: &utm::gpu::GpuContext,
+    options: &RecorderOptions,
+    inputs: &[&Tensor],
+    f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>,
+) -> Vec<Tensor> {
     let mut rec = Recorder::with(ctx, *options).unwrap();
     let gs: Vec<_> = inputs.iter().map(|t| rec.constant("in", t).unwrap()).collect();
     let outs = f(&mut rec, &gs);
@@ -311,11 +319,27 @@ fn reductions_match_cpu() {
     let got = run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&passes, &single, &big], |r, g| {
         let (m, v) = r.mean_var(&g[0]).unwrap();
         let (m1, v1) = r.mean_var(&g[1]).unwrap();
-        vec![m, v, m1, v1, r.softmax(&g[2], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[1], SoftmaxAxis::Spatial).unwrap(), r.softmax(&g[2], SoftmaxAxis::Channel).unwrap()]
+        vec![
+            m,
+            v,
+            m1,
+            v1,
+            r.softmax(&g[2], SoftmaxAxis::Spatial).unwrap(),
+            r.softmax(&g[1], SoftmaxAxis::Spatial).unwrap(),
+            r.softmax(&g[2], SoftmaxAxis::Channel).unwrap(),
+        ]
     });
     let (m, v) = cpu::mean_var(&passes).unwrap();
     let (m1, v1) = cpu::mean_var(&single).unwrap();
-    let want = [m, v, m1, v1.clone(), cpu::softmax(&big, SoftmaxAxis::Spatial).unwrap(), cpu::softmax(&single, SoftmaxAxis::Spatial).unwrap(), cpu::softmax(&big, SoftmaxAxis::Channel).unwrap()];
+    let want = [
+        m,
+        v,
+        m1,
+        v1.clone(),
+        cpu::softmax(&big, SoftmaxAxis::Spatial).unwrap(),
+        cpu::softmax(&single, SoftmaxAxis::Spatial).unwrap(),
+        cpu::softmax(&big, SoftmaxAxis::Channel).unwrap(),
+    ];
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
         assert_close(&format!("gpu reduction {i}"), g, w, GPU);
     }
@@ -339,7 +363,8 @@ fn composed_guided_fusion(main: &Tensor, aux: &Tensor, f: GuidedFusion) -> utm::
 fn fused_pools_and_guided_fusion_match_cpu() {
     let Some(ctx) = gpu() else { return };
     let x = values(&[2, 3, 9, 14], 7);
-    let got = run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap().expect("one kernel on the GPU")]).remove(0);
+    let got =
+        run1(&ctx, &RecorderOptions::for_adapter(&ctx), &[&x], |r, g| vec![r.pool_pyramid(&g[0], 5, 3).unwrap().expect("one kernel on the GPU")]).remove(0);
     let mut cpu = Cpu::default();
     let p1 = cpu.max_pool(&x, 5).unwrap();
     let p2 = cpu.max_pool(&p1, 5).unwrap();
@@ -347,7 +372,9 @@ fn fused_pools_and_guided_fusion_match_cpu() {
     assert_close("gpu pool_pyramid", &got, &cpu.concat(&[&x, &p1, &p2, &p3]).unwrap(), GPU);
     // Workgroup reductions everywhere, subgroup reductions where the adapter has SUBGROUP.
     let reductions = if ctx.has_subgroups() { vec![false, true] } else { vec![false] };
-    for (t_main, t_aux, (h, w), subgroups) in [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))].into_iter().flat_map(|c| reductions.iter().map(move |s| (c.0, c.1, c.2, *s))) {
+    for (t_main, t_aux, (h, w), subgroups) in
+        [(3, 3, (19, 23)), (1, 1, (5, 7)), (4, 2, (7, 9))].into_iter().flat_map(|c| reductions.iter().map(move |s| (c.0, c.1, c.2, *s)))
+    {
         let main = values(&[t_main, 5, h, w], 8);
         let aux = values(&[t_aux, 5, h, w], 9);
         for guidance in [Guidance::SelfGuided, Guidance::Cross, Guidance::SharedAux] {

@@ -15,7 +15,9 @@ fn frame(h: usize, w: usize) -> Tensor {
 }
 
 fn picture(w: u32, h: u32) -> Frame {
-    Frame::from_image(&image::DynamicImage::ImageRgb8(image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 255) as u8, (y % 255) as u8, ((x + y) % 255) as u8]))))
+    Frame::from_image(&image::DynamicImage::ImageRgb8(image::RgbImage::from_fn(w, h, |x, y| {
+        image::Rgb([(x % 255) as u8, (y % 255) as u8, ((x + y) % 255) as u8])
+    })))
 }
 
 #[test]
@@ -53,12 +55,8 @@ fn input_channels_feed_the_chosen_channels() {
 
 #[test]
 fn bad_extension_values_are_named() {
-    let cases = [
-        ("imgsz", "big", "imgsz"),
-        ("imgsz", "8", "imgsz"),
-        ("input_channels", "[0, 1]", "input_channels"),
-        ("input_channels", "[0, 1, 3]", "input_channels"),
-    ];
+    let cases =
+        [("imgsz", "big", "imgsz"), ("imgsz", "8", "imgsz"), ("input_channels", "[0, 1]", "input_channels"), ("input_channels", "[0, 1, 3]", "input_channels")];
     for (key, value, named) in cases {
         let mut meta = plain_meta(1);
         meta.insert(key.into(), value.into());
@@ -142,10 +140,7 @@ fn radar_resize_nearest_depth_keeps_each_point_one_pixel_of_its_depth() {
     let near = input(Some("nearest_depth"), 320);
     let (h, w) = (near.shape()[2], near.shape()[3]);
     assert_eq!((h, w), (256, 320));
-    let radar: Vec<(usize, usize, u8)> = (0..h * w)
-        .filter(|&i| near.data()[i] > 0.0)
-        .map(|i| (i % w, i / w, (near.data()[i] * 255.0).round() as u8))
-        .collect();
+    let radar: Vec<(usize, usize, u8)> = (0..h * w).filter(|&i| near.data()[i] > 0.0).map(|i| (i % w, i / w, (near.data()[i] * 255.0).round() as u8)).collect();
     assert_eq!(radar, vec![(319, 0, 12), (50, 25, 90), (3, 250, 255)], "one pixel a point, its own depth");
     let bilinear = input(None, 320);
     assert_eq!(bilinear.data()[h * w..], near.data()[h * w..], "the thermal channels are resized as before");

@@ -6,8 +6,8 @@ mod common;
 use common::*;
 use utm::backend::cpu::{self, Cpu};
 use utm::backend::{Backend, Dropout, Epilogue, SoftmaxAxis};
-use utm::model::blocks::{Bottleneck, C3};
 use utm::backend::{Conv2d, ConvId, DecodeSpec};
+use utm::model::blocks::{Bottleneck, C3};
 use utm::rng;
 use utm::Tensor;
 

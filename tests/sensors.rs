@@ -5,11 +5,11 @@ mod common;
 
 use common::synth::*;
 use image::{GrayImage, ImageBuffer, Luma, RgbImage};
+use utm::post::Box2;
 use utm::pre::calib::Calibration;
 use utm::pre::letterbox::letterbox;
 use utm::pre::pointcloud::{parse_csv, parse_pcd};
 use utm::pre::thermal::thermal_to_gray;
-use utm::post::Box2;
 use utm::Frame;
 
 /// Camera looking along the radar's x axis: camera (right, down, forward) = radar (-y, -z, x).

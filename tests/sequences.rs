@@ -45,7 +45,8 @@ fn recording(tag: &str) -> PathBuf {
 /// The frame names of a simulated dataset, in order.
 fn names(dir: &Path) -> Vec<String> {
     let paths = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path());
-    let mut n: Vec<String> = paths.filter(|p| p.extension().is_some_and(|x| x == "png")).map(|p| p.file_stem().unwrap().to_string_lossy().into_owned()).collect();
+    let mut n: Vec<String> =
+        paths.filter(|p| p.extension().is_some_and(|x| x == "png")).map(|p| p.file_stem().unwrap().to_string_lossy().into_owned()).collect();
     n.sort();
     n
 }
@@ -95,7 +96,10 @@ fn sensor_folders_pair_by_stamp_and_run_without_radar_when_none_is_near() {
     }
     // Stamps must come from somewhere: without index.csv these names carry none.
     std::fs::remove_file(dir.join("radar/index.csv")).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_utm")).args(["detect", "--device", "cpu", "--thermal-dir", &p("thermal"), "--radar-dir", &p("radar"), "--calib", &p("calib.json")]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_utm"))
+        .args(["detect", "--device", "cpu", "--thermal-dir", &p("thermal"), "--radar-dir", &p("radar"), "--calib", &p("calib.json")])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("timestamp") && err.lines().count() == 1, "{err}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -107,7 +111,13 @@ fn a_damaged_frame_stops_the_run_or_is_skipped_and_counted() {
     let names = names(&dir);
     std::fs::write(dir.join(format!("images/{}.png", names[3])), b"\x89PNG\r\n\x1a\ntruncated").unwrap();
     let images = dir.join("images");
-    let run = |extra: &[&str]| Command::new(env!("CARGO_BIN_EXE_utm")).args(["detect", "--device", "cpu", "--json", "--source", images.to_str().unwrap()]).args(extra).output().unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_utm"))
+            .args(["detect", "--device", "cpu", "--json", "--source", images.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
     let stopped = run(&[]);
     let err = String::from_utf8_lossy(&stopped.stderr);
     assert!(!stopped.status.success() && err.contains(&names[3]), "{err}");

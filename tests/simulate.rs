@@ -110,7 +110,8 @@ fn boxes_fit_the_bodies_placed() {
         // The body is warmer than the room around it in the rendered frame.
         let frame = render::render(&s, &[Some(bbox)]);
         let (w, inside) = (WIDTH as usize, |u: usize, v: usize| frame.hits[v * WIDTH as usize + u] == render::Hit::Person(0));
-        let body: Vec<f64> = (0..HEIGHT as usize).flat_map(|v| (0..w).map(move |u| (u, v))).filter(|&(u, v)| inside(u, v)).map(|(u, v)| frame.temp[v * w + u]).collect();
+        let body: Vec<f64> =
+            (0..HEIGHT as usize).flat_map(|v| (0..w).map(move |u| (u, v))).filter(|&(u, v)| inside(u, v)).map(|(u, v)| frame.temp[v * w + u]).collect();
         let mean = body.iter().sum::<f64>() / body.len() as f64;
         assert!(mean > s.ambient + 2.0, "body {mean:.1} C in a {:.1} C room", s.ambient);
     }
@@ -227,7 +228,8 @@ fn reflections_warm_the_floor_below_people_and_agc_curves_are_recorded() {
                 continue;
             }
             let mean = |f: &utm::sim::SimFrame| {
-                let px: Vec<f64> = (x1..x2).flat_map(|x| (y2 + 2..y2 + 6).map(move |y| (x, y))).map(|(x, y)| f64::from(f.thermal16.get_pixel(x, y).0[0])).collect();
+                let px: Vec<f64> =
+                    (x1..x2).flat_map(|x| (y2 + 2..y2 + 6).map(move |y| (x, y))).map(|(x, y)| f64::from(f.thermal16.get_pixel(x, y).0[0])).collect();
                 px.iter().sum::<f64>() / px.len() as f64
             };
             below += 1;
@@ -420,7 +422,10 @@ fn the_long_range_radar_sees_people_the_room_radar_cannot() {
     assert!(far_people >= 10 && near_people >= 3, "{far_people} people beyond 13 m, {near_people} within 8 m");
     assert_eq!(room_far, 0, "the room radar sees nobody beyond its range");
     assert!(long_far * 2 >= far_people, "the long-range radar sees most of them: {long_far} of {far_people}");
-    assert!(near_points * far_people > 4 * far_points * near_people, "fewer points per body far away: {near_points}/{near_people} near, {far_points}/{far_people} far");
+    assert!(
+        near_points * far_people > 4 * far_points * near_people,
+        "fewer points per body far away: {near_points}/{near_people} near, {far_points}/{far_people} far"
+    );
 }
 
 /// `--conditions fog`: on the same streets, the radar and the labels stay as they were, and the

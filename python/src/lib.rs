@@ -240,10 +240,18 @@ fn params(conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samp
 impl Detector {
     fn run(&self, py: Python<'_>, frame: Frame, params: DetectParams) -> PyResult<Detections> {
         let found = py.detach(|| lock(&self.inner).detect(&frame, &params)).map_err(utm_err)?;
-        let dets = found.detections.iter().map(|d| Detection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class_id, name: d.name.clone() });
+        let dets =
+            found.detections.iter().map(|d| Detection { x1: d.x1, y1: d.y1, x2: d.x2, y2: d.y2, score: d.score, class_id: d.class_id, name: d.name.clone() });
         let list = PyList::new(py, dets.map(|d| Py::new(py, d)).collect::<PyResult<Vec<_>>>()?)?;
         let maps = match &found.uncertainty {
-            Some(u) => Some(MapKind::ALL.map(|k| map_array(py, u.map(k))).into_iter().collect::<PyResult<Vec<_>>>()?.try_into().map_err(|_| PyValueError::new_err("five maps"))?),
+            Some(u) => Some(
+                MapKind::ALL
+                    .map(|k| map_array(py, u.map(k)))
+                    .into_iter()
+                    .collect::<PyResult<Vec<_>>>()?
+                    .try_into()
+                    .map_err(|_| PyValueError::new_err("five maps"))?,
+            ),
             None => None,
         };
         Ok(Detections { detections: list.unbind(), maps })
@@ -285,7 +293,19 @@ impl Detector {
     /// Detect in a picture: a path (PNG, JPEG, TIFF) or an (H, W, 3) uint8 array; pseudo-RGB
     /// (R radar depth, G = B thermal) for UTM, any photo for plain YOLOv5.
     #[pyo3(signature = (image, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
-    fn detect(&self, py: Python<'_>, image: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
+    fn detect(
+        &self,
+        py: Python<'_>,
+        image: &Bound<'_, PyAny>,
+        conf: f32,
+        iou: f32,
+        max_det: usize,
+        size: Option<u32>,
+        mc: bool,
+        samples: Option<usize>,
+        seed: u32,
+        precision: &str,
+    ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let frame = picture(image)?;
         self.run(py, frame, opts)
@@ -298,7 +318,21 @@ impl Detector {
     /// that it ignores them, in the words of the command line, so its detections are not taken
     /// for fused ones.
     #[pyo3(signature = (thermal, points, calib, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
-    fn detect_sensors(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, points: Option<&Bound<'_, PyAny>>, calib: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
+    fn detect_sensors(
+        &self,
+        py: Python<'_>,
+        thermal: &Bound<'_, PyAny>,
+        points: Option<&Bound<'_, PyAny>>,
+        calib: &Bound<'_, PyAny>,
+        conf: f32,
+        iou: f32,
+        max_det: usize,
+        size: Option<u32>,
+        mc: bool,
+        samples: Option<usize>,
+        seed: u32,
+        precision: &str,
+    ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let (t, pts, cal) = (self::thermal(thermal)?, self::points(points)?, calibration(calib)?);
         if let Some(w) = self.radar_unused.as_deref().filter(|_| !pts.is_empty()) {
@@ -312,7 +346,20 @@ impl Detector {
     /// returns nothing): a path, an (H, W) uint8 or uint16 array, or an (H, W, 3) uint8 picture in
     /// a false-colour palette (`palette`: auto, white-hot, black-hot, spectra or iron).
     #[pyo3(signature = (thermal, *, palette = "auto", conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
-    fn detect_thermal(&self, py: Python<'_>, thermal: &Bound<'_, PyAny>, palette: &str, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str) -> PyResult<Detections> {
+    fn detect_thermal(
+        &self,
+        py: Python<'_>,
+        thermal: &Bound<'_, PyAny>,
+        palette: &str,
+        conf: f32,
+        iou: f32,
+        max_det: usize,
+        size: Option<u32>,
+        mc: bool,
+        samples: Option<usize>,
+        seed: u32,
+        precision: &str,
+    ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let palette: utm::Palette = palette.parse().map_err(utm_err)?;
         let frame = Frame::from_thermal_input(&thermal_input(thermal, true)?, None, palette).map_err(utm_err)?;

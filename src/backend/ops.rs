@@ -77,7 +77,6 @@ impl Conv2d {
     pub fn params(&self) -> usize {
         self.weight.len() + self.bias.len()
     }
-
 }
 
 /// `cv2(cv1(a))`, plus `a` when the block has shortcuts (inside C3: 1x1 then 3x3, both c_ -> c_).
@@ -207,7 +206,13 @@ pub struct UtmMaps<T> {
 impl<T> UtmMaps<T> {
     /// Each map through `f` (e.g. a backend tensor to a host one), in field order.
     pub fn try_map<U>(self, mut f: impl FnMut(T) -> crate::error::Result<U>) -> crate::error::Result<UtmMaps<U>> {
-        Ok(UtmMaps { main_mean: f(self.main_mean)?, main_var: f(self.main_var)?, aux_mean: f(self.aux_mean)?, aux_var: f(self.aux_var)?, fused: f(self.fused)? })
+        Ok(UtmMaps {
+            main_mean: f(self.main_mean)?,
+            main_var: f(self.main_var)?,
+            aux_mean: f(self.aux_mean)?,
+            aux_var: f(self.aux_var)?,
+            fused: f(self.fused)?,
+        })
     }
 }
 

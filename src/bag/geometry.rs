@@ -109,9 +109,7 @@ pub fn radar_to_camera(transforms: &[Transform], camera: &str, radar: &str) -> O
     let find = |parent: &str, child: &str| transforms.iter().find(|t| t.parent == parent && t.child == child).map(Transform::matrix);
     let m = find(camera, radar)
         .or_else(|| find(radar, camera)?.try_inverse())
-        .or_else(|| {
-            transforms.iter().filter(|t| t.child == camera).find_map(|c| Some(c.matrix().try_inverse()? * find(&c.parent, radar)?))
-        })?;
+        .or_else(|| transforms.iter().filter(|t| t.child == camera).find_map(|c| Some(c.matrix().try_inverse()? * find(&c.parent, radar)?)))?;
     Some(std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)])))
 }
 
@@ -134,7 +132,12 @@ mod tests {
 
     #[test]
     fn camera_info_and_tf_round_trip() {
-        let info = CameraInfo { header: Header { stamp_ns: 5, frame_id: "boson_optical".into() }, width: 640, height: 512, k: [293.2, 0.0, 319.5, 0.0, 293.2, 255.5, 0.0, 0.0, 1.0] };
+        let info = CameraInfo {
+            header: Header { stamp_ns: 5, frame_id: "boson_optical".into() },
+            width: 640,
+            height: 512,
+            k: [293.2, 0.0, 319.5, 0.0, 293.2, 255.5, 0.0, 0.0, 1.0],
+        };
         assert_eq!(read_camera_info(&write_camera_info(&info)).unwrap(), info);
         let ts = vec![tf("base", "boson_optical", [0.1, 0.0, 0.2], 0.3), tf("base", "radar", [0.0, 0.05, 0.2], -0.1)];
         let back = read_tf(&write_tf(7, &ts)).unwrap();

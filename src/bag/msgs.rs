@@ -138,7 +138,11 @@ pub fn read_cloud(data: &[u8]) -> CdrResult<(Header, Vec<[f32; 3]>)> {
     }
     let value = |b: &[u8]| {
         let b = [b[0], b[1], b[2], b[3]];
-        if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+        if big {
+            f32::from_be_bytes(b)
+        } else {
+            f32::from_le_bytes(b)
+        }
     };
     let mut points = Vec::with_capacity(width * height);
     for y in 0..height {

@@ -102,17 +102,19 @@ impl Bag {
     /// on after a damaged chunk and ends a file at a broken record.
     pub fn messages(&self) -> impl Iterator<Item = std::result::Result<BagMessage, Damaged>> + '_ {
         let mut counts: HashMap<String, usize> = HashMap::new();
-        self.files.iter().flat_map(move |f| {
-            let file = name(&f.path);
-            let events: Box<dyn Iterator<Item = walk::Event> + '_> = if f.data.starts_with(mcap::MAGIC) {
-                Box::new(walk::Walker::new(&f.data, &f.check))
-            } else {
-                let reason = format!("{file} is not an MCAP file (it does not start with MCAP's magic bytes)");
-                Box::new(std::iter::once(walk::Event::Damaged(walk::Damage { reason, held: Vec::new(), ends_file: true, skippable: false })))
-            };
-            events.map(move |e| (file.clone(), e))
-        })
-        .map(move |(file, e)| self.number(&mut counts, &file, e))
+        self.files
+            .iter()
+            .flat_map(move |f| {
+                let file = name(&f.path);
+                let events: Box<dyn Iterator<Item = walk::Event> + '_> = if f.data.starts_with(mcap::MAGIC) {
+                    Box::new(walk::Walker::new(&f.data, &f.check))
+                } else {
+                    let reason = format!("{file} is not an MCAP file (it does not start with MCAP's magic bytes)");
+                    Box::new(std::iter::once(walk::Event::Damaged(walk::Damage { reason, held: Vec::new(), ends_file: true, skippable: false })))
+                };
+                events.map(move |e| (file.clone(), e))
+            })
+            .map(move |(file, e)| self.number(&mut counts, &file, e))
     }
 
     /// Give a message its index on its topic, or a damage the indexes it covers.

@@ -104,7 +104,11 @@ impl Scan {
             self.topics.insert(topic.to_string(), schema.to_string());
         }
         let expect = |want: &str| -> Result<()> {
-            if schema == want { Ok(()) } else { Err(bad(bag, topic, index, format!("has type `{schema}`, not {want}"))) }
+            if schema == want {
+                Ok(())
+            } else {
+                Err(bad(bag, topic, index, format!("has type `{schema}`, not {want}")))
+            }
         };
         let decoded: std::result::Result<(), String> = if topic == topics.thermal {
             expect(IMAGE)?;
@@ -235,7 +239,10 @@ impl Recording {
         let radar = self.radar_frame.as_deref().unwrap_or_default();
         let t = geometry::radar_to_camera(&self.transforms, camera, radar).ok_or_else(|| {
             let have: Vec<String> = self.transforms.iter().map(|t| format!("{} -> {}", t.parent, t.child)).collect();
-            self.bag.error(format!("{TF_STATIC} has no transform between the camera's frame `{camera}` and the radar's `{radar}` (it has [{}]); give a calibration file", have.join(", ")))
+            self.bag.error(format!(
+                "{TF_STATIC} has no transform between the camera's frame `{camera}` and the radar's `{radar}` (it has [{}]); give a calibration file",
+                have.join(", ")
+            ))
         })?;
         let calib = Calibration {
             k: nalgebra::Matrix3::from_row_slice(&info.k),

@@ -170,7 +170,11 @@ pub fn read_float_image(data: &[u8]) -> CdrResult<(Header, u32, u32, Vec<f32>)> 
     }
     let value = |b: &[u8]| {
         let b = [b[0], b[1], b[2], b[3]];
-        if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+        if big {
+            f32::from_be_bytes(b)
+        } else {
+            f32::from_le_bytes(b)
+        }
     };
     let values = (0..h).flat_map(|y| bytes[y * step..y * step + 4 * w].chunks_exact(4).map(value)).collect();
     Ok((header, width, height, values))

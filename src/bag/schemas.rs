@@ -121,7 +121,8 @@ mod tests {
 
     /// The complex field types of a `.msg` body (not primitives), qualified with `pkg`.
     fn used_types(fields: &str, pkg: &str) -> Vec<String> {
-        const PRIMITIVES: [&str; 14] = ["bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "string"];
+        const PRIMITIVES: [&str; 14] =
+            ["bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "string"];
         let mut out: Vec<String> = fields
             .lines()
             .filter_map(|l| l.split_whitespace().next())

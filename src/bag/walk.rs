@@ -275,7 +275,10 @@ fn check_sections(data: &[u8], integrity: &mut Integrity) -> Option<Damage> {
     integrity.summary_crc = saved != 0;
     let computed = crc32fast::hash(&data[data_end + DATA_END..footer + FOOTER - 4]);
     if saved != 0 && computed != saved {
-        let reason = format!("the summary section (offsets {}..{footer}) fails its CRC (stored {saved:08x}, computed {computed:08x}); utm does not use it", data_end + DATA_END);
+        let reason = format!(
+            "the summary section (offsets {}..{footer}) fails its CRC (stored {saved:08x}, computed {computed:08x}); utm does not use it",
+            data_end + DATA_END
+        );
         return Some(Damage { reason, held: Vec::new(), ends_file: false, skippable: true });
     }
     None
@@ -316,7 +319,8 @@ fn explain_data_crc(data: &[u8], data_end: usize, saved: u32, computed: u32) -> 
     if at == data_end && bad_chunk {
         return None;
     }
-    let place = if at == data_end { "a record outside the chunks' content (a chunk header, a message index, an unchunked message)" } else { "the records' framing" };
+    let place =
+        if at == data_end { "a record outside the chunks' content (a chunk header, a message index, an unchunked message)" } else { "the records' framing" };
     let reason = format!("the data section fails its CRC (stored {saved:08x}, computed {computed:08x}) and no chunk's own CRC places the damage: {place} is damaged, and which messages it touches cannot be told");
     Some(Damage { reason, held: Vec::new(), ends_file: true, skippable: false })
 }

@@ -28,7 +28,11 @@ pub(crate) unsafe fn text<'a>(p: *const c_char, what: &str) -> Result<&'a str, F
 /// # Safety
 /// As [`text`].
 pub(crate) unsafe fn optional_text<'a>(p: *const c_char, what: &str) -> Result<Option<&'a str>, Failure> {
-    if p.is_null() { Ok(None) } else { unsafe { text(p, what) }.map(Some) }
+    if p.is_null() {
+        Ok(None)
+    } else {
+        unsafe { text(p, what) }.map(Some)
+    }
 }
 
 /// A path argument (bytes as the OS takes them on Unix, UTF-8 elsewhere).

@@ -325,7 +325,10 @@ fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failur
     if width == 0 || height == 0 {
         return Err(Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is empty")));
     }
-    (width as usize).checked_mul(height as usize).and_then(|n| n.checked_mul(channels)).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is too large")))
+    (width as usize)
+        .checked_mul(height as usize)
+        .and_then(|n| n.checked_mul(channels))
+        .ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, format!("a {width}x{height} frame is too large")))
 }
 
 /// The frame of raw sensor buffers: the thermal plane (`width * height` values, made a grey

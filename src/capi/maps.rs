@@ -3,8 +3,8 @@
 
 use std::ffi::c_int;
 
-use super::detector::{detector_arg, UtmDetector};
 use super::args;
+use super::detector::{detector_arg, UtmDetector};
 use super::status::{guard, Failure, UTM_ERR_CAPACITY, UTM_ERR_INPUT, UTM_OK};
 use crate::detector::MapKind;
 use crate::tensor::Tensor;

@@ -131,9 +131,7 @@ impl Metadata {
         let config = ModelConfig::from_json(&config)?;
         let stride = match json(meta, "stride")? {
             None => None,
-            Some(v) => Some(
-                serde_json::from_value::<Vec<f32>>(v).map_err(|e| bad("stride", format!("a list of numbers: {e}")))?,
-            ),
+            Some(v) => Some(serde_json::from_value::<Vec<f32>>(v).map_err(|e| bad("stride", format!("a list of numbers: {e}")))?),
         };
         let names = match json(meta, "names")? {
             None => None,
@@ -258,8 +256,7 @@ impl ModelConfig {
             }
             _ => None,
         };
-        na.filter(|n| *n > 0)
-            .ok_or_else(|| cfg_err(format!("layer {i}: `anchors` must be a count or {nl} rows of w, h pairs")))
+        na.filter(|n| *n > 0).ok_or_else(|| cfg_err(format!("layer {i}: `anchors` must be a count or {nl} rows of w, h pairs")))
     }
 }
 

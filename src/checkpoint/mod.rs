@@ -81,10 +81,8 @@ impl Checkpoint {
     /// Every tensor held, sorted by key.
     pub fn tensors(&self) -> Vec<RawTensor> {
         let entries = self.entries.borrow();
-        let mut out: Vec<RawTensor> = entries
-            .iter()
-            .map(|(k, e)| RawTensor { name: k.clone(), dtype: e.dtype, shape: e.shape.clone(), bytes: e.bytes.clone() })
-            .collect();
+        let mut out: Vec<RawTensor> =
+            entries.iter().map(|(k, e)| RawTensor { name: k.clone(), dtype: e.dtype, shape: e.shape.clone(), bytes: e.bytes.clone() }).collect();
         out.sort_by(|a, b| a.name.cmp(&b.name));
         out
     }
@@ -127,11 +125,7 @@ impl Checkpoint {
     pub fn unused_keys(&self) -> Vec<String> {
         let used = self.used.borrow();
         let entries = self.entries.borrow();
-        let mut out: Vec<String> = entries
-            .keys()
-            .filter(|k| !used.contains(*k) && !k.ends_with("num_batches_tracked"))
-            .cloned()
-            .collect();
+        let mut out: Vec<String> = entries.keys().filter(|k| !used.contains(*k) && !k.ends_with("num_batches_tracked")).cloned().collect();
         out.sort();
         out
     }
@@ -148,11 +142,7 @@ impl Checkpoint {
         if let Some(expected) = expected
             && entry.shape != expected
         {
-            return Err(UtmError::ShapeMismatch {
-                name: name.to_string(),
-                expected: expected.to_vec(),
-                found: entry.shape.clone(),
-            });
+            return Err(UtmError::ShapeMismatch { name: name.to_string(), expected: expected.to_vec(), found: entry.shape.clone() });
         }
         let values = decode(name, entry)?;
         if let Some(index) = values.iter().position(|v| !v.is_finite()) {
@@ -187,9 +177,7 @@ fn decode(name: &str, entry: &Entry) -> Result<Vec<f32>> {
     }
     let values = match entry.dtype {
         Dtype::F32 => entry.bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
-        Dtype::F16 => {
-            entry.bytes.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect()
-        }
+        Dtype::F16 => entry.bytes.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
         _ => entry.bytes.chunks_exact(2).map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
     };
     Ok(values)
@@ -211,7 +199,11 @@ impl<'a> Vars<'a> {
 
     /// The full key of `name` under this path.
     pub fn key(&self, name: &str) -> String {
-        if self.prefix.is_empty() { name.to_string() } else { format!("{}.{name}", self.prefix) }
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.prefix)
+        }
     }
 
     /// The tensor `name` as `f32`, which must have exactly `shape`.

@@ -45,6 +45,5 @@ impl View for &RawTensor {
 
 /// The safetensors bytes of `tensors` with `metadata`.
 pub fn serialize(tensors: &[RawTensor], metadata: Option<HashMap<String, String>>) -> Result<Vec<u8>> {
-    safetensors::serialize(tensors.iter().map(|t| (t.name.clone(), t)), metadata)
-        .map_err(|e| UtmError::Output { path: String::new(), reason: e.to_string() })
+    safetensors::serialize(tensors.iter().map(|t| (t.name.clone(), t)), metadata).map_err(|e| UtmError::Output { path: String::new(), reason: e.to_string() })
 }

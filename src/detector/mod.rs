@@ -23,14 +23,14 @@ use web_time::Instant;
 use crate::backend::cpu::Cpu;
 use crate::backend::fast::FastCpu;
 use crate::backend::Backend;
-use crate::gpu::kernels::Precision;
-use crate::profile::Profile;
-use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::checkpoint::{Checkpoint, FusedScale};
 use crate::error::{Result, UtmError};
+use crate::gpu::kernels::Precision;
+use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::model::{ForwardOptions, McOptions, Model};
 use crate::post::nms;
 use crate::pre::{Frame, InputSpec, Prepared};
+use crate::profile::Profile;
 use crate::tensor::Tensor;
 
 /// Where a detector runs.
@@ -430,7 +430,14 @@ impl Detector {
 type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 
 /// A frame on a CPU backend: the network, its outputs as host tensors (`host`), NMS.
-fn run_on_cpu<B: Backend>(model: &Model, b: &mut B, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, host: impl Fn(&B, B::Tensor) -> Result<Tensor>) -> Result<RunResult> {
+fn run_on_cpu<B: Backend>(
+    model: &Model,
+    b: &mut B,
+    input: &Tensor,
+    params: &DetectParams,
+    mc: Option<McOptions>,
+    host: impl Fn(&B, B::Tensor) -> Result<Tensor>,
+) -> Result<RunResult> {
     if params.precision != Precision::F32 {
         return Err(UtmError::setting("precision", "the CPU backends compute f32 only; f16 runs on a GPU (--device gpu)"));
     }
@@ -470,7 +477,15 @@ fn profile_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &Dete
 }
 
 /// The plan of `input`'s size and `params`, built (and its convolutions tuned) the first time.
-fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>) -> Result<&'p Plan> {
+fn gpu_plan<'p>(
+    model: &Model,
+    ctx: &GpuContext,
+    weights: &GpuWeights,
+    plans: &'p mut PlanCache,
+    input: &Tensor,
+    params: &DetectParams,
+    mc: Option<McOptions>,
+) -> Result<&'p Plan> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
     let req = PlanRequest { raw: params.keep_raw, maps: model.utm.is_some(), layers: vec![], conv: None, precision: params.precision };
@@ -479,7 +494,16 @@ fn gpu_plan<'p>(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'
 }
 
 #[allow(clippy::too_many_arguments)]
-async fn run_gpu(model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, no: usize) -> Result<RunResult> {
+async fn run_gpu(
+    model: &Model,
+    ctx: &GpuContext,
+    weights: &GpuWeights,
+    plans: &mut PlanCache,
+    input: &Tensor,
+    params: &DetectParams,
+    mc: Option<McOptions>,
+    no: usize,
+) -> Result<RunResult> {
     let plan = gpu_plan(model, ctx, weights, plans, input, params, mc)?;
     let seed = mc.map_or(0, |m| m.seed);
     let out = plan.run_async(ctx, input, seed, params.nms.conf).await?;
@@ -509,7 +533,12 @@ mod tests {
         let mut cache: PlanCache<usize> = PlanCache::default();
         let mut builds = 0;
         let mut get = |cache: &mut PlanCache<usize>, h| {
-            *cache.get_or_build(key(h), || { builds += 1; Ok(h) }).unwrap()
+            *cache
+                .get_or_build(key(h), || {
+                    builds += 1;
+                    Ok(h)
+                })
+                .unwrap()
         };
         for h in [256, 320, 256, 192, 128, 64] {
             assert_eq!(get(&mut cache, h), h);

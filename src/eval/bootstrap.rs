@@ -80,11 +80,7 @@ fn resampled(sets: &[Vec<Matched>], resamples: usize, seed: u32, method: ApMetho
 
 /// The spread of model `k` over the resamples' scores.
 fn spread_of(runs: &[Vec<(f64, f64)>], k: usize) -> Spread {
-    Spread {
-        resamples: runs.len(),
-        ap50: interval(runs.iter().map(|s| s[k].0).collect()),
-        map50_95: interval(runs.iter().map(|s| s[k].1).collect()),
-    }
+    Spread { resamples: runs.len(), ap50: interval(runs.iter().map(|s| s[k].0).collect()), map50_95: interval(runs.iter().map(|s| s[k].1).collect()) }
 }
 
 /// The intervals of one model's AP50 and mAP50:95, or `None` for no images or no resamples.
@@ -121,14 +117,8 @@ pub fn paired(model: &[ImageResult], baseline: &[ImageResult], resamples: usize,
     let d50: Vec<f64> = runs.iter().map(|s| s[0].0 - s[1].0).collect();
     let dmap: Vec<f64> = runs.iter().map(|s| s[0].1 - s[1].1).collect();
     let share_at_least = dmap.iter().filter(|&&d| d >= 0.0).count() as f64 / resamples as f64;
-    let difference = Difference {
-        resamples,
-        ap50: a.0 - b.0,
-        map50_95: a.1 - b.1,
-        ap50_interval: interval(d50),
-        map50_95_interval: interval(dmap),
-        share_at_least,
-    };
+    let difference =
+        Difference { resamples, ap50: a.0 - b.0, map50_95: a.1 - b.1, ap50_interval: interval(d50), map50_95_interval: interval(dmap), share_at_least };
     Some(Paired { model: spread_of(&runs, 0), baseline: spread_of(&runs, 1), difference })
 }
 

@@ -49,9 +49,13 @@ fn extension(p: &Path) -> Option<String> {
 fn sibling(image: &Path, folder: &str, ext: &str) -> PathBuf {
     let parts: Vec<_> = image.components().collect();
     let mut out = PathBuf::new();
-    let last_images = parts.iter().rposition(|c| c.as_os_str() == "images" ).filter(|&i| i + 1 < parts.len());
+    let last_images = parts.iter().rposition(|c| c.as_os_str() == "images").filter(|&i| i + 1 < parts.len());
     for (i, c) in parts.iter().enumerate() {
-        if Some(i) == last_images { out.push(folder) } else { out.push(c) }
+        if Some(i) == last_images {
+            out.push(folder)
+        } else {
+            out.push(c)
+        }
     }
     out.with_extension(ext)
 }
@@ -95,7 +99,9 @@ impl Dataset {
         };
         let sources: Vec<&str> = match split {
             Value::String(s) => vec![s.as_str()],
-            Value::Array(a) => a.iter().map(|v| v.as_str().ok_or_else(|| bad(path, format!("`{task}` lists something that is not a path")))).collect::<Result<_>>()?,
+            Value::Array(a) => {
+                a.iter().map(|v| v.as_str().ok_or_else(|| bad(path, format!("`{task}` lists something that is not a path")))).collect::<Result<_>>()?
+            }
             _ => return Err(bad(path, format!("`{task}` is neither a path nor a list of paths"))),
         };
         let mut images = Vec::new();
@@ -171,7 +177,10 @@ fn root(yaml: &Path, path: Option<&Value>) -> Result<PathBuf> {
         return Ok(p);
     }
     let candidates = [here.join(&p), p.clone(), here.parent().map(|up| up.join(&p)).unwrap_or_default()];
-    candidates.into_iter().find(|c| c.is_dir()).ok_or_else(|| bad(yaml, format!("`path: {}` is not a folder beside the yaml, here, or one level up", p.display())))
+    candidates
+        .into_iter()
+        .find(|c| c.is_dir())
+        .ok_or_else(|| bad(yaml, format!("`path: {}` is not a folder beside the yaml, here, or one level up", p.display())))
 }
 
 /// The images under `source`: a folder (recursively), or a `.txt` of image paths.
@@ -196,7 +205,11 @@ fn collect(source: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         };
         let ext = extension(&p).unwrap_or_default();
         if NOT_DECODED.contains(&ext.as_str()) {
-            return Err(UtmError::Dataset { path: source.display().to_string(), line: Some(i + 1), reason: format!("{} is a .{ext} picture, which utm does not decode (PNG, JPEG, TIFF)", p.display()) });
+            return Err(UtmError::Dataset {
+                path: source.display().to_string(),
+                line: Some(i + 1),
+                reason: format!("{} is a .{ext} picture, which utm does not decode (PNG, JPEG, TIFF)", p.display()),
+            });
         }
         if DECODED.contains(&ext.as_str()) {
             out.push(p);

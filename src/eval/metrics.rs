@@ -60,7 +60,11 @@ pub fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
     let inter = iw * ih;
     let union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// Which predictions are true positives at each threshold, as YOLOv5's `process_batch`: among the

@@ -162,12 +162,7 @@ impl GpuContext {
         // subgroup reductions.
         let wanted = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::PIPELINE_CACHE | wgpu::Features::SHADER_F16 | wgpu::Features::SUBGROUP;
         let features = adapter.features() & wanted;
-        let desc = wgpu::DeviceDescriptor {
-            label: Some("utm"),
-            required_features: features,
-            required_limits: limits.clone(),
-            ..Default::default()
-        };
+        let desc = wgpu::DeviceDescriptor { label: Some("utm"), required_features: features, required_limits: limits.clone(), ..Default::default() };
         let (device, queue) = adapter.request_device(&desc).await.map_err(|e| gpu_err("request_device", e))?;
         let lost = Arc::new(AtomicBool::new(false));
         let flag = lost.clone();
@@ -264,9 +259,7 @@ impl GpuContext {
         let size = size.max(4).next_multiple_of(4);
         let storage_max = self.limits.max_storage_buffer_binding_size;
         if size > self.limits.max_buffer_size || (usage.contains(wgpu::BufferUsages::STORAGE) && size > storage_max) {
-            return Err(UtmError::Gpu(format!(
-                "{label}: {size} bytes exceed the device's storage buffer limit of {storage_max} bytes"
-            )));
+            return Err(UtmError::Gpu(format!("{label}: {size} bytes exceed the device's storage buffer limit of {storage_max} bytes")));
         }
         let buf = self.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false });
         self.allocated.fetch_add(size, Ordering::Relaxed);
@@ -326,14 +319,16 @@ impl GpuContext {
         }
         let source = kernel.source_at(precision);
         let p = self.scoped(kernel.name(), || {
-            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(kernel.name()),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
-            });
+            let module =
+                self.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(kernel.name()), source: wgpu::ShaderSource::Wgsl(source.into()) });
             // The layout the kernel declares: one bind group, its bindings in order.
             let entries: Vec<wgpu::BindGroupLayoutEntry> = kernel.bindings().iter().enumerate().map(|(i, slot)| layout_entry(i as u32, *slot)).collect();
             let group = self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(kernel.name()), entries: &entries });
-            let layout = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(kernel.name()), bind_group_layouts: &[Some(&group)], immediate_size: 0 });
+            let layout = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(kernel.name()),
+                bind_group_layouts: &[Some(&group)],
+                immediate_size: 0,
+            });
             Ok(self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(kernel.name()),
                 layout: Some(&layout),

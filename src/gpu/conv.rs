@@ -12,9 +12,9 @@ use std::collections::BTreeMap;
 
 use crate::gpu::context::GpuContext;
 use crate::gpu::recorder::finish::Steps;
+use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, RecorderOptions, Sliceable};
 use crate::gpu::timing::time_steps;
 use crate::gpu::tune::{ConvShape as TuneShape, Pick, TuneMode};
-use crate::gpu::recorder::{Bind, ChannelView, GpuTensor, OutSlice, Recorder, RecorderOptions, Sliceable};
 use crate::rng;
 
 /// Output tile of one workgroup of `conv2d.wgsl`: 64 output channels by 64 output pixels.
@@ -248,7 +248,10 @@ fn kernel_for(rec: &Recorder, c: &Conv2d, shape: &TuneShape, epi: &Epilogue<'_, 
     match rec.options.conv {
         ConvChoice::Family(f) => Ok(Variant::pick(f, c, npix).kernel),
         ConvChoice::Kernel(k) if Variant::candidates(c, npix).contains(&k) => Ok(k),
-        ConvChoice::Kernel(k) => Err(UtmError::Setting { name: "conv kernel".into(), reason: format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s) }),
+        ConvChoice::Kernel(k) => Err(UtmError::Setting {
+            name: "conv kernel".into(),
+            reason: format!("{}: kernel {} does not compute a {}x{} stride-{} convolution", c.name, k.name(), c.k, c.k, c.s),
+        }),
         ConvChoice::Tuned => tuned_kernel(rec.ctx, c, shape, epi),
     }
 }
@@ -416,7 +419,13 @@ fn output_target(rec: &mut Recorder, c: &Conv2d, out_shape: &[usize], into: Opti
 
 /// The residual's mode and place in its buffer (mode, channels of its buffer, first channel, first
 /// batch item); a residual that is the output's own region is added in place.
-fn residual_layout(call: ConvCall<'_, '_>, mode: ResidualMode, out: &GpuTensor, (c_out, c_off): (usize, usize), passes: usize) -> Result<(ResidualMode, [usize; 3])> {
+fn residual_layout(
+    call: ConvCall<'_, '_>,
+    mode: ResidualMode,
+    out: &GpuTensor,
+    (c_out, c_off): (usize, usize),
+    passes: usize,
+) -> Result<(ResidualMode, [usize; 3])> {
     let Some(r) = call.epi.residual else { return Ok((ResidualMode::None, [0; 3])) };
     let ((rc, roff), rn) = (r.channels_in_buffer(), r.batch_offset());
     if r.id != out.id {
@@ -472,7 +481,20 @@ fn record_groups<const G: usize>(rec: &mut Recorder, groups: [ConvCall<'_, '_>; 
     let origin = |g: usize| groups.get(g).map_or(0, |x| x.xs.origin(plane)) as u32;
     let u = |x: usize| x as u32;
     let params = ConvParams {
-        geometry: Geometry { c1: u(c.c1), h: u(s.h), w: u(s.w), c2: u(c.c2), oh: u(s.oh), ow: u(s.ow), k: u(c.k), s: u(c.s), p: u(c.p), n_in: u(s.n), passes: u(s.passes), groups: u(G) },
+        geometry: Geometry {
+            c1: u(c.c1),
+            h: u(s.h),
+            w: u(s.w),
+            c2: u(c.c2),
+            oh: u(s.oh),
+            ow: u(s.ow),
+            k: u(c.k),
+            s: u(c.s),
+            p: u(c.p),
+            n_in: u(s.n),
+            passes: u(s.passes),
+            groups: u(G),
+        },
         grid: Grid { tiles_n: u(tiles_n), tiles_m: u(tiles_m), total: u(total), wt_stride: u(wt_stride) },
         epilogue: epilogue_params(&groups, mode),
         layout: Layout {

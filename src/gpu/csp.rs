@@ -21,7 +21,11 @@ fn stacked_epilogue(d: Option<StackedDropout>) -> (Epilogue<'static, GpuTensor>,
 
 /// The `cv1` half of a stacked output `t` (channels `0..c_`).
 fn first_half(t: &GpuTensor, c_: usize) -> GpuTensor {
-    GpuTensor { id: t.id, shape: [&t.shape[..1], &[c_], &t.shape[2..]].concat(), view: Some(ChannelView { c_total: 2 * c_, c_off: 0, n_off: t.batch_offset() }) }
+    GpuTensor {
+        id: t.id,
+        shape: [&t.shape[..1], &[c_], &t.shape[2..]].concat(),
+        view: Some(ChannelView { c_total: 2 * c_, c_off: 0, n_off: t.batch_offset() }),
+    }
 }
 
 /// One C3 block, or None where its cv1 and cv2 cannot be stacked (their dropouts differ).
@@ -92,7 +96,10 @@ fn grouped_rest(rec: &mut Recorder, blks: [&CspBlock; 2], d: impl Fn(usize, usiz
         let (e0, e1) = (Epilogue { dropout: d(0, 3 + 2 * j), residual: None }, Epilogue { dropout: d(1, 3 + 2 * j), residual: None });
         let h = pair(rec, [&a[0], &a[1]], [&m0.cv1, &m1.cv1], [&e0, &e1], None)?;
         let shortcut = blks[0].shortcut;
-        let (e0, e1) = (Epilogue { dropout: d(0, 4 + 2 * j), residual: shortcut.then_some(&a[0]) }, Epilogue { dropout: d(1, 4 + 2 * j), residual: shortcut.then_some(&a[1]) });
+        let (e0, e1) = (
+            Epilogue { dropout: d(0, 4 + 2 * j), residual: shortcut.then_some(&a[0]) },
+            Epilogue { dropout: d(1, 4 + 2 * j), residual: shortcut.then_some(&a[1]) },
+        );
         let into = (j == last).then_some((&y, 0));
         a = pair(rec, [&h[0], &h[1]], [&m0.cv2, &m1.cv2], [&e0, &e1], into)?;
     }

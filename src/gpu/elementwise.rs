@@ -162,7 +162,8 @@ fn pyramid_blocks(rec: &mut Recorder, xs: &GpuTensor, k: usize, first: usize, bl
     shapes::max_pool(&xs.shape, k)?;
     let (n, c, h, w) = xs.dims4()?;
     let out = rec.tensor(vec![n, (blocks - first) * c, h, w])?;
-    let params = PyramidParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, blocks: blocks as u32, r: (k / 2) as u32, first: first as u32, pad: 0 };
+    let params =
+        PyramidParams { len: out.len() as u32, h: h as u32, w: w as u32, c: c as u32, blocks: blocks as u32, r: (k / 2) as u32, first: first as u32, pad: 0 };
     rec.step(Kernel::PoolPyramid, label.into(), &params, &[xs.bind(), out.bind()], groups(out.len()))?;
     Ok(out)
 }

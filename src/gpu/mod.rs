@@ -32,10 +32,10 @@ pub mod recorder;
 pub mod timing;
 pub mod tune;
 
+pub use crate::profile::{GroupTime, Profile, StepTime};
 pub use context::{GpuContext, GpuOptions};
 pub use plan::{Plan, PlanOutputs, PlanRequest};
-pub use crate::profile::{GroupTime, Profile, StepTime};
 pub use recorder::finish::Steps;
+pub(crate) use recorder::run::block_on;
 pub use recorder::{GpuTensor, Recorder, RecorderOptions};
 pub use weights::GpuWeights;
-pub(crate) use recorder::run::block_on;

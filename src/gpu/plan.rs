@@ -6,11 +6,11 @@
 use std::sync::Arc;
 
 use crate::error::{Result, UtmError};
-use crate::gpu::context::GpuContext;
 use crate::gpu::context::to_f16_bytes;
+use crate::gpu::context::GpuContext;
 use crate::gpu::kernels::{ConvChoice, ConvFamily, Precision};
-use crate::gpu::recorder::run::{block_on, decode_values, encode_steps, floats, map_all_async, staging, stored_bytes};
 use crate::gpu::recorder::finish::Step;
+use crate::gpu::recorder::run::{block_on, decode_values, encode_steps, floats, map_all_async, staging, stored_bytes};
 use crate::gpu::recorder::{FrameUniform, GpuTensor, Recorder, RecorderOptions};
 use crate::gpu::weights::GpuWeights;
 use crate::model::{ForwardOptions, Model, UtmMaps};
@@ -124,10 +124,7 @@ impl Plan {
         let (rows, no) = (out.raw.shape[1], out.raw.shape[2]);
         // The decode compacted the candidates as it wrote the rows.
         let (count, candidates) = rec.candidates.take().ok_or_else(|| UtmError::Internal("the plan's Detect decode recorded no candidate list".into()))?;
-        let wanted = wanted(req, &out)?
-            .into_iter()
-            .map(|(kind, t)| Ok((kind, crate::gpu::elementwise::dense(&mut rec, &t)?)))
-            .collect::<Result<Vec<_>>>()?;
+        let wanted = wanted(req, &out)?.into_iter().map(|(kind, t)| Ok((kind, crate::gpu::elementwise::dense(&mut rec, &t)?))).collect::<Result<Vec<_>>>()?;
         let frame = rec.frame.clone();
         let mut keep: Vec<usize> = wanted.iter().map(|(_, t)| t.id).collect();
         keep.extend([count.id, candidates.id, input.id]);

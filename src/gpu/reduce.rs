@@ -76,7 +76,8 @@ pub fn guided_fusion(rec: &mut Recorder, main: &GpuTensor, aux: &GpuTensor, f: G
     };
     let plane = h * w;
     let (main_origin, aux_origin) = (main.origin(plane) as u32, aux.origin(plane) as u32);
-    let params = GuidedParams { plane: plane as u32, c: c as u32, t_main: main.shape[0] as u32, t_aux: aux.shape[0] as u32, guidance, main_origin, aux_origin, pad: 0 };
+    let params =
+        GuidedParams { plane: plane as u32, c: c as u32, t_main: main.shape[0] as u32, t_aux: aux.shape[0] as u32, guidance, main_origin, aux_origin, pad: 0 };
     let binds = [main.bind(), aux.bind(), main_mean.bind(), main_var.bind(), aux_mean.bind(), aux_var.bind(), fused.bind()];
     let kernel = if rec.options.subgroups { Kernel::GuidedFusionSubgroup } else { Kernel::GuidedFusion };
     rec.step(kernel, "guided fusion".into(), &params, &binds, c as u32)?;

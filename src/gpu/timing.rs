@@ -12,7 +12,11 @@ pub use crate::profile::Clock;
 
 /// The clock `ctx` measures with.
 pub fn clock_of(ctx: &GpuContext) -> Clock {
-    if ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) { Clock::Timestamps } else { Clock::WallClock }
+    if ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+        Clock::Timestamps
+    } else {
+        Clock::WallClock
+    }
 }
 
 /// Seconds each step takes, the least of `reps` runs (steps run in order, as in a frame).

@@ -52,7 +52,15 @@ impl ConvShape {
     pub fn key(&self) -> String {
         format!(
             "{}x{}x{}x{} k{} s{} p{} -> {} passes {}{}{}{}{}",
-            self.n, self.c1, self.h, self.w, self.k, self.s, self.p, self.c2, self.passes,
+            self.n,
+            self.c1,
+            self.h,
+            self.w,
+            self.k,
+            self.s,
+            self.p,
+            self.c2,
+            self.passes,
             if self.dropout { " dropout" } else { "" },
             ["", " residual", " residual per pass"][self.residual.min(2) as usize],
             if self.precision == Precision::F16 { " f16" } else { "" },
@@ -199,4 +207,3 @@ impl Tuner {
         Ok(())
     }
 }
-

@@ -1,10 +1,10 @@
 //! The fusion rules of docs/model.md section 3: how the two branches' mean and variance maps become the
 //! feature F that replaces layer 4's output.
 
+use crate::backend::Conv2d;
 use crate::backend::{Backend, Guidance, GuidedFusion, SoftmaxAxis, UtmMaps};
 use crate::checkpoint::Vars;
 use crate::error::{Result, UtmError};
-use crate::backend::Conv2d;
 use crate::model::blocks::load_conv;
 
 /// A fusion rule, named as in checkpoints' `fusion_method`.
@@ -78,10 +78,7 @@ impl Fusion {
             "channel_variance_self_guidence" => Fusion::ChannelSelf,
             "channel_variance_cross_guidence" => Fusion::ChannelCross,
             other => {
-                return Err(UtmError::Metadata {
-                    key: "fusion_method".into(),
-                    reason: format!("`{other}` is not one of {}", Fusion::NAMES.join(", ")),
-                });
+                return Err(UtmError::Metadata { key: "fusion_method".into(), reason: format!("`{other}` is not one of {}", Fusion::NAMES.join(", ")) });
             }
         })
     }

@@ -3,11 +3,11 @@
 
 use serde_json::Value;
 
+use crate::backend::Conv2d;
 use crate::backend::{Backend, Epilogue};
 use crate::checkpoint::{LayerSpec, ModelConfig, Vars};
 use crate::error::{Result, UtmError};
-use crate::backend::Conv2d;
-use crate::model::blocks::{load_conv, LayerDropout, C3, Sppf};
+use crate::model::blocks::{load_conv, LayerDropout, Sppf, C3};
 use crate::model::detect::Detect;
 
 /// Where a layer's input comes from.
@@ -109,10 +109,7 @@ fn make_divisible(x: f64) -> usize {
 fn arg_usize(i: usize, args: &[Value], at: usize, default: Option<usize>) -> Result<usize> {
     match args.get(at) {
         None | Some(Value::Null) => default.ok_or_else(|| UtmError::config(Some(i), format!("argument {at} missing"))),
-        Some(v) => v
-            .as_u64()
-            .map(|x| x as usize)
-            .ok_or_else(|| UtmError::config(Some(i), format!("argument {at} = {v} is not a non-negative integer"))),
+        Some(v) => v.as_u64().map(|x| x as usize).ok_or_else(|| UtmError::config(Some(i), format!("argument {at} = {v} is not a non-negative integer"))),
     }
 }
 
@@ -168,7 +165,11 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
         return Err(UtmError::config(Some(i), format!("repeated {} (number {}) is not supported", spec.module, spec.number)));
     }
     let single = |what: &str| -> Result<()> {
-        if from.len() != 1 { Err(UtmError::config(Some(i), format!("{what} takes one input"))) } else { Ok(()) }
+        if from.len() != 1 {
+            Err(UtmError::config(Some(i), format!("{what} takes one input")))
+        } else {
+            Ok(())
+        }
     };
     let (module, c2, stride) = match spec.module.as_str() {
         "Conv" => {
@@ -247,9 +248,10 @@ pub fn run_layers<B: Backend>(
             for s in &layer.from {
                 xs.push(match *s {
                     Src::Input => input,
-                    Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| {
-                        UtmError::config(Some(layer.index), format!("input layer {j} is not available here"))
-                    })?,
+                    Src::Layer(j) => outputs
+                        .get(j)
+                        .and_then(Option::as_ref)
+                        .ok_or_else(|| UtmError::config(Some(layer.index), format!("input layer {j} is not available here")))?,
                 });
             }
             layer.forward(b, &xs, dropout(layer.index).as_ref())?
@@ -269,7 +271,9 @@ fn layer_inputs<'t, T>(layer: &Layer, input: &'t T, outputs: &'t [Option<T>]) ->
         .iter()
         .map(|s| match *s {
             Src::Input => Ok(input),
-            Src::Layer(j) => outputs.get(j).and_then(Option::as_ref).ok_or_else(|| UtmError::config(Some(layer.index), format!("input layer {j} is not available here"))),
+            Src::Layer(j) => {
+                outputs.get(j).and_then(Option::as_ref).ok_or_else(|| UtmError::config(Some(layer.index), format!("input layer {j} is not available here")))
+            }
         })
         .collect()
 }

@@ -119,10 +119,8 @@ impl Model {
         let names = class_names(&meta, cfg.nc)?;
         let radar_resize = match meta.radar_resize.as_deref() {
             None => RadarResize::default(),
-            Some(name) => RadarResize::from_name(name).ok_or_else(|| UtmError::Metadata {
-                key: "radar_resize".into(),
-                reason: format!("`{name}` is not {}", RadarResize::NAMES.join(" or ")),
-            })?,
+            Some(name) => RadarResize::from_name(name)
+                .ok_or_else(|| UtmError::Metadata { key: "radar_resize".into(), reason: format!("`{name}` is not {}", RadarResize::NAMES.join(" or ")) })?,
         };
         let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
         static NEXT_UID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
@@ -182,10 +180,7 @@ impl Model {
         let s = self.max_stride();
         match *shape {
             [1, c, h, w] if c == self.config.ch && h > 0 && w > 0 && h % s == 0 && w % s == 0 => Ok(()),
-            _ => Err(UtmError::Input(format!(
-                "model input must be (1, {}, H, W) with H and W positive multiples of {s}, got {shape:?}",
-                self.config.ch
-            ))),
+            _ => Err(UtmError::Input(format!("model input must be (1, {}, H, W) with H and W positive multiples of {s}, got {shape:?}", self.config.ch))),
         }
     }
 
@@ -214,13 +209,7 @@ impl Model {
         let drop = |branch: u32| {
             move |layer: usize| {
                 let mc = opts.mc?;
-                utm.dropout_layers.contains(&layer).then_some(LayerDropout {
-                    seed: mc.seed,
-                    branch,
-                    layer,
-                    p: utm.dropout_rate,
-                    passes: mc.samples,
-                })
+                utm.dropout_layers.contains(&layer).then_some(LayerDropout { seed: mc.seed, branch, layer, p: utm.dropout_rate, passes: mc.samples })
             }
         };
         let mut aux_outputs = Vec::with_capacity(utm.split);
@@ -252,11 +241,8 @@ fn aux_split(ckpt: &Checkpoint) -> Result<Option<usize>> {
     let mut split = None;
     for key in ckpt.keys() {
         if let Some(rest) = key.strip_prefix("aux_encoder.") {
-            let i: usize = rest
-                .split('.')
-                .next()
-                .and_then(|s| s.parse().ok())
-                .ok_or_else(|| UtmError::config(None, format!("key `{key}` has no layer index")))?;
+            let i: usize =
+                rest.split('.').next().and_then(|s| s.parse().ok()).ok_or_else(|| UtmError::config(None, format!("key `{key}` has no layer index")))?;
             split = Some(split.unwrap_or(0).max(i + 1));
         }
     }
@@ -307,10 +293,10 @@ fn one_channel(mut layer: Layer) -> Result<Layer> {
 
 /// The auxiliary branch, fusion and dropout settings; validates that the branches are chains.
 fn build_utm(cfg: &ModelConfig, meta: &Metadata, root: &Vars, layers: &[Layer], split: usize) -> Result<Utm> {
-    let um = meta.utm.clone().ok_or_else(|| UtmError::Metadata {
-        key: "fusion_method".into(),
-        reason: "missing in a UTM checkpoint (it has aux_encoder.* keys)".into(),
-    })?;
+    let um = meta
+        .utm
+        .clone()
+        .ok_or_else(|| UtmError::Metadata { key: "fusion_method".into(), reason: "missing in a UTM checkpoint (it has aux_encoder.* keys)".into() })?;
     if split >= layers.len() {
         return Err(UtmError::config(None, format!("aux_encoder has {split} layers, the model only {}", layers.len())));
     }
@@ -355,10 +341,7 @@ fn check_strides(meta: &Metadata, layers: &[Layer]) -> Result<()> {
     if let Some(s) = &meta.stride
         && s != &h.spec.strides
     {
-        return Err(UtmError::Metadata {
-            key: "stride".into(),
-            reason: format!("{s:?} disagrees with the graph's {:?}", h.spec.strides),
-        });
+        return Err(UtmError::Metadata { key: "stride".into(), reason: format!("{s:?} disagrees with the graph's {:?}", h.spec.strides) });
     }
     Ok(())
 }

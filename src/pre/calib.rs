@@ -141,9 +141,6 @@ impl Calibration {
             let i = py as usize * w + px as usize;
             nearest[i] = nearest[i].min(z);
         }
-        nearest
-            .iter()
-            .map(|z| if z.is_finite() { (z / self.max_range).min(1.0) as f32 } else { 0.0 })
-            .collect()
+        nearest.iter().map(|z| if z.is_finite() { (z / self.max_range).min(1.0) as f32 } else { 0.0 }).collect()
     }
 }

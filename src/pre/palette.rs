@@ -64,7 +64,11 @@ impl Palette {
         let n = px.len().max(1) as f64;
         let fit = |t: &Table| px.clone().map(|p| f64::from(t.dist[key(p)])).sum::<f64>() / n;
         let (best, err) = COLOURED.iter().map(|(p, _)| (*p, fit(table(*p)))).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
-        if err <= MAX_FIT { best } else { Palette::WhiteHot }
+        if err <= MAX_FIT {
+            best
+        } else {
+            Palette::WhiteHot
+        }
     }
 
     /// The picture as 8-bit grey in this palette ([`Palette::Auto`]: in the detected one).

@@ -15,7 +15,11 @@ pub fn read_points(path: &Path) -> Result<Vec<[f32; 3]>> {
 /// A point cloud file's bytes, the format chosen by `name`'s extension (`.pcd`, otherwise CSV).
 pub fn parse_points(bytes: &[u8], name: &str) -> Result<Vec<[f32; 3]>> {
     let is_pcd = Path::new(name).extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
-    if is_pcd { parse_pcd(bytes, name) } else { parse_csv(bytes, name) }
+    if is_pcd {
+        parse_pcd(bytes, name)
+    } else {
+        parse_csv(bytes, name)
+    }
 }
 
 fn err(path: &str, line: Option<usize>, reason: impl Into<String>) -> UtmError {

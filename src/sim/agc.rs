@@ -81,7 +81,13 @@ mod tests {
     /// A cool room at 2000-2100 counts with a person at 2300 and one hot pixel column at 9000.
     fn scene() -> ImageBuffer<Luma<u16>, Vec<u16>> {
         ImageBuffer::from_fn(64, 48, |x, y| {
-            Luma([if x == 63 { 9000 } else if (20..30).contains(&x) && y > 10 { 2300 } else { 2000 + (x + y) as u16 }])
+            Luma([if x == 63 {
+                9000
+            } else if (20..30).contains(&x) && y > 10 {
+                2300
+            } else {
+                2000 + (x + y) as u16
+            }])
         })
     }
 

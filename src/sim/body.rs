@@ -235,11 +235,7 @@ impl Person {
     pub fn bounds(&self) -> (V3, f64) {
         let pts: Vec<V3> = self.parts.iter().flat_map(|p| [p.shape.a, p.shape.b]).collect();
         let c = pts.iter().sum::<V3>() / pts.len() as f64;
-        let r = self
-            .parts
-            .iter()
-            .map(|p| (p.shape.a - c).norm().max((p.shape.b - c).norm()) + p.shape.radius)
-            .fold(0.0, f64::max);
+        let r = self.parts.iter().map(|p| (p.shape.a - c).norm().max((p.shape.b - c).norm()) + p.shape.radius).fold(0.0, f64::max);
         (c, r)
     }
 }

@@ -112,7 +112,10 @@ pub fn area_resample(src: &[f64], w: usize, h: usize, sw: usize, sh: usize) -> V
         (0..n)
             .map(|t| {
                 let (a, b) = (t as f64 * f, (t + 1) as f64 * f);
-                (a.floor() as usize..(b.ceil() as usize).min(len)).map(|i| (i, (b.min(i as f64 + 1.0) - a.max(i as f64)) / f)).filter(|(_, wgt)| *wgt > 0.0).collect()
+                (a.floor() as usize..(b.ceil() as usize).min(len))
+                    .map(|i| (i, (b.min(i as f64 + 1.0) - a.max(i as f64)) / f))
+                    .filter(|(_, wgt)| *wgt > 0.0)
+                    .collect()
             })
             .collect()
     };

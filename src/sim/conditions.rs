@@ -49,7 +49,13 @@ pub fn conditions(frame: &SimFrame) -> Vec<&'static str> {
     let s = &frame.scene;
     let people = &frame.labels;
     let walls = s.wall_temp[..3].iter().sum::<f64>() / 3.0;
-    let hottest = s.objects.iter().map(|o| o.temp.max(o.front_temp.unwrap_or(o.temp))).chain(s.patches.iter().map(|p| p.temp)).chain(s.lamps.iter().map(|l| l.temp)).fold(f64::MIN, f64::max);
+    let hottest = s
+        .objects
+        .iter()
+        .map(|o| o.temp.max(o.front_temp.unwrap_or(o.temp)))
+        .chain(s.patches.iter().map(|p| p.temp))
+        .chain(s.lamps.iter().map(|l| l.temp))
+        .fold(f64::MIN, f64::max);
     let checks = [
         walls >= WARM_WALLS_C,
         hottest >= HOT_SOURCE_C || !s.hotspots.is_empty(),
@@ -104,7 +110,11 @@ pub fn box_mean(g: &GrayImage, bbox: [f64; 4]) -> f64 {
             n += 1.0;
         }
     }
-    if n > 0.0 { sum / n } else { 0.0 }
+    if n > 0.0 {
+        sum / n
+    } else {
+        0.0
+    }
 }
 
 #[cfg(test)]

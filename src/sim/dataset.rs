@@ -138,20 +138,18 @@ pub fn write_dataset(dir: &Path, count: u64, seed: u64, mix: &Mix, threads: usiz
     let failure = std::sync::Mutex::new(None);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed) as u64;
-                    if i >= count || failure.lock().map(|f| f.is_some()).unwrap_or(true) {
-                        break;
-                    }
-                    if let Err(e) = write_frame(dir, seed, i, &rig, mix) {
-                        if let Ok(mut f) = failure.lock() {
-                            f.get_or_insert(e);
-                        }
-                        break;
-                    }
-                    progress();
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed) as u64;
+                if i >= count || failure.lock().map(|f| f.is_some()).unwrap_or(true) {
+                    break;
                 }
+                if let Err(e) = write_frame(dir, seed, i, &rig, mix) {
+                    if let Ok(mut f) = failure.lock() {
+                        f.get_or_insert(e);
+                    }
+                    break;
+                }
+                progress();
             });
         }
     });

@@ -44,13 +44,7 @@ impl Camera {
     /// with the simulated lens's [`intrinsics`].
     pub fn new(height: f64, pitch: f64) -> Self {
         let (s, c) = pitch.sin_cos();
-        Camera {
-            centre: V3::new(0.0, height, 0.0),
-            x: V3::new(1.0, 0.0, 0.0),
-            y: V3::new(0.0, -c, -s),
-            z: V3::new(0.0, -s, c),
-            k: intrinsics(),
-        }
+        Camera { centre: V3::new(0.0, height, 0.0), x: V3::new(1.0, 0.0, 0.0), y: V3::new(0.0, -c, -s), z: V3::new(0.0, -s, c), k: intrinsics() }
     }
 
     /// World point in camera coordinates.

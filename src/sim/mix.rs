@@ -13,8 +13,8 @@
 //! probability per frame; with none the simulator writes the frames it always wrote (the mix draws
 //! from its own random stream).
 
-use super::rand::Rng;
 use super::body::Pose;
+use super::rand::Rng;
 use super::scene::Scene;
 use crate::error::{Result, UtmError};
 
@@ -120,7 +120,11 @@ impl Mix {
     /// The AGC curve of this frame (an index into [`super::agc::CURVES`]; 0, linear, unless the
     /// mix draws another), drawn after [`Mix::apply`].
     pub fn agc_curve(&self, rng: &mut Rng) -> usize {
-        if self.agc > 0.0 && rng.chance(self.agc) { rng.int(1, super::agc::CURVES.len() - 1) } else { 0 }
+        if self.agc > 0.0 && rng.chance(self.agc) {
+            rng.int(1, super::agc::CURVES.len() - 1)
+        } else {
+            0
+        }
     }
 }
 
@@ -134,7 +138,10 @@ mod tests {
         assert_eq!(Mix::parse("agc:0.5,reflection:0.25").unwrap(), Mix { agc: 0.5, reflection: 0.25, ..Mix::default() });
         assert_eq!(Mix::parse("").unwrap(), Mix::default());
         assert_eq!(Mix::parse("camera:0.6").unwrap(), Mix { camera: 0.6, ..Mix::default() });
-        assert!(Mix::parse("smoke:0.5").unwrap_err().to_string().contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath, longrange, fog"));
+        assert!(Mix::parse("smoke:0.5")
+            .unwrap_err()
+            .to_string()
+            .contains("outdoor, glass, insulated, curtain, reflection, agc, sensor, camera, still, multipath, longrange, fog"));
         assert_eq!(Mix::parse("outdoor,longrange:0.5").unwrap(), Mix { outdoor: 1.0, longrange: 0.5, ..Mix::default() });
         assert!(Mix::parse("glass:1.5").unwrap_err().to_string().contains("between 0 and 1"));
         assert!(Mix::parse("glass:x").unwrap_err().to_string().contains("not a probability"));

@@ -224,5 +224,17 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
             radar_points: *pts,
         })
         .collect();
-    SimFrame { scene, thermal16, thermal8, agc: agc::CURVES[curve], sensor_defects: defects, camera, radar: profile, fog, points: cloud.points, pseudo_rgb, labels }
+    SimFrame {
+        scene,
+        thermal16,
+        thermal8,
+        agc: agc::CURVES[curve],
+        sensor_defects: defects,
+        camera,
+        radar: profile,
+        fog,
+        points: cloud.points,
+        pseudo_rgb,
+        labels,
+    }
 }

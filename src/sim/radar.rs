@@ -43,11 +43,13 @@ pub struct Profile {
 impl Profile {
     /// A single-chip 60-69 GHz radar (the paper's Vayyar-class sensor): 0.3-12 m, +-25 degrees in
     /// elevation, many points per body up close.
-    pub const ROOM: Profile = Profile { range: (0.3, MAX_RANGE), elevation_fov: 25.0, falloff: (4.0, 1.0, 2.5, 0.4), sensitivity: (60.0, 220.0), walls_mirror: true };
+    pub const ROOM: Profile =
+        Profile { range: (0.3, MAX_RANGE), elevation_fov: 25.0, falloff: (4.0, 1.0, 2.5, 0.4), sensitivity: (60.0, 220.0), walls_mirror: true };
     /// A 77 GHz long-range radar as street and traffic sensors carry (AWR1843-class, not a
     /// measured one): 0.5-50 m, +-15 degrees in elevation, returns falling with the square of
     /// range (a few from a person at 30-40 m), ghosts through the ground only.
-    pub const LONG: Profile = Profile { range: (0.5, 50.0), elevation_fov: 15.0, falloff: (6.0, 2.0, 2.0, 0.0), sensitivity: (40.0, 140.0), walls_mirror: false };
+    pub const LONG: Profile =
+        Profile { range: (0.5, 50.0), elevation_fov: 15.0, falloff: (6.0, 2.0, 2.0, 0.0), sensitivity: (40.0, 140.0), walls_mirror: false };
 
     /// Body returns per unit of sensitivity at `d` metres.
     fn density(&self, d: f64) -> f64 {
@@ -139,12 +141,15 @@ fn clutter_point(scene: &Scene, reach: f64, rng: &mut Rng) -> V3 {
     let mut weights = vec![side, side, if scene.depth < reach { back } else { 0.0 }, 0.3 * side];
     for o in &scene.objects {
         let e = o.shape.hi - o.shape.lo;
-        weights.push((e.x * e.y + e.z * e.y + e.x * e.z) * match (o.metal, o.sheet) {
-            (true, _) => 8.0,
-            (false, Some(Sheet::Glass)) => 0.5,
-            (false, Some(Sheet::Curtain)) => 0.2,
-            (false, None) => 3.0,
-        });
+        weights.push(
+            (e.x * e.y + e.z * e.y + e.x * e.z)
+                * match (o.metal, o.sheet) {
+                    (true, _) => 8.0,
+                    (false, Some(Sheet::Glass)) => 0.5,
+                    (false, Some(Sheet::Curtain)) => 0.2,
+                    (false, None) => 3.0,
+                },
+        );
     }
     let y = rng.range(0.0, scene.ceiling.min(3.0));
     match rng.weighted(&weights) {

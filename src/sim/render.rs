@@ -163,7 +163,10 @@ pub fn render(s: &Scene, boxes: &[Option<[f64; 4]>]) -> Render {
             let mut people = 0u64;
             for (i, b) in boxes.iter().enumerate() {
                 if let Some(b) = b
-                    && x >= b[0] && x < b[2] && y >= b[1] && y < b[3]
+                    && x >= b[0]
+                    && x < b[2]
+                    && y >= b[1]
+                    && y < b[3]
                 {
                     people |= 1 << i;
                 }

@@ -111,7 +111,13 @@ impl Scene {
                         // A pole (a street light or a sign), a lamp on top at night.
                         let x = curb - inward * 0.3;
                         let h = rng.range(3.5, 7.0);
-                        self.add_box(v(x - 0.07, 0.0, z), v(x + 0.07, h, z + 0.14), a + if day { rng.range(2.0, 12.0) } else { rng.range(-1.0, 0.5) }, None, true);
+                        self.add_box(
+                            v(x - 0.07, 0.0, z),
+                            v(x + 0.07, h, z + 0.14),
+                            a + if day { rng.range(2.0, 12.0) } else { rng.range(-1.0, 0.5) },
+                            None,
+                            true,
+                        );
                         if !day && rng.chance(0.7) {
                             self.lamps.push(Lamp { centre: v(x + inward * 0.4, h, z + 0.07), radius: 0.15, temp: rng.range(35.0, 70.0) });
                         }

@@ -75,7 +75,13 @@ impl Runner {
                 let out = model.forward(&mut fast, input, opts).unwrap();
                 let host = |t: &utm::backend::fast::FastTensor| fast.download(t).unwrap();
                 let picked = layers.iter().map(|&l| (l, host(out.layers[l].as_ref().unwrap()))).collect();
-                let maps = out.maps.as_ref().map(|m| UtmMaps { main_mean: host(&m.main_mean), main_var: host(&m.main_var), aux_mean: host(&m.aux_mean), aux_var: host(&m.aux_var), fused: host(&m.fused) });
+                let maps = out.maps.as_ref().map(|m| UtmMaps {
+                    main_mean: host(&m.main_mean),
+                    main_var: host(&m.main_var),
+                    aux_mean: host(&m.aux_mean),
+                    aux_var: host(&m.aux_var),
+                    fused: host(&m.fused),
+                });
                 HostOutput { raw: host(&out.raw), maps, layers: picked, candidates: None }
             }
             Runner::Gpu(ctx, family) => {

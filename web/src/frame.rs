@@ -61,7 +61,14 @@ impl Frame {
     /// `palette`: auto, white-hot, black-hot, iron, spectra), alone or with a radar cloud
     /// (CSV or PCD bytes, `pointsName` giving the format) and its calibration JSON.
     #[wasm_bindgen(js_name = fromThermal)]
-    pub fn from_thermal(bytes: &[u8], name: &str, palette_name: Option<String>, points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>) -> Result<Frame, JsError> {
+    pub fn from_thermal(
+        bytes: &[u8],
+        name: &str,
+        palette_name: Option<String>,
+        points: Option<Vec<u8>>,
+        points_name: Option<String>,
+        calib: Option<String>,
+    ) -> Result<Frame, JsError> {
         let img = decode_image(bytes, name).map_err(js_err)?;
         let palette = palette(palette_name)?;
         let frame = sensors(|range| thermal_to_gray(&img, range, palette), radar(points, points_name, calib)?)?;
@@ -95,7 +102,14 @@ impl Frame {
     /// 16-bit radiometric counts (`width * height`, row by row), mapped to 8 bits by the
     /// calibration's `thermal_range` when given, else by the frame's own extremes.
     #[wasm_bindgen(js_name = fromThermal16)]
-    pub fn from_thermal16(counts: &[u16], width: u32, height: u32, points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>) -> Result<Frame, JsError> {
+    pub fn from_thermal16(
+        counts: &[u16],
+        width: u32,
+        height: u32,
+        points: Option<Vec<u8>>,
+        points_name: Option<String>,
+        calib: Option<String>,
+    ) -> Result<Frame, JsError> {
         let n = width as usize * height as usize;
         if width == 0 || height == 0 || counts.len() != n {
             return Err(JsError::new(&format!("a {width}x{height} thermal frame holds {n} counts, not {}", counts.len())));

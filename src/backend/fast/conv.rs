@@ -15,7 +15,15 @@ use crate::error::{Result, UtmError};
 
 /// `conv(xs)` with its epilogue, on `threads`; the output has the dropout's passes as batch and
 /// `masks` are its masks (present exactly when `epi` has a dropout).
-pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2d, packed: &Packed, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>) -> Result<FastTensor> {
+pub fn conv(
+    threads: &rayon::ThreadPool,
+    pool: &Pool,
+    xs: &FastTensor,
+    c: &Conv2d,
+    packed: &Packed,
+    epi: &Epilogue<'_, FastTensor>,
+    masks: Option<&MaskTable>,
+) -> Result<FastTensor> {
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     if epi.dropout.is_some() != masks.is_some() {
         return Err(UtmError::Internal(format!("{}: a dropout needs its masks", c.name)));
@@ -24,7 +32,8 @@ pub fn conv(threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2
     let oplane = s.oh * s.ow;
     let rows = s.n * oplane;
     let zeros = vec![0.0f32; c.k * c.c1];
-    let win = Window { xs: xs.raw(), c_total: xs.c_total, c_off: xs.c_off, c1: c.c1, h: s.h, w: s.w, oh: s.oh, ow: s.ow, k: c.k, s: c.s, p: c.p, zeros: &zeros };
+    let win =
+        Window { xs: xs.raw(), c_total: xs.c_total, c_off: xs.c_off, c1: c.c1, h: s.h, w: s.w, oh: s.oh, ow: s.ow, k: c.k, s: c.s, p: c.p, zeros: &zeros };
     let tile = tile_rows(rows, threads.current_num_threads());
     {
         let ys = &mut out.raw_mut()?[..rows * c.c2];
@@ -143,7 +152,14 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
 
 /// A batch-1 input feeding `passes` outputs: pass 0's rows hold the accumulation; every pass
 /// takes its own epilogue of it (the later passes first, so pass 0 is read before it is changed).
-fn shared_passes(threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>, oplane: usize) -> Result<()> {
+fn shared_passes(
+    threads: &rayon::ThreadPool,
+    out: &mut FastTensor,
+    c: &Conv2d,
+    epi: &Epilogue<'_, FastTensor>,
+    masks: Option<&MaskTable>,
+    oplane: usize,
+) -> Result<()> {
     let per = oplane * c.c2;
     let passes = out.shape[0];
     let data = out.raw_mut()?;

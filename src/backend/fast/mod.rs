@@ -25,11 +25,11 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use web_time::Instant;
 
-use masks::{MaskTable, Run};
 use crate::backend::{rewrite, Backend, Conv2d, ConvId, CspBlock, DecodeSpec, Dropout, Epilogue, SoftmaxAxis};
 use crate::error::{Result, UtmError};
 use crate::profile::StepTime;
 use crate::tensor::Tensor;
+use masks::{MaskTable, Run};
 
 /// The fast CPU backend. One instance serves one model: packed weights are kept by
 /// [`ConvId`], which numbers one model's convolutions.
@@ -250,4 +250,3 @@ impl Backend for FastCpu {
         self.step("decode", "decode", 0, xs, |b| ops::decode(&b.pool, xs, spec))
     }
 }
-

@@ -71,7 +71,13 @@ impl FastTensor {
 
     /// Channels `c_off..c_off + c` of `self` (which must be dense or a view of the same buffer).
     pub fn channels(&self, c_off: usize, c: usize) -> FastTensor {
-        FastTensor { buf: self.buf.clone(), shape: [self.shape[0], c, self.shape[2], self.shape[3]], c_total: self.c_total, c_off: self.c_off + c_off, flat: None }
+        FastTensor {
+            buf: self.buf.clone(),
+            shape: [self.shape[0], c, self.shape[2], self.shape[3]],
+            c_total: self.c_total,
+            c_off: self.c_off + c_off,
+            flat: None,
+        }
     }
 
     /// Values of the tensor (not of the buffer it may be a view of).

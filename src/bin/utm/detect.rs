@@ -206,7 +206,12 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
     let bag = a.out.as_deref().map(utm::bag::BagWriter::create).transpose()?;
     let outputs = outputs(a, true, bag, recording.left_out());
     let source = recording.frames(&calib).map(|(f, frame)| {
-        let tag = Tag { frame: FrameId::Index(f.index), stamp_ns: f.header.as_ref().map(|h| h.stamp_ns), radar_stamp_ns: f.radar_stamp_ns, bag: Some((f.header, f.log_time)) };
+        let tag = Tag {
+            frame: FrameId::Index(f.index),
+            stamp_ns: f.header.as_ref().map(|h| h.stamp_ns),
+            radar_stamp_ns: f.radar_stamp_ns,
+            bag: Some((f.header, f.log_time)),
+        };
         (tag, frame)
     });
     if let Some(mut bag) = sequence::run(det, source, recording.len(), params, outputs)? {
@@ -226,7 +231,13 @@ fn radar_unused(det: &utm::Detector, a: &DetectArgs) -> Option<String> {
 
 /// What a sequence refuses: one-frame outputs, a negative skew.
 fn check_sequence_flags(a: &DetectArgs) -> Result<()> {
-    let single = [("--save", a.save.is_some()), ("--save-uncertainty", a.save_uncertainty.is_some()), ("--save-txt", a.save_txt.is_some()), ("--dump", a.dump.is_some()), ("--profile", a.profile)];
+    let single = [
+        ("--save", a.save.is_some()),
+        ("--save-uncertainty", a.save_uncertainty.is_some()),
+        ("--save-txt", a.save_txt.is_some()),
+        ("--dump", a.dump.is_some()),
+        ("--profile", a.profile),
+    ];
     if let Some((flag, _)) = single.iter().find(|(_, set)| *set) {
         bail!("{flag} is for one frame; a sequence takes --save-dir and --save-txt-dir");
     }

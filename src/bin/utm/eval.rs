@@ -273,11 +273,7 @@ fn spread_line(s: &Spread) -> String {
 
 /// The comparison with the baseline.
 fn difference_lines(d: Option<&Difference>, model: &Report, base: &Report) -> String {
-    let mut out = format!(
-        "difference (--weights minus --baseline): AP50 {:+.3}, mAP50:95 {:+.3}\n",
-        model.ap[0] - base.ap[0],
-        model.map50_95 - base.map50_95
-    );
+    let mut out = format!("difference (--weights minus --baseline): AP50 {:+.3}, mAP50:95 {:+.3}\n", model.ap[0] - base.ap[0], model.map50_95 - base.map50_95);
     if let Some(d) = d {
         out += &format!(
             "paired over {} resamples: AP50 {}, mAP50:95 {}; --weights' mAP50:95 at least the baseline's in {:.1}% of them\n",

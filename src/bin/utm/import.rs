@@ -37,8 +37,7 @@ pub fn run(a: ImportArgs) -> Result<()> {
         bail!("{}: not a PyTorch .pt file (torch.save writes a zip archive); a .safetensors checkpoint needs no import", a.input.display());
     }
     let config = a.config.as_deref().map(read_config).transpose()?;
-    let mut imported = torch::read(&bytes, config.as_ref())
-        .map_err(|error| utm::UtmError::Torch { path: Some(a.input.display().to_string()), error })?;
+    let mut imported = torch::read(&bytes, config.as_ref()).map_err(|error| utm::UtmError::Torch { path: Some(a.input.display().to_string()), error })?;
     for kv in &a.meta {
         let Some((k, v)) = kv.split_once('=') else { bail!("--meta `{kv}` is not KEY=VALUE") };
         imported.metadata.insert(k.trim().to_string(), v.trim().to_string());
@@ -74,7 +73,12 @@ fn print_summary(input: &Path, output: &Path, imported: &Imported, model: &Model
     match &model.utm {
         Some(u) => println!(
             "  UTM, fusion {} ({}), {} ({names}{more}), MC dropout p {} on layers {:?}, T {}",
-            u.fusion_method, u.fusion.label(), classes(model.config.nc), u.dropout_rate, u.dropout_layers, u.dropout_t
+            u.fusion_method,
+            u.fusion.label(),
+            classes(model.config.nc),
+            u.dropout_rate,
+            u.dropout_layers,
+            u.dropout_t
         ),
         None => println!("  plain YOLOv5 detector, {} ({names}{more})", classes(model.config.nc)),
     }
@@ -89,5 +93,9 @@ fn print_summary(input: &Path, output: &Path, imported: &Imported, model: &Model
 }
 
 fn classes(n: usize) -> String {
-    if n == 1 { "1 class".into() } else { format!("{n} classes") }
+    if n == 1 {
+        "1 class".into()
+    } else {
+        format!("{n} classes")
+    }
 }

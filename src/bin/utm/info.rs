@@ -82,8 +82,15 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
         writeln!(out, "input channels {c:?} of the pseudo-RGB frame")?;
     }
     let cfg = &model.config;
-    writeln!(out, "depth_multiple {}, width_multiple {}, {} classes ({}{})", cfg.depth_multiple, cfg.width_multiple, cfg.nc,
-        model.names.iter().take(5).cloned().collect::<Vec<_>>().join(", "), if cfg.nc > 5 { ", ..." } else { "" })?;
+    writeln!(
+        out,
+        "depth_multiple {}, width_multiple {}, {} classes ({}{})",
+        cfg.depth_multiple,
+        cfg.width_multiple,
+        cfg.nc,
+        model.names.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
+        if cfg.nc > 5 { ", ..." } else { "" }
+    )?;
     match &model.utm {
         None => {
             writeln!(out, "model: plain YOLOv5 detector")?;
@@ -93,7 +100,11 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
             writeln!(
                 out,
                 "model: UTM, fusion {} ({}), dropout p={} on layers {:?}, T={}",
-                u.fusion_method, u.fusion.label(), u.dropout_rate, u.dropout_layers, u.dropout_t
+                u.fusion_method,
+                u.fusion.label(),
+                u.dropout_rate,
+                u.dropout_layers,
+                u.dropout_t
             )?;
             if u.fused_scale != utm::checkpoint::FusedScale::None {
                 writeln!(out, "fused feature scaled to the training size at every input size (fused_scale {})", u.fused_scale.name())?;
@@ -147,12 +158,7 @@ fn gpu_report(out: &mut String, device: &str, model: &Model, h: usize, w: usize,
     for (name, o) in opts {
         let fresh = GpuContext::new()?;
         let plan = Plan::build(&fresh, model, &GpuWeights::for_model(model.uid), h, w, &o, &req)?;
-        writeln!(
-            out,
-            "GPU buffers at {w}x{h}, {name}: {:.1} MB ({} dispatches per frame)",
-            fresh.allocated_bytes() as f64 / 1e6,
-            plan.dispatches()
-        )?;
+        writeln!(out, "GPU buffers at {w}x{h}, {name}: {:.1} MB ({} dispatches per frame)", fresh.allocated_bytes() as f64 / 1e6, plan.dispatches())?;
         kernel_report(out, &fresh, &plan)?;
     }
     Ok(())

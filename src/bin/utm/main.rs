@@ -8,8 +8,8 @@ mod import;
 mod info;
 mod output;
 mod sequence;
-mod sizes;
 mod simulate;
+mod sizes;
 mod weights;
 
 use std::process::ExitCode;

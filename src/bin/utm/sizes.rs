@@ -22,12 +22,7 @@ struct Scored {
 /// What a comparison of sizes cannot be combined with, as one readable line.
 fn check(a: &EvalArgs) -> Result<&Path> {
     let Some(data) = a.data.as_deref() else { bail!("several --size values compare sizes on --data; give one with --labels") };
-    let refused = [
-        (a.baseline.is_some(), "--baseline"),
-        (a.plot.is_some(), "--plot"),
-        (a.save_txt.is_some(), "--save-txt"),
-        (a.bootstrap > 0, "--bootstrap"),
-    ];
+    let refused = [(a.baseline.is_some(), "--baseline"), (a.plot.is_some(), "--plot"), (a.save_txt.is_some(), "--save-txt"), (a.bootstrap > 0, "--bootstrap")];
     if let Some((_, flag)) = refused.iter().find(|(on, _)| *on) {
         bail!("{flag} goes with one --size (several compare sizes on --data only)");
     }

@@ -165,7 +165,10 @@ fn model_metadata(archive: &Archive, model: &Value, config: Option<&Json>) -> Re
 fn stride_json(archive: &Archive, stride: &Value) -> Result<String, TorchError> {
     let values: Vec<f64> = match as_tensor(stride) {
         Some(t) => numbers(&archive.tensor("stride", &t)?).ok_or_else(|| model_err("stride", "is a tensor of an unexpected dtype"))?,
-        None => stride.items().and_then(|i| i.iter().map(Value::as_float).collect()).ok_or_else(|| model_err("stride", format!("is {}, not a tensor or list", stride.kind())))?,
+        None => stride
+            .items()
+            .and_then(|i| i.iter().map(Value::as_float).collect())
+            .ok_or_else(|| model_err("stride", format!("is {}, not a tensor or list", stride.kind())))?,
     };
     let items: Vec<String> = values.iter().map(|&v| if v.fract() == 0.0 && v.abs() < 1e15 { format!("{}", v as i64) } else { python_float(v) }).collect();
     Ok(format!("[{}]", items.join(", ")))
@@ -224,9 +227,19 @@ fn utm_metadata(model: &Value, opt: Option<&Value>, meta: &mut HashMap<String, S
 fn layer_list(v: &Value) -> Result<String, TorchError> {
     let bad = |why: &str| model_err("dropout_on_layer", why.to_string());
     let layers: Vec<i64> = match v {
-        Value::Str(s) => s.split(',').map(str::trim).filter(|s| !s.is_empty()).map(|s| s.parse().map_err(|_| bad("a string that is not a list of layer numbers"))).collect::<Result<_, _>>()?,
+        Value::Str(s) => s
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse().map_err(|_| bad("a string that is not a list of layer numbers")))
+            .collect::<Result<_, _>>()?,
         Value::Int(i) => vec![*i],
-        other => other.items().ok_or_else(|| bad("is neither a list nor a string"))?.iter().map(|i| i.as_int().ok_or_else(|| bad("holds something that is not a layer number"))).collect::<Result<_, _>>()?,
+        other => other
+            .items()
+            .ok_or_else(|| bad("is neither a list nor a string"))?
+            .iter()
+            .map(|i| i.as_int().ok_or_else(|| bad("holds something that is not a layer number")))
+            .collect::<Result<_, _>>()?,
     };
     let items: Vec<String> = layers.iter().map(i64::to_string).collect();
     Ok(format!("[{}]", items.join(", ")))
@@ -234,7 +247,11 @@ fn layer_list(v: &Value) -> Result<String, TorchError> {
 
 /// A float as Python's `repr` writes it (`0.2`, `1.0`).
 fn python_float(f: f64) -> String {
-    if f.is_finite() && f.fract() == 0.0 && f.abs() < 1e16 { format!("{f:.1}") } else { format!("{f}") }
+    if f.is_finite() && f.fract() == 0.0 && f.abs() < 1e16 {
+        format!("{f:.1}")
+    } else {
+        format!("{f}")
+    }
 }
 
 /// A pickled value as JSON text, in Python's `json.dumps` layout (`", "`, `": "`), keys in order.

@@ -48,7 +48,8 @@ impl Recorder<'_> {
         for (i, step) in self.pending.iter().enumerate() {
             let Some(copy) = step.concat.filter(|c| c.same_batch && !pinned[c.src]) else { continue };
             let binds_src = |p: &Pending| p.binds.iter().filter(|b| matches!(b, Bind::Tensor(id) if *id == copy.src)).count();
-            let writes_src = |p: &Pending| p.sliceable.as_ref().is_some_and(|s| matches!(p.binds.get(s.out_binding), Some(Bind::Tensor(id)) if *id == copy.src));
+            let writes_src =
+                |p: &Pending| p.sliceable.as_ref().is_some_and(|s| matches!(p.binds.get(s.out_binding), Some(Bind::Tensor(id)) if *id == copy.src));
             let Some(j) = self.pending[..i].iter().position(writes_src) else { continue };
             let mut readers = Vec::new();
             let mut ok = binds_src(&self.pending[j]) == 1;
@@ -143,7 +144,17 @@ impl Recorder<'_> {
                     pool.give(self.sizes[*id], buf.clone());
                 }
             }
-            steps.push(Step { label: p.label, kernel: p.kernel, group: p.group, flops: p.flops, bytes: p.bytes, shape: p.shape, pipeline: p.pipeline, bind_group, groups: p.groups });
+            steps.push(Step {
+                label: p.label,
+                kernel: p.kernel,
+                group: p.group,
+                flops: p.flops,
+                bytes: p.bytes,
+                shape: p.shape,
+                pipeline: p.pipeline,
+                bind_group,
+                groups: p.groups,
+            });
         }
         // Tensors no step touches (fused Concat inputs) get no buffer of their own.
         let mut buffers = Vec::with_capacity(n);

@@ -16,7 +16,6 @@ use crate::gpu::kernels::{ConvChoice, ConvFamily, Kernel, Precision};
 use crate::gpu::weights::GpuWeights;
 use crate::tensor::Tensor;
 
-
 /// A tensor on the GPU, (N, C, H, W) or (1, rows, no). While recording it is an id; buffers are
 /// assigned when the recording is finished, reusing the buffers of tensors no later step reads.
 /// A view is channels of another tensor (`id` is then that tensor's): the convolutions and the
@@ -188,7 +187,12 @@ impl RecorderOptions {
     /// The adapter's own: its design's fixed kernels ([`ConvFamily::for_adapter`]), f32, no
     /// compaction, subgroups where the adapter has `SUBGROUP`.
     pub fn for_adapter(ctx: &GpuContext) -> Self {
-        RecorderOptions { conv: ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type)), precision: Precision::F32, compact: false, subgroups: ctx.has_subgroups() }
+        RecorderOptions {
+            conv: ConvChoice::Family(ConvFamily::for_adapter(ctx.info.device_type)),
+            precision: Precision::F32,
+            compact: false,
+            subgroups: ctx.has_subgroups(),
+        }
     }
 }
 
@@ -309,12 +313,30 @@ impl<'a> Recorder<'a> {
         let groups = fold(self.ctx, groups, &label)?;
         let binds = binds.to_vec();
         // Traffic as the bytes of every buffer the step binds, each read or written once.
-        let bytes = binds.iter().map(|b| match b {
-            Bind::Tensor(id) => self.sizes[*id],
-            Bind::Fixed(buf) => buf.size(),
-        }).sum();
+        let bytes = binds
+            .iter()
+            .map(|b| match b {
+                Bind::Tensor(id) => self.sizes[*id],
+                Bind::Fixed(buf) => buf.size(),
+            })
+            .sum();
         let group = self.scope.clone();
-        self.pending.push(Pending { label, kernel, pipeline, params, binds, groups, sliceable, out_slice: None, in_view: None, concat: None, group, flops: 0, bytes, shape: None });
+        self.pending.push(Pending {
+            label,
+            kernel,
+            pipeline,
+            params,
+            binds,
+            groups,
+            sliceable,
+            out_slice: None,
+            in_view: None,
+            concat: None,
+            group,
+            flops: 0,
+            bytes,
+            shape: None,
+        });
         Ok(())
     }
 

@@ -32,10 +32,7 @@ pub(crate) fn staging(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu:
 }
 
 pub(crate) fn wait(ctx: &GpuContext) -> Result<()> {
-    ctx.device
-        .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
-        .map(|_| ())
-        .map_err(|e| UtmError::Gpu(format!("waiting for the GPU: {e}")))
+    ctx.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map(|_| ()).map_err(|e| UtmError::Gpu(format!("waiting for the GPU: {e}")))
 }
 
 /// Wait for a GPU future natively. In a browser nothing may block: a blocking call (kernel tests,

@@ -45,4 +45,3 @@ pub(super) fn builtin(g: &Global, args: &[Value]) -> Option<Result<Value, String
 fn shared<T>(v: T) -> Shared<T> {
     Rc::new(RefCell::new(v))
 }
-

@@ -3,8 +3,8 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
-use super::value::{Global, Object, Value};
 use super::builtins::builtin;
+use super::value::{Global, Object, Value};
 use super::Host;
 use crate::checkpoint::torch::TorchError;
 

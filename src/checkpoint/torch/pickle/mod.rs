@@ -23,4 +23,3 @@ pub trait Host {
     /// The result of calling `callable(*args)`, or None if the host does not know `callable`.
     fn call(&mut self, callable: &Global, args: &[Value]) -> Option<Result<Value, String>>;
 }
-
