@@ -45,19 +45,19 @@ def fused_gain(meta, x):
 def torch_output(weights, x):
     """`model.py`'s decoded output for the engine's network input `x`, dropout off."""
     import torch
-    import train
-    meta, state = train.read_checkpoint(str(weights))
-    kind = train.checkpoint_kind(meta)
+    import nets
+    meta, state = nets.read_checkpoint(str(weights))
+    kind = nets.checkpoint_kind(meta)
     if kind not in ("ugf", "va", "tod"):
         raise SystemExit(f"{weights}: {kind}, not a checkpoint train.py exports (ugf, va or tod)")
-    model = train.make_model(kind, train.checkpoint_anchors(meta), float(meta.get("dropout_rate", 0.2)))
+    model = nets.make_model(kind, nets.checkpoint_anchors(meta), float(meta.get("dropout_rate", 0.2)))
     missing, unexpected = model.load_state_dict(state, strict=False)
     missing = [k for k in missing if not k.endswith("anchors")]
     if missing or unexpected:
         raise SystemExit(f"{weights}: keys model.py does not match: missing {missing[:3]}, unexpected {unexpected[:3]}")
     model.eval()
     if kind == "tod":
-        x = x[:, train.TOD_INPUT]
+        x = x[:, nets.TOD_INPUT]
     else:
         model.set_mc(False)
         model.fused_gain = fused_gain(meta, x)

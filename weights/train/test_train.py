@@ -21,6 +21,10 @@ cv2 = pytest.importorskip("cv2")
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import batches  # noqa: E402
+import datasets  # noqa: E402
+import export  # noqa: E402
+import nets  # noqa: E402
 import train  # noqa: E402
 
 ROOT = HERE.parents[1]
@@ -48,7 +52,7 @@ def real_folder(path: Path) -> Path:
 
 def test_real_frames_enter_as_grey_with_an_empty_radar_and_only_people(tmp_path: Path) -> None:
     folder = real_folder(tmp_path / "real")
-    images, labels, names, rects = train.load_dataset(str(folder), 160, cache_dir=str(tmp_path))
+    images, labels, names, rects = datasets.load_dataset(str(folder), 160, cache_dir=str(tmp_path))
     assert images.shape == (2, 3, 96, 160) and names == ["f0", "f1"]
     top, left, h, w = rects[0]
     inside = images[:, :, top:top + h, left:left + w]
@@ -63,7 +67,7 @@ def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_are
     from model import softmax_hw
     wide = (np.full((5, 3, 96, 160), 7, np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(5)], np.float32), np.zeros((5, 4), np.int32))
     square = (np.full((3, 3, 160, 160), 9, np.uint8), np.array([[j, 0, 0.5, 0.5, 0.1, 0.2] for j in range(3)], np.float32), np.zeros((3, 4), np.int32))
-    data = train.Datasets.__new__(train.Datasets)
+    data = datasets.Datasets.__new__(datasets.Datasets)
     data.arrange([wide, square], [0.5, 0.5], seed=0)
     assert data.shape == (160, 160)
     seen = []
@@ -75,7 +79,7 @@ def test_frames_of_two_shapes_share_a_batch_and_ugf_weighs_each_over_its_own_are
     assert area.tolist() == [[32, 0, 96, 160], [0, 0, 160, 160], [32, 0, 96, 160]] and rects[0].tolist() == [32, 0, 0, 0]
     assert np.isclose(labels[0][0, 3] * 160, 0.5 * 96 + 32) and np.isclose(labels[0][0, 5] * 160, 0.2 * 96)
     assert np.allclose(data.label_sizes(), [[16, 19.2]] * 5 + [[16, 32]] * 3)
-    valid = train.valid_positions(area, data.shape)
+    valid = datasets.valid_positions(area, data.shape)
     assert valid.shape == (3, 1, 20, 20) and valid[0, 0, 4:16].all() and not valid[0, 0, :4].any() and valid[1].all()
     v = torch.randn(3, 4, 20, 20)
     masked = softmax_hw(v, torch.from_numpy(valid))
@@ -99,7 +103,7 @@ def test_a_multi_scale_step_letterboxes_each_frame_down_and_its_people_move_with
     wide[0, 0, 10, 10], wide[0, 0, 11, 11] = 50, 30  # two radar returns a pixel apart
     person = np.array([[0, 0, 68 / 160, 48 / 96, 16 / 160, 16 / 96]], np.float32)
     square = (np.full((1, 3, 160, 160), 9, np.uint8), np.zeros((0, 6), np.float32), np.array([[0, 0, 160, 160]], np.int32))
-    data = train.Datasets.__new__(train.Datasets)
+    data = datasets.Datasets.__new__(datasets.Datasets)
     data.arrange([(wide, person, np.array([[0, 0, 96, 160]], np.int32)), square], [0.5, 0.5], seed=0)
     batch = data.batch([(0, 0), (1, 0)], lambda im, lab, rc: (rc, np.zeros(len(im), bool)))[:4]
     assert scales.rescale(*batch, 160)[0] is batch[0], "the loaded size is left as it is"
@@ -114,7 +118,7 @@ def test_a_multi_scale_step_letterboxes_each_frame_down_and_its_people_move_with
     radar = images[0, 0, 19:77]
     assert set(np.unique(radar)) == {0, 30}, "the two returns fall on one pixel; the nearer depth wins, nothing is blended"
     assert (images[1] == 9).all() and len(labels[1]) == 0
-    valid = train.valid_positions(area, images.shape[2:])
+    valid = datasets.valid_positions(area, images.shape[2:])
     assert valid.shape == (2, 1, 12, 12) and valid[0, 0, 2:10].all() and not valid[0, 0, :2].any() and valid[1].all()
     assert np.isclose(scales.gain_at(1600.0, (256, 320), 160), 400.0) and scales.gain_at(1600.0, (256, 320), 320) == 1600.0
 
@@ -123,8 +127,8 @@ def test_a_ugf_fine_tuned_at_another_size_starts_with_the_gain_the_engine_gives_
     """From a checkpoint that folded gain 1600 at 320, training at 320 unfolds 1600; at 640 it
     trains with 6400, the engine's F at 640 ((640 / 320)^2 times), not with 1600."""
     for imgsz, want in ((320, 1600.0), (640, 6400.0)):
-        model = train.make_model("ugf", None)
-        train.set_fused_gain(model, imgsz, {"fused_gain": 1600.0, "imgsz": 320})
+        model = nets.make_model("ugf", None)
+        nets.set_fused_gain(model, imgsz, {"fused_gain": 1600.0, "imgsz": 320})
         assert model.fused_gain == want
 
 
@@ -133,17 +137,17 @@ def test_a_multi_scale_run_measures_its_batchnorm_over_its_sizes() -> None:
     UGF's gain at that size, and leaves the gain as it was."""
     rng = np.random.default_rng(2)
     frames = (rng.integers(0, 255, (8, 3, 64, 96), dtype=np.uint8), np.zeros((0, 6), np.float32), np.tile(np.array([[0, 0, 64, 96]], np.int32), (8, 1)))
-    data = train.Datasets.__new__(train.Datasets)
+    data = datasets.Datasets.__new__(datasets.Datasets)
     data.arrange([frames], [1.0], seed=0)
-    model = train.make_model("ugf", None)
+    model = nets.make_model("ugf", None)
     model.fused_gain = 96.0
     seen = []
     model.model[0].register_forward_hook(lambda m, i, o: seen.append((tuple(i[0].shape[2:]), model.fused_gain)))
     a = {"batch": 4, "seed": 0, "radar_dropout": 0.0, "augment": False, "model": "ugf", "multi_scale": 0.5}
-    train.recalibrate(model, data, a, 12)
+    export.recalibrate(model, data, a, 12)
     assert set(seen) == {((64, 96), 96.0), ((64, 64), 96.0 * (64 / 96) ** 2)} and model.fused_gain == 96.0
     seen.clear()
-    train.recalibrate(model, data, a | {"multi_scale": None}, 3)
+    export.recalibrate(model, data, a | {"multi_scale": None}, 3)
     assert set(seen) == {((64, 96), 96.0)}, "a run without it is measured at its one size"
 
 
@@ -154,13 +158,13 @@ def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
     import copy
     rng = np.random.default_rng(1)
     frames = (rng.integers(0, 255, (8, 3, 64, 96), dtype=np.uint8), np.zeros((0, 6), np.float32), np.zeros((8, 4), np.int32))
-    data = train.Datasets.__new__(train.Datasets)
+    data = datasets.Datasets.__new__(datasets.Datasets)
     data.arrange([frames], [1.0], seed=0)
     a = {"batch": 4, "seed": 0, "radar_dropout": 0.5, "augment": False, "model": "ugf"}
     torch.manual_seed(0)
-    model = train.make_model("ugf", None)
+    model = nets.make_model("ugf", None)
     clean, noisy = copy.deepcopy(model), copy.deepcopy(model)
-    train.recalibrate(model, data, a, 2)
+    export.recalibrate(model, data, a, 2)
     assert not model.training and not model.mc_on()
 
     def measured(net, mc):
@@ -172,8 +176,8 @@ def test_export_measures_batchnorm_on_the_network_with_dropout_off() -> None:
             (i[0].mean((0, 2, 3)), i[0].transpose(0, 1).flatten(1).var(1)))) for m in norms]
         with torch.no_grad():
             for step in range(2):
-                batch, _, _, _, _ = data.batch(data.picks(step, 0, step, 4), train.preparer(argparse.Namespace(**a), step))
-                net(train.model_input("ugf", batch))
+                batch, _, _, _, _ = data.batch(data.picks(step, 0, step, 4), batches.preparer(argparse.Namespace(**a), step))
+                net(nets.model_input("ugf", batch))
         for h in hooks:
             h.remove()
         return {n: [torch.stack(v).mean(0) for v in zip(*stats)] for n, stats in seen.items()}
@@ -194,7 +198,7 @@ def test_ugf_trains_with_a_gain_on_its_fused_feature_that_the_export_folds_into_
     import copy
     from model import adopt_fused_gain, fused_readers, scale_fused_readers
     torch.manual_seed(0)
-    plain = train.make_model("ugf", None)
+    plain = nets.make_model("ugf", None)
     plain.set_mc(False)
     with torch.no_grad():  # running statistics that are not the defaults, as a trained network has
         for m in plain.modules():
@@ -233,7 +237,7 @@ def test_ugf_trains_with_a_gain_on_its_fused_feature_that_the_export_folds_into_
 def tod_with_statistics(seed: int):
     """A fresh TOD (seeded) whose BatchNorm running statistics are not the defaults, as a trained one's."""
     torch.manual_seed(seed)
-    tod = train.make_model("tod", None)
+    tod = nets.make_model("tod", None)
     with torch.no_grad():
         for m in tod.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
@@ -248,49 +252,49 @@ def test_a_utm_started_from_a_tod_computes_what_the_tod_computes_until_the_radar
     given ones with its output zeroed, UGF's readers scaled for its gain; with dropout off the
     detections equal the TOD's on any radar input, and one training step makes the radar count."""
     tod = tod_with_statistics(0).eval()
-    donor = train.make_model(kind, None)
+    donor = nets.make_model(kind, None)
     with torch.no_grad():  # a trained radar branch: its BatchNorm shifts are not zero
         for m in donor.aux_encoder.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
                 m.bias.uniform_(-0.5, 0.5)
     radar = {k: v for k, v in donor.state_dict().items() if k.startswith("aux_encoder.")}
-    utm = train.make_model(kind, None)
-    train.start_from_thermal(utm, tod.state_dict(), radar, (64, 96), 160)
+    utm = nets.make_model(kind, None)
+    nets.start_from_thermal(utm, tod.state_dict(), radar, (64, 96), 160)
     assert torch.equal(utm.aux_encoder[1].conv.weight, donor.aux_encoder[1].conv.weight)
     assert utm.fused_gain == (1.0 if kind == "va" else 400.0)
     utm.set_mc(False)
     utm.eval()
     x = torch.rand(2, 3, 64, 96)
     with torch.no_grad():
-        want = torch.cat([t.flatten() for t in tod(x[:, train.TOD_INPUT])])
+        want = torch.cat([t.flatten() for t in tod(x[:, nets.TOD_INPUT])])
         got = torch.cat([t.flatten() for t in utm(x)])
         other_radar = torch.cat([t.flatten() for t in utm(torch.cat([torch.rand(2, 1, 64, 96), x[:, 1:]], 1))])
     assert torch.allclose(got, want, rtol=1e-4, atol=1e-5) and torch.allclose(other_radar, want, rtol=1e-4, atol=1e-5)
     utm.train()
     sum(t.square().sum() for t in utm(x)).backward()
     assert utm.aux_encoder[4].cv3.bn.weight.grad.abs().max() > 0, "the radar's part grows from zero"
-    wrong = train.make_model(kind, None)
+    wrong = nets.make_model(kind, None)
     with pytest.raises(SystemExit, match="does not fit"):
-        train.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1), "extra": torch.zeros(1)}, None, (64, 96), 160)
+        nets.start_from_thermal(wrong, {"model.0.conv.weight": torch.zeros(1), "extra": torch.zeros(1)}, None, (64, 96), 160)
 
 
 def test_a_ugf_started_from_a_tod_reads_a_smaller_frame_of_a_larger_canvas_scaled() -> None:
     """`start_misreads`: on a 320x256 frame of a 320x320 canvas the started UGF is the TOD with its
     layer-4 feature times 1600/1280, and exactly the TOD on a frame that fills the canvas."""
-    assert train.start_misreads([(256, 320), (320, 320)], (320, 320)) == {(256, 320): 1.25}
-    assert train.start_misreads([(256, 320)], (256, 320)) == {}
+    assert nets.start_misreads([(256, 320), (320, 320)], (320, 320)) == {(256, 320): 1.25}
+    assert nets.start_misreads([(256, 320)], (256, 320)) == {}
     torch.manual_seed(2)
-    tod = train.make_model("tod", None).eval()
-    utm = train.make_model("ugf", None)
-    train.start_from_thermal(utm, tod.state_dict(), None, (64, 64), 160)
+    tod = nets.make_model("tod", None).eval()
+    utm = nets.make_model("ugf", None)
+    nets.start_from_thermal(utm, tod.state_dict(), None, (64, 64), 160)
     utm.set_mc(False)
     utm.eval()
     x = torch.rand(1, 3, 32, 64)
     from model import run_layers
     with torch.no_grad():
         got = torch.cat([t.flatten() for t in utm(x)])
-        f4 = run_layers(tod.model[:5], tod.froms[:5], x[:, train.TOD_INPUT])
-        k = train.start_misreads([(32, 64)], (64, 64))[(32, 64)]
+        f4 = run_layers(tod.model[:5], tod.froms[:5], x[:, nets.TOD_INPUT])
+        k = nets.start_misreads([(32, 64)], (64, 64))[(32, 64)]
         want = torch.cat([t.flatten() for t in run_layers(tod.model, tod.froms, f4 * k, start=5, outputs={4: f4 * k})])
     assert k == 2.0 and torch.allclose(got, want, rtol=1e-4, atol=1e-5)
 
@@ -299,16 +303,16 @@ def test_a_frozen_thermal_path_stays_the_tods_while_the_radar_branch_learns() ->
     """`freeze_thermal`: training steps change the radar branch and nothing of the main branch and
     head, weights and BatchNorm statistics alike, and the EMA of the held part is the part itself."""
     torch.manual_seed(1)
-    tod = train.make_model("tod", None)
-    utm = train.make_model("ugf", None)
-    train.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
-    train.freeze_thermal(utm)
+    tod = nets.make_model("tod", None)
+    utm = nets.make_model("ugf", None)
+    nets.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
+    nets.freeze_thermal(utm)
     utm.set_mc(False)
     before = {k: v.clone() for k, v in utm.state_dict().items()}
     ema = train.EMA(utm)
     opt = torch.optim.AdamW([p for p in utm.parameters() if p.requires_grad], lr=0.01)
     utm.train()
-    train.hold_frozen(utm, True)
+    nets.hold_frozen(utm, True)
     for _ in range(3):
         opt.zero_grad()
         sum(t.square().sum() for t in utm(torch.rand(2, 3, 64, 96))).backward()
@@ -325,7 +329,7 @@ def test_a_frozen_thermal_path_stays_the_tods_while_the_radar_branch_learns() ->
 def test_radar_dropout_empties_only_the_frame_content() -> None:
     batch = np.full((4, 3, 8, 8), 200, np.uint8)
     rects = np.array([[2, 1, 4, 6]] * 4)
-    train.drop_radar(batch, rects, 1.0, np.random.default_rng(0))
+    datasets.drop_radar(batch, rects, 1.0, np.random.default_rng(0))
     assert (batch[:, 0, 2:6, 1:7] == 0).all() and (batch[:, 0, 0] == 200).all() and (batch[:, 1:] == 200).all()
 
 
@@ -339,10 +343,10 @@ def test_a_step_knows_which_frames_enter_with_an_empty_radar_channel() -> None:
     images[2, 0, 3, 4] = 40
     rects = np.array([[2, 0, 4, 8]] * 3, np.int32)
     a = argparse.Namespace(seed=0, radar_dropout=0.0, model="ugf", augment=True)
-    _, empty = train.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
+    _, empty = batches.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
     assert empty.tolist() == [True, False, False]
     a.radar_dropout = 1.0
-    _, empty = train.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
+    _, empty = batches.preparer(a, 0)(images.copy(), [np.zeros((0, 6), np.float32)] * 3, rects)
     assert empty.tolist() == [True, True, True]
 
 
@@ -355,16 +359,16 @@ def test_distillation_is_nothing_where_the_student_is_the_teacher_and_pulls_it_b
     with torch.no_grad():
         for m in tod.model[-1].m:  # a teacher that sees people about: objectness near 1/2, not the prior's
             m.bias.view(tod.model[-1].na, -1)[:, 4] = 0.0
-    teacher = train.fixed_teacher(tod)
-    utm = train.make_model("ugf", None)
-    train.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
+    teacher = nets.fixed_teacher(tod)
+    utm = nets.make_model("ugf", None)
+    nets.start_from_thermal(utm, tod.state_dict(), None, (64, 96), 160)
     utm.set_mc(False)
     utm.eval()
     yolo = YoloLoss(utm.model[-1], 160)
     x = torch.rand(2, 3, 64, 96)
     x[:, 0] = 0
     with torch.no_grad():
-        q = teacher(x[:, train.TOD_INPUT])
+        q = teacher(x[:, nets.TOD_INPUT])
         same, _ = distillation(utm(x), q, yolo)
     assert same.abs().item() < 1e-5
     with torch.no_grad():
@@ -384,22 +388,22 @@ def test_distillation_is_nothing_where_the_student_is_the_teacher_and_pulls_it_b
 
 def test_distillation_covers_the_named_folders_or_every_one() -> None:
     specs = ["runs/simout:0.3", "data/real-train:0.2", "hit/train"]
-    assert train.distill_sources(specs, []).tolist() == [True, True, True]
-    assert train.distill_sources(specs, ["real-train", "simout"]).tolist() == [True, True, False]
+    assert batches.distill_sources(specs, []).tolist() == [True, True, True]
+    assert batches.distill_sources(specs, ["real-train", "simout"]).tolist() == [True, True, False]
     with pytest.raises(SystemExit, match="no --data folder of that name"):
-        train.distill_sources(specs, ["hit"])
+        batches.distill_sources(specs, ["hit"])
 
 
 def test_a_checkpoint_records_a_split_folder_with_its_parent() -> None:
-    assert train.short("runs/hit/train:0.2") == "hit/train:0.2"
-    assert train.short("data/simout:0.3") == "simout:0.3"
-    assert train.short("train") == "train:1"
+    assert datasets.short("runs/hit/train:0.2") == "hit/train:0.2"
+    assert datasets.short("data/simout:0.3") == "simout:0.3"
+    assert datasets.short("train") == "train:1"
 
 
 def test_distillation_stops_above_the_largest_side_asked() -> None:
-    assert train.distills_at(640, None)
-    assert train.distills_at(384, 384) and train.distills_at(320, 384)
-    assert not train.distills_at(416, 384)
+    assert batches.distills_at(640, None)
+    assert batches.distills_at(384, 384) and batches.distills_at(320, 384)
+    assert not batches.distills_at(416, 384)
 
 
 def test_a_run_is_its_steps_where_given_else_its_epochs_of_frames() -> None:
@@ -408,9 +412,9 @@ def test_a_run_is_its_steps_where_given_else_its_epochs_of_frames() -> None:
 
 
 def test_data_specs_take_a_weight_after_the_last_colon() -> None:
-    assert train.parse_data("data/train:0.8") == ("data/train", 0.8)
-    assert train.parse_data("data/train") == ("data/train", 1.0)
-    assert train.parse_data("C:/frames") == ("C:/frames", 1.0)
+    assert datasets.parse_data("data/train:0.8") == ("data/train", 0.8)
+    assert datasets.parse_data("data/train") == ("data/train", 1.0)
+    assert datasets.parse_data("C:/frames") == ("C:/frames", 1.0)
 
 
 def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tmp_path: Path) -> None:
@@ -434,19 +438,19 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     from safetensors.torch import save_file
     # A UGF exported before fused_scale existed gets the key on re-export; one that has it keeps it.
     old = tmp_path / "old.safetensors"
-    save_file(before, str(old), metadata={k: v for k, v in train.read_checkpoint(str(out))[0].items() if k != "fused_scale"})
+    save_file(before, str(old), metadata={k: v for k, v in nets.read_checkpoint(str(out))[0].items() if k != "fused_scale"})
     renewed = tmp_path / "renewed.safetensors"
     said = subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(old), "--data", str(sim), "--recalibrate-bn", "2",
                            "--export", str(renewed)], check=True, capture_output=True, text=True)
-    assert "had no fused_scale" in said.stdout and train.read_checkpoint(str(renewed))[0]["fused_scale"] == "input_area"
-    assert train.read_checkpoint(str(again))[0]["fused_scale"] == "input_area"
-    meta = {k: v for k, v in train.read_checkpoint(str(out))[0].items() if k != "radar_resize"}
+    assert "had no fused_scale" in said.stdout and nets.read_checkpoint(str(renewed))[0]["fused_scale"] == "input_area"
+    assert nets.read_checkpoint(str(again))[0]["fused_scale"] == "input_area"
+    meta = {k: v for k, v in nets.read_checkpoint(str(out))[0].items() if k != "radar_resize"}
     bilinear = tmp_path / "bilinear.safetensors"
     save_file(before, str(bilinear), metadata=meta)
     refused = subprocess.run([sys.executable, str(HERE / "train.py"), "--init", str(bilinear), "--data", str(sim),
                               "--export", str(tmp_path / "no.safetensors")], capture_output=True, text=True)
     assert refused.returncode != 0 and "`bilinear`" in refused.stderr, refused.stderr
-    assert train.read_checkpoint(str(out))[0]["dropout_rate"] == "0.2"
+    assert nets.read_checkpoint(str(out))[0]["dropout_rate"] == "0.2"
     tuned = subprocess.run(args + ["--out", str(tmp_path / "tuned"), "--init", str(out), "--dropout-rate", "0.1",
                                    "--dropout-off-share", "0.5"],
                            capture_output=True, text=True)
@@ -454,7 +458,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     tuned_out = tmp_path / "tuned.safetensors"
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(tmp_path / "tuned"), "--export", str(tuned_out)],
                    check=True, capture_output=True)
-    tuned_meta = train.read_checkpoint(str(tuned_out))[0]
+    tuned_meta = nets.read_checkpoint(str(tuned_out))[0]
     assert tuned_meta["dropout_rate"] == "0.1" and json.loads(tuned_meta["training"])["dropout_rate"] == 0.1
     assert json.loads(tuned_meta["training"])["dropout_off_share"] == 0.5
     no_dropout = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--dropout-rate", "0.1"],
@@ -484,7 +488,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     tod_state, frozen_state = load_file(str(tod_out)), load_file(str(frozen_out))
     assert all(torch.equal(frozen_state[k], v) for k, v in tod_state.items()), "the TOD's weights and statistics, unchanged"
     assert frozen_state["aux_encoder.4.cv3.bn.weight"].abs().max() > 0, "the radar branch learnt from zero"
-    assert json.loads(train.read_checkpoint(str(frozen_out))[0]["training"])["freeze_thermal"] is True
+    assert json.loads(nets.read_checkpoint(str(frozen_out))[0]["training"])["freeze_thermal"] is True
     unfrozen = subprocess.run(args + ["--out", str(tmp_path / "u"), "--init", str(out), "--freeze-thermal"], capture_output=True, text=True)
     assert unfrozen.returncode != 0 and "--freeze-thermal goes with --init of a tod checkpoint" in unfrozen.stderr
     # Distillation from the TOD on radar-less frames: recorded in the export; a teacher that is not a TOD is refused.
@@ -494,7 +498,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert (held_run / "log.csv").read_text().splitlines()[0].endswith(",distill_box,distill_obj")
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(held_run), "--export", str(held_out)], check=True,
                    capture_output=True)
-    held_meta = json.loads(train.read_checkpoint(str(held_out))[0]["training"])
+    held_meta = json.loads(nets.read_checkpoint(str(held_out))[0]["training"])
     assert held_meta["distill"] == "tod.safetensors" and held_meta["distill_weight"] == 1.0
     not_tod = subprocess.run(args + ["--out", str(tmp_path / "n"), "--init", str(out), "--distill", str(out)], capture_output=True, text=True)
     assert not_tod.returncode != 0 and "is a ugf checkpoint, not tod" in not_tod.stderr
@@ -505,7 +509,7 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert only.returncode == 0 and "on frames of real with an empty radar channel" in only.stdout, only.stderr
     subprocess.run([sys.executable, str(HERE / "train.py"), "--out", str(only_run), "--export", str(only_out)], check=True,
                    capture_output=True)
-    assert json.loads(train.read_checkpoint(str(only_out))[0]["training"])["distill_on"] == ["real"]
+    assert json.loads(nets.read_checkpoint(str(only_out))[0]["training"])["distill_on"] == ["real"]
     no_such = subprocess.run(args + ["--out", str(tmp_path / "ns"), "--init", str(out), "--distill", str(tod_out),
                                      "--distill-on", "streets"], capture_output=True, text=True)
     assert no_such.returncode != 0 and "--distill-on streets: no --data folder" in no_such.stderr, no_such.stderr
@@ -559,12 +563,12 @@ def test_parity_finds_the_engine_and_pytorch_agree_on_an_export_at_its_size_and_
 def test_dropout_off_steps_are_a_share_fixed_by_seed_and_step() -> None:
     """`--dropout-off-share`: which steps run with MC dropout off depends on the seed and the step
     only (a resumed run and every torchrun process agree), and about the share asked for do."""
-    steps = [train.dropout_off_step(0, s, 0.3) for s in range(2000)]
-    assert steps == [train.dropout_off_step(0, s, 0.3) for s in range(2000)]
+    steps = [batches.dropout_off_step(0, s, 0.3) for s in range(2000)]
+    assert steps == [batches.dropout_off_step(0, s, 0.3) for s in range(2000)]
     assert 0.27 < sum(steps) / len(steps) < 0.33
-    assert steps != [train.dropout_off_step(1, s, 0.3) for s in range(2000)]
-    assert not any(train.dropout_off_step(0, s, 0.0) for s in range(100))
-    assert all(train.dropout_off_step(0, s, 1.0) for s in range(100))
+    assert steps != [batches.dropout_off_step(1, s, 0.3) for s in range(2000)]
+    assert not any(batches.dropout_off_step(0, s, 0.0) for s in range(100))
+    assert all(batches.dropout_off_step(0, s, 1.0) for s in range(100))
 
 
 def test_a_pseudo_rgb_frame_reads_as_its_thermal_channel_as_the_engine_reads_it() -> None:
