@@ -202,8 +202,10 @@ int utm_detect_rgb(struct UtmDetector *detector,
 // own minimum and maximum), the radar cloud `points_xyz` (`n_points` x, y, z triples, metres, in
 // the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
 // text (the format of `--calib`). A thermal-only checkpoint (`utm_detector_is_utm` 0: TOD, a
-// plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does. Otherwise as
-// `utm_detect_image`.
+// plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does; and the
+// calibration's `max_range` should be the one a UTM checkpoint was trained with (`utm info`
+// prints it; 12 for the shipped ones), which they also check and this call does not. Otherwise
+// as `utm_detect_image`.
 //
 // # Safety
 // As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to

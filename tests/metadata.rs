@@ -1,11 +1,13 @@
 //! The utm metadata extensions: `imgsz` sets the default letterbox size, `input_channels` feeds a
 //! plain detector chosen channels of the pseudo-RGB frame (the thermal-only TOD baseline),
-//! `radar_resize` chooses how the radar channel is resized and `fused_scale` keeps UGF's fused
-//! feature at its trained magnitude at other sizes; bad values are typed errors naming the key.
+//! `radar_resize` chooses how the radar channel is resized, `fused_scale` keeps UGF's fused
+//! feature at its trained magnitude at other sizes and `max_range` declares the depth scale the
+//! radar channel was trained at; bad values are typed errors naming the key.
 
 mod common;
 
 use common::synth::{plain_meta, utm_meta};
+use utm::pre::Calibration;
 use utm::synthetic::random_checkpoint;
 use utm::{DetectParams, Detector, Device, Frame, NmsParams, Tensor};
 
@@ -114,6 +116,36 @@ fn fused_scale_silences_the_size_warning() {
     assert!(det(None).size_warning(Some(128)).is_some());
     assert!(det(None).size_warning(Some(64)).is_none());
     assert!(det(Some("input_area")).size_warning(Some(128)).is_none());
+}
+
+#[test]
+fn max_range_says_when_a_calibration_scales_depth_otherwise() {
+    let det = |range: Option<&str>| {
+        let mut meta = utm_meta(1, "spatial_variance_self_guidence");
+        meta.extend(range.map(|r| ("max_range".to_string(), r.to_string())));
+        random_checkpoint(meta, Some(5), 1).and_then(|b| Detector::from_bytes(&b, Device::Cpu))
+    };
+    let calib = |m: f64| {
+        let json = format!(
+            r#"{{"K": [[400, 0, 320], [0, 400, 256], [0, 0, 1]], "T": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]], "image_size": [640, 512], "max_range": {m}}}"#
+        );
+        Calibration::from_json(&json, "c.json").unwrap()
+    };
+    let twelve = det(Some("12")).unwrap();
+    assert_eq!(twelve.max_range(), Some(12.0));
+    assert!(twelve.depth_warning(&calib(12.0)).is_none());
+    let w = twelve.depth_warning(&calib(50.0)).expect("a long-range radar's scale on a 12 m network");
+    assert!(w.contains("max_range 12 m") && w.contains("50 m") && w.contains("0.24 times"), "{w}");
+    let unsaid = det(None).unwrap();
+    assert!(unsaid.max_range().is_none() && unsaid.depth_warning(&calib(50.0)).is_none(), "no key, nothing to compare");
+    for bad in ["0", "-3", "far", "inf"] {
+        let e = det(Some(bad)).map(|_| ()).expect_err("rejected").to_string();
+        assert!(e.contains("max_range") && e.contains("positive number of metres"), "{bad}: {e}");
+    }
+    let mut meta = plain_meta(1);
+    meta.insert("max_range".into(), "12".into());
+    let e = random_checkpoint(meta, None, 1).expect_err("rejected for a plain detector").to_string();
+    assert!(e.contains("max_range") && e.contains("UTM checkpoints only"), "{e}");
 }
 
 /// A 640x512 pseudo-RGB frame: thermal ramps in G and B, radar points in R at `dots`.

@@ -155,6 +155,14 @@ fn cli_detect_says_when_a_thermal_only_checkpoint_is_given_a_radar() {
     assert!(detect(&tod, true).contains(unused), "a plain checkpoint given --radar says so");
     assert!(!detect(&tod, false).contains(unused));
     assert!(!detect(&ugf, true).contains(unused), "a UTM reads the radar");
+    // A UTM that declares its depth scale says when the calibration's is another (CALIB's is 10 m).
+    let scaled = dir.join("ugf12.safetensors");
+    let mut meta = common::synth::utm_meta(1, "spatial_variance_self_guidence");
+    meta.insert("max_range".into(), "12".into());
+    std::fs::write(&scaled, utm::synthetic::random_checkpoint(meta, Some(5), 5).unwrap()).unwrap();
+    let said = detect(&scaled, true);
+    assert!(said.contains("trained with max_range 12 m and the calibration says 10 m"), "{said}");
+    assert!(!detect(&ugf, true).contains("max_range"), "no key, no warning");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -99,6 +99,17 @@ fn readme_example_frame_is_detected_from_either_input() {
 }
 
 #[test]
+fn shipped_utms_declare_the_depth_scale_of_the_example_calibration() {
+    let calib = utm::pre::Calibration::from_file(&weights("example").join("calib.json")).unwrap();
+    for name in ["utm-ugf.safetensors", "utm-va.safetensors", "utm-ugf-far.safetensors"] {
+        let det = Detector::from_file(&weights(name), Device::Cpu).unwrap();
+        assert_eq!(det.max_range(), Some(calib.max_range), "{name}: the simulator's 12 m, which it trained on");
+        assert!(det.depth_warning(&calib).is_none());
+    }
+    assert_eq!(Detector::shipped(Device::Cpu).unwrap().max_range(), Some(12.0), "the built-in copy is the file");
+}
+
+#[test]
 fn shipped_baselines_load_and_detect() {
     for name in ["utm-va.safetensors", "tod.safetensors"] {
         let mut det = Detector::from_file(&weights(name), Device::Cpu).unwrap();

@@ -216,6 +216,8 @@ struct Detector {
     notice: Option<String>,
     /// The library's warning for radar points given to a thermal-only checkpoint.
     radar_unused: Option<CString>,
+    /// The depth scale the checkpoint's radar channel was trained at (`max_range` metadata).
+    max_range: Option<f64>,
 }
 
 fn lock(m: &Mutex<utm::Detector>) -> std::sync::MutexGuard<'_, utm::Detector> {
@@ -286,6 +288,7 @@ impl Detector {
             default_size: inner.default_size(),
             notice: inner.notice().map(str::to_string),
             radar_unused: inner.radar_warning("the radar points").and_then(|w| CString::new(w).ok()),
+            max_range: inner.max_range(),
             inner: Mutex::new(inner),
         })
     }
@@ -316,7 +319,7 @@ impl Detector {
     /// empty radar channel) and the calibration (a dict of its JSON fields or a path to it).
     /// A thermal-only checkpoint (TOD, a plain YOLOv5) given points (not None, not empty) warns
     /// that it ignores them, in the words of the command line, so its detections are not taken
-    /// for fused ones.
+    /// for fused ones; a calibration whose `max_range` is not the checkpoint's warns too.
     #[pyo3(signature = (thermal, points, calib, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_sensors(
         &self,
@@ -337,6 +340,9 @@ impl Detector {
         let (t, pts, cal) = (self::thermal(thermal)?, self::points(points)?, calibration(calib)?);
         if let Some(w) = self.radar_unused.as_deref().filter(|_| !pts.is_empty()) {
             PyErr::warn(py, &py.get_type::<PyUserWarning>(), w, 1)?;
+        }
+        if let Some(w) = self.max_range.and_then(|m| cal.depth_scale_warning(m)).and_then(|w| CString::new(w).ok()) {
+            PyErr::warn(py, &py.get_type::<PyUserWarning>(), &w, 1)?;
         }
         let frame = Frame::from_thermal_input(&t, Some((&pts, &cal)), utm::Palette::Auto).map_err(utm_err)?;
         self.run(py, frame, opts)
@@ -386,6 +392,13 @@ impl Detector {
     #[getter]
     fn default_size(&self) -> u32 {
         self.default_size
+    }
+    /// The calibration `max_range` (metres read as a full radar channel) the checkpoint's radar
+    /// channel was trained with, or None where it declares none; `detect_sensors` warns when the
+    /// calibration says another.
+    #[getter]
+    fn max_range(&self) -> Option<f64> {
+        self.max_range
     }
     /// A note about the device choice (e.g. an "auto" fallback to the CPU), or None.
     #[getter]

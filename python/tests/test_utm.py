@@ -115,6 +115,17 @@ def test_a_thermal_only_checkpoint_warns_that_it_does_not_read_radar_points(det,
     assert [(d.x1, d.y1, d.x2, d.y2, d.score) for d in fused] == [(d.x1, d.y1, d.x2, d.y2, d.score) for d in alone]
 
 
+def test_a_calibration_on_another_depth_scale_than_the_checkpoint_warns(det, recwarn):
+    calib = json.loads((EXAMPLE / "calib.json").read_text())
+    points = np.loadtxt(EXAMPLE / "radar" / "example.csv", delimiter=",", skiprows=1, dtype=np.float32)
+    frame = np.asarray(Image.open(EXAMPLE / "thermal8" / "example.png"))
+    assert det.max_range == calib["max_range"] == 12.0
+    det.detect_sensors(frame, points, calib)
+    assert not recwarn.list, "the shipped checkpoint's own scale"
+    with pytest.warns(UserWarning, match="trained with max_range 12 m and the calibration says 50 m"):
+        det.detect_sensors(frame, points, calib | {"max_range": 50.0})
+
+
 def test_thermal_alone_matches_the_cli_in_grey_and_in_false_colour(det, tmp_path):
     path = EXAMPLE / "thermal8" / "example.png"
     grey = np.asarray(Image.open(path))

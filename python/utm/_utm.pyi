@@ -103,7 +103,8 @@ class Detector:
         frame, an (N, 3) array of radar points (x, y, z in metres, the radar's frame; None: an
         empty radar channel) and the calibration (a dict of its JSON fields, or a path to it).
         A thermal-only checkpoint (TOD, a plain YOLOv5) given points (not None, not empty) warns
-        (UserWarning) that it ignores them."""
+        (UserWarning) that it ignores them, and a calibration whose max_range is not the
+        checkpoint's (Detector.max_range) warns that its depths are on another scale."""
     def detect_thermal(
         self,
         thermal: Union[npt.NDArray[np.uint8], npt.NDArray[np.uint16], _Path],
@@ -130,5 +131,9 @@ class Detector:
     def names(self) -> List[str]: ...
     @property
     def default_size(self) -> int: ...
+    @property
+    def max_range(self) -> Optional[float]:
+        """The calibration max_range (metres read as a full radar channel) the checkpoint's radar
+        channel was trained with, or None; detect_sensors warns when a calibration says another."""
     @property
     def notice(self) -> Optional[str]: ...

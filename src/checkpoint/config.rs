@@ -1,6 +1,6 @@
 //! The checkpoint's `__metadata__`: the model yaml as JSON (`config`), strides, class names and the
 //! UTM settings (`fusion_method`, `dropout_rate`, `dropout_on_layer`, `dropout_T`, and the utm
-//! extension `fused_scale`).
+//! extensions `fused_scale`, `radar_resize` and `max_range`), plus `imgsz` and `input_channels`.
 
 use std::collections::HashMap;
 
@@ -111,6 +111,10 @@ pub struct Metadata {
     /// channel in training, `bilinear` (docs/model.md, the default) or `nearest_depth`; the
     /// letterbox reads the value ([`crate::pre::RadarResize::from_name`]).
     pub radar_resize: Option<String>,
+    /// `max_range` (a utm extension, UTM only): the depth in metres the radar channel was trained
+    /// to read as 1.0, the training calibration's `max_range`. A calibration with another scale
+    /// hands the network depths it never saw; the detector warns of it.
+    pub max_range: Option<f64>,
 }
 
 fn bad(key: &str, reason: impl Into<String>) -> UtmError {
@@ -163,13 +167,23 @@ impl Metadata {
         if radar_resize.as_deref().is_some_and(|r| r != "bilinear") && utm.is_none() {
             return Err(bad("radar_resize", "applies to UTM checkpoints only (those with fusion_method)"));
         }
+        let max_range = match meta.get("max_range") {
+            None => None,
+            Some(v) => match v.trim().parse::<f64>() {
+                Ok(m) if m > 0.0 && m.is_finite() => Some(m),
+                _ => return Err(bad("max_range", format!("`{v}` is not a positive number of metres"))),
+            },
+        };
+        if max_range.is_some() && utm.is_none() {
+            return Err(bad("max_range", "applies to UTM checkpoints only (those with fusion_method)"));
+        }
         if meta.contains_key("fused_scale") && utm.is_none() {
             return Err(bad("fused_scale", "applies to UTM checkpoints only (those with fusion_method)"));
         }
         if utm.as_ref().is_some_and(|u| u.fused_scale == FusedScale::InputArea) && imgsz.is_none() {
             return Err(bad("fused_scale", "`input_area` scales F to the training size, and the checkpoint has no `imgsz`"));
         }
-        Ok(Metadata { config, stride, names, utm, imgsz, input_channels, radar_resize })
+        Ok(Metadata { config, stride, names, utm, imgsz, input_channels, radar_resize, max_range })
     }
 }
 

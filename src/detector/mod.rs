@@ -29,7 +29,7 @@ use crate::gpu::kernels::Precision;
 use crate::gpu::{GpuContext, GpuWeights, Plan, PlanRequest};
 use crate::model::{ForwardOptions, McOptions, Model};
 use crate::post::nms;
-use crate::pre::{Frame, InputSpec, Prepared};
+use crate::pre::{Calibration, Frame, InputSpec, Prepared};
 use crate::profile::Profile;
 use crate::tensor::Tensor;
 
@@ -268,6 +268,18 @@ impl Detector {
     /// front end says it in these words, so that nobody takes such detections for fused ones.
     pub fn radar_warning(&self, radar: &str) -> Option<String> {
         (!self.is_utm()).then(|| format!("this checkpoint reads the thermal channel only and ignores {radar} (a UTM checkpoint fuses the radar)"))
+    }
+
+    /// The depth in metres this checkpoint's radar channel was trained to read as 1.0 (its
+    /// `max_range` metadata), where it declares one.
+    pub fn max_range(&self) -> Option<f64> {
+        self.model.max_range
+    }
+
+    /// A warning when `calib` scales depth otherwise than this checkpoint's radar channel was
+    /// trained to read it (its `max_range`; [`Calibration::depth_scale_warning`]), else None.
+    pub fn depth_warning(&self, calib: &Calibration) -> Option<String> {
+        calib.depth_scale_warning(self.model.max_range?)
     }
 
     /// Check that a CPU frame of a `w x h` input fits the working-memory budget (a GPU plan checks

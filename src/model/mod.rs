@@ -71,6 +71,8 @@ pub struct Model {
     pub input_channels: Option<[usize; 3]>,
     /// How the letterbox resizes the radar channel (`radar_resize` metadata, UTM only).
     pub radar_resize: RadarResize,
+    /// The depth in metres the radar channel was trained to read as 1.0 (`max_range` metadata, UTM only).
+    pub max_range: Option<f64>,
     /// Checkpoint keys no module used.
     pub unused_keys: Vec<String>,
 }
@@ -122,10 +124,10 @@ impl Model {
             Some(name) => RadarResize::from_name(name)
                 .ok_or_else(|| UtmError::Metadata { key: "radar_resize".into(), reason: format!("`{name}` is not {}", RadarResize::NAMES.join(" or ")) })?,
         };
-        let (imgsz, input_channels) = (meta.imgsz, meta.input_channels);
+        let (imgsz, input_channels, max_range) = (meta.imgsz, meta.input_channels, meta.max_range);
         static NEXT_UID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         let uid = NEXT_UID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let mut model = Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, radar_resize, unused_keys: ckpt.unused_keys() };
+        let mut model = Model { uid, config: cfg, layers, utm, names, imgsz, input_channels, radar_resize, max_range, unused_keys: ckpt.unused_keys() };
         model.number_convs();
         Ok(model)
     }

@@ -69,6 +69,19 @@ fn matrix(path: &str, name: &str, rows: &[Vec<f64>], cols: usize) -> Result<Vec<
 }
 
 impl Calibration {
+    /// A warning when this calibration maps depth to the radar channel otherwise than a network
+    /// trained with `max_range` `trained` metres read it, else None: every return would reach the
+    /// network at depths it never saw, and nothing else would say so.
+    pub fn depth_scale_warning(&self, trained: f64) -> Option<String> {
+        ((self.max_range - trained).abs() > 1e-6 * trained).then(|| {
+            format!(
+                "this checkpoint's radar channel was trained with max_range {trained} m and the calibration says {} m: its depths reach the network at {:.2} times the scale it learnt (set max_range to {trained})",
+                self.max_range,
+                trained / self.max_range
+            )
+        })
+    }
+
     /// Parse and validate calibration JSON; `path` names the source in errors.
     pub fn from_json(text: &str, path: &str) -> Result<Self> {
         let bad = |reason: String| UtmError::Calibration { path: path.to_string(), reason };

@@ -3,6 +3,7 @@
 radar channel), cached, and drawn into batches that mix frames of different shapes, each padded
 into the canvas with its own area recorded for UGF's fusion."""
 import hashlib
+import json
 import os
 import re
 
@@ -23,6 +24,20 @@ def parse_data(spec):
 
 def is_simulated(folder):
     return os.path.isdir(os.path.join(folder, "meta")) or os.path.exists(os.path.join(folder, "calib.json"))
+
+
+def radar_scale(specs):
+    """The `max_range` (metres read as a full radar channel) of the calibrations of the simulated
+    folders among `specs` (`calib.json`), which must agree; None where no folder has one."""
+    found = {}
+    for spec in specs:
+        path = os.path.join(parse_data(spec)[0], "calib.json")
+        if os.path.exists(path):
+            found[spec] = float(json.load(open(path))["max_range"])
+    if len(set(found.values())) > 1:
+        raise SystemExit("the --data folders' calibrations scale depth differently (max_range "
+                         + ", ".join(f"{s}: {m:g}" for s, m in found.items()) + "): one network reads one scale")
+    return next(iter(found.values()), None)
 
 
 def person_class(folder):

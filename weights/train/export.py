@@ -8,7 +8,7 @@ import os
 
 import torch
 
-from datasets import Datasets, parse_data, short
+from datasets import Datasets, parse_data, radar_scale, short
 from frames import RADAR_RESIZE
 from model import BN_MOMENTUM, DROPOUT_RATE, scale_fused_readers
 from nets import (FUSED_SCALE, TOD_INPUT, checkpoint_anchors, checkpoint_kind, hold_frozen, learnt_part, make_model, model_input,
@@ -98,6 +98,9 @@ def export(run, path, recal_batches=100, data_specs=None):
     else:
         meta.update({"fusion_method": model.fusion, "radar_resize": RADAR_RESIZE, "dropout_rate": str(model.p),
                      "dropout_on_layer": json.dumps(list(model.drop_layers)), "dropout_T": str(model.T)})
+    if a["model"] != "tod" and ck.get("max_range"):
+        # The depth scale the radar channel learnt, so the engine can warn of a calibration with another.
+        meta["max_range"] = f"{ck['max_range']:g}"
     if a["model"] == "ugf":
         # Trained at one size, F keeps its trained magnitude at every size (the engine scales it).
         meta["fused_scale"] = FUSED_SCALE
@@ -133,6 +136,9 @@ def reexport(src, path, recal_batches, data_specs):
         recalibrate_on(model, a, data_specs, recal_batches, cache)
     meta["training"] = json.dumps(trained | {"bn_recalibrated_batches": recal_batches,
                                              "bn_recalibrated_on": [short(d) for d in data_specs]})
+    if "max_range" not in meta and radar_scale(data_specs):
+        # Exported before the key existed: the scale of the data it was measured on, which it trained on.
+        meta["max_range"] = f"{radar_scale(data_specs):g}"
     if kind == "ugf" and "fused_scale" not in meta:
         # Exported before the key existed: the same network, which the engine now keeps at its
         # trained magnitude at other input sizes too (exactly as before at the training size).

@@ -411,6 +411,17 @@ def test_a_run_is_its_steps_where_given_else_its_epochs_of_frames() -> None:
     assert train.run_steps(200, 2, 326) == 326
 
 
+def test_a_run_reads_one_depth_scale_from_its_simulated_folders(tmp_path: Path) -> None:
+    for name, m in (("near", 12.0), ("far", 50.0)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "calib.json").write_text(json.dumps({"max_range": m}))
+    (tmp_path / "real").mkdir()
+    assert datasets.radar_scale([str(tmp_path / "near"), f"{tmp_path / 'real'}:0.5"]) == 12.0
+    assert datasets.radar_scale([str(tmp_path / "real")]) is None
+    with pytest.raises(SystemExit, match="scale depth differently"):
+        datasets.radar_scale([str(tmp_path / "near"), str(tmp_path / "far")])
+
+
 def test_data_specs_take_a_weight_after_the_last_colon() -> None:
     assert datasets.parse_data("data/train:0.8") == ("data/train", 0.8)
     assert datasets.parse_data("data/train") == ("data/train", 1.0)
@@ -535,6 +546,7 @@ def test_a_multi_scale_run_exports_a_checkpoint_that_records_it(tmp_path: Path) 
     with safe_open(str(out), "pt") as f:
         meta = f.metadata()
     assert meta["imgsz"] == "160" and json.loads(meta["training"])["multi_scale"] == 0.5
+    assert meta["max_range"] == "12", "the depth scale of the simulator's calibration, for the engine to check"
     bad = subprocess.run([sys.executable, str(HERE / "train.py"), "--data", str(sim), "--out", str(run), "--multi-scale", "0"],
                          capture_output=True, text=True)
     assert bad.returncode != 0 and "--multi-scale" in bad.stderr

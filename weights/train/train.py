@@ -53,7 +53,7 @@ import time
 import numpy as np
 import torch
 
-from datasets import Datasets
+from datasets import Datasets, radar_scale
 from export import export, reexport
 from loss import YoloLoss
 from model import DROPOUT_RATE
@@ -118,6 +118,7 @@ def train(a):
     cache_dir = os.path.join(a.out, "cache")
     os.makedirs(cache_dir, exist_ok=True)
     data = Datasets(a.data, a.imgsz, a.seed, cache_dir)
+    max_range = radar_scale(a.data) if a.model != "tod" else None
     n = data.n
     last = os.path.join(a.out, "last.pt")
     ck = torch.load(last, weights_only=False) if os.path.exists(last) else None
@@ -190,7 +191,7 @@ def train(a):
             return
         state = {"model": model.state_dict(), "ema": ema.ema.state_dict(), "opt": opt.state_dict(), "step": step,
                  "fused_gain": getattr(model, "fused_gain", 1.0),
-                 "elapsed": elapsed, "anchors": anchors, "args": vars(a), "n_images": n}
+                 "elapsed": elapsed, "anchors": anchors, "args": vars(a), "n_images": n, "max_range": max_range}
         torch.save(state, last + ".tmp")
         os.replace(last + ".tmp", last)
 

@@ -56,9 +56,9 @@ pub struct DetectArgs {
     #[arg(long, requires = "bag")]
     camera_info_topic: Option<String>,
     /// --bag: the depth in metres that maps to a full radar channel, which a bag cannot carry
-    /// (the shipped weights were trained at 12).
-    #[arg(long, default_value_t = utm::pre::calib::DEFAULT_MAX_RANGE, requires = "bag")]
-    max_range: f64,
+    /// (default: the checkpoint's `max_range`, else 12, what the shipped weights were trained at).
+    #[arg(long, requires = "bag")]
+    max_range: Option<f64>,
     /// --bag: write a bag of results: the input's thermal, radar, camera-info and /tf_static
     /// messages, /utm/detections (vision_msgs/msg/Detection2DArray), /utm/annotations
     /// (foxglove_msgs/msg/ImageAnnotations) and, with --mc, /utm/uncertainty/{thermal,radar}.
@@ -186,7 +186,8 @@ fn skew_ns(a: &DetectArgs) -> u64 {
 /// `--bag`: the recording's thermal frames, pipelined, and the results bag.
 fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, params: &DetectParams) -> Result<()> {
     check_sequence_flags(a)?;
-    if !(a.max_range > 0.0 && a.max_range.is_finite()) {
+    let max_range = a.max_range.or(det.max_range()).unwrap_or(utm::pre::calib::DEFAULT_MAX_RANGE);
+    if !(max_range > 0.0 && max_range.is_finite()) {
         bail!("--max-range must be a positive number of metres");
     }
     let topics = utm::bag::Topics { thermal: a.thermal_topic.clone(), radar: a.radar_topic.clone(), camera_info: a.camera_info_topic.clone() };
@@ -201,8 +202,11 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
     }
     let calib = match &a.calib {
         Some(c) => utm::pre::Calibration::from_file(c)?,
-        None => recording.calibration(a.max_range)?,
+        None => recording.calibration(max_range)?,
     };
+    if let Some(w) = det.depth_warning(&calib) {
+        eprintln!("utm: warning: {w}");
+    }
     let bag = a.out.as_deref().map(utm::bag::BagWriter::create).transpose()?;
     let outputs = outputs(a, true, bag, recording.left_out());
     let source = recording.frames(&calib).map(|(f, frame)| {
@@ -227,6 +231,15 @@ fn radar_unused(det: &utm::Detector, a: &DetectArgs) -> Option<String> {
     let given = [("--radar", a.radar.is_some()), ("--radar-dir", a.radar_dir.is_some())];
     let (flag, _) = given.into_iter().find(|(_, set)| *set)?;
     det.radar_warning(flag)
+}
+
+/// A `--calib` whose depth scale is not the one the checkpoint's radar channel was trained at
+/// (a bag's calibration is checked where it is made).
+fn depth_unlike_training(det: &utm::Detector, a: &DetectArgs) -> Result<Option<String>> {
+    match &a.calib {
+        Some(c) if a.bag.is_none() && a.image.is_none() => Ok(det.depth_warning(&utm::pre::Calibration::from_file(c)?)),
+        _ => Ok(None),
+    }
 }
 
 /// What a sequence refuses: one-frame outputs, a negative skew.
@@ -261,6 +274,9 @@ pub fn run(a: DetectArgs) -> Result<()> {
         eprintln!("utm: warning: {w}");
     }
     if let Some(w) = radar_unused(&det, &a) {
+        eprintln!("utm: warning: {w}");
+    }
+    if let Some(w) = depth_unlike_training(&det, &a)? {
         eprintln!("utm: warning: {w}");
     }
     let mc = Mc::from_flags(a.mc, a.samples, a.seed)?;

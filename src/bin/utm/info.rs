@@ -109,6 +109,9 @@ fn report(a: &InfoArgs, out: &mut String) -> Result<()> {
             if u.fused_scale != utm::checkpoint::FusedScale::None {
                 writeln!(out, "fused feature scaled to the training size at every input size (fused_scale {})", u.fused_scale.name())?;
             }
+            if let Some(m) = model.max_range {
+                writeln!(out, "radar channel trained with depths scaled by max_range {m} m (a calibration should say the same)")?;
+            }
             print_layers(out, "thermal branch (model.0-4, reads input channel 2):", &model.layers[..u.split])?;
             print_layers(out, "radar branch (aux_encoder.0-4, reads input channel 0):", &u.aux)?;
             print_layers(out, "neck and head (on the fused feature):", &model.layers[u.split..])?;
