@@ -114,48 +114,19 @@ fn bad_metadata_is_named() {
         Err(UtmError::Metadata { key, .. }) => key,
         other => panic!("{:?}", other.err()),
     };
-    assert_eq!(
-        key(with_meta(|m| {
-            m.remove("config");
-        })),
-        "config"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("config".into(), "{not json".into());
-        })),
-        "config"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("fusion_method".into(), "magic".into());
-        })),
-        "fusion_method"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("dropout_rate".into(), "1.5".into());
-        })),
-        "dropout_rate"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("dropout_on_layer".into(), "[7]".into());
-        })),
-        "dropout_on_layer"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("stride".into(), "[8, 16, 64]".into());
-        })),
-        "stride"
-    );
-    assert_eq!(
-        key(with_meta(|m| {
-            m.insert("names".into(), "[\"a\"]".into());
-        })),
-        "names"
-    );
+    assert_eq!(key(with_meta(|m| drop(m.remove("config")))), "config");
+    // (key, a value the loader refuses)
+    let bad = [
+        ("config", "{not json"),
+        ("fusion_method", "magic"),
+        ("dropout_rate", "1.5"),
+        ("dropout_on_layer", "[7]"),
+        ("stride", "[8, 16, 64]"),
+        ("names", "[\"a\"]"),
+    ];
+    for (name, value) in bad {
+        assert_eq!(key(with_meta(|m| drop(m.insert(name.into(), value.into())))), name, "{name} = {value}");
+    }
     let cfg = with_meta(|m| {
         m.insert("config".into(), m["config"].replace("\"SPPF\"", "\"Focus\""));
     });

@@ -37,17 +37,10 @@ fn on_fast(threads: usize, inputs: &[&Tensor], f: impl FnOnce(&mut FastCpu, &[Fa
 
 #[test]
 fn convolutions_match_the_reference_on_odd_shapes() {
-    // (n, c1, c2, h, w, k, s, p): 1x1 (GEMM on the rows), 3x3 s1 / s2, 6x6 s2 p2, planes of more
-    // pixels than a tile, channel counts that are no power of two.
-    let cases = [
-        (1, 3, 5, 7, 9, 1, 1, 0),
-        (2, 5, 3, 11, 6, 3, 1, 1),
-        (1, 4, 70, 9, 13, 3, 2, 1),
-        (1, 3, 17, 13, 10, 6, 2, 2),
-        (2, 67, 9, 15, 29, 1, 1, 0),
-        (1, 19, 13, 21, 23, 3, 1, 1),
-    ];
-    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+    // The shared odd shapes (the 1x1 runs as a GEMM on the rows), then planes of more pixels than
+    // a tile.
+    let cases = ODD_CONVS.into_iter().chain([(2, 67, 9, 15, 29, 1, 1, 0), (1, 19, 13, 21, 23, 3, 1, 1)]);
+    for (j, (n, c1, c2, h, w, k, s, p)) in cases.enumerate() {
         let c = conv(c1, c2, k, s, p, 10 + j as u32);
         let xs = values(&[n, c1, h, w], j as u32);
         let want = Cpu::default().conv(&xs, &c, Epilogue::default()).unwrap();

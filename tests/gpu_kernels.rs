@@ -110,21 +110,12 @@ fn every_float_literal_is_representable_as_f32() {
 #[test]
 fn conv_matches_cpu_on_odd_shapes() {
     let Some(ctx) = gpu() else { return };
-    // (n, c1, c2, h, w, k, s, p): 1x1, 3x3 s1 / s2, 6x6 s2 p2, > 64 channels, > 64 pixels per row.
-    // 1x1 on planes of 4k pixels (the vec4 GEMM variant) and not, channel counts that are not
-    // multiples of 8 or 64, a last tile of one pixel.
-    let cases = [
-        (1, 3, 5, 7, 9, 1, 1, 0),
-        (2, 5, 3, 11, 6, 3, 1, 1),
-        (1, 4, 70, 9, 13, 3, 2, 1),
-        (1, 3, 17, 13, 10, 6, 2, 2),
-        (2, 67, 9, 5, 69, 1, 1, 0),
-        (2, 19, 13, 6, 6, 1, 1, 0),
-        (1, 1, 11, 17, 23, 6, 2, 2),
-        (1, 9, 8, 5, 4, 1, 1, 0),
-    ];
+    // The shared odd shapes, then > 64 channels and > 64 pixels per row, 1x1 on planes of 4k
+    // pixels (the vec4 GEMM variant) and not, channel counts that are not multiples of 8 or 64, a
+    // last tile of one pixel.
+    let own = [(2, 67, 9, 5, 69, 1, 1, 0), (2, 19, 13, 6, 6, 1, 1, 0), (1, 1, 11, 17, 23, 6, 2, 2), (1, 9, 8, 5, 4, 1, 1, 0)];
     // Every kernel the tuner can pick for the shape.
-    for (j, &(n, c1, c2, h, w, k, s, p)) in cases.iter().enumerate() {
+    for (j, (n, c1, c2, h, w, k, s, p)) in ODD_CONVS.into_iter().chain(own).enumerate() {
         let c = conv(c1, c2, k, s, p, 10 + j as u32);
         let (oh, ow) = c.out_hw(h, w).unwrap();
         for kernel in Variant::candidates(&c, oh * ow) {
@@ -261,9 +252,7 @@ fn conv_dropout_masks_and_residuals_match_cpu() {
 }
 
 fn run1(
-    ctx: &utm::gpu::GpuContext,
-    options: &RecorderOptions,
-    inputs: &[&Tensor],
+    ctx: &utm::gpu::GpuContext, options: &RecorderOptions, inputs: &[&Tensor],
     f: impl FnOnce(&mut Recorder, &[utm::gpu::GpuTensor]) -> Vec<utm::gpu::GpuTensor>,
 ) -> Vec<Tensor> {
     let mut rec = Recorder::with(ctx, *options).unwrap();

@@ -297,16 +297,7 @@ impl Detector {
     /// (R radar depth, G = B thermal) for UTM, any photo for plain YOLOv5.
     #[pyo3(signature = (image, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect(
-        &self,
-        py: Python<'_>,
-        image: &Bound<'_, PyAny>,
-        conf: f32,
-        iou: f32,
-        max_det: usize,
-        size: Option<u32>,
-        mc: bool,
-        samples: Option<usize>,
-        seed: u32,
+        &self, py: Python<'_>, image: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32,
         precision: &str,
     ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
@@ -322,19 +313,8 @@ impl Detector {
     /// for fused ones; a calibration whose `max_range` is not the checkpoint's warns too.
     #[pyo3(signature = (thermal, points, calib, *, conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_sensors(
-        &self,
-        py: Python<'_>,
-        thermal: &Bound<'_, PyAny>,
-        points: Option<&Bound<'_, PyAny>>,
-        calib: &Bound<'_, PyAny>,
-        conf: f32,
-        iou: f32,
-        max_det: usize,
-        size: Option<u32>,
-        mc: bool,
-        samples: Option<usize>,
-        seed: u32,
-        precision: &str,
+        &self, py: Python<'_>, thermal: &Bound<'_, PyAny>, points: Option<&Bound<'_, PyAny>>, calib: &Bound<'_, PyAny>, conf: f32, iou: f32, max_det: usize,
+        size: Option<u32>, mc: bool, samples: Option<usize>, seed: u32, precision: &str,
     ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let (t, pts, cal) = (self::thermal(thermal)?, self::points(points)?, calibration(calib)?);
@@ -353,18 +333,8 @@ impl Detector {
     /// a false-colour palette (`palette`: auto, white-hot, black-hot, spectra or iron).
     #[pyo3(signature = (thermal, *, palette = "auto", conf = 0.25, iou = 0.45, max_det = 300, size = None, mc = false, samples = None, seed = 0, precision = "f32"))]
     fn detect_thermal(
-        &self,
-        py: Python<'_>,
-        thermal: &Bound<'_, PyAny>,
-        palette: &str,
-        conf: f32,
-        iou: f32,
-        max_det: usize,
-        size: Option<u32>,
-        mc: bool,
-        samples: Option<usize>,
-        seed: u32,
-        precision: &str,
+        &self, py: Python<'_>, thermal: &Bound<'_, PyAny>, palette: &str, conf: f32, iou: f32, max_det: usize, size: Option<u32>, mc: bool,
+        samples: Option<usize>, seed: u32, precision: &str,
     ) -> PyResult<Detections> {
         let opts = params(conf, iou, max_det, size, mc, samples, seed, precision)?;
         let palette: utm::Palette = palette.parse().map_err(utm_err)?;

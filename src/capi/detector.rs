@@ -254,13 +254,7 @@ pub unsafe extern "C" fn utm_detector_is_utm(detector: *const UtmDetector) -> c_
 /// # Safety
 /// As `utm_detect_image` for `detector`, `out`, `capacity` and `count`.
 pub(super) unsafe fn detect_into(
-    detector: *mut UtmDetector,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
-    frame: impl FnOnce() -> Result<Frame, Failure>,
+    detector: *mut UtmDetector, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize, frame: impl FnOnce() -> Result<Frame, Failure>,
 ) -> c_int {
     guard(|| {
         let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
@@ -279,13 +273,7 @@ pub(super) unsafe fn detect_into(
 /// `capacity` writable detections, `count` NULL or writable.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_image(
-    detector: *mut UtmDetector,
-    image_path: *const c_char,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
+    detector: *mut UtmDetector, image_path: *const c_char, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
 ) -> c_int {
     unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::from_path(&args::path(image_path, "image_path")?)?)) }
 }
@@ -297,15 +285,7 @@ pub unsafe extern "C" fn utm_detect_image(
 /// As `utm_detect_image`, with `rgb` pointing to `width * height * 3` bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_rgb(
-    detector: *mut UtmDetector,
-    rgb: *const u8,
-    width: u32,
-    height: u32,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
+    detector: *mut UtmDetector, rgb: *const u8, width: u32, height: u32, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
 ) -> c_int {
     unsafe { detect_into(detector, conf, iou, out, capacity, count, || Ok(Frame::Picture(picture(rgb, width, height, "rgb")?))) }
 }
@@ -338,12 +318,7 @@ fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failur
 /// # Safety
 /// As `utm_detect_sensors`.
 unsafe fn sensor_frame<T: Copy>(
-    thermal: *const T,
-    width: u32,
-    height: u32,
-    points_xyz: *const f32,
-    n_points: usize,
-    calib_json: *const c_char,
+    thermal: *const T, width: u32, height: u32, points_xyz: *const f32, n_points: usize, calib_json: *const c_char,
     make: impl FnOnce(Vec<T>, &[[f32; 3]], &Calibration) -> crate::Result<Frame>,
 ) -> Result<Frame, Failure> {
     let plane = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
@@ -368,18 +343,8 @@ unsafe fn sensor_frame<T: Copy>(
 /// `3 * n_points` floats, `calib_json` a NUL-terminated string.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_sensors(
-    detector: *mut UtmDetector,
-    thermal: *const u16,
-    width: u32,
-    height: u32,
-    points_xyz: *const f32,
-    n_points: usize,
-    calib_json: *const c_char,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
+    detector: *mut UtmDetector, thermal: *const u16, width: u32, height: u32, points_xyz: *const f32, n_points: usize, calib_json: *const c_char, conf: f32,
+    iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
 ) -> c_int {
     let frame = || unsafe {
         sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {
@@ -396,18 +361,8 @@ pub unsafe extern "C" fn utm_detect_sensors(
 /// As `utm_detect_sensors`, with `thermal` pointing to `width * height` bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_sensors8(
-    detector: *mut UtmDetector,
-    thermal: *const u8,
-    width: u32,
-    height: u32,
-    points_xyz: *const f32,
-    n_points: usize,
-    calib_json: *const c_char,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
+    detector: *mut UtmDetector, thermal: *const u8, width: u32, height: u32, points_xyz: *const f32, n_points: usize, calib_json: *const c_char, conf: f32,
+    iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
 ) -> c_int {
     let frame = || unsafe {
         sensor_frame(thermal, width, height, points_xyz, n_points, calib_json, |plane, points, calib| {

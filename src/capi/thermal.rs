@@ -34,13 +34,7 @@ unsafe fn palette_arg(p: *const c_char) -> Result<Palette, Failure> {
 /// As `utm_detect_image`, with `thermal_path` a NUL-terminated string and `palette` NULL or one.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_thermal(
-    detector: *mut UtmDetector,
-    thermal_path: *const c_char,
-    palette: *const c_char,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
+    detector: *mut UtmDetector, thermal_path: *const c_char, palette: *const c_char, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize,
     count: *mut usize,
 ) -> c_int {
     let frame = || unsafe { Ok(Frame::from_thermal_input(&ThermalInput::Path(args::path(thermal_path, "thermal_path")?), None, palette_arg(palette)?)?) };
@@ -54,15 +48,7 @@ pub unsafe extern "C" fn utm_detect_thermal(
 /// As `utm_detect_image`, with `grey` pointing to `width * height` bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_thermal8(
-    detector: *mut UtmDetector,
-    grey: *const u8,
-    width: u32,
-    height: u32,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
-    count: *mut usize,
+    detector: *mut UtmDetector, grey: *const u8, width: u32, height: u32, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
 ) -> c_int {
     let frame = || Ok(Frame::from_thermal_input(&ThermalInput::Grey(unsafe { picture::<Luma<u8>>(grey, width, height, "grey") }?), None, Palette::Auto)?);
     unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
@@ -77,15 +63,7 @@ pub unsafe extern "C" fn utm_detect_thermal8(
 /// or a NUL-terminated string.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn utm_detect_thermal_rgb(
-    detector: *mut UtmDetector,
-    rgb: *const u8,
-    width: u32,
-    height: u32,
-    palette: *const c_char,
-    conf: f32,
-    iou: f32,
-    out: *mut UtmDetection,
-    capacity: usize,
+    detector: *mut UtmDetector, rgb: *const u8, width: u32, height: u32, palette: *const c_char, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize,
     count: *mut usize,
 ) -> c_int {
     let frame = || {

@@ -443,12 +443,7 @@ type RunResult = (Vec<crate::post::Box2>, Option<Tensor>, Option<Uncertainty>);
 
 /// A frame on a CPU backend: the network, its outputs as host tensors (`host`), NMS.
 fn run_on_cpu<B: Backend>(
-    model: &Model,
-    b: &mut B,
-    input: &Tensor,
-    params: &DetectParams,
-    mc: Option<McOptions>,
-    host: impl Fn(&B, B::Tensor) -> Result<Tensor>,
+    model: &Model, b: &mut B, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, host: impl Fn(&B, B::Tensor) -> Result<Tensor>,
 ) -> Result<RunResult> {
     if params.precision != Precision::F32 {
         return Err(UtmError::setting("precision", "the CPU backends compute f32 only; f16 runs on a GPU (--device gpu)"));
@@ -490,13 +485,7 @@ fn profile_fast(model: &Model, fast: &mut FastCpu, input: &Tensor, params: &Dete
 
 /// The plan of `input`'s size and `params`, built (and its convolutions tuned) the first time.
 fn gpu_plan<'p>(
-    model: &Model,
-    ctx: &GpuContext,
-    weights: &GpuWeights,
-    plans: &'p mut PlanCache,
-    input: &Tensor,
-    params: &DetectParams,
-    mc: Option<McOptions>,
+    model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &'p mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>,
 ) -> Result<&'p Plan> {
     model.check_input(input.shape())?;
     let (h, w) = (input.shape()[2], input.shape()[3]);
@@ -507,14 +496,7 @@ fn gpu_plan<'p>(
 
 #[allow(clippy::too_many_arguments)]
 async fn run_gpu(
-    model: &Model,
-    ctx: &GpuContext,
-    weights: &GpuWeights,
-    plans: &mut PlanCache,
-    input: &Tensor,
-    params: &DetectParams,
-    mc: Option<McOptions>,
-    no: usize,
+    model: &Model, ctx: &GpuContext, weights: &GpuWeights, plans: &mut PlanCache, input: &Tensor, params: &DetectParams, mc: Option<McOptions>, no: usize,
 ) -> Result<RunResult> {
     let plan = gpu_plan(model, ctx, weights, plans, input, params, mc)?;
     let seed = mc.map_or(0, |m| m.seed);

@@ -34,12 +34,7 @@ pub fn by_condition(images: &[ImageResult], conditions: &[Vec<String>], method: 
 /// are image `i`): the paired bootstrap of [`super::bootstrap::paired`] over that condition's
 /// images alone. Empty without resamples or when the two sets differ in length.
 pub fn paired_by_condition(
-    model: &[ImageResult],
-    baseline: &[ImageResult],
-    conditions: &[Vec<String>],
-    resamples: usize,
-    seed: u32,
-    method: ApMethod,
+    model: &[ImageResult], baseline: &[ImageResult], conditions: &[Vec<String>], resamples: usize, seed: u32, method: ApMethod,
 ) -> Vec<(String, Paired)> {
     if model.len() != baseline.len() || model.len() != conditions.len() {
         return Vec::new();

@@ -420,11 +420,7 @@ fn output_target(rec: &mut Recorder, c: &Conv2d, out_shape: &[usize], into: Opti
 /// The residual's mode and place in its buffer (mode, channels of its buffer, first channel, first
 /// batch item); a residual that is the output's own region is added in place.
 fn residual_layout(
-    call: ConvCall<'_, '_>,
-    mode: ResidualMode,
-    out: &GpuTensor,
-    (c_out, c_off): (usize, usize),
-    passes: usize,
+    call: ConvCall<'_, '_>, mode: ResidualMode, out: &GpuTensor, (c_out, c_off): (usize, usize), passes: usize,
 ) -> Result<(ResidualMode, [usize; 3])> {
     let Some(r) = call.epi.residual else { return Ok((ResidualMode::None, [0; 3])) };
     let ((rc, roff), rn) = (r.channels_in_buffer(), r.batch_offset());

@@ -64,13 +64,7 @@ impl GpuWeights {
 
     /// The buffer of `part` (`len` values stored at `precision`), made from `data()` the first time.
     fn get<D: AsRef<[f32]>>(
-        &self,
-        ctx: &GpuContext,
-        part: Part,
-        label: &str,
-        len: usize,
-        precision: Precision,
-        data: impl FnOnce() -> D,
+        &self, ctx: &GpuContext, part: Part, label: &str, len: usize, precision: Precision, data: impl FnOnce() -> D,
     ) -> Result<Arc<wgpu::Buffer>> {
         if self.0.model.is_none() {
             return Ok(Arc::new(ctx.upload(label, data().as_ref(), precision)?));

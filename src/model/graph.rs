@@ -234,12 +234,7 @@ pub fn build_layer(ctx: &BuildCtx, i: usize, spec: &LayerSpec, vars: &Vars) -> R
 /// Run `layers` in order; `outputs[j]` holds layer j's output (None where it is not kept). Each
 /// layer's ops are scoped `{prefix}.{index}` (the checkpoint's key prefix of the layer).
 pub fn run_layers<B: Backend>(
-    b: &mut B,
-    prefix: &str,
-    layers: &[Layer],
-    input: &B::Tensor,
-    outputs: &mut Vec<Option<B::Tensor>>,
-    dropout: &dyn Fn(usize) -> Option<LayerDropout>,
+    b: &mut B, prefix: &str, layers: &[Layer], input: &B::Tensor, outputs: &mut Vec<Option<B::Tensor>>, dropout: &dyn Fn(usize) -> Option<LayerDropout>,
 ) -> Result<()> {
     for layer in layers {
         b.scope(&format!("{prefix}.{}", layer.index));
@@ -282,11 +277,7 @@ fn layer_inputs<'t, T>(layer: &Layer, input: &'t T, outputs: &'t [Option<T>]) ->
 /// the pair is one backend op ([`Backend::conv_pair`], [`Backend::csp_pair`]: a GPU runs each as
 /// grouped dispatches), else each layer runs on its own. Each pair is scoped `{p0}.{i}+{p1}.{i}`.
 pub fn run_branch_pair<B: Backend>(
-    b: &mut B,
-    prefixes: [&str; 2],
-    layers: [&[Layer]; 2],
-    inputs: [&B::Tensor; 2],
-    outputs: [&mut Vec<Option<B::Tensor>>; 2],
+    b: &mut B, prefixes: [&str; 2], layers: [&[Layer]; 2], inputs: [&B::Tensor; 2], outputs: [&mut Vec<Option<B::Tensor>>; 2],
     dropout: [&dyn Fn(usize) -> Option<LayerDropout>; 2],
 ) -> Result<()> {
     let [out0, out1] = outputs;

@@ -8,6 +8,13 @@ pub mod gpu;
 pub mod pt;
 pub mod synth;
 
+/// A convolution's shape in a kernel test: (n, c1, c2, h, w, k, s, p).
+pub type ConvCase = (usize, usize, usize, usize, usize, usize, usize, usize);
+
+/// The odd convolution shapes every backend's kernel test covers, before its own: 1x1, 3x3 s1 and
+/// s2, 6x6 s2 p2, channel counts that are no power of two, more output channels than a tile.
+pub const ODD_CONVS: [ConvCase; 4] = [(1, 3, 5, 7, 9, 1, 1, 0), (2, 5, 3, 11, 6, 3, 1, 1), (1, 4, 70, 9, 13, 3, 2, 1), (1, 3, 17, 13, 10, 6, 2, 2)];
+
 use std::path::PathBuf;
 
 use safetensors::SafeTensors;

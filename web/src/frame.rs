@@ -62,12 +62,7 @@ impl Frame {
     /// (CSV or PCD bytes, `pointsName` giving the format) and its calibration JSON.
     #[wasm_bindgen(js_name = fromThermal)]
     pub fn from_thermal(
-        bytes: &[u8],
-        name: &str,
-        palette_name: Option<String>,
-        points: Option<Vec<u8>>,
-        points_name: Option<String>,
-        calib: Option<String>,
+        bytes: &[u8], name: &str, palette_name: Option<String>, points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>,
     ) -> Result<Frame, JsError> {
         let img = decode_image(bytes, name).map_err(js_err)?;
         let palette = palette(palette_name)?;
@@ -103,12 +98,7 @@ impl Frame {
     /// calibration's `thermal_range` when given, else by the frame's own extremes.
     #[wasm_bindgen(js_name = fromThermal16)]
     pub fn from_thermal16(
-        counts: &[u16],
-        width: u32,
-        height: u32,
-        points: Option<Vec<u8>>,
-        points_name: Option<String>,
-        calib: Option<String>,
+        counts: &[u16], width: u32, height: u32, points: Option<Vec<u8>>, points_name: Option<String>, calib: Option<String>,
     ) -> Result<Frame, JsError> {
         let n = width as usize * height as usize;
         if width == 0 || height == 0 || counts.len() != n {

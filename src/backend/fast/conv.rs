@@ -16,13 +16,7 @@ use crate::error::{Result, UtmError};
 /// `conv(xs)` with its epilogue, on `threads`; the output has the dropout's passes as batch and
 /// `masks` are its masks (present exactly when `epi` has a dropout).
 pub fn conv(
-    threads: &rayon::ThreadPool,
-    pool: &Pool,
-    xs: &FastTensor,
-    c: &Conv2d,
-    packed: &Packed,
-    epi: &Epilogue<'_, FastTensor>,
-    masks: Option<&MaskTable>,
+    threads: &rayon::ThreadPool, pool: &Pool, xs: &FastTensor, c: &Conv2d, packed: &Packed, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>,
 ) -> Result<FastTensor> {
     let s = shapes::conv(c, &xs.shape, epi.dropout, epi.residual.map(|r| r.shape.as_slice()))?;
     if epi.dropout.is_some() != masks.is_some() {
@@ -153,12 +147,7 @@ fn epilogue_row<I: Isa>(row: &mut [f32], c: &Conv2d, epi: &Epilogue<'_, FastTens
 /// A batch-1 input feeding `passes` outputs: pass 0's rows hold the accumulation; every pass
 /// takes its own epilogue of it (the later passes first, so pass 0 is read before it is changed).
 fn shared_passes(
-    threads: &rayon::ThreadPool,
-    out: &mut FastTensor,
-    c: &Conv2d,
-    epi: &Epilogue<'_, FastTensor>,
-    masks: Option<&MaskTable>,
-    oplane: usize,
+    threads: &rayon::ThreadPool, out: &mut FastTensor, c: &Conv2d, epi: &Epilogue<'_, FastTensor>, masks: Option<&MaskTable>, oplane: usize,
 ) -> Result<()> {
     let per = oplane * c.c2;
     let passes = out.shape[0];
