@@ -26,7 +26,7 @@ fn env_usize(key: &str) -> Option<usize> {
 fn recording(frames: u64) -> (Vec<SeqItem>, Calibration, PathBuf) {
     let dir = std::env::temp_dir().join(format!("utm-bench-stream-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    utm::sim::dataset::write_dataset(&dir, frames, 99, &utm::sim::Mix::default(), 2, &|| {}).expect("simulated recording");
+    utm::sim::dataset::write_dataset(&dir, frames, 99, &utm::sim::dataset::rig(99), &utm::sim::Mix::default(), 2, &|| {}).expect("simulated recording");
     // The simulator's stamps pair each frame with its own cloud.
     let items = utm::seq::sensor_pairs(&dir.join("thermal"), &dir.join("radar"), 50_000_000).unwrap();
     assert!(items.iter().all(|i| i.radar.is_some()));

@@ -166,7 +166,7 @@ fn utm_eval(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
 fn sim_split(tag: &str, frames: u64, seed: u64) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("utm-eval-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    utm::sim::dataset::write_dataset(&dir, frames, seed, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    utm::sim::dataset::write_dataset(&dir, frames, seed, &utm::sim::dataset::rig(seed), &utm::sim::Mix::default(), 2, &|| {}).unwrap();
     dir
 }
 
@@ -212,7 +212,7 @@ fn eval_reads_real_thermal_folders_through_their_palette_and_data_yaml() {
     let base = std::env::temp_dir().join(format!("utm-eval-thermal-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
     let sim = base.join("sim");
-    utm::sim::dataset::write_dataset(&sim, 4, 56, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    utm::sim::dataset::write_dataset(&sim, 4, 56, &utm::sim::dataset::rig(56), &utm::sim::Mix::default(), 2, &|| {}).unwrap();
     let (real, grey) = (base.join("real"), base.join("grey"));
     for d in [&real, &grey] {
         std::fs::create_dir_all(d.join("images")).unwrap();
@@ -312,7 +312,7 @@ fn eval_reads_a_yolov5_data_yaml_as_its_folder() {
     let base = std::env::temp_dir().join(format!("utm-eval-yaml-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
     let sim = base.join("sim");
-    utm::sim::dataset::write_dataset(&sim, 5, 58, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    utm::sim::dataset::write_dataset(&sim, 5, 58, &utm::sim::dataset::rig(58), &utm::sim::Mix::default(), 2, &|| {}).unwrap();
     // YOLOv5's layout: ROOT/images/test, ROOT/labels/test, and the meta files beside them.
     let root = base.join("datasets").join("fusion");
     let mut list = String::new();

@@ -26,7 +26,7 @@ const NO_CLOUD: usize = 5;
 fn recording(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("utm-seq-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    dataset::write_dataset(&dir, FRAMES, 4242, &utm::sim::Mix::default(), 2, &|| {}).expect("simulated recording");
+    dataset::write_dataset(&dir, FRAMES, 4242, &utm::sim::dataset::rig(4242), &utm::sim::Mix::default(), 2, &|| {}).expect("simulated recording");
     let names = names(&dir);
     let mut thermal = String::from("stamp,path\n");
     let mut radar = String::from("stamp,path\n");

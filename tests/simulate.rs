@@ -39,9 +39,9 @@ fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 #[test]
 fn same_seed_same_bytes_whatever_the_thread_count() {
     let (a, b, c) = (temp_dir("a"), temp_dir("b"), temp_dir("c"));
-    dataset::write_dataset(&a, 4, 11, &utm::sim::Mix::default(), 2, &|| ()).unwrap();
-    dataset::write_dataset(&b, 4, 11, &utm::sim::Mix::default(), 1, &|| ()).unwrap();
-    dataset::write_dataset(&c, 4, 12, &utm::sim::Mix::default(), 2, &|| ()).unwrap();
+    dataset::write_dataset(&a, 4, 11, &utm::sim::dataset::rig(11), &utm::sim::Mix::default(), 2, &|| ()).unwrap();
+    dataset::write_dataset(&b, 4, 11, &utm::sim::dataset::rig(11), &utm::sim::Mix::default(), 1, &|| ()).unwrap();
+    dataset::write_dataset(&c, 4, 12, &utm::sim::dataset::rig(12), &utm::sim::Mix::default(), 2, &|| ()).unwrap();
     let (fa, fb, fc) = (files_under(&a), files_under(&b), files_under(&c));
     assert_eq!(fa.len(), 1 + 4 * 6 + 4, "calib.json, six files per frame, index.csv of four sensor folders");
     assert!(fa == fb, "same seed, different bytes");
@@ -153,7 +153,7 @@ fn body_returns_project_into_their_box() {
 #[test]
 fn dataset_image_is_what_detect_builds_from_the_raw_files() {
     let dir = temp_dir("raw");
-    dataset::write_dataset(&dir, 2, 3, &utm::sim::Mix::default(), 2, &|| ()).unwrap();
+    dataset::write_dataset(&dir, 2, 3, &utm::sim::dataset::rig(3), &utm::sim::Mix::default(), 2, &|| ()).unwrap();
     let from_files = |thermal: &str, name: &str| {
         let t = dir.join(thermal).join(format!("{name}.png"));
         Frame::from_sensor_files(&t, &dir.join("radar").join(format!("{name}.csv")), &dir.join("calib.json"), utm::Palette::Auto).unwrap().picture()
@@ -165,6 +165,33 @@ fn dataset_image_is_what_detect_builds_from_the_raw_files() {
         assert!(from_files("thermal8", &name) == stored, "frame {name}: the 8-bit thermal frame differs from the 16-bit one's mapping");
     }
     std::fs::remove_dir_all(dir).ok();
+}
+
+/// A dataset simulated with another depth scale writes it into calib.json and its images (the same
+/// frames and points otherwise), so that returns beyond 12 m keep their depth.
+#[test]
+fn a_depth_scale_reaches_the_calibration_and_the_images() {
+    let (near, far) = (temp_dir("scale12"), temp_dir("scale50"));
+    let mix = utm::sim::Mix::parse("outdoor:1,longrange:1").unwrap();
+    dataset::write_dataset(&near, 2, 5, &dataset::rig(5), &mix, 2, &|| ()).unwrap();
+    dataset::write_dataset(&far, 2, 5, &dataset::rig(5).with_max_range(50.0), &mix, 2, &|| ()).unwrap();
+    let calib = |d: &std::path::Path| utm::pre::Calibration::from_file(&d.join("calib.json")).unwrap();
+    assert_eq!((calib(&near).max_range, calib(&far).max_range), (12.0, 50.0));
+    let name = dataset::frame_name(5, 0);
+    let read = |d: &std::path::Path, sub: &str, ext: &str| std::fs::read(d.join(sub).join(format!("{name}.{ext}"))).unwrap();
+    assert_eq!(read(&near, "radar", "csv"), read(&far, "radar", "csv"), "the same points");
+    assert_eq!(read(&near, "thermal", "png"), read(&far, "thermal", "png"), "the same thermal frame");
+    let (a, b) = (
+        Frame::from_path(&near.join("images").join(format!("{name}.png"))).unwrap().picture(),
+        Frame::from_path(&far.join("images").join(format!("{name}.png"))).unwrap().picture(),
+    );
+    let deep: Vec<_> = a.pixels().zip(b.pixels()).filter(|(p, _)| p[0] > 0).map(|(p, q)| (p[0], q[0])).collect();
+    assert!(!deep.is_empty(), "the street has radar returns");
+    assert!(deep.iter().all(|&(p, q)| q <= p), "a longer scale never deepens a return");
+    assert!(deep.iter().any(|&(p, q)| p == 255 && q < 255), "returns clamped at 12 m keep a depth at 50 m");
+    for d in [near, far] {
+        std::fs::remove_dir_all(d).ok();
+    }
 }
 
 /// Mean grey of a label's box in the 8-bit frame, less the frame's median grey.

@@ -124,16 +124,15 @@ pub fn write_frame(dir: &Path, seed: u64, index: u64, rig: &Rig, mix: &Mix) -> R
     write(dir.join("meta").join(format!("{name}.json")), scene_json(&f).as_bytes())
 }
 
-/// Write `count` frames of dataset `seed` with the added conditions of `mix` under `dir` on
-/// `threads` threads, calling `progress` after each frame. Frames do not depend on the thread
-/// count or order.
-pub fn write_dataset(dir: &Path, count: u64, seed: u64, mix: &Mix, threads: usize, progress: &(dyn Fn() + Sync)) -> Result<()> {
+/// Write `count` frames of dataset `seed` seen by `rig` (the dataset's own, [`rig`], or it with
+/// another depth scale) with the added conditions of `mix` under `dir` on `threads` threads,
+/// calling `progress` after each frame. Frames do not depend on the thread count or order.
+pub fn write_dataset(dir: &Path, count: u64, seed: u64, rig: &Rig, mix: &Mix, threads: usize, progress: &(dyn Fn() + Sync)) -> Result<()> {
     for f in FOLDERS {
         let p = dir.join(f);
         std::fs::create_dir_all(&p).map_err(|e| UtmError::io(&p, e))?;
     }
-    let rig = rig(seed);
-    write(dir.join("calib.json"), calibration_json(&rig).as_bytes())?;
+    write(dir.join("calib.json"), calibration_json(rig).as_bytes())?;
     let next = AtomicUsize::new(0);
     let failure = std::sync::Mutex::new(None);
     std::thread::scope(|s| {
@@ -143,7 +142,7 @@ pub fn write_dataset(dir: &Path, count: u64, seed: u64, mix: &Mix, threads: usiz
                 if i >= count || failure.lock().map(|f| f.is_some()).unwrap_or(true) {
                     break;
                 }
-                if let Err(e) = write_frame(dir, seed, i, &rig, mix) {
+                if let Err(e) = write_frame(dir, seed, i, rig, mix) {
                     if let Ok(mut f) = failure.lock() {
                         f.get_or_insert(e);
                     }

@@ -18,8 +18,9 @@ use super::rand::Rng;
 use super::scene::{Scene, Sheet};
 use crate::pre::calib::Calibration;
 
-/// The depth, metres, that the simulated calibration maps to 1.0 (its `max_range`): the room
-/// radar's range. Returns from farther (the long-range radar's) are clamped to 1 in the image.
+/// The depth, metres, that the simulated calibration maps to 1.0 (its `max_range`) unless a rig
+/// says another ([`Rig::with_max_range`]): the room radar's range. Returns from farther (the
+/// long-range radar's) are then clamped to 1 in the image.
 pub const MAX_RANGE: f64 = crate::pre::calib::DEFAULT_MAX_RANGE;
 const AZIMUTH_FOV: f64 = 60.0;
 
@@ -65,6 +66,8 @@ pub struct Rig {
     pub r: Matrix3<f64>,
     /// The radar's origin in camera coordinates, metres.
     pub t: V3,
+    /// The calibration's `max_range`: the depth, metres, written as 1.0 in the radar channel.
+    pub max_range: f64,
 }
 
 impl Rig {
@@ -75,7 +78,13 @@ impl Rig {
         let deg = |rng: &mut Rng| rng.range(-1.5, 1.5f64).to_radians();
         let small = Rotation3::from_euler_angles(deg(rng), deg(rng), deg(rng));
         let t = V3::new(rng.range(-0.04, 0.04), rng.range(0.03, 0.08), rng.range(-0.02, 0.02));
-        Rig { r: small.matrix() * axes, t }
+        Rig { r: small.matrix() * axes, t, max_range: MAX_RANGE }
+    }
+
+    /// This rig with its calibration mapping `max_range` metres to a full radar channel (a
+    /// long-range radar's returns then keep their depth beyond the room radar's 12 m).
+    pub fn with_max_range(self, max_range: f64) -> Self {
+        Rig { max_range, ..self }
     }
 
     /// The calibration file's content for this rig.
@@ -83,7 +92,7 @@ impl Rig {
         let mut t = Matrix3x4::zeros();
         t.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.r);
         t.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.t);
-        Calibration { k: intrinsics(), t, width: WIDTH, height: HEIGHT, max_range: MAX_RANGE, thermal_range: None }
+        Calibration { k: intrinsics(), t, width: WIDTH, height: HEIGHT, max_range: self.max_range, thermal_range: None }
     }
 
     fn to_radar(&self, scene: &Scene, world: &V3) -> V3 {

@@ -40,6 +40,12 @@ pub struct SimulateArgs {
     /// `glass:0.3,insulated:0.2,agc:0.5`. Without it the frames are those the seed always gave.
     #[arg(long, default_value = "")]
     conditions: String,
+    /// The calibration's `max_range`, metres: the depth written as a full radar channel in the
+    /// pseudo-RGB `images/` and in `calib.json` (default 12, the room radar's range and the shipped
+    /// weights'; 50 keeps the long-range radar's returns apart beyond 12 m). A bag stores the raw
+    /// points, and its reader takes the scale (`utm detect --bag --max-range`).
+    #[arg(long, default_value_t = utm::pre::calib::DEFAULT_MAX_RANGE)]
+    max_range: f64,
     /// Worker threads (default: all cores); the output does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
@@ -49,11 +55,15 @@ pub fn run(a: SimulateArgs) -> Result<()> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
+    if !(a.max_range > 0.0 && a.max_range.is_finite()) {
+        bail!("--max-range must be a positive number of metres");
+    }
     let mix = utm::sim::Mix::parse(&a.conditions)?;
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if let Some(dir) = &a.out {
         let bar = progress(a.count, "simulating");
-        dataset::write_dataset(dir, a.count, a.seed, &mix, threads, &|| bar.inc(1))?;
+        let rig = dataset::rig(a.seed).with_max_range(a.max_range);
+        dataset::write_dataset(dir, a.count, a.seed, &rig, &mix, threads, &|| bar.inc(1))?;
         bar.finish_and_clear();
         eprintln!("wrote {} frames (seed {}) to {}", a.count, a.seed, dir.display());
     }
