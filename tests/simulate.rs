@@ -174,9 +174,13 @@ fn a_depth_scale_reaches_the_calibration_and_the_images() {
     let (near, far) = (temp_dir("scale12"), temp_dir("scale50"));
     let mix = utm::sim::Mix::parse("outdoor:1,longrange:1").unwrap();
     dataset::write_dataset(&near, 2, 5, &dataset::rig(5), &mix, 2, &|| ()).unwrap();
-    dataset::write_dataset(&far, 2, 5, &dataset::rig(5).with_max_range(50.0), &mix, 2, &|| ()).unwrap();
+    dataset::write_dataset(&far, 2, 5, &dataset::rig(5).with_max_range(50.0).unwrap(), &mix, 2, &|| ()).unwrap();
     let calib = |d: &std::path::Path| utm::pre::Calibration::from_file(&d.join("calib.json")).unwrap();
     assert_eq!((calib(&near).max_range, calib(&far).max_range), (12.0, 50.0));
+    for bad in [0.0, -5.0, f64::INFINITY] {
+        let e = dataset::rig(5).with_max_range(bad).map(|_| ()).expect_err("no calibration holds it").to_string();
+        assert!(e.contains("max_range") && e.contains("positive number of metres"), "{bad}: {e}");
+    }
     let name = dataset::frame_name(5, 0);
     let read = |d: &std::path::Path, sub: &str, ext: &str| std::fs::read(d.join(sub).join(format!("{name}.{ext}"))).unwrap();
     assert_eq!(read(&near, "radar", "csv"), read(&far, "radar", "csv"), "the same points");

@@ -92,10 +92,18 @@ impl Frame {
     /// [`Frame::from_sensors`] from files: a thermal picture (its colours read through `palette`),
     /// a CSV/PCD point cloud, a calibration JSON.
     pub fn from_sensor_files(thermal_path: &Path, radar_path: &Path, calib_path: &Path, palette: Palette) -> Result<Self> {
-        let calib = Calibration::from_file(calib_path)?;
+        Self::from_calibrated_files(thermal_path, Some(radar_path), &Calibration::from_file(calib_path)?, palette)
+    }
+
+    /// [`Frame::from_sensors`] from a thermal picture and a CSV/PCD point cloud (None: an empty
+    /// radar channel) projected through a calibration already read.
+    pub fn from_calibrated_files(thermal_path: &Path, radar_path: Option<&Path>, calib: &Calibration, palette: Palette) -> Result<Self> {
         let gray = thermal::read_thermal(thermal_path, calib.thermal_range, palette)?;
-        let points = pointcloud::read_points(radar_path)?;
-        Self::from_sensors(&gray, &points, &calib)
+        let points = match radar_path {
+            Some(p) => pointcloud::read_points(p)?,
+            None => Vec::new(),
+        };
+        Self::from_sensors(&gray, &points, calib)
     }
 
     /// The network input's (height, width) for [`Frame::to_input`] with the same arguments, found

@@ -8,7 +8,7 @@ pub mod stamp;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Result, UtmError};
-use crate::pre::{pointcloud, thermal, Calibration, Frame, Palette};
+use crate::pre::{Calibration, Frame, Palette};
 
 /// Extensions of pictures and thermal frames.
 const PICTURES: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
@@ -125,12 +125,7 @@ impl SeqItem {
         let Some(calib) = calib else {
             return if read.thermal_only { Frame::from_thermal_path(&self.path, read.palette) } else { Frame::from_path(&self.path) };
         };
-        let gray = thermal::read_thermal(&self.path, calib.thermal_range, read.palette)?;
-        let points = match &self.radar {
-            Some((p, _)) => pointcloud::read_points(p)?,
-            None => Vec::new(),
-        };
-        Frame::from_sensors(&gray, &points, calib)
+        Frame::from_calibrated_files(&self.path, self.radar.as_ref().map(|(p, _)| p.as_path()), calib, read.palette)
     }
 }
 

@@ -16,6 +16,7 @@ use super::body::Pose;
 use super::geom::{intrinsics, HEIGHT, V3, WIDTH};
 use super::rand::Rng;
 use super::scene::{Scene, Sheet};
+use crate::error::Result;
 use crate::pre::calib::Calibration;
 
 /// The depth, metres, that the simulated calibration maps to 1.0 (its `max_range`) unless a rig
@@ -82,9 +83,12 @@ impl Rig {
     }
 
     /// This rig with its calibration mapping `max_range` metres to a full radar channel (a
-    /// long-range radar's returns then keep their depth beyond the room radar's 12 m).
-    pub fn with_max_range(self, max_range: f64) -> Self {
-        Rig { max_range, ..self }
+    /// long-range radar's returns then keep their depth beyond the room radar's 12 m); a scale
+    /// no calibration may hold is the calibration's error.
+    pub fn with_max_range(self, max_range: f64) -> Result<Self> {
+        let rig = Rig { max_range, ..self };
+        rig.calibration().validated("the simulated rig")?;
+        Ok(rig)
     }
 
     /// The calibration file's content for this rig.

@@ -136,9 +136,10 @@ def reexport(src, path, recal_batches, data_specs):
         recalibrate_on(model, a, data_specs, recal_batches, cache)
     meta["training"] = json.dumps(trained | {"bn_recalibrated_batches": recal_batches,
                                              "bn_recalibrated_on": [short(d) for d in data_specs]})
-    if "max_range" not in meta and radar_scale(data_specs):
+    scale = radar_scale(data_specs)
+    if "max_range" not in meta and scale:
         # Exported before the key existed: the scale of the data it was measured on, which it trained on.
-        meta["max_range"] = f"{radar_scale(data_specs):g}"
+        meta["max_range"] = f"{scale:g}"
     if kind == "ugf" and "fused_scale" not in meta:
         # Exported before the key existed: the same network, which the engine now keeps at its
         # trained magnitude at other input sizes too (exactly as before at the training size).

@@ -142,11 +142,11 @@ pub struct DetectArgs {
     profile: bool,
 }
 
-fn frame(a: &DetectArgs) -> Result<Frame> {
+fn frame(det: &utm::Detector, a: &DetectArgs) -> Result<Frame> {
     let palette: utm::Palette = a.palette.parse()?;
     Ok(match (&a.image, &a.thermal, &a.radar, &a.calib) {
         (Some(img), ..) => Frame::from_path(img)?,
-        (None, Some(t), Some(r), Some(c)) => Frame::from_sensor_files(t, r, c, palette)?,
+        (None, Some(t), Some(r), Some(c)) => Frame::from_calibrated_files(t, Some(r), &checked_calibration(det, c)?, palette)?,
         (None, Some(t), None, None) => Frame::from_thermal_path(t, palette)?,
         (None, Some(_), ..) => bail!("--radar and --calib go together with --thermal (or leave both out: no radar)"),
         _ => bail!("give --image, or --thermal (with --radar and --calib, or alone)"),
@@ -158,7 +158,7 @@ fn run_sequence(det: &mut utm::Detector, a: &DetectArgs, params: &DetectParams) 
     check_sequence_flags(a)?;
     let (items, calib) = match (&a.source, &a.thermal_dir, &a.radar_dir, &a.calib) {
         (Some(dir), ..) => (utm::seq::pictures(dir)?, None),
-        (None, Some(t), Some(r), Some(c)) => (utm::seq::sensor_pairs(t, r, skew_ns(a))?, Some(utm::pre::Calibration::from_file(c)?)),
+        (None, Some(t), Some(r), Some(c)) => (utm::seq::sensor_pairs(t, r, skew_ns(a))?, Some(checked_calibration(det, c)?)),
         _ => bail!("give --source, or --thermal-dir with --radar-dir and --calib"),
     };
     let outputs = outputs(a, calib.is_some(), None, 0);
@@ -201,12 +201,9 @@ fn run_bag(det: &mut utm::Detector, a: &DetectArgs, path: &std::path::Path, para
         eprintln!("utm: skipped {e}");
     }
     let calib = match &a.calib {
-        Some(c) => utm::pre::Calibration::from_file(c)?,
-        None => recording.calibration(max_range)?,
+        Some(c) => checked_calibration(det, c)?,
+        None => depth_checked(det, recording.calibration(max_range)?),
     };
-    if let Some(w) = det.depth_warning(&calib) {
-        eprintln!("utm: warning: {w}");
-    }
     let bag = a.out.as_deref().map(utm::bag::BagWriter::create).transpose()?;
     let outputs = outputs(a, true, bag, recording.left_out());
     let source = recording.frames(&calib).map(|(f, frame)| {
@@ -233,13 +230,18 @@ fn radar_unused(det: &utm::Detector, a: &DetectArgs) -> Option<String> {
     det.radar_warning(flag)
 }
 
-/// A `--calib` whose depth scale is not the one the checkpoint's radar channel was trained at
-/// (a bag's calibration is checked where it is made).
-fn depth_unlike_training(det: &utm::Detector, a: &DetectArgs) -> Result<Option<String>> {
-    match &a.calib {
-        Some(c) if a.bag.is_none() && a.image.is_none() => Ok(det.depth_warning(&utm::pre::Calibration::from_file(c)?)),
-        _ => Ok(None),
+/// The calibration `--calib` names, after saying so if its depth scale is not the one the
+/// checkpoint's radar channel was trained at.
+fn checked_calibration(det: &utm::Detector, path: &std::path::Path) -> Result<utm::pre::Calibration> {
+    Ok(depth_checked(det, utm::pre::Calibration::from_file(path)?))
+}
+
+/// `calib`, after a warning where its depth scale is not the checkpoint's.
+fn depth_checked(det: &utm::Detector, calib: utm::pre::Calibration) -> utm::pre::Calibration {
+    if let Some(w) = det.depth_warning(&calib) {
+        eprintln!("utm: warning: {w}");
     }
+    calib
 }
 
 /// What a sequence refuses: one-frame outputs, a negative skew.
@@ -276,9 +278,6 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(w) = radar_unused(&det, &a) {
         eprintln!("utm: warning: {w}");
     }
-    if let Some(w) = depth_unlike_training(&det, &a)? {
-        eprintln!("utm: warning: {w}");
-    }
     let mc = Mc::from_flags(a.mc, a.samples, a.seed)?;
     det.mc_passes(mc)?; // --mc on a plain checkpoint fails here, before any frame is read
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
@@ -296,7 +295,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if a.image.is_some() && a.calib.is_some() {
         bail!("--calib goes with --thermal or --thermal-dir, not with --image");
     }
-    let frame = frame(&a)?;
+    let frame = frame(&det, &a)?;
     let t1 = Instant::now();
     let out = det.detect(&frame, &params)?;
     if a.verbose {

@@ -55,14 +55,11 @@ pub fn run(a: SimulateArgs) -> Result<()> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
-    if !(a.max_range > 0.0 && a.max_range.is_finite()) {
-        bail!("--max-range must be a positive number of metres");
-    }
     let mix = utm::sim::Mix::parse(&a.conditions)?;
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if let Some(dir) = &a.out {
         let bar = progress(a.count, "simulating");
-        let rig = dataset::rig(a.seed).with_max_range(a.max_range);
+        let rig = dataset::rig(a.seed).with_max_range(a.max_range)?;
         dataset::write_dataset(dir, a.count, a.seed, &rig, &mix, threads, &|| bar.inc(1))?;
         bar.finish_and_clear();
         eprintln!("wrote {} frames (seed {}) to {}", a.count, a.seed, dir.display());
