@@ -166,6 +166,15 @@ const char *utm_detector_backend(const struct UtmDetector *detector);
 // `detector` is NULL or a live detector.
 int utm_detector_is_utm(const struct UtmDetector *detector);
 
+// The depth in metres a UTM checkpoint's radar channel was trained to read as 1.0 (its
+// `max_range` metadata): a calibration passed to `utm_detect_sensors` should carry the same
+// `max_range`, or every return reaches the network at another scale than it learnt. 0 where the
+// checkpoint declares none (thermal-only checkpoints, older UTM files) or the detector is NULL.
+//
+// # Safety
+// `detector` is NULL or a live detector.
+double utm_detector_max_range(const struct UtmDetector *detector);
+
 // Detect in an image file (PNG, JPEG, TIFF): a pseudo-RGB frame (R radar depth, G = B thermal)
 // for UTM, any photo for plain YOLOv5. Up to `capacity` detections, highest score first, are
 // written to `out`; `*count` receives how many there are, also when they did not fit
@@ -203,9 +212,9 @@ int utm_detect_rgb(struct UtmDetector *detector,
 // the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
 // text (the format of `--calib`). A thermal-only checkpoint (`utm_detector_is_utm` 0: TOD, a
 // plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does; and the
-// calibration's `max_range` should be the one a UTM checkpoint was trained with (`utm info`
-// prints it; 12 for the shipped ones), which they also check and this call does not. Otherwise
-// as `utm_detect_image`.
+// calibration's `max_range` should be the one a UTM checkpoint was trained with
+// (`utm_detector_max_range`; 12 for the shipped ones), which they also check and this call does
+// not. Otherwise as `utm_detect_image`.
 //
 // # Safety
 // As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to

@@ -231,6 +231,8 @@ fn bad_arguments_get_codes_and_messages() {
         let det = cpu_detector();
         assert!(utm_last_error().is_null(), "a call that succeeded clears the last error");
         assert_eq!(utm_detector_is_utm(det), 1);
+        assert_eq!(utm_detector_max_range(det), 12.0, "the shipped UTM reads 12 m as a full radar channel");
+        assert_eq!(utm_detector_max_range(std::ptr::null()), 0.0);
         assert_eq!(utm_map_shape(det, UTM_MAP_THERMAL_VARIANCE, &mut 0, &mut 0, &mut 0), UTM_ERR_INPUT);
         assert!(last_error().contains("no frame"), "{}", last_error());
         assert_eq!(utm_detect_image(det, image.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, std::ptr::null_mut()), UTM_ERR_ARGUMENT);
@@ -287,6 +289,11 @@ fn bad_arguments_get_codes_and_messages() {
         assert_eq!(utm_detect_image(det, image.as_ptr(), 0.25, 0.45, out.as_mut_ptr(), out.len(), &mut count), UTM_OK);
         assert_same(&rows(&out[..count]), &before, "one thread vs every core");
         utm_detector_free(det);
+        let tod = c_path(&root().join("weights/tod.safetensors"));
+        let thermal = utm_detector_new(tod.as_ptr(), c"cpu".as_ptr());
+        assert!(!thermal.is_null(), "{}", last_error());
+        assert_eq!((utm_detector_is_utm(thermal), utm_detector_max_range(thermal)), (0, 0.0), "a thermal-only checkpoint declares no depth scale");
+        utm_detector_free(thermal);
         utm_detector_free(std::ptr::null_mut());
     }
     let _ = std::fs::remove_dir_all(&dir);

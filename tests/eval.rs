@@ -205,6 +205,32 @@ fn eval_splits_the_table_by_the_conditions_in_meta() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A simulated split whose `calib.json` scales depth otherwise than the checkpoint learnt gets a
+/// warning naming both scales (its radar channel reaches the network at another scale); frames
+/// read without their radar, or on the checkpoint's own scale, get none; an unreadable
+/// `calib.json` is said, and the scores still come.
+#[test]
+fn eval_warns_when_the_frames_radar_depth_is_on_another_scale() {
+    let dir = sim_split("depth", 2, 56);
+    let calib = dir.join("calib.json");
+    let warned = |extra: &[&str]| {
+        let out = utm_eval(&dir, extra);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).lines().filter(|l| l.contains("warning")).collect::<Vec<_>>().join("\n")
+    };
+    assert_eq!(warned(&[]), "", "the simulator's 12 m frames on the shipped 12 m checkpoint");
+    let text = std::fs::read_to_string(&calib).unwrap();
+    assert!(text.contains("\"max_range\": 12.0"), "{text}");
+    std::fs::write(&calib, text.replace("\"max_range\": 12.0", "\"max_range\": 50.0")).unwrap();
+    let w = warned(&[]);
+    assert!(w.contains("calib.json") && w.contains("max_range 12 m") && w.contains("50 m"), "{w}");
+    assert_eq!(warned(&["--no-radar"]), "", "an emptied radar channel has no scale");
+    std::fs::write(&calib, "{ not json").unwrap();
+    let w = warned(&[]);
+    assert!(w.contains("calib.json") && w.contains("not checked"), "{w}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `--thermal-only`: false-colour pictures in YOLO layout score as the grey pseudo-RGB frames the
 /// palette turns them into, and data.yaml's `person` class is the one scored.
 #[test]

@@ -248,6 +248,19 @@ pub unsafe extern "C" fn utm_detector_is_utm(detector: *const UtmDetector) -> c_
     unsafe { detector.as_ref() }.map_or(UTM_ERR_ARGUMENT, |d| c_int::from(d.det.is_utm()))
 }
 
+/// The depth in metres a UTM checkpoint's radar channel was trained to read as 1.0 (its
+/// `max_range` metadata): a calibration passed to `utm_detect_sensors` should carry the same
+/// `max_range`, or every return reaches the network at another scale than it learnt. 0 where the
+/// checkpoint declares none (thermal-only checkpoints, older UTM files) or the detector is NULL.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_max_range(detector: *const UtmDetector) -> f64 {
+    // SAFETY: the caller's contract; NULL gives 0.
+    unsafe { detector.as_ref() }.and_then(|d| d.det.max_range()).unwrap_or(0.0)
+}
+
 /// The body every detection entry point shares: check the detector and the output arguments,
 /// make the frame, detect, copy out.
 ///
@@ -334,9 +347,9 @@ unsafe fn sensor_frame<T: Copy>(
 /// the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
 /// text (the format of `--calib`). A thermal-only checkpoint (`utm_detector_is_utm` 0: TOD, a
 /// plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does; and the
-/// calibration's `max_range` should be the one a UTM checkpoint was trained with (`utm info`
-/// prints it; 12 for the shipped ones), which they also check and this call does not. Otherwise
-/// as `utm_detect_image`.
+/// calibration's `max_range` should be the one a UTM checkpoint was trained with
+/// (`utm_detector_max_range`; 12 for the shipped ones), which they also check and this call does
+/// not. Otherwise as `utm_detect_image`.
 ///
 /// # Safety
 /// As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to

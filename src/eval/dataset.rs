@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use crate::error::{Result, UtmError};
+use crate::pre::calib::Calibration;
 
 /// The picture formats YOLOv5 lists as images and utm decodes.
 const DECODED: [&str; 5] = ["png", "jpg", "jpeg", "tif", "tiff"];
@@ -35,6 +36,9 @@ pub struct Dataset {
     pub names: Option<Vec<String>>,
     /// Where the class names came from, for messages.
     pub yaml: Option<PathBuf>,
+    /// A folder's `DIR/calib.json`, where it has one: the calibration its pseudo-RGB frames'
+    /// radar channel was made with (`utm simulate` writes it), read by [`Dataset::calibration`].
+    pub calib: Option<PathBuf>,
 }
 
 fn bad(path: &Path, reason: impl Into<String>) -> UtmError {
@@ -87,7 +91,8 @@ impl Dataset {
         if yaml.is_file() && names.is_none() {
             return Err(bad(&yaml, "no `names:` list"));
         }
-        Ok(Dataset { items: found.into_iter().map(Item::of).collect(), names, yaml: yaml.is_file().then_some(yaml) })
+        let calib = Some(dir.join("calib.json")).filter(|c| c.is_file());
+        Ok(Dataset { items: found.into_iter().map(Item::of).collect(), names, yaml: yaml.is_file().then_some(yaml), calib })
     }
 
     /// The `task` split (`train`, `val` or `test`) of a YOLOv5 data yaml.
@@ -118,7 +123,13 @@ impl Dataset {
             return Err(bad(path, format!("the `{task}` split holds no images")));
         }
         let names = doc.get("names").map(|n| names(path, n)).transpose()?.flatten();
-        Ok(Dataset { items: images.into_iter().map(Item::of).collect(), names, yaml: Some(path.to_path_buf()) })
+        Ok(Dataset { items: images.into_iter().map(Item::of).collect(), names, yaml: Some(path.to_path_buf()), calib: None })
+    }
+
+    /// The calibration the frames' radar channel was made with (`calib`), None where the
+    /// dataset has none; a `calib.json` that is not a calibration is an error naming it.
+    pub fn calibration(&self) -> Result<Option<Calibration>> {
+        self.calib.as_deref().map(Calibration::from_file).transpose()
     }
 
     /// How this dataset's label classes are scored against a checkpoint's classes `model`.

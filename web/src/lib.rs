@@ -99,6 +99,24 @@ impl Detector {
         self.inner.borrow().default_size()
     }
 
+    /// The depth in metres a UTM checkpoint's radar channel was trained to read as 1.0 (its
+    /// `max_range`); undefined where the checkpoint declares none.
+    #[wasm_bindgen(getter, js_name = maxRange)]
+    pub fn max_range(&self) -> Option<f64> {
+        self.inner.borrow().max_range()
+    }
+
+    /// What the page should say about a radar cloud given with the calibration JSON `calib`, in
+    /// the words of every front end: a thermal-only checkpoint ignores it, or the calibration's
+    /// `max_range` is not the scale this checkpoint learnt; undefined when neither. A calibration
+    /// that is not one throws.
+    #[wasm_bindgen(js_name = radarWarning)]
+    pub fn radar_warning(&self, calib: &str) -> Result<Option<String>, JsError> {
+        let calib = utm::pre::Calibration::from_json(calib, "calibration").map_err(js_err)?;
+        let det = self.inner.borrow();
+        Ok(det.radar_warning("the radar cloud").or_else(|| det.depth_warning(&calib)))
+    }
+
     /// `await det.detect(frame, options?)`: `{detections, maps, input}` (see `options.rs` for
     /// the settings, `result.rs` for what comes back).
     // The detector stays borrowed across the frame's await on purpose: a second `detect` before

@@ -183,6 +183,25 @@ def test_dropped_pseudo_rgb_frame_matches_the_cli(page):
     assert_same_people(got["value"], native_detections(["--image", str(EXAMPLE / "images/example.png")]))
 
 
+def test_a_calibration_on_another_depth_scale_is_warned_of(page):
+    """The sample frame as shipped gets no warning; with its calibration's max_range set to 50 m
+    the page says the checkpoint learnt 12 m, and still detects."""
+    wd, _ = page
+    calib = json.loads((EXAMPLE / "calib.json").read_text())
+    calib["max_range"] = 50.0
+    script = ("await window.utmPage.loadSample(); const w = document.getElementById('warning'); const plain = !w.hidden;"
+              " const get = async (n) => new File([await (await fetch(n)).arrayBuffer()], n.split('/').pop());"
+              " const out = await window.utmPage.handleFiles([await get('sample/thermal.png'), await get('sample/radar.csv'),"
+              " new File([" + json.dumps(json.dumps(calib)) + "], 'calib.json')]);"
+              " return {plain, shown: !w.hidden, text: w.textContent, found: out.detections.length,"
+              " maxRange: window.utmPage.detector().maxRange};")
+    got = wd.run(script)
+    assert got["ok"], got.get("error")
+    v = got["value"]
+    assert not v["plain"] and v["maxRange"] == 12, v
+    assert v["shown"] and "max_range 12 m" in v["text"] and "50 m" in v["text"] and v["found"] > 0, v
+
+
 def test_damaged_file_is_an_error_not_an_empty_scene(page):
     wd, _ = page
     png = (EXAMPLE / "thermal/example.png").read_bytes()[:300]

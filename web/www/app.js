@@ -17,6 +17,15 @@ function clearError() {
   $("error").textContent = "";
 }
 
+// What the detector says of the loaded radar cloud (ignored by a thermal-only checkpoint, or its
+// calibration on another depth scale than the checkpoint learnt), shown above the result.
+function showRadarWarning() {
+  const f = state.files;
+  const text = f.points && f.calib ? state.detector.radarWarning(f.calib.text) : undefined;
+  $("warning").textContent = text || "";
+  $("warning").hidden = !text;
+}
+
 // Which role a file plays, from its name.
 function roleOf(name) {
   const ext = name.toLowerCase().split(".").pop();
@@ -85,6 +94,7 @@ async function run() {
   let frame;
   try {
     frame = makeFrame();
+    showRadarWarning();
     const opts = options();
     const key = `${frame.width}x${frame.height} ${opts.mc} ${opts.samples} ${opts.precision}`;
     const t0 = performance.now();
@@ -98,6 +108,7 @@ async function run() {
   } catch (e) {
     const message = e && e.message ? e.message : String(e);
     window.utmResult = null;
+    $("warning").hidden = true;
     showError(message);
     throw new Error(message);
   } finally {

@@ -168,6 +168,11 @@ pub(crate) fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluate
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size, mc, keep_raw: false, precision: a.precision.parse()? };
     let data = dataset(a, dir)?;
+    if !a.thermal_only && !a.no_radar {
+        if let Some(w) = depth_scale_warning(&data, &det) {
+            eprintln!("utm: warning: {w}");
+        }
+    }
     let classes = data.class_map(&det.model().names)?;
     let palette: utm::Palette = a.palette.parse()?;
     if let Some(out) = save_txt {
@@ -221,6 +226,17 @@ pub(crate) fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluate
         None => None,
     };
     Ok(Evaluated { results, conditions, what: format!("{what} on {on} ({mode}, {}{read}{scored})", det.backend_name()), input })
+}
+
+/// Where the dataset's radar channel was made on another depth scale than the checkpoint was
+/// trained on (its `calib.json` against the checkpoint's `max_range`), or its `calib.json` cannot
+/// be read, what to tell the user: the scores would not be the checkpoint's.
+fn depth_scale_warning(data: &Dataset, det: &utm::Detector) -> Option<String> {
+    let path = data.calib.as_deref()?.display();
+    match data.calibration() {
+        Ok(calib) => det.depth_warning(&calib?).map(|w| format!("{path}, the calibration these frames' radar channel was made with: {w}")),
+        Err(e) => det.max_range().map(|_| format!("{e}; the frames' depth scale was not checked against the checkpoint's")),
+    }
 }
 
 fn run_saved(labels: &Path, predictions: &Path) -> Result<Evaluated> {
