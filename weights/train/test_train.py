@@ -24,6 +24,7 @@ sys.path.insert(0, str(HERE))
 import batches  # noqa: E402
 import datasets  # noqa: E402
 import export  # noqa: E402
+import found_by_distance  # noqa: E402
 import nets  # noqa: E402
 import train  # noqa: E402
 
@@ -594,3 +595,24 @@ def test_a_pseudo_rgb_frame_reads_as_its_thermal_channel_as_the_engine_reads_it(
     grey = np.stack([t, t, t], 2)
     red = np.stack([np.full_like(t, 250), t, t], 2)
     assert not palette.pseudo_rgb(grey) and not palette.pseudo_rgb(red)
+
+
+def test_found_by_distance_counts_a_person_found_only_at_the_overlap_and_confidence_asked(tmp_path: Path, capsys) -> None:
+    split, pred = tmp_path / "split", tmp_path / "pred"
+    (split / "meta").mkdir(parents=True)
+    pred.mkdir()
+    (split / "calib.json").write_text(json.dumps({"image_size": [640, 512]}))
+    near = {"box": [100.0, 100.0, 140.0, 200.0], "distance": 4.0, "radar_points": 9}
+    far = {"box": [400.0, 250.0, 404.0, 262.0], "distance": 35.0, "radar_points": 2}
+    (split / "meta" / "f0.json").write_text(json.dumps({"people": [near, far]}))
+    # The near person's box exactly at confidence 0.3; a box beside the far one (IoU 0) at 0.9.
+    (pred / "f0.txt").write_text(f"0 {120 / 640} {150 / 512} {40 / 640} {100 / 512} 0.3\n0 {420 / 640} {256 / 512} {4 / 640} {12 / 512} 0.9\n")
+    everyone = found_by_distance.people(str(split))
+    assert found_by_distance.found(str(split), str(pred), everyone, 0.25, 0.5) == [True, False]
+    assert found_by_distance.found(str(split), str(pred), everyone, 0.5, 0.5) == [False, False]
+    sys.argv = ["found_by_distance.py", str(split), str(pred), str(pred)]
+    found_by_distance.main()
+    rows = {r.split(" | ")[0]: r.split(" | ")[1:] for r in capsys.readouterr().out.splitlines()[1:]}
+    assert rows["0-6 m"] == ["1", "1.00", "1.00", "1.00", "1.00", "0", "0"]
+    assert rows["30-60 m"] == ["1", "1.00", "0.00", "0.00", "0.00", "1", "0"]
+    assert rows["6-12 m"][0] == "0"
