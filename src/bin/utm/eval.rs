@@ -168,10 +168,8 @@ pub(crate) fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluate
     let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
     let params = DetectParams { nms, size, mc, keep_raw: false, precision: a.precision.parse()? };
     let data = dataset(a, dir)?;
-    if !a.thermal_only && !a.no_radar {
-        if let Some(w) = depth_scale_warning(&data, &det) {
-            eprintln!("utm: warning: {w}");
-        }
+    if let Some(w) = (!a.thermal_only && !a.no_radar).then(|| depth_scale_warning(&data, &det)).flatten() {
+        eprintln!("utm: warning: {w}");
     }
     let classes = data.class_map(&det.model().names)?;
     let palette: utm::Palette = a.palette.parse()?;
