@@ -25,6 +25,7 @@ import batches  # noqa: E402
 import datasets  # noqa: E402
 import export  # noqa: E402
 import found_by_distance  # noqa: E402
+import widen_radar  # noqa: E402
 import nets  # noqa: E402
 import train  # noqa: E402
 
@@ -616,3 +617,15 @@ def test_found_by_distance_counts_a_person_found_only_at_the_overlap_and_confide
     assert rows["0-6 m"] == ["1", "1.00", "1.00", "1.00", "1.00", "0", "0"]
     assert rows["30-60 m"] == ["1", "1.00", "0.00", "0.00", "0.00", "1", "0"]
     assert rows["6-12 m"][0] == "0"
+
+
+def test_widened_radar_draws_each_return_as_a_rectangle_of_the_nearest_depth() -> None:
+    frame = np.zeros((20, 20, 3), np.uint8)
+    frame[:, :, 0] = frame[:, :, 1] = 77  # thermal (B, G in OpenCV's order)
+    frame[5, 5, 2], frame[6, 7, 2], frame[15, 15, 2] = 200, 90, 255  # returns; 255: at or beyond max_range
+    out = widen_radar.widen(frame, 3, 5)
+    assert (out[:, :, :2] == 77).all(), "the thermal channels are untouched"
+    assert out[3, 4, 2] == 200 and out[7, 6, 2] == 90 and out[7, 8, 2] == 90, "each return fills its 3x5 rectangle"
+    assert out[5, 6, 2] == 90, "where rectangles overlap the nearest depth wins"
+    assert out[13:18, 14:17, 2].min() == 255 and out[12, 15, 2] == 0, "a clamped return is kept, not taken for empty"
+    assert (out[:, :, 2] > 0).sum() == 3 * 15 - 4, "nothing else is drawn (the first two rectangles share 4 pixels)"
