@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 EMPTY = 256  # above any 8-bit depth: an empty pixel while the nearest depth is taken
+PICTURES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
 def widen(bgr, width, height):
@@ -51,6 +52,9 @@ def main():
         if os.path.exists(os.path.join(a.src, f)):
             shutil.copy(os.path.join(a.src, f), os.path.join(a.dst, f))
     for name in sorted(os.listdir(images)):
+        if not name.lower().endswith(PICTURES):  # e.g. the simulator's index.csv
+            shutil.copy(os.path.join(images, name), os.path.join(a.dst, "images", name))
+            continue
         frame = cv2.imread(os.path.join(images, name), cv2.IMREAD_COLOR)
         if frame is None:
             raise SystemExit(f"{os.path.join(images, name)} is not a picture OpenCV reads")
