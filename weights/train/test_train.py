@@ -27,6 +27,7 @@ import export  # noqa: E402
 import found_by_distance  # noqa: E402
 import widen_radar  # noqa: E402
 import nets  # noqa: E402
+import people_radar  # noqa: E402
 import train  # noqa: E402
 
 ROOT = HERE.parents[1]
@@ -629,3 +630,19 @@ def test_widened_radar_draws_each_return_as_a_rectangle_of_the_nearest_depth() -
     assert out[5, 6, 2] == 90, "where rectangles overlap the nearest depth wins"
     assert out[13:18, 14:17, 2].min() == 255 and out[12, 15, 2] == 0, "a clamped return is kept, not taken for empty"
     assert (out[:, :, 2] > 0).sum() == 3 * 15 - 4, "nothing else is drawn (the first two rectangles share 4 pixels)"
+
+
+def test_people_radar_keeps_only_the_returns_on_a_labelled_person_and_rescales_them() -> None:
+    frame = np.zeros((40, 40, 3), np.uint8)
+    frame[:, :, 0] = frame[:, :, 1] = 77
+    k = [[100.0, 0, 20.0], [0, 100.0, 20.0], [0, 0, 1]]  # 2 sigmas: 4.2 px across, 10.5 px up and down
+    meta = {"people": [{"box": [18, 18, 22, 22], "distance": 25.0}]}
+    r = frame[:, :, 2]
+    r[20, 20], r[19, 21], r[20, 25], r[20, 28], r[31, 20], r[5, 5] = 128, 204, 130, 128, 127, 20  # at 50 m: 25.1, 40, 25.5, ...
+    same = people_radar.people_only(frame, meta, k, 50.0, 50.0, 2.0, 1.5)
+    assert (same[:, :, :2] == 77).all(), "the thermal channels are untouched"
+    kept = {tuple(p) for p in np.argwhere(same[:, :, 2] > 0)}
+    assert kept == {(20, 20), (20, 25), (31, 20)}, "on the person, within the grown box and at its depth, and nothing else"
+    assert same[20, 25, 2] == 130, "at the same scale a kept depth is unchanged"
+    near = people_radar.people_only(frame, meta, k, 50.0, 12.0, 2.0, 1.5)
+    assert near[20, 20, 2] == 255 and near[20, 25, 2] == 255, "beyond the new max_range a return is clamped at 1.0"

@@ -1,0 +1,91 @@
+"""A copy of a simulated dataset folder whose radar channel keeps only the returns that lie on a
+labelled person: stage 28's question (can this graph turn a few returns at range into a detection
+when nothing else in the radar channel competes with them?). An oracle, for that question only:
+it reads the labels, so no real radar could draw such a frame.
+
+    python3 weights/train/people_radar.py SRC DST [--max-range 12] [--sigmas 2] [--depth 1.5]
+
+SRC is a `utm simulate` folder (`images/`, `labels/`, `meta/`, `calib.json`), best written with
+`--max-range 50` so that depths beyond 12 m are still told apart. A pixel of the R channel (the
+radar depth) is kept where it lies within a person's box grown by `sigmas` times the modelled
+radar's angle noise (1.2 degrees in azimuth, 3 in elevation, through the calibration's focal
+lengths) and its depth is within `depth` metres of that person's camera depth (the person's
+`distance` in `meta/` along the ray through the box's centre); every other return is removed.
+The kept depths are written again at the scale `--max-range` (clamped at 1.0), and DST's
+`calib.json` says so. G and B (the thermal frame), `labels/` and `meta/` are unchanged.
+"""
+
+import argparse
+import json
+import math
+import os
+import shutil
+
+import cv2
+import numpy as np
+
+AZIMUTH_NOISE, ELEVATION_NOISE = math.radians(1.2), math.radians(3.0)  # src/sim/radar.rs
+
+
+def person_mask(shape, people, k, sigmas, tolerance, depth):
+    """Which pixels hold a return on one of `people` (meta boxes and distances): `depth` is the
+    frame's radar depth in metres (0 where empty)."""
+    fx, fy, cx, cy = k[0][0], k[1][1], k[0][2], k[1][2]
+    keep = np.zeros(shape, bool)
+    mx, my = sigmas * AZIMUTH_NOISE * fx, sigmas * ELEVATION_NOISE * fy
+    for p in people:
+        x0, y0, x1, y1 = p["box"]
+        u, v = (x0 + x1) / 2, (y0 + y1) / 2
+        z = p["distance"] / math.sqrt(1 + ((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2)
+        c0, c1 = max(0, int(x0 - mx)), min(shape[1], int(math.ceil(x1 + mx)) + 1)
+        r0, r1 = max(0, int(y0 - my)), min(shape[0], int(math.ceil(y1 + my)) + 1)
+        window = depth[r0:r1, c0:c1]
+        keep[r0:r1, c0:c1] |= (window > 0) & (np.abs(window - z) <= tolerance)
+    return keep
+
+
+def people_only(bgr, meta, k, src_range, dst_range, sigmas, tolerance):
+    """The frame with its R channel holding only the returns on labelled people, at `dst_range`."""
+    r = bgr[:, :, 2].astype(np.float64)
+    depth = r / 255.0 * src_range
+    keep = person_mask(r.shape, meta["people"], k, sigmas, tolerance, depth)
+    out = bgr.copy()
+    scaled = np.clip(np.round(depth / dst_range * 255.0), 1, 255)
+    out[:, :, 2] = np.where(keep, scaled, 0).astype(np.uint8)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("src")
+    ap.add_argument("dst")
+    ap.add_argument("--max-range", type=float, default=12.0, help="the depth scale DST is written at")
+    ap.add_argument("--sigmas", type=float, default=2.0, help="how many angle-noise sigmas a box grows by")
+    ap.add_argument("--depth", type=float, default=1.5, help="metres a return may lie from the person's depth")
+    a = ap.parse_args()
+    for sub in ("images", "meta"):
+        if not os.path.isdir(os.path.join(a.src, sub)):
+            raise SystemExit(f"{a.src} has no {sub}/ folder (a `utm simulate` folder is needed)")
+    with open(os.path.join(a.src, "calib.json")) as f:
+        calib = json.load(f)
+    os.makedirs(os.path.join(a.dst, "images"), exist_ok=True)
+    for sub in ("labels", "meta"):
+        if not os.path.exists(os.path.join(a.dst, sub)):
+            os.symlink(os.path.abspath(os.path.join(a.src, sub)), os.path.join(a.dst, sub))
+    with open(os.path.join(a.dst, "calib.json"), "w") as f:
+        json.dump(dict(calib, max_range=a.max_range), f, indent=2)
+    images = os.path.join(a.src, "images")
+    for name in sorted(os.listdir(images)):
+        stem, ext = os.path.splitext(name)
+        if ext.lower() != ".png":  # e.g. the simulator's index.csv
+            shutil.copy(os.path.join(images, name), os.path.join(a.dst, "images", name))
+            continue
+        frame = cv2.imread(os.path.join(images, name), cv2.IMREAD_COLOR)
+        with open(os.path.join(a.src, "meta", stem + ".json")) as f:
+            meta = json.load(f)
+        out = people_only(frame, meta, calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
+        cv2.imwrite(os.path.join(a.dst, "images", name), out)
+
+
+if __name__ == "__main__":
+    main()
