@@ -208,7 +208,8 @@ fn eval_splits_the_table_by_the_conditions_in_meta() {
 /// A simulated split whose `calib.json` scales depth otherwise than the checkpoint learnt gets a
 /// warning naming both scales (its radar channel reaches the network at another scale); frames
 /// read without their radar, or on the checkpoint's own scale, get none; an unreadable
-/// `calib.json` is said, and the scores still come.
+/// `calib.json` is said, and the scores still come. It is said once for several sizes, once per
+/// checkpoint with `--baseline`, and for a data yaml beside the `calib.json` too.
 #[test]
 fn eval_warns_when_the_frames_radar_depth_is_on_another_scale() {
     let dir = sim_split("depth", 2, 56);
@@ -224,6 +225,15 @@ fn eval_warns_when_the_frames_radar_depth_is_on_another_scale() {
     std::fs::write(&calib, text.replace("\"max_range\": 12.0", "\"max_range\": 50.0")).unwrap();
     let w = warned(&[]);
     assert!(w.contains("calib.json") && w.contains("max_range 12 m") && w.contains("50 m"), "{w}");
+    assert_eq!(warned(&["--size", "320,416"]), w, "said once however many sizes are compared");
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/weights/utm-ugf.safetensors");
+    let both = warned(&["--baseline", shipped]);
+    assert!(both.lines().count() == 2 && both.lines().nth(1).unwrap().contains("--baseline: "), "{both}");
+    let yaml = dir.join("split.yaml");
+    std::fs::write(&yaml, "val: images\nnames: [person]\n").unwrap();
+    let out = utm_eval(&yaml, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && err.contains("max_range 12 m") && err.contains("50 m"), "a data yaml's calib.json beside it is read too: {err}");
     assert_eq!(warned(&["--no-radar"]), "", "an emptied radar channel has no scale");
     std::fs::write(&calib, "{ not json").unwrap();
     let w = warned(&[]);

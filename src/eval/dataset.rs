@@ -36,8 +36,9 @@ pub struct Dataset {
     pub names: Option<Vec<String>>,
     /// Where the class names came from, for messages.
     pub yaml: Option<PathBuf>,
-    /// A folder's `DIR/calib.json`, where it has one: the calibration its pseudo-RGB frames'
-    /// radar channel was made with (`utm simulate` writes it), read by [`Dataset::calibration`].
+    /// The calibration its pseudo-RGB frames' radar channel was made with, where it has one
+    /// (`utm simulate` writes it), read by [`Dataset::calibration`]: a folder's `DIR/calib.json`;
+    /// a data yaml's `calib.json` in its root (`path`), else beside the yaml.
     pub calib: Option<PathBuf>,
 }
 
@@ -123,7 +124,9 @@ impl Dataset {
             return Err(bad(path, format!("the `{task}` split holds no images")));
         }
         let names = doc.get("names").map(|n| names(path, n)).transpose()?.flatten();
-        Ok(Dataset { items: images.into_iter().map(Item::of).collect(), names, yaml: Some(path.to_path_buf()), calib: None })
+        let beside = path.parent().unwrap_or(Path::new("")).join("calib.json");
+        let calib = [root.join("calib.json"), beside].into_iter().find(|c| c.is_file());
+        Ok(Dataset { items: images.into_iter().map(Item::of).collect(), names, yaml: Some(path.to_path_buf()), calib })
     }
 
     /// The calibration the frames' radar channel was made with (`calib`), None where the

@@ -8,13 +8,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use utm::eval::bootstrap::{self, Difference, Interval, Paired, Spread};
-use utm::eval::dataset::{ClassMap, Dataset, Item};
-use utm::eval::{self, files, ApMethod, ImageResult, PredBox, Report};
-use utm::model::ForwardOptions;
-use utm::{DetectParams, Device, Frame, Mc, NmsParams};
+use utm::eval::{self, files, ApMethod, ImageResult, Report};
+use utm::NmsParams;
 
-use crate::output::{emit, progress};
-use crate::weights;
+use crate::output::emit;
+use crate::scoring::{Evaluated, Scorer};
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -25,7 +23,7 @@ pub struct EvalArgs {
     pub(crate) data: Option<PathBuf>,
     /// --data D.yaml: the split to evaluate (train, val or test), as YOLOv5's val.py --task.
     #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
-    task: String,
+    pub(crate) task: String,
     /// Label folder (YOLO txt) to evaluate saved predictions against.
     #[arg(long, requires = "predictions")]
     pub(crate) labels: Option<PathBuf>,
@@ -40,19 +38,19 @@ pub struct EvalArgs {
     pub(crate) mc: bool,
     /// MC passes T (default: the checkpoint's dropout_T); with --mc or --baseline-mc.
     #[arg(long)]
-    samples: Option<usize>,
+    pub(crate) samples: Option<usize>,
     /// Seed of the dropout masks.
     #[arg(long, default_value_t = 0)]
-    seed: u32,
+    pub(crate) seed: u32,
     /// NMS confidence threshold.
     #[arg(long, default_value_t = NmsParams::EVAL.conf)]
-    conf: f32,
+    pub(crate) conf: f32,
     /// NMS IoU threshold.
     #[arg(long, default_value_t = NmsParams::EVAL.iou)]
-    iou: f32,
+    pub(crate) iou: f32,
     /// Maximum detections per image.
     #[arg(long, default_value_t = NmsParams::EVAL.max_det)]
-    max_det: usize,
+    pub(crate) max_det: usize,
     /// Letterbox size (default: the checkpoint's training size, else 640). Several, comma-separated
     /// (`--size 320,480,640`): score the checkpoint at each on the same frames, a row per size with
     /// its GFLOPs per frame, and mAP50:95 per condition; which size suits a camera and its scenes.
@@ -61,14 +59,14 @@ pub struct EvalArgs {
     /// cpu (the fast CPU backend), reference (the CPU reference, the tests' oracle), gpu, or auto
     /// (a hardware GPU when there is one, else cpu).
     #[arg(long, default_value = "auto")]
-    device: String,
+    pub(crate) device: String,
     /// Threads of the CPU backends (default: UTM_THREADS, else the cores the process may use).
     #[arg(long)]
-    threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// How the GPU stores activations and weights: f32, or f16 on adapters with SHADER_F16
     /// (arithmetic stays f32; see BENCHMARKS.md for the measured differences).
     #[arg(long, default_value = "f32")]
-    precision: String,
+    pub(crate) precision: String,
     /// AP integration: coco (101-point, the default) or yolov5 (YOLOv5's trapezoid variant).
     #[arg(long, default_value = "coco")]
     pub(crate) ap_method: String,
@@ -81,13 +79,13 @@ pub struct EvalArgs {
     /// --data: the images are thermal frames (grey, 16-bit, or false colour: see --palette), run
     /// with an empty radar channel, instead of pseudo-RGB.
     #[arg(long, requires = "data")]
-    thermal_only: bool,
+    pub(crate) thermal_only: bool,
     /// --data: empty every frame's radar channel (how UTM does when the radar returns nothing).
     #[arg(long, requires = "data")]
-    no_radar: bool,
+    pub(crate) no_radar: bool,
     /// --thermal-only: the pictures' palette (auto, white-hot, black-hot, spectra or iron).
     #[arg(long, default_value = "auto", requires = "thermal_only")]
-    palette: String,
+    pub(crate) palette: String,
     /// Also write each image's predictions (YOLO txt with confidence) into this folder.
     #[arg(long, requires = "data")]
     pub(crate) save_txt: Option<PathBuf>,
@@ -114,126 +112,6 @@ pub(crate) fn ap_method(s: &str) -> Result<ApMethod> {
         "coco" => Ok(ApMethod::Coco101),
         "yolov5" => Ok(ApMethod::Yolov5),
         other => bail!("--ap-method `{other}` is not coco or yolov5"),
-    }
-}
-
-/// What was evaluated: each image's result, its conditions where the dataset records them, a
-/// line saying what ran, and the first frame's network input (width, height) with its GFLOPs
-/// (None: no model ran, or no frame).
-pub(crate) struct Evaluated {
-    pub(crate) results: Vec<ImageResult>,
-    pub(crate) conditions: Option<Vec<Vec<String>>>,
-    pub(crate) what: String,
-    pub(crate) input: Option<((u32, u32), f64)>,
-}
-
-/// How one checkpoint runs over the dataset: which (`None`: the shipped UTM), with test-time
-/// dropout or not, at which letterbox size (`None`: the checkpoint's), and where its predictions
-/// are saved.
-pub(crate) struct Run<'a> {
-    pub(crate) checkpoint: Option<&'a Path>,
-    pub(crate) mc: bool,
-    pub(crate) size: Option<u32>,
-    pub(crate) save_txt: Option<&'a Path>,
-}
-
-/// The dataset `--data` names: a folder, or a data yaml's `--task` split.
-fn dataset(a: &EvalArgs, data: &Path) -> Result<Dataset> {
-    if data.is_dir() {
-        return Ok(Dataset::folder(data)?);
-    }
-    if !matches!(data.extension().and_then(|e| e.to_str()), Some("yaml" | "yml")) {
-        bail!("--data {}: neither a dataset folder nor a .yaml file", data.display());
-    }
-    Ok(Dataset::from_yaml(data, &a.task)?)
-}
-
-/// Run a checkpoint over a dataset, reading the frames as the arguments say.
-pub(crate) fn run_dataset(a: &EvalArgs, dir: &Path, run: Run) -> Result<Evaluated> {
-    let Run { checkpoint, mc, size, save_txt } = run;
-    let device: Device = a.device.parse()?;
-    let mut det = utm::Detector::open(checkpoint, device)?;
-    if let Some(n) = a.threads {
-        det.set_threads(n)?;
-    }
-    if let Some(w) = det.size_warning(size) {
-        eprintln!("utm: warning: {w}");
-    }
-    if let Some(n) = det.notice() {
-        eprintln!("utm: {n}");
-    }
-    // --samples serves whichever of --weights and --baseline runs with MC dropout.
-    let mc = Mc::from_flags(mc, a.samples.filter(|_| mc), a.seed)?;
-    let passes = det.mc_passes(mc)?;
-    let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
-    let params = DetectParams { nms, size, mc, keep_raw: false, precision: a.precision.parse()? };
-    let data = dataset(a, dir)?;
-    if let Some(w) = (!a.thermal_only && !a.no_radar).then(|| depth_scale_warning(&data, &det)).flatten() {
-        eprintln!("utm: warning: {w}");
-    }
-    let classes = data.class_map(&det.model().names)?;
-    let palette: utm::Palette = a.palette.parse()?;
-    if let Some(out) = save_txt {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    }
-    let bar = progress(data.items.len() as u64, "evaluating");
-    let mut results = Vec::with_capacity(data.items.len());
-    let mut conditions = Vec::with_capacity(data.items.len());
-    let mut input = None;
-    for Item { image, label, meta } in &data.items {
-        conditions.push(files::read_conditions(meta)?);
-        let frame = if a.thermal_only { Frame::from_thermal_path(image, palette)? } else { Frame::from_path(image)? };
-        let frame = if a.no_radar { frame.without_radar() } else { frame };
-        let out = det.detect(&frame, &params)?;
-        input.get_or_insert(out.letterbox.input);
-        let (w, h) = (f64::from(out.letterbox.orig.0), f64::from(out.letterbox.orig.1));
-        let pixels: Vec<PredBox> = out.detections.iter().map(PredBox::from).collect();
-        if let Some(dir) = save_txt {
-            let stem = image.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
-            let path = dir.join(format!("{stem}.txt"));
-            std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
-        }
-        let preds = pixels.iter().map(|p| PredBox { bbox: [p.bbox[0] / w, p.bbox[1] / h, p.bbox[2] / w, p.bbox[3] / h], ..*p }).collect();
-        let labels = classes.apply(files::read_labels(label)?);
-        results.push(ImageResult { labels, preds });
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let what = match checkpoint {
-        Some(p) => p.display().to_string(),
-        None => weights::DEFAULT_NAME.to_string(),
-    };
-    let read = match (a.thermal_only, a.no_radar) {
-        (true, _) => format!(", thermal only, palette {palette}"),
-        (false, true) => ", radar channel emptied".to_string(),
-        _ => String::new(),
-    };
-    let mode = match passes {
-        Some(m) => format!("MC dropout T={} seed {}", m.samples, m.seed),
-        None => "dropout off".to_string(),
-    };
-    // Split by condition only where every image records its conditions.
-    let conditions = conditions.into_iter().collect::<Option<Vec<_>>>();
-    let on = if dir.is_dir() { dir.display().to_string() } else { format!("{} ({} split)", dir.display(), a.task) };
-    let scored = match classes {
-        ClassMap::AsIs => String::new(),
-        ClassMap::PersonOnly(c) => format!(", only the dataset's person boxes (its class {c})"),
-    };
-    let input = match input {
-        Some((w, h)) => Some(((w, h), det.model().frame_cost(h as usize, w as usize, &ForwardOptions { mc: passes })?.conv_flops as f64 / 1e9)),
-        None => None,
-    };
-    Ok(Evaluated { results, conditions, what: format!("{what} on {on} ({mode}, {}{read}{scored})", det.backend_name()), input })
-}
-
-/// Where the dataset's radar channel was made on another depth scale than the checkpoint was
-/// trained on (its `calib.json` against the checkpoint's `max_range`), or its `calib.json` cannot
-/// be read, what to tell the user: the scores would not be the checkpoint's.
-fn depth_scale_warning(data: &Dataset, det: &utm::Detector) -> Option<String> {
-    let path = data.calib.as_deref()?.display();
-    match data.calibration() {
-        Ok(calib) => det.depth_warning(&calib?).map(|w| format!("{path}, the calibration these frames' radar channel was made with: {w}")),
-        Err(e) => det.max_range().map(|_| format!("{e}; the frames' depth scale was not checked against the checkpoint's")),
     }
 }
 
@@ -312,7 +190,7 @@ struct Baseline {
 }
 
 fn baseline(a: &EvalArgs, dir: &Path, checkpoint: &Path, model: &[ImageResult], method: ApMethod) -> Result<Baseline> {
-    let base = run_dataset(a, dir, Run { checkpoint: Some(checkpoint), mc: a.baseline_mc, size: a.size.first().copied(), save_txt: None })?;
+    let base = Scorer::open(a, dir, Some(checkpoint), a.baseline_mc, "--baseline: ")?.run(a.size.first().copied(), None)?;
     let report = eval::evaluate(&base.results, method);
     let paired = bootstrap::paired(model, &base.results, a.bootstrap, BOOTSTRAP_SEED, method);
     let split = base.conditions.as_ref().map(|c| eval::conditions::by_condition(&base.results, c, method));
@@ -358,7 +236,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     }
     let size = a.size.first().copied();
     let Evaluated { results, conditions, what, .. } = match (&a.data, &a.labels, &a.predictions) {
-        (Some(d), _, _) => run_dataset(&a, d, Run { checkpoint: a.weights.as_deref(), mc: a.mc, size, save_txt: a.save_txt.as_deref() })?,
+        (Some(d), _, _) => Scorer::open(&a, d, a.weights.as_deref(), a.mc, "")?.run(size, a.save_txt.as_deref())?,
         (None, Some(l), Some(p)) => run_saved(l, p)?,
         _ => bail!("give --data DIR, or --labels DIR with --predictions DIR"),
     };

@@ -7,6 +7,7 @@ mod eval;
 mod import;
 mod info;
 mod output;
+mod scoring;
 mod sequence;
 mod simulate;
 mod sizes;

@@ -7,8 +7,9 @@ use std::path::Path;
 use anyhow::{bail, Result};
 use utm::eval::{self, ApMethod, Report};
 
-use crate::eval::{by_name, head, run_dataset, values, EvalArgs, Evaluated, Run};
+use crate::eval::{by_name, head, values, EvalArgs};
 use crate::output::emit;
+use crate::scoring::{Evaluated, Scorer};
 
 /// One size's scores: the size asked, the first frame's network input and its GFLOPs, the report
 /// and (where the dataset records conditions) the report per condition.
@@ -36,9 +37,8 @@ fn check(a: &EvalArgs) -> Result<&Path> {
     Ok(data)
 }
 
-fn score(a: &EvalArgs, data: &Path, size: u32, method: ApMethod) -> Result<(Scored, String)> {
-    let Evaluated { results, conditions, what, input } =
-        run_dataset(a, data, Run { checkpoint: a.weights.as_deref(), mc: a.mc, size: Some(size), save_txt: None })?;
+fn score(scorer: &mut Scorer, size: u32, method: ApMethod) -> Result<(Scored, String)> {
+    let Evaluated { results, conditions, what, input } = scorer.run(Some(size), None)?;
     let report = eval::evaluate(&results, method);
     let split = conditions.map(|c| eval::conditions::by_condition(&results, &c, method));
     Ok((Scored { size, input, report, split }, what))
@@ -101,10 +101,11 @@ fn json(a: &EvalArgs, what: &str, rows: &[Scored]) -> serde_json::Value {
 /// Score `a.size`'s sizes in order and print them (text or `--json`).
 pub fn run(a: &EvalArgs, method: ApMethod) -> Result<()> {
     let data = check(a)?;
+    let mut scorer = Scorer::open(a, data, a.weights.as_deref(), a.mc, "")?;
     let mut rows = Vec::with_capacity(a.size.len());
     let mut what = String::new();
     for &size in &a.size {
-        let (scored, w) = score(a, data, size, method)?;
+        let (scored, w) = score(&mut scorer, size, method)?;
         what = w;
         rows.push(scored);
     }
