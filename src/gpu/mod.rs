@@ -14,6 +14,11 @@
 //! - one launcher per kernel: [`conv`] (`csp`: a C3 block's convolutions with no Concat copy),
 //!   [`elementwise`], `reduce`, [`detect`], [`matmul`].
 
+// Buffers and weights are shared through `Arc` so native callers may hold a detector on any
+// thread; in a browser wgpu's handles are neither `Send` nor `Sync` and the page is one thread,
+// so the `Arc`s there are merely reference counts.
+#![cfg_attr(target_arch = "wasm32", allow(clippy::arc_with_non_send_sync))]
+
 mod backend;
 mod context;
 mod csp;
