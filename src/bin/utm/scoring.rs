@@ -1,13 +1,13 @@
 //! One checkpoint opened over one dataset (`utm eval --data`), then run at one or several letterbox
-//! sizes: the checkpoint, the dataset and its calibration are read once, and what concerns them
-//! alone (the checkpoint's notice, a depth scale the frames do not share) is said once, however
-//! many sizes `crate::sizes` compares.
+//! sizes: the checkpoint, the dataset, its labels, conditions and calibration are read once, and
+//! what concerns them alone (the checkpoint's notice, a depth scale the frames do not share) is
+//! said once, however many sizes `crate::sizes` compares.
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use utm::eval::dataset::{ClassMap, Dataset, Item};
-use utm::eval::{files, ImageResult, PredBox};
+use utm::eval::{files, GtBox, ImageResult, PredBox};
 use utm::model::ForwardOptions;
 use utm::{DetectParams, Detector, Device, Frame, Mc, McOptions, NmsParams, Palette};
 
@@ -55,6 +55,10 @@ pub(crate) struct Scorer<'a> {
     checkpoint: Option<&'a Path>,
     det: Detector,
     data: Dataset,
+    /// Per image, its labels in the checkpoint's classes; the same at every size.
+    labels: Vec<Vec<GtBox>>,
+    /// Per image, its conditions, where every image's `meta/` records them.
+    conditions: Option<Vec<Vec<String>>>,
     classes: ClassMap,
     palette: Palette,
     mc: Mc,
@@ -81,8 +85,11 @@ impl<'a> Scorer<'a> {
             eprintln!("utm: warning: {role}{w}");
         }
         let classes = data.class_map(&det.model().names)?;
+        let labels = data.items.iter().map(|i| Ok(classes.apply(files::read_labels(&i.label)?))).collect::<Result<_>>()?;
+        // Split by condition only where every image records its conditions.
+        let conditions = data.items.iter().map(|i| files::read_conditions(&i.meta)).collect::<utm::Result<Vec<_>>>()?.into_iter().collect();
         let palette = a.palette.parse()?;
-        Ok(Scorer { a, dir, checkpoint, det, data, classes, palette, mc, passes })
+        Ok(Scorer { a, dir, checkpoint, det, data, labels, conditions, classes, palette, mc, passes })
     }
 
     /// Run over every frame at letterbox `size` (`None`: the checkpoint's), saving each frame's
@@ -99,10 +106,8 @@ impl<'a> Scorer<'a> {
         }
         let bar = progress(self.data.items.len() as u64, "evaluating");
         let mut results = Vec::with_capacity(self.data.items.len());
-        let mut conditions = Vec::with_capacity(self.data.items.len());
         let mut input = None;
-        for Item { image, label, meta } in &self.data.items {
-            conditions.push(files::read_conditions(meta)?);
+        for (Item { image, .. }, labels) in self.data.items.iter().zip(&self.labels) {
             let frame = if a.thermal_only { Frame::from_thermal_path(image, self.palette)? } else { Frame::from_path(image)? };
             let frame = if a.no_radar { frame.without_radar() } else { frame };
             let out = self.det.detect(&frame, &params)?;
@@ -115,18 +120,15 @@ impl<'a> Scorer<'a> {
                 std::fs::write(&path, files::prediction_text(&pixels, w, h)).with_context(|| format!("writing {}", path.display()))?;
             }
             let preds = pixels.iter().map(|p| PredBox { bbox: [p.bbox[0] / w, p.bbox[1] / h, p.bbox[2] / w, p.bbox[3] / h], ..*p }).collect();
-            let labels = self.classes.apply(files::read_labels(label)?);
-            results.push(ImageResult { labels, preds });
+            results.push(ImageResult { labels: labels.clone(), preds });
             bar.inc(1);
         }
         bar.finish_and_clear();
-        // Split by condition only where every image records its conditions.
-        let conditions = conditions.into_iter().collect::<Option<Vec<_>>>();
         let input = match input {
             Some((w, h)) => Some(((w, h), self.det.model().frame_cost(h as usize, w as usize, &ForwardOptions { mc: self.passes })?.conv_flops as f64 / 1e9)),
             None => None,
         };
-        Ok(Evaluated { results, conditions, what: self.what(), input })
+        Ok(Evaluated { results, conditions: self.conditions.clone(), what: self.what(), input })
     }
 
     /// The line saying what ran: checkpoint, dataset, dropout, backend, how frames were read.
