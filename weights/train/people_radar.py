@@ -19,10 +19,10 @@ import argparse
 import json
 import math
 import os
-import shutil
 
-import cv2
 import numpy as np
+
+import redraw
 
 AZIMUTH_NOISE, ELEVATION_NOISE = math.radians(1.2), math.radians(3.0)  # src/sim/radar.rs
 
@@ -63,28 +63,19 @@ def main():
     ap.add_argument("--sigmas", type=float, default=2.0, help="how many angle-noise sigmas a box grows by")
     ap.add_argument("--depth", type=float, default=1.5, help="metres a return may lie from the person's depth")
     a = ap.parse_args()
-    for sub in ("images", "meta"):
-        if not os.path.isdir(os.path.join(a.src, sub)):
-            raise SystemExit(f"{a.src} has no {sub}/ folder (a `utm simulate` folder is needed)")
+    if not os.path.isdir(os.path.join(a.src, "meta")):
+        raise SystemExit(f"{a.src} has no meta/ folder (a `utm simulate` folder is needed)")
     with open(os.path.join(a.src, "calib.json")) as f:
         calib = json.load(f)
-    os.makedirs(os.path.join(a.dst, "images"), exist_ok=True)
-    for sub in ("labels", "meta"):
-        if not os.path.exists(os.path.join(a.dst, sub)):
-            os.symlink(os.path.abspath(os.path.join(a.src, sub)), os.path.join(a.dst, sub))
-    with open(os.path.join(a.dst, "calib.json"), "w") as f:
-        json.dump(dict(calib, max_range=a.max_range), f, indent=2)
-    images = os.path.join(a.src, "images")
-    for name in sorted(os.listdir(images)):
-        stem, ext = os.path.splitext(name)
-        if ext.lower() != ".png":  # e.g. the simulator's index.csv
-            shutil.copy(os.path.join(images, name), os.path.join(a.dst, "images", name))
-            continue
-        frame = cv2.imread(os.path.join(images, name), cv2.IMREAD_COLOR)
+
+    def draw(stem, frame):
         with open(os.path.join(a.src, "meta", stem + ".json")) as f:
             meta = json.load(f)
-        out = people_only(frame, meta, calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
-        cv2.imwrite(os.path.join(a.dst, "images", name), out)
+        return people_only(frame, meta, calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
+
+    redraw.redraw_folder(a.src, a.dst, draw)
+    with open(os.path.join(a.dst, "calib.json"), "w") as f:
+        json.dump(dict(calib, max_range=a.max_range), f, indent=2)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,13 @@ radar this way: a frame widened here is for training and evaluating the question
 """
 
 import argparse
-import os
-import shutil
 
 import cv2
 import numpy as np
 
+import redraw
+
 EMPTY = 256  # above any 8-bit depth: an empty pixel while the nearest depth is taken
-PICTURES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
 def widen(bgr, width, height):
@@ -41,24 +40,7 @@ def main():
     a = ap.parse_args()
     if a.width < 1 or a.height < 1 or a.width % 2 == 0 or a.height % 2 == 0:
         raise SystemExit("--width and --height must be odd and positive (a rectangle centred on its return)")
-    images = os.path.join(a.src, "images")
-    if not os.path.isdir(images):
-        raise SystemExit(f"{a.src} has no images/ folder")
-    os.makedirs(os.path.join(a.dst, "images"), exist_ok=True)
-    for sub in ("labels", "meta"):
-        if os.path.isdir(os.path.join(a.src, sub)) and not os.path.exists(os.path.join(a.dst, sub)):
-            os.symlink(os.path.abspath(os.path.join(a.src, sub)), os.path.join(a.dst, sub))
-    for f in ("calib.json", "data.yaml"):
-        if os.path.exists(os.path.join(a.src, f)):
-            shutil.copy(os.path.join(a.src, f), os.path.join(a.dst, f))
-    for name in sorted(os.listdir(images)):
-        if not name.lower().endswith(PICTURES):  # e.g. the simulator's index.csv
-            shutil.copy(os.path.join(images, name), os.path.join(a.dst, "images", name))
-            continue
-        frame = cv2.imread(os.path.join(images, name), cv2.IMREAD_COLOR)
-        if frame is None:
-            raise SystemExit(f"{os.path.join(images, name)} is not a picture OpenCV reads")
-        cv2.imwrite(os.path.join(a.dst, "images", name), widen(frame, a.width, a.height))
+    redraw.redraw_folder(a.src, a.dst, lambda _, frame: widen(frame, a.width, a.height))
 
 
 if __name__ == "__main__":
