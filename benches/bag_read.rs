@@ -15,7 +15,7 @@ fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("utm-bench-bag-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("rec.mcap");
-    utm::sim::bag::write_bag(&path, frames, 12, &utm::sim::Mix::default(), 2, &|| {}).unwrap();
+    utm::sim::bag::write_bag(&path, frames, 12, &utm::sim::dataset::rig(12), &utm::sim::Mix::default(), 2, &|| {}).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let topics = Topics { thermal: "/thermal/image".into(), radar: "/radar/points".into(), camera_info: None };
     let chunks: Vec<u8> = mcap::MessageStream::new(&bytes).unwrap().flat_map(|m| m.unwrap().data.into_owned()).collect();

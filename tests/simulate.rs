@@ -509,3 +509,38 @@ fn fog_hides_far_people_from_the_camera_but_not_from_the_radar() {
     assert!(far < 0.7 * near, "far people keep less of their contrast than near ones: {far:.2} against {near:.2}");
     assert!(far < 0.6, "beyond 15 m fog takes most of a person's contrast: {far:.2} kept");
 }
+
+/// `--radar-angle-noise`: a radar finer in angle puts far people's returns inside their boxes far
+/// more often, on the same streets, with the camera's frame and the boxes unchanged; the frame's
+/// record says so; a noise no radar could have is refused by name.
+#[test]
+fn a_finer_radar_places_far_people_in_their_boxes() {
+    let rig = dataset::rig(86);
+    let fine = rig.clone().with_angle_noise(0.3, 0.75).unwrap();
+    let calib = rig.calibration();
+    let streets = utm::sim::Mix { outdoor: 1.0, longrange: 1.0, ..utm::sim::Mix::default() };
+    let in_far_boxes = |f: &utm::sim::SimFrame| {
+        let far: Vec<_> = f.labels.iter().filter(|l| l.distance > 15.0).map(|l| l.bbox).collect();
+        let inside = |(u, v): (f64, f64)| far.iter().any(|b| u + 0.5 >= b[0] && u + 0.5 < b[2] && v + 0.5 >= b[1] && v + 0.5 < b[3]);
+        f.points.iter().filter_map(|p| calib.project(*p)).filter(|&(u, v, _)| inside((u, v))).count()
+    };
+    let (mut coarse_in, mut fine_in, mut far_people) = (0, 0, 0);
+    for i in 0..24 {
+        let a = simulate_frame(86, i, &rig, &streets);
+        let b = simulate_frame(86, i, &fine, &streets);
+        assert_eq!(a.thermal16.as_raw(), b.thermal16.as_raw(), "frame {i}: the camera is unchanged");
+        assert_eq!(a.labels.iter().map(|l| l.bbox).collect::<Vec<_>>(), b.labels.iter().map(|l| l.bbox).collect::<Vec<_>>());
+        far_people += a.labels.iter().filter(|l| l.distance > 15.0).count();
+        coarse_in += in_far_boxes(&a);
+        fine_in += in_far_boxes(&b);
+        assert!(!dataset::scene_json(&a).contains("radar_angle_noise"), "the default records nothing new");
+        assert!(dataset::scene_json(&b).contains("\"radar_angle_noise\":[0.3,0.75]"), "{}", dataset::scene_json(&b));
+    }
+    println!("beyond 15 m, {far_people} people: {coarse_in} returns in their boxes at 1.2,3 degrees, {fine_in} at 0.3,0.75");
+    assert!(far_people >= 10, "{far_people} people beyond 15 m");
+    assert!(fine_in > 2 * coarse_in, "a radar four times finer: {fine_in} returns in far boxes against {coarse_in}");
+    for (az, el) in [(-0.1, 1.0), (1.0, f64::NAN), (31.0, 1.0)] {
+        let e = rig.clone().with_angle_noise(az, el).map(|_| ()).expect_err("no radar has it").to_string();
+        assert!(e.contains("radar angle noise") && e.contains("outside 0 to 30"), "{az},{el}: {e}");
+    }
+}

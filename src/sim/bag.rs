@@ -13,6 +13,7 @@ use std::path::Path;
 use nalgebra::UnitQuaternion;
 
 use super::dataset::{self, FIRST_STAMP_NS, THERMAL_PERIOD_NS};
+use super::radar::Rig;
 use super::rand::Rng;
 use super::{simulate_frame, Mix, SimFrame};
 use crate::bag::geometry::{write_camera_info, write_tf, CameraInfo, Transform};
@@ -53,13 +54,14 @@ fn nearest_frame(stamp: u64, count: u64) -> u64 {
     k.min(count - 1)
 }
 
-/// Write `count` frames of dataset `seed` (with `mix`'s added conditions) as a bag at `path`,
-/// simulating `threads` frames at a time and calling `progress` after each frame.
-pub fn write_bag(path: &Path, count: u64, seed: u64, mix: &Mix, threads: usize, progress: &(dyn Fn() + Sync)) -> Result<()> {
+/// Write `count` frames of dataset `seed` seen by `rig` (the dataset's own, [`dataset::rig`], or
+/// it with another radar angle noise; the bag stores raw points, so the rig's `max_range` does
+/// not enter) with `mix`'s added conditions as a bag at `path`, simulating `threads` frames at a
+/// time and calling `progress` after each frame.
+pub fn write_bag(path: &Path, count: u64, seed: u64, rig: &Rig, mix: &Mix, threads: usize, progress: &(dyn Fn() + Sync)) -> Result<()> {
     if count == 0 {
         return Err(crate::error::UtmError::setting("count", "a simulated bag needs at least one frame"));
     }
-    let rig = dataset::rig(seed);
     let calib = rig.calibration();
     let mut out = BagWriter::create(path)?;
     let q = UnitQuaternion::from_matrix(&rig.r);
@@ -71,7 +73,6 @@ pub fn write_bag(path: &Path, count: u64, seed: u64, mix: &Mix, threads: usize, 
     let batch = threads.max(1) as u64;
     for start in (0..count).step_by(batch as usize) {
         let frames: Vec<SimFrame> = std::thread::scope(|s| {
-            let rig = &rig;
             let jobs: Vec<_> = (start..count.min(start + batch)).map(|i| s.spawn(move || simulate_frame(seed, i, rig, mix))).collect();
             jobs.into_iter().map(|j| j.join().expect("the simulator does not panic")).collect()
         });

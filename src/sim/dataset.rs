@@ -95,6 +95,9 @@ pub fn scene_json(frame: &SimFrame) -> String {
         if let Some(f) = &frame.fog {
             map.insert("fog_visibility".into(), f.visibility.into());
         }
+        if let Some((az, el)) = frame.angle_noise {
+            map.insert("radar_angle_noise".into(), serde_json::json!([az, el]));
+        }
     }
     v.to_string() + "\n"
 }

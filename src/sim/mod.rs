@@ -83,6 +83,9 @@ pub struct SimFrame {
     pub camera: Option<camera::Camera>,
     /// The kind of radar that made `points` (`--conditions longrange`: [`radar::Profile::LONG`]).
     pub radar: radar::Profile,
+    /// The radar's angle noise where the rig set one ([`radar::Rig::with_angle_noise`]), degrees
+    /// (azimuth, elevation); None: the profile's.
+    pub angle_noise: Option<(f64, f64)>,
     /// The fog between the camera and the scene (`--conditions fog`), or None: clear air.
     pub fog: Option<fog::Fog>,
     /// The radar point cloud in the radar's frame (x right, y forward, z up), metres.
@@ -232,6 +235,7 @@ pub fn simulate_frame(seed: u64, index: u64, rig: &Rig, mix: &Mix) -> SimFrame {
         sensor_defects: defects,
         camera,
         radar: profile,
+        angle_noise: rig.angle_noise,
         fog,
         points: cloud.points,
         pseudo_rgb,

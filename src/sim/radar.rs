@@ -4,7 +4,8 @@
 //! people's bodies (more for moving people, fewer with distance), static clutter on walls,
 //! furniture and cars, multipath ghosts of the bodies mirrored through walls and the floor (the
 //! ground alone for the long-range radar), and a little uniform noise; every point
-//! carries range and (coarser in elevation) angle noise. With the `still` and `multipath`
+//! carries range and (coarser in elevation) angle noise, the profile's unless the rig sets its own
+//! ([`Rig::with_angle_noise`], `utm simulate --radar-angle-noise`). With the `still` and `multipath`
 //! conditions, people keeping still return few points (static clutter removal) and bodies smear
 //! into the side walls of narrow rooms.
 //!
@@ -24,6 +25,11 @@ use crate::pre::calib::Calibration;
 /// long-range radar's) are then clamped to 1 in the image.
 pub const MAX_RANGE: f64 = crate::pre::calib::DEFAULT_MAX_RANGE;
 const AZIMUTH_FOV: f64 = 60.0;
+/// Both radars' angle noise, one sigma, degrees (azimuth, elevation): data-sheet figures for
+/// single-chip radars with few virtual channels in elevation, not measured.
+const ANGLE_NOISE: (f64, f64) = (1.2, 3.0);
+/// The largest angle noise a rig may set, degrees (beyond it a return says nothing of where it was).
+pub const MAX_ANGLE_NOISE: f64 = 30.0;
 
 /// What kind of radar made a frame's point cloud: its field of view and how many returns a body
 /// gives at a distance.
@@ -40,18 +46,32 @@ pub struct Profile {
     sensitivity: (f64, f64),
     /// Whether ghosts are mirrored through the walls and the ground, or through the ground only.
     walls_mirror: bool,
+    /// One sigma of the angle noise on every point, degrees: (azimuth, elevation).
+    pub angle_noise: (f64, f64),
 }
 
 impl Profile {
     /// A single-chip 60-69 GHz radar (the paper's Vayyar-class sensor): 0.3-12 m, +-25 degrees in
     /// elevation, many points per body up close.
-    pub const ROOM: Profile =
-        Profile { range: (0.3, MAX_RANGE), elevation_fov: 25.0, falloff: (4.0, 1.0, 2.5, 0.4), sensitivity: (60.0, 220.0), walls_mirror: true };
+    pub const ROOM: Profile = Profile {
+        range: (0.3, MAX_RANGE),
+        elevation_fov: 25.0,
+        falloff: (4.0, 1.0, 2.5, 0.4),
+        sensitivity: (60.0, 220.0),
+        walls_mirror: true,
+        angle_noise: ANGLE_NOISE,
+    };
     /// A 77 GHz long-range radar as street and traffic sensors carry (AWR1843-class, not a
     /// measured one): 0.5-50 m, +-15 degrees in elevation, returns falling with the square of
     /// range (a few from a person at 30-40 m), ghosts through the ground only.
-    pub const LONG: Profile =
-        Profile { range: (0.5, 50.0), elevation_fov: 15.0, falloff: (6.0, 2.0, 2.0, 0.0), sensitivity: (40.0, 140.0), walls_mirror: false };
+    pub const LONG: Profile = Profile {
+        range: (0.5, 50.0),
+        elevation_fov: 15.0,
+        falloff: (6.0, 2.0, 2.0, 0.0),
+        sensitivity: (40.0, 140.0),
+        walls_mirror: false,
+        angle_noise: ANGLE_NOISE,
+    };
 
     /// Body returns per unit of sensitivity at `d` metres.
     fn density(&self, d: f64) -> f64 {
@@ -69,6 +89,9 @@ pub struct Rig {
     pub t: V3,
     /// The calibration's `max_range`: the depth, metres, written as 1.0 in the radar channel.
     pub max_range: f64,
+    /// The radar's angle noise, degrees (azimuth, elevation), where it is not its profile's
+    /// ([`Rig::with_angle_noise`]).
+    pub angle_noise: Option<(f64, f64)>,
 }
 
 impl Rig {
@@ -79,7 +102,7 @@ impl Rig {
         let deg = |rng: &mut Rng| rng.range(-1.5, 1.5f64).to_radians();
         let small = Rotation3::from_euler_angles(deg(rng), deg(rng), deg(rng));
         let t = V3::new(rng.range(-0.04, 0.04), rng.range(0.03, 0.08), rng.range(-0.02, 0.02));
-        Rig { r: small.matrix() * axes, t, max_range: MAX_RANGE }
+        Rig { r: small.matrix() * axes, t, max_range: MAX_RANGE, angle_noise: None }
     }
 
     /// This rig with its calibration mapping `max_range` metres to a full radar channel (a
@@ -89,6 +112,24 @@ impl Rig {
         let rig = Rig { max_range, ..self };
         rig.calibration().validated("the simulated rig")?;
         Ok(rig)
+    }
+
+    /// This rig with a radar that measures angles with `azimuth` and `elevation` degrees of noise
+    /// (one sigma) whatever its profile: a finer or coarser sensor than the modelled ones. Each
+    /// must lie in 0..=[`MAX_ANGLE_NOISE`].
+    pub fn with_angle_noise(self, azimuth: f64, elevation: f64) -> Result<Self> {
+        for (name, v) in [("azimuth", azimuth), ("elevation", elevation)] {
+            if !(0.0..=MAX_ANGLE_NOISE).contains(&v) {
+                let reason = format!("{name} noise {v} degrees is outside 0 to {MAX_ANGLE_NOISE}");
+                return Err(crate::error::UtmError::setting("radar angle noise", reason));
+            }
+        }
+        Ok(Rig { angle_noise: Some((azimuth, elevation)), ..self })
+    }
+
+    /// The angle noise, degrees (azimuth, elevation), of this rig's radar of kind `profile`.
+    pub fn angle_noise(&self, profile: &Profile) -> (f64, f64) {
+        self.angle_noise.unwrap_or(profile.angle_noise)
     }
 
     /// The calibration file's content for this rig.
@@ -117,14 +158,15 @@ pub struct Cloud {
     pub body_points: Vec<usize>,
 }
 
-/// Spherical (range, azimuth, elevation) noise, and the field-of-view test.
-fn observe(p: &V3, radar: &Profile, rng: &mut Rng) -> Option<[f32; 3]> {
+/// Spherical (range, azimuth, elevation) noise, the angles' `noise` (degrees) as the rig says,
+/// and the field-of-view test.
+fn observe(p: &V3, radar: &Profile, noise: (f64, f64), rng: &mut Rng) -> Option<[f32; 3]> {
     let r = p.norm();
     let az = p.x.atan2(p.y);
     let el = (p.z / r).asin();
     let r = r + 0.04 * rng.normal();
-    let az = az + 1.2f64.to_radians() * rng.normal();
-    let el = el + 3.0f64.to_radians() * rng.normal();
+    let az = az + noise.0.to_radians() * rng.normal();
+    let el = el + noise.1.to_radians() * rng.normal();
     if !(radar.range.0..radar.range.1).contains(&r) || az.abs() > AZIMUTH_FOV.to_radians() || el.abs() > radar.elevation_fov.to_radians() {
         return None;
     }
@@ -199,7 +241,7 @@ fn smear(scene: &Scene, rig: &Rig, radar: &Profile, body: &[V3], rng: &mut Rng, 
         }
         let wall = if p.x - scene.left < scene.right - p.x { scene.left } else { scene.right };
         let x = p.x + (wall - p.x) * rng.range(0.3, 1.6);
-        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), radar, rng) {
+        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), radar, rig.angle_noise(radar), rng) {
             points.push(q);
         }
     }
@@ -208,6 +250,7 @@ fn smear(scene: &Scene, rig: &Rig, radar: &Profile, body: &[V3], rng: &mut Rng, 
 /// The point cloud that a radar of kind `profile` makes of a scene.
 pub fn point_cloud(scene: &Scene, rig: &Rig, profile: &Profile, rng: &mut Rng) -> Cloud {
     let radar = rig.origin(scene);
+    let noise = rig.angle_noise(profile);
     let mut points = Vec::new();
     let mut body_points = Vec::new();
     let mut bodies = Vec::new();
@@ -226,7 +269,7 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, profile: &Profile, rng: &mut Rng) -
         for _ in 0..n {
             let Some(p) = body_point(scene, i, &radar, rng) else { continue };
             body.push(p);
-            if let Some(q) = observe(&rig.to_radar(scene, &p), profile, rng) {
+            if let Some(q) = observe(&rig.to_radar(scene, &p), profile, noise, rng) {
                 points.push(q);
                 kept += 1;
             }
@@ -236,7 +279,7 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, profile: &Profile, rng: &mut Rng) -
             let which = if profile.walls_mirror { rng.int(0, 3) } else { 3 };
             let share = rng.range(0.1, 0.35);
             for p in body.iter().filter(|_| rng.chance(share)).copied().collect::<Vec<_>>() {
-                if let Some(q) = observe(&rig.to_radar(scene, &mirror(scene, &p, which)), profile, rng) {
+                if let Some(q) = observe(&rig.to_radar(scene, &mirror(scene, &p, which)), profile, noise, rng) {
                     points.push(q);
                 }
             }
@@ -245,14 +288,14 @@ pub fn point_cloud(scene: &Scene, rig: &Rig, profile: &Profile, rng: &mut Rng) -
     }
     for _ in 0..rng.int(80, 1200) {
         let p = clutter_point(scene, profile.range.1, rng);
-        if let Some(q) = observe(&rig.to_radar(scene, &p), profile, rng) {
+        if let Some(q) = observe(&rig.to_radar(scene, &p), profile, noise, rng) {
             points.push(q);
         }
     }
     for _ in 0..rng.int(10, 80) {
         let r = rng.range(profile.range.0, profile.range.1);
         let p = V3::new(r * rng.range(-0.8, 0.8), r, r * rng.range(-0.4, 0.4));
-        if let Some(q) = observe(&p, profile, rng) {
+        if let Some(q) = observe(&p, profile, noise, rng) {
             points.push(q);
         }
     }

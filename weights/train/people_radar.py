@@ -7,9 +7,9 @@ it reads the labels, so no real radar could draw such a frame.
 
 SRC is a `utm simulate` folder (`images/`, `labels/`, `meta/`, `calib.json`), best written with
 `--max-range 50` so that depths beyond 12 m are still told apart. A pixel of the R channel (the
-radar depth) is kept where it lies within a person's box grown by `sigmas` times the modelled
-radar's angle noise (1.2 degrees in azimuth, 3 in elevation, through the calibration's focal
-lengths) and its depth is within `depth` metres of that person's camera depth (the person's
+radar depth) is kept where it lies within a person's box grown by `sigmas` times the frame's
+radar angle noise (its `radar_angle_noise` in `meta/`, else the modelled radars' 1.2 degrees in
+azimuth and 3 in elevation, through the calibration's focal lengths) and its depth is within `depth` metres of that person's camera depth (the person's
 `distance` in `meta/` along the ray through the box's centre); every other return is removed.
 The kept depths are written again at the scale `--max-range` (clamped at 1.0), and DST's
 `calib.json` says so. G and B (the thermal frame), `labels/` and `meta/` are unchanged.
@@ -24,15 +24,23 @@ import numpy as np
 
 import redraw
 
-AZIMUTH_NOISE, ELEVATION_NOISE = math.radians(1.2), math.radians(3.0)  # src/sim/radar.rs
+ANGLE_NOISE = (1.2, 3.0)  # degrees, azimuth and elevation: both modelled radars' (src/sim/radar.rs)
 
 
-def person_mask(shape, people, k, sigmas, tolerance, depth):
+def angle_noise(meta):
+    """One sigma of a frame's radar angle noise, radians (azimuth, elevation): what `utm simulate
+    --radar-angle-noise` recorded in its `meta/`, else the modelled radars'."""
+    return tuple(math.radians(v) for v in meta.get("radar_angle_noise", ANGLE_NOISE))
+
+
+def person_mask(shape, people, k, sigmas, tolerance, depth, noise=None):
     """Which pixels hold a return on one of `people` (meta boxes and distances): `depth` is the
-    frame's radar depth in metres (0 where empty)."""
+    frame's radar depth in metres (0 where empty), `noise` its angle noise in radians (default
+    the modelled radars')."""
     fx, fy, cx, cy = k[0][0], k[1][1], k[0][2], k[1][2]
     keep = np.zeros(shape, bool)
-    mx, my = sigmas * AZIMUTH_NOISE * fx, sigmas * ELEVATION_NOISE * fy
+    az, el = noise or angle_noise({})
+    mx, my = sigmas * az * fx, sigmas * el * fy
     for p in people:
         x0, y0, x1, y1 = p["box"]
         u, v = (x0 + x1) / 2, (y0 + y1) / 2
@@ -48,7 +56,7 @@ def people_only(bgr, meta, k, src_range, dst_range, sigmas, tolerance):
     """The frame with its R channel holding only the returns on labelled people, at `dst_range`."""
     r = bgr[:, :, 2].astype(np.float64)
     depth = r / 255.0 * src_range
-    keep = person_mask(r.shape, meta["people"], k, sigmas, tolerance, depth)
+    keep = person_mask(r.shape, meta["people"], k, sigmas, tolerance, depth, angle_noise(meta))
     out = bgr.copy()
     scaled = np.clip(np.round(depth / dst_range * 255.0), 1, 255)
     out[:, :, 2] = np.where(keep, scaled, 0).astype(np.uint8)

@@ -28,6 +28,7 @@ import found_by_distance  # noqa: E402
 import widen_radar  # noqa: E402
 import nets  # noqa: E402
 import people_radar  # noqa: E402
+import radar_spread  # noqa: E402
 import train  # noqa: E402
 
 ROOT = HERE.parents[1]
@@ -646,3 +647,30 @@ def test_people_radar_keeps_only_the_returns_on_a_labelled_person_and_rescales_t
     assert same[20, 25, 2] == 130, "at the same scale a kept depth is unchanged"
     near = people_radar.people_only(frame, meta, k, 50.0, 12.0, 2.0, 1.5)
     assert near[20, 20, 2] == 255 and near[20, 25, 2] == 255, "beyond the new max_range a return is clamped at 1.0"
+
+
+def test_people_radar_grows_a_box_by_the_frames_recorded_angle_noise() -> None:
+    k = [[100.0, 0, 20.0], [0, 100.0, 20.0], [0, 0, 1]]
+    depth = np.zeros((40, 40))
+    depth[20, 28] = 25.0  # 6 px right of the box: beyond 2 sigmas of 1.2 degrees (4.2 px), within 2 of 2 degrees (7 px)
+    person = [{"box": [18, 18, 22, 22], "distance": 25.0}]
+    modelled = people_radar.person_mask(depth.shape, person, k, 2.0, 1.5, depth, people_radar.angle_noise({}))
+    coarse = people_radar.person_mask(depth.shape, person, k, 2.0, 1.5, depth, people_radar.angle_noise({"radar_angle_noise": [2.0, 3.0]}))
+    assert not modelled[20, 28] and coarse[20, 28]
+
+
+def test_radar_spread_scores_where_a_persons_returns_land() -> None:
+    assert radar_spread.shifted_iou(6, 20, 0, 0) == 1.0
+    assert abs(radar_spread.shifted_iou(6, 20, 3, 0) - 1 / 3) < 1e-12, "half the width off: overlap 1/2, IoU 1/3"
+    k = [[100.0, 0, 20.0], [0, 100.0, 20.0], [0, 0, 1]]
+    depth = np.zeros((40, 40))
+    person = {"box": [18.0, 10.0, 22.0, 30.0], "distance": 25.0}
+    assert radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 2.0, 1.5) is None, "no returns"
+    depth[19, 19] = depth[19, 20] = 25.0  # inside the box
+    depth[19, 23] = 25.0  # outside it, within its grown window, at the person's depth
+    depth[19, 21] = 5.0  # at another depth: not theirs
+    n, inside, dx, dy, iou = radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 2.0, 1.5)
+    assert n == 3 and abs(inside - 2 / 3) < 1e-12
+    u = (19 + 20 + 23) / 3 + 0.5  # pixel centres; the box's centre is (20, 20)
+    assert abs(dx - (u - 20) / 4) < 1e-12 and abs(dy - (-0.5 / 20)) < 1e-12, (dx, dy)
+    assert abs(iou - radar_spread.shifted_iou(4, 20, u - 20, -0.5)) < 1e-12

@@ -46,27 +46,45 @@ pub struct SimulateArgs {
     /// points, and its reader takes the scale (`utm detect --bag --max-range`).
     #[arg(long, default_value_t = utm::pre::calib::DEFAULT_MAX_RANGE)]
     max_range: f64,
+    /// The radar's angle noise, one sigma, degrees: `AZIMUTH,ELEVATION` (default 1.2,3, both
+    /// modelled radars'; e.g. 0.3,0.75 for a sensor four times finer). Recorded in each frame's
+    /// `meta/` as `radar_angle_noise`; the bag's points carry it too.
+    #[arg(long, value_parser = angle_noise)]
+    radar_angle_noise: Option<(f64, f64)>,
     /// Worker threads (default: all cores); the output does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// `AZIMUTH,ELEVATION` in degrees (the range is the rig's to check).
+fn angle_noise(s: &str) -> Result<(f64, f64), String> {
+    let parse = |v: &str| v.trim().parse::<f64>().map_err(|_| format!("{v:?} is not a number of degrees"));
+    match s.split_once(',') {
+        Some((az, el)) => Ok((parse(az)?, parse(el)?)),
+        None => Err(format!("expected AZIMUTH,ELEVATION in degrees (e.g. 0.3,0.75), got {s:?}")),
+    }
 }
 
 pub fn run(a: SimulateArgs) -> Result<()> {
     if a.count == 0 {
         bail!("--count must be at least 1");
     }
+    let mut rig = dataset::rig(a.seed);
+    if let Some((az, el)) = a.radar_angle_noise {
+        rig = rig.with_angle_noise(az, el)?;
+    }
     let mix = utm::sim::Mix::parse(&a.conditions)?;
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if let Some(dir) = &a.out {
         let bar = progress(a.count, "simulating");
-        let rig = dataset::rig(a.seed).with_max_range(a.max_range)?;
+        let rig = rig.clone().with_max_range(a.max_range)?;
         dataset::write_dataset(dir, a.count, a.seed, &rig, &mix, threads, &|| bar.inc(1))?;
         bar.finish_and_clear();
         eprintln!("wrote {} frames (seed {}) to {}", a.count, a.seed, dir.display());
     }
     if let Some(path) = &a.bag {
         let bar = progress(a.count, "simulating a bag");
-        utm::sim::bag::write_bag(path, a.count, a.seed, &mix, threads, &|| bar.inc(1))?;
+        utm::sim::bag::write_bag(path, a.count, a.seed, &rig, &mix, threads, &|| bar.inc(1))?;
         bar.finish_and_clear();
         eprintln!("wrote {} frames (seed {}) as a ROS 2 bag to {}", a.count, a.seed, path.display());
     }
