@@ -345,6 +345,52 @@ fn sensor_buffers_give_the_clis_detections() {
     unsafe { utm_detector_free(det) };
 }
 
+fn warning(det: *const UtmDetector) -> Option<String> {
+    let p = unsafe { utm_detector_warning(det) };
+    (!p.is_null()).then(|| unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+}
+
+/// `utm_detector_warning` says what `utm detect` warns of, after the call that caused it only: a
+/// calibration on another depth scale than the checkpoint's, radar points a thermal-only
+/// checkpoint ignores; the detections come all the same.
+#[test]
+fn sensor_calls_warn_as_the_cli_does() {
+    let det = cpu_detector();
+    let text = std::fs::read_to_string(example("calib.json")).unwrap();
+    assert!(text.contains("\"max_range\": 12.0"), "{text}");
+    let (same, other) = (CString::new(text.clone()).unwrap(), CString::new(text.replace("\"max_range\": 12.0", "\"max_range\": 50.0")).unwrap());
+    let points = utm::pre::pointcloud::read_points(&example("radar/example.csv")).unwrap();
+    let flat: Vec<f32> = points.iter().flatten().copied().collect();
+    let t16 = image::open(example("thermal/example.png")).unwrap().into_luma16();
+    let sensors = |det: *mut UtmDetector, calib: &CString| {
+        detect_rows(|out, cap, count| unsafe {
+            utm_detect_sensors(det, t16.as_raw().as_ptr(), t16.width(), t16.height(), flat.as_ptr(), points.len(), calib.as_ptr(), 0.25, 0.45, out, cap, count)
+        })
+    };
+    assert!(warning(std::ptr::null()).is_none() && warning(det).is_none(), "nothing before a detection");
+    let on_scale = sensors(det, &same);
+    assert_eq!(warning(det), None, "the checkpoint's own 12 m scale");
+    let off_scale = sensors(det, &other);
+    let w = warning(det).expect("a 50 m calibration on a 12 m checkpoint warns");
+    assert!(w.contains("max_range 12 m") && w.contains("50 m") && !w.contains('\n'), "{w}");
+    assert!(!off_scale.is_empty() && !on_scale.is_empty(), "it detects either way");
+    let path = c_path(&example("images/example.png"));
+    detect_rows(|out, cap, count| unsafe { utm_detect_image(det, path.as_ptr(), 0.25, 0.45, out, cap, count) });
+    assert_eq!(warning(det), None, "the next call clears it");
+    sensors(det, &other);
+    let mut count = 0usize;
+    assert_eq!(unsafe { utm_detect_sensors(det, t16.as_raw().as_ptr(), 0, 512, flat.as_ptr(), points.len(), other.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count) }, UTM_ERR_ARGUMENT);
+    assert_eq!(warning(det), None, "a failed call warns of nothing");
+    unsafe { utm_detector_free(det) };
+    let tod = c_path(&root().join("weights/tod.safetensors"));
+    let thermal = unsafe { utm_detector_new(tod.as_ptr(), c"cpu".as_ptr()) };
+    assert!(!thermal.is_null(), "{}", last_error());
+    sensors(thermal, &same);
+    let w = warning(thermal).expect("points handed to a thermal-only checkpoint");
+    assert!(w.contains("thermal channel only") && w.contains("ignores the radar points"), "{w}");
+    unsafe { utm_detector_free(thermal) };
+}
+
 #[test]
 fn thermal_alone_gives_the_clis_detections_from_a_file_and_from_buffers() {
     let det = cpu_detector();

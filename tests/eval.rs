@@ -2,6 +2,8 @@
 //! case against tests/data/metrics_random.json, which tests/data/metrics_reference.py computed
 //! independently (numpy, following YOLOv5 val's and pycocotools' own algorithms).
 
+mod common;
+
 use utm::eval::metrics::{match_image, ClassCurve};
 use utm::eval::{evaluate, files, ApMethod, GtBox, ImageResult, PredBox};
 
@@ -431,5 +433,25 @@ fn eval_compares_sizes_on_the_same_frames() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(says) && err.trim().lines().count() == 1, "{err}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--baseline`'s own warnings name it: a baseline UGF run at a size its fusion was not trained
+/// for (its checkpoint does not scale the fused feature) says so prefixed `--baseline: `, and the
+/// --weights checkpoint, which scales it, says nothing.
+#[test]
+fn eval_names_the_baseline_in_its_size_warning() {
+    let dir = sim_split("basesize", 1, 57);
+    let ckpt = dir.join("ugf128.safetensors");
+    let bytes = common::synth::tiny_utm_with_meta("spatial_variance_self_guidence", 3, |m| {
+        m.insert("imgsz".into(), "128".into());
+    });
+    std::fs::write(&ckpt, bytes).unwrap();
+    let out = utm_eval(&dir, &["--size", "160", "--baseline", ckpt.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let warnings: Vec<_> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(warnings[0].starts_with("utm: warning: --baseline: ") && warnings[0].contains("trained at size 128"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -108,6 +108,8 @@ int main(int argc, char **argv) {
     if (detect(det, &req, &dets, &count) != UTM_OK) {
         status = fail(req.image);
     } else {
+        const char *warning = utm_detector_warning(det); /* NULL: nothing to warn of */
+        if (warning != NULL) fprintf(stderr, "utm-detect: warning: %s\n", warning);
         for (size_t i = 0; i < count; i++) {
             const UtmDetection *d = &dets[i];
             printf("%d %s %.6f %.4f %.4f %.4f %.4f\n", d->class_id, utm_detector_class_name(det, d->class_id), d->score,

@@ -34,6 +34,15 @@ pub struct UtmDetector {
     backend: CString,
     /// The uncertainty maps of the last detection (UTM checkpoints only).
     pub(super) maps: Option<Uncertainty>,
+    /// What the last detection call warned of (`utm_detector_warning`), or None.
+    warning: Option<CString>,
+}
+
+/// What a sensor call was given besides its frame, which its warnings check against the
+/// checkpoint: how many radar points, and the calibration.
+struct Sensors {
+    points: usize,
+    calib: Calibration,
 }
 
 /// One detection in the input image's pixels: box corners, score and class index.
@@ -68,7 +77,7 @@ impl UtmDetector {
     fn new(det: Detector) -> Self {
         let names = det.model().names.iter().map(|n| c_string(n)).collect();
         let backend = c_string(&det.backend_name());
-        UtmDetector { det, size: None, max_det: NmsParams::DETECT.max_det, mc: Mc::Off, precision: Precision::F32, names, backend, maps: None }
+        UtmDetector { det, size: None, max_det: NmsParams::DETECT.max_det, mc: Mc::Off, precision: Precision::F32, names, backend, maps: None, warning: None }
     }
 
     pub(super) fn is_utm(&self) -> bool {
@@ -80,12 +89,26 @@ impl UtmDetector {
         DetectParams { nms, size: self.size, mc: self.mc, precision: self.precision, ..DetectParams::default() }
     }
 
-    /// Detect on `frame`, keep its maps, copy the detections out.
-    fn run(&mut self, frame: &Frame, conf: f32, iou: f32, out: &mut [UtmDetection], count: &mut usize) -> Result<c_int, Failure> {
+    /// What a detection with these settings on a frame from `sensors` (None: a picture) should
+    /// warn of, in the words `utm detect` and Python use: a size a UGF checkpoint was not trained
+    /// at, radar points a thermal-only checkpoint ignores, a calibration on another depth scale.
+    fn warnings(&self, sensors: Option<&Sensors>) -> Option<CString> {
+        let mut said: Vec<String> = self.det.size_warning(self.size).into_iter().collect();
+        if let Some(s) = sensors {
+            said.extend(self.det.radar_warning("the radar points").filter(|_| s.points > 0));
+            said.extend(self.det.depth_warning(&s.calib));
+        }
+        (!said.is_empty()).then(|| c_string(&said.join("\n")))
+    }
+
+    /// Detect on `frame` (made from `sensors`, where given), keep its maps and warnings, copy the
+    /// detections out.
+    fn run(&mut self, frame: &Frame, sensors: Option<&Sensors>, conf: f32, iou: f32, out: &mut [UtmDetection], count: &mut usize) -> Result<c_int, Failure> {
         let params = self.params(conf, iou);
         self.maps = None;
         let found = self.det.detect(frame, &params)?;
         self.maps = found.uncertainty;
+        self.warning = self.warnings(sensors);
         *count = found.detections.len();
         for (o, d) in out.iter_mut().zip(&found.detections) {
             *o = d.into();
@@ -261,18 +284,48 @@ pub unsafe extern "C" fn utm_detector_max_range(detector: *const UtmDetector) ->
     unsafe { detector.as_ref() }.and_then(|d| d.det.max_range()).unwrap_or(0.0)
 }
 
-/// The body every detection entry point shares: check the detector and the output arguments,
-/// make the frame, detect, copy out.
+/// What the last detection call on `detector` warned of, in the words `utm detect` uses (one
+/// warning a line): a calibration whose `max_range` is not the checkpoint's
+/// (`utm_detector_max_range`), radar points handed to a thermal-only checkpoint, which ignores
+/// them, or a letterbox size a UGF checkpoint that does not scale its fused feature was not
+/// trained at; the detections are made all the same. NULL when it warned of nothing or could not
+/// detect, and for a NULL detector. Valid until the next call on the detector.
+///
+/// # Safety
+/// `detector` is NULL or a live detector.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn utm_detector_warning(detector: *const UtmDetector) -> *const c_char {
+    // SAFETY: the caller's contract; NULL gives NULL.
+    unsafe { detector.as_ref() }.and_then(|d| d.warning.as_ref()).map_or(std::ptr::null(), |w| w.as_ptr())
+}
+
+/// The body every detection entry point on a picture shares: check the detector and the output
+/// arguments, make the frame, detect, copy out.
 ///
 /// # Safety
 /// As `utm_detect_image` for `detector`, `out`, `capacity` and `count`.
 pub(super) unsafe fn detect_into(
     detector: *mut UtmDetector, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize, frame: impl FnOnce() -> Result<Frame, Failure>,
 ) -> c_int {
+    unsafe { detect_sensors_into(detector, conf, iou, out, capacity, count, || Ok((frame()?, None))) }
+}
+
+/// `detect_into` for a frame made from sensor buffers, whose points and calibration the call's
+/// warnings check.
+///
+/// # Safety
+/// As `detect_into`.
+unsafe fn detect_sensors_into(
+    detector: *mut UtmDetector, conf: f32, iou: f32, out: *mut UtmDetection, capacity: usize, count: *mut usize,
+    frame: impl FnOnce() -> Result<(Frame, Option<Sensors>), Failure>,
+) -> c_int {
     guard(|| {
-        let (d, out, count) = unsafe { (detector_arg(detector)?, args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
+        let d = unsafe { detector_arg(detector) }?;
+        d.warning = None;
+        let (out, count) = unsafe { (args::slice_mut(out, capacity, "out")?, args::out(count, "count")?) };
         *count = 0;
-        d.run(&frame()?, conf, iou, out, count)
+        let (frame, sensors) = frame()?;
+        d.run(&frame, sensors.as_ref(), conf, iou, out, count)
     })
 }
 
@@ -333,12 +386,13 @@ fn picture_len(width: u32, height: u32, channels: usize) -> Result<usize, Failur
 unsafe fn sensor_frame<T: Copy>(
     thermal: *const T, width: u32, height: u32, points_xyz: *const f32, n_points: usize, calib_json: *const c_char,
     make: impl FnOnce(Vec<T>, &[[f32; 3]], &Calibration) -> crate::Result<Frame>,
-) -> Result<Frame, Failure> {
+) -> Result<(Frame, Option<Sensors>), Failure> {
     let plane = unsafe { args::slice(thermal, picture_len(width, height, 1)?, "thermal") }?;
     let n = n_points.checked_mul(3).ok_or_else(|| Failure::new(UTM_ERR_ARGUMENT, "n_points is too large"))?;
     let flat = unsafe { args::slice(points_xyz, n, "points_xyz") }?;
     let calib = Calibration::from_json(unsafe { args::text(calib_json, "calib_json") }?, "calib_json")?;
-    Ok(make(plane.to_vec(), bytemuck::cast_slice(flat), &calib)?)
+    let frame = make(plane.to_vec(), bytemuck::cast_slice(flat), &calib)?;
+    Ok((frame, Some(Sensors { points: n_points, calib })))
 }
 
 /// Detect on raw sensor data with a UTM checkpoint: a 16-bit thermal frame (`width * height`
@@ -346,10 +400,10 @@ unsafe fn sensor_frame<T: Copy>(
 /// own minimum and maximum), the radar cloud `points_xyz` (`n_points` x, y, z triples, metres, in
 /// the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
 /// text (the format of `--calib`). A thermal-only checkpoint (`utm_detector_is_utm` 0: TOD, a
-/// plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does; and the
-/// calibration's `max_range` should be the one a UTM checkpoint was trained with
-/// (`utm_detector_max_range`; 12 for the shipped ones), which they also check and this call does
-/// not. Otherwise as `utm_detect_image`.
+/// plain YOLOv5) ignores the points, and the calibration's `max_range` should be the one a UTM
+/// checkpoint was trained with (`utm_detector_max_range`; 12 for the shipped ones): the call
+/// detects either way and `utm_detector_warning` then says so, as `utm detect` and Python do.
+/// Otherwise as `utm_detect_image`.
 ///
 /// # Safety
 /// As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to
@@ -365,7 +419,7 @@ pub unsafe extern "C" fn utm_detect_sensors(
             Frame::from_thermal_input(&ThermalInput::Counts(counts), Some((points, calib)), Palette::Auto)
         })
     };
-    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
+    unsafe { detect_sensors_into(detector, conf, iou, out, capacity, count, frame) }
 }
 
 /// `utm_detect_sensors` with an 8-bit thermal frame (`width * height` grey levels, used as they are).
@@ -383,5 +437,5 @@ pub unsafe extern "C" fn utm_detect_sensors8(
             Frame::from_thermal_input(&ThermalInput::Grey(grey), Some((points, calib)), Palette::Auto)
         })
     };
-    unsafe { detect_into(detector, conf, iou, out, capacity, count, frame) }
+    unsafe { detect_sensors_into(detector, conf, iou, out, capacity, count, frame) }
 }

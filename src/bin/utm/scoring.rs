@@ -63,12 +63,14 @@ pub(crate) struct Scorer<'a> {
     palette: Palette,
     mc: Mc,
     passes: Option<McOptions>,
+    /// How warnings name this checkpoint (`--baseline: `), or empty.
+    role: &'a str,
 }
 
 impl<'a> Scorer<'a> {
     /// Open `checkpoint` and the dataset `dir`, saying once what concerns them; `role` names the
     /// checkpoint in warnings where two are compared (`--baseline`), else is empty.
-    pub(crate) fn open(a: &'a EvalArgs, dir: &'a Path, checkpoint: Option<&'a Path>, mc: bool, role: &str) -> Result<Self> {
+    pub(crate) fn open(a: &'a EvalArgs, dir: &'a Path, checkpoint: Option<&'a Path>, mc: bool, role: &'a str) -> Result<Self> {
         let device: Device = a.device.parse()?;
         let mut det = Detector::open(checkpoint, device)?;
         if let Some(n) = a.threads {
@@ -89,7 +91,7 @@ impl<'a> Scorer<'a> {
         // Split by condition only where every image records its conditions.
         let conditions = data.items.iter().map(|i| files::read_conditions(&i.meta)).collect::<utm::Result<Vec<_>>>()?.into_iter().collect();
         let palette = a.palette.parse()?;
-        Ok(Scorer { a, dir, checkpoint, det, data, labels, conditions, classes, palette, mc, passes })
+        Ok(Scorer { a, dir, checkpoint, det, data, labels, conditions, classes, palette, mc, passes, role })
     }
 
     /// Run over every frame at letterbox `size` (`None`: the checkpoint's), saving each frame's
@@ -97,7 +99,7 @@ impl<'a> Scorer<'a> {
     pub(crate) fn run(&mut self, size: Option<u32>, save_txt: Option<&Path>) -> Result<Evaluated> {
         let a = self.a;
         if let Some(w) = self.det.size_warning(size) {
-            eprintln!("utm: warning: {w}");
+            eprintln!("utm: warning: {}{w}", self.role);
         }
         let nms = NmsParams { conf: a.conf, iou: a.iou, max_det: a.max_det };
         let params = DetectParams { nms, size, mc: self.mc, keep_raw: false, precision: a.precision.parse()? };
