@@ -175,6 +175,17 @@ int utm_detector_is_utm(const struct UtmDetector *detector);
 // `detector` is NULL or a live detector.
 double utm_detector_max_range(const struct UtmDetector *detector);
 
+// What the last detection call on `detector` warned of, in the words `utm detect` uses (one
+// warning a line): a calibration whose `max_range` is not the checkpoint's
+// (`utm_detector_max_range`), radar points handed to a thermal-only checkpoint, which ignores
+// them, or a letterbox size a UGF checkpoint that does not scale its fused feature was not
+// trained at; the detections are made all the same. NULL when it warned of nothing or could not
+// detect, and for a NULL detector. Valid until the next call on the detector.
+//
+// # Safety
+// `detector` is NULL or a live detector.
+const char *utm_detector_warning(const struct UtmDetector *detector);
+
 // Detect in an image file (PNG, JPEG, TIFF): a pseudo-RGB frame (R radar depth, G = B thermal)
 // for UTM, any photo for plain YOLOv5. Up to `capacity` detections, highest score first, are
 // written to `out`; `*count` receives how many there are, also when they did not fit
@@ -211,10 +222,10 @@ int utm_detect_rgb(struct UtmDetector *detector,
 // own minimum and maximum), the radar cloud `points_xyz` (`n_points` x, y, z triples, metres, in
 // the radar's frame; NULL with 0 points for an empty radar channel) and the calibration as JSON
 // text (the format of `--calib`). A thermal-only checkpoint (`utm_detector_is_utm` 0: TOD, a
-// plain YOLOv5) ignores the points, where `utm detect` and Python warn that it does; and the
-// calibration's `max_range` should be the one a UTM checkpoint was trained with
-// (`utm_detector_max_range`; 12 for the shipped ones), which they also check and this call does
-// not. Otherwise as `utm_detect_image`.
+// plain YOLOv5) ignores the points, and the calibration's `max_range` should be the one a UTM
+// checkpoint was trained with (`utm_detector_max_range`; 12 for the shipped ones): the call
+// detects either way and `utm_detector_warning` then says so, as `utm detect` and Python do.
+// Otherwise as `utm_detect_image`.
 //
 // # Safety
 // As `utm_detect_image`, with `thermal` pointing to `width * height` values, `points_xyz` to

@@ -379,7 +379,12 @@ fn sensor_calls_warn_as_the_cli_does() {
     assert_eq!(warning(det), None, "the next call clears it");
     sensors(det, &other);
     let mut count = 0usize;
-    assert_eq!(unsafe { utm_detect_sensors(det, t16.as_raw().as_ptr(), 0, 512, flat.as_ptr(), points.len(), other.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count) }, UTM_ERR_ARGUMENT);
+    assert_eq!(
+        unsafe {
+            utm_detect_sensors(det, t16.as_raw().as_ptr(), 0, 512, flat.as_ptr(), points.len(), other.as_ptr(), 0.25, 0.45, std::ptr::null_mut(), 0, &mut count)
+        },
+        UTM_ERR_ARGUMENT
+    );
     assert_eq!(warning(det), None, "a failed call warns of nothing");
     unsafe { utm_detector_free(det) };
     let tod = c_path(&root().join("weights/tod.safetensors"));
