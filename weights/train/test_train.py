@@ -674,3 +674,21 @@ def test_radar_spread_scores_where_a_persons_returns_land() -> None:
     u = (19 + 20 + 23) / 3 + 0.5  # pixel centres; the box's centre is (20, 20)
     assert abs(dx - (u - 20) / 4) < 1e-12 and abs(dy - (-0.5 / 20)) < 1e-12, (dx, dy)
     assert abs(iou - radar_spread.shifted_iou(4, 20, u - 20, -0.5)) < 1e-12
+
+
+def test_person_sized_radar_draws_a_far_return_as_large_as_a_person_at_its_depth() -> None:
+    frame = np.zeros((60, 60, 3), np.uint8)
+    frame[:, :, 0] = frame[:, :, 1] = 77
+    k = [[100.0, 0, 30.0], [0, 100.0, 30.0], [0, 0, 1]]  # at 25 m a 0.5 x 1.7 m person is 2 x 7 px
+    r = frame[:, :, 2]
+    r[30, 30] = 128  # 25.1 m at a 50 m scale
+    r[10, 10] = 51  # 10 m: nearer than --beyond, stays one pixel
+    r[34, 30] = 204  # 40 m, below the first: 1 x 4 px (rows 32-35), the nearer depth wins where they overlap
+    out = widen_radar.person_sized(frame, k, 50.0, 50.0, 12.0)
+    assert (out[:, :, :2] == 77).all(), "the thermal channels are untouched"
+    far = out[:, :, 2] == 128
+    assert far.sum() == 2 * 7 and far[27:34, 29:31].all(), "the 25 m return fills a person's 2 x 7 px box around it"
+    assert out[10, 10, 2] == 51 and (out[8:13, 8:13, 2] > 0).sum() == 1, "a near return stays one pixel"
+    assert (out[:, :, 2] == 204).sum() == 2 and (out[34:36, 30, 2] == 204).all(), "the farther box shows only where the nearer does not cover it"
+    near = widen_radar.person_sized(frame, k, 50.0, 12.0, 12.0)
+    assert near[30, 30, 2] == 255 and near[10, 10, 2] == round(10 / 12 * 255), "written again at 12 m: far depths clamp at 1.0"
