@@ -44,16 +44,18 @@ def predictions(path, width, height, conf):
     return boxes
 
 
-def people(split):
-    """(frame stem, person) for every labelled person of the split."""
-    out = []
+def records(split):
+    """(frame stem, its `meta/` record) for every frame of the split, in name order."""
     metas = sorted(glob.glob(os.path.join(split, "meta", "*.json")))
     if not metas:
         raise SystemExit(f"{split}/meta holds no frame records: not a split `utm simulate` wrote")
     for m in metas:
-        stem = os.path.splitext(os.path.basename(m))[0]
-        out += [(stem, p) for p in json.load(open(m))["people"]]
-    return out
+        yield os.path.splitext(os.path.basename(m))[0], json.load(open(m))
+
+
+def people(split):
+    """(frame stem, person) for every labelled person of the split."""
+    return [(stem, p) for stem, meta in records(split) for p in meta["people"]]
 
 
 def found(split, pred, everyone, conf, threshold):

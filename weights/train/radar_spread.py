@@ -15,7 +15,6 @@ people it would find at those matches).
 """
 
 import argparse
-import glob
 import json
 import os
 
@@ -23,7 +22,7 @@ import cv2
 import numpy as np
 
 import people_radar
-from found_by_distance import BINS
+from found_by_distance import BINS, records
 
 
 def shifted_iou(w, h, dx, dy):
@@ -51,12 +50,7 @@ def rows(split, sigmas, tolerance):
     """(distance, box w, box h, spread(...)) for every labelled person with a return."""
     calib = json.load(open(os.path.join(split, "calib.json")))
     out = []
-    metas = sorted(glob.glob(os.path.join(split, "meta", "*.json")))
-    if not metas:
-        raise SystemExit(f"{split}/meta holds no frame records: not a split `utm simulate` wrote")
-    for m in metas:
-        stem = os.path.splitext(os.path.basename(m))[0]
-        meta = json.load(open(m))
+    for stem, meta in records(split):
         frame = cv2.imread(os.path.join(split, "images", stem + ".png"), cv2.IMREAD_COLOR)
         if frame is None:
             raise SystemExit(f"{split}/images/{stem}.png cannot be read")
