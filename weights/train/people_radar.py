@@ -54,13 +54,9 @@ def person_mask(shape, people, k, sigmas, tolerance, depth, noise=None):
 
 def people_only(bgr, meta, k, src_range, dst_range, sigmas, tolerance):
     """The frame with its R channel holding only the returns on labelled people, at `dst_range`."""
-    r = bgr[:, :, 2].astype(np.float64)
-    depth = r / 255.0 * src_range
-    keep = person_mask(r.shape, meta["people"], k, sigmas, tolerance, depth, angle_noise(meta))
-    out = bgr.copy()
-    scaled = np.clip(np.round(depth / dst_range * 255.0), 1, 255)
-    out[:, :, 2] = np.where(keep, scaled, 0).astype(np.uint8)
-    return out
+    depth = redraw.radar_depth(bgr, src_range)
+    keep = person_mask(depth.shape, meta["people"], k, sigmas, tolerance, depth, angle_noise(meta))
+    return redraw.with_radar_depth(bgr, depth, keep, dst_range)
 
 
 def main():
@@ -73,17 +69,13 @@ def main():
     a = ap.parse_args()
     if not os.path.isdir(os.path.join(a.src, "meta")):
         raise SystemExit(f"{a.src} has no meta/ folder (a `utm simulate` folder is needed)")
-    with open(os.path.join(a.src, "calib.json")) as f:
-        calib = json.load(f)
 
-    def draw(stem, frame):
+    def draw(stem, frame, calib):
         with open(os.path.join(a.src, "meta", stem + ".json")) as f:
             meta = json.load(f)
         return people_only(frame, meta, calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
 
-    redraw.redraw_folder(a.src, a.dst, draw)
-    with open(os.path.join(a.dst, "calib.json"), "w") as f:
-        json.dump(dict(calib, max_range=a.max_range), f, indent=2)
+    redraw.rescaled_folder(a.src, a.dst, a.max_range, draw)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 import people_radar
+import redraw
 from found_by_distance import BINS, records
 
 
@@ -54,7 +55,7 @@ def rows(split, sigmas, tolerance):
         frame = cv2.imread(os.path.join(split, "images", stem + ".png"), cv2.IMREAD_COLOR)
         if frame is None:
             raise SystemExit(f"{split}/images/{stem}.png cannot be read")
-        depth = frame[:, :, 2].astype(np.float64) / 255.0 * calib["max_range"]
+        depth = redraw.radar_depth(frame, calib["max_range"])
         noise = people_radar.angle_noise(meta)
         for p in meta["people"]:
             s = spread(p, depth, calib["K"], noise, sigmas, tolerance)

@@ -19,8 +19,6 @@ evaluating the question only.
 """
 
 import argparse
-import json
-import os
 
 import cv2
 import numpy as np
@@ -46,20 +44,17 @@ def person_sized(bgr, k, src_range, dst_range, beyond):
     more drawn as the box a `PERSON` at its depth spans (focal lengths from `k`), the others as one
     pixel, the nearest depth winning, written again at `dst_range`."""
     fx, fy = k[0][0], k[1][1]
-    r = bgr[:, :, 2]
-    depth = r.astype(np.float64) / 255.0 * src_range
-    nearest = np.full(r.shape, np.inf)
-    ys, xs = np.nonzero(r)
-    h_img, w_img = r.shape
+    depth = redraw.radar_depth(bgr, src_range)
+    nearest = np.full(depth.shape, np.inf)
+    ys, xs = np.nonzero(depth)
+    h_img, w_img = depth.shape
     for y, x, d in zip(ys, xs, depth[ys, xs]):
         w, h = (max(1, round(fx * PERSON[0] / d)), max(1, round(fy * PERSON[1] / d))) if d >= beyond else (1, 1)
         y0, x0 = max(0, y - h // 2), max(0, x - w // 2)
         y1, x1 = min(h_img, y - h // 2 + h), min(w_img, x - w // 2 + w)
         np.minimum(nearest[y0:y1, x0:x1], d, out=nearest[y0:y1, x0:x1])
-    out = bgr.copy()
-    scaled = np.clip(np.round(nearest / dst_range * 255.0), 1, 255)
-    out[:, :, 2] = np.where(np.isfinite(nearest), scaled, 0).astype(np.uint8)
-    return out
+    found = np.isfinite(nearest)
+    return redraw.with_radar_depth(bgr, np.where(found, nearest, 0.0), found, dst_range)
 
 
 def main():
@@ -77,11 +72,7 @@ def main():
     if not a.person:
         redraw.redraw_folder(a.src, a.dst, lambda _, frame: widen(frame, a.width, a.height))
         return
-    with open(os.path.join(a.src, "calib.json")) as f:
-        calib = json.load(f)
-    redraw.redraw_folder(a.src, a.dst, lambda _, frame: person_sized(frame, calib["K"], calib["max_range"], a.max_range, a.beyond))
-    with open(os.path.join(a.dst, "calib.json"), "w") as f:
-        json.dump(dict(calib, max_range=a.max_range), f, indent=2)
+    redraw.rescaled_folder(a.src, a.dst, a.max_range, lambda _, frame, calib: person_sized(frame, calib["K"], calib["max_range"], a.max_range, a.beyond))
 
 
 if __name__ == "__main__":
