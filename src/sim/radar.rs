@@ -235,13 +235,14 @@ fn mirror(scene: &Scene, p: &V3, which: usize) -> V3 {
 /// Corridor multipath: a share of the body's returns arrive by a side wall, so the radar places
 /// them on the way to the wall, on it, or behind it (the person smeared into the wall).
 fn smear(scene: &Scene, rig: &Rig, radar: &Profile, body: &[V3], rng: &mut Rng, points: &mut Vec<[f32; 3]>) {
+    let noise = rig.angle_noise(radar);
     for p in body {
         if !rng.chance(scene.multipath) {
             continue;
         }
         let wall = if p.x - scene.left < scene.right - p.x { scene.left } else { scene.right };
         let x = p.x + (wall - p.x) * rng.range(0.3, 1.6);
-        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), radar, rig.angle_noise(radar), rng) {
+        if let Some(q) = observe(&rig.to_radar(scene, &V3::new(x, p.y, p.z + rng.range(-0.3, 0.3))), radar, noise, rng) {
             points.push(q);
         }
     }
