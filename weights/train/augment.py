@@ -2,7 +2,9 @@
 1-2 thermal) and their labels (rows image, class, cx, cy, w, h normalised to the frame).
 
 Geometry: a horizontal flip, and a random scale and shift of each frame's content (the radar
-channel moved with nearest-neighbour sampling so every radar pixel keeps its depth). Thermal
+channel moved as the points it holds: each return stays one pixel at its depth, as the engine
+draws a return at any size, rather than resampled, which at scales below 1 would drop returns and
+above 1 would grow each into a block). Thermal
 appearance: the camera's gain and level, a gamma, blur of the optics and sensor noise, so a model
 does not learn one camera's grey levels. The padding (114) stays padding."""
 import cv2
@@ -21,6 +23,20 @@ def flip(batch, labels, rects, rng):
         rects[bi] = (top, w - left - rw, rh, rw)
 
 
+def moved_returns(radar, valid, m):
+    """The radar channel (uint8, 0 where empty) with each return inside `valid` moved to the one
+    pixel the affine `m` (2 x 3, pixel centres) takes its centre to, the nearest depth (the
+    smallest value) winning where returns meet; returns taken outside the frame are dropped."""
+    h, w = radar.shape
+    ys, xs = np.nonzero((radar > 0) & valid)
+    u = np.rint(m[0, 0] * xs + m[0, 1] * ys + m[0, 2]).astype(np.int64)
+    v = np.rint(m[1, 0] * xs + m[1, 1] * ys + m[1, 2]).astype(np.int64)
+    on = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    out = np.full(h * w, 256, np.int32)  # above any depth: empty while the nearest is taken
+    np.minimum.at(out, v[on] * w + u[on], radar[ys[on], xs[on]].astype(np.int32))
+    return np.where(out == 256, 0, out).reshape(h, w).astype(np.uint8)
+
+
 def affine(batch, labels, rects, rng, scale=(0.6, 1.5), shift=0.15, p=0.7):
     """Scale each chosen frame's content about a random centre; boxes follow, those left with under
     40% of their area or 3 pixels are dropped."""
@@ -36,8 +52,7 @@ def affine(batch, labels, rects, rng, scale=(0.6, 1.5), shift=0.15, p=0.7):
         valid[top:top + rh, left:left + rw] = 1
         thermal = cv2.warpAffine(np.ascontiguousarray(frame[:, :, 1:]), m, (w, h), flags=cv2.INTER_LINEAR,
                                  borderMode=cv2.BORDER_CONSTANT, borderValue=(PAD, PAD))
-        radar = cv2.warpAffine(np.ascontiguousarray(frame[:, :, 0]), m, (w, h), flags=cv2.INTER_NEAREST,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=PAD)
+        radar = moved_returns(frame[:, :, 0], valid.astype(bool), m)
         inside = cv2.warpAffine(valid, m, (w, h), flags=cv2.INTER_NEAREST, borderValue=0).astype(bool)
         out = np.full((h, w, 3), PAD, np.uint8)
         out[:, :, 0] = radar
