@@ -544,3 +544,33 @@ fn a_finer_radar_places_far_people_in_their_boxes() {
         assert!(e.contains("radar angle noise") && e.contains("outside 0 to 30"), "{az},{el}: {e}");
     }
 }
+
+/// `meta/` records the pose of the camera that made the frame (`camera_height`, `camera_pitch`
+/// in degrees below the horizon): a camera rebuilt from them is the scene's own, and standing
+/// people far enough that their feet span a pixel or two end their boxes where it puts the
+/// ground beneath them.
+#[test]
+fn meta_records_the_camera_pose_the_ground_is_seen_from() {
+    let rig = dataset::rig(85);
+    let street = utm::sim::Mix { outdoor: 0.7, ..utm::sim::Mix::default() };
+    let mut feet = 0;
+    for i in 0..12 {
+        let f = simulate_frame(85, i, &rig, &street);
+        let meta: serde_json::Value = serde_json::from_str(&dataset::scene_json(&f)).unwrap();
+        let (height, pitch) = (meta["camera_height"].as_f64().unwrap(), meta["camera_pitch"].as_f64().unwrap());
+        assert!((0.0..=30.0).contains(&pitch), "frame {i}: pitch {pitch}");
+        let cam = Camera::new(height, pitch.to_radians());
+        for (a, b) in [(cam.x, f.scene.camera.x), (cam.y, f.scene.camera.y), (cam.z, f.scene.camera.z), (cam.centre, f.scene.camera.centre)] {
+            assert!((a - b).norm() < 1e-9, "frame {i}: {a:?} vs {b:?}");
+        }
+        for (p, l) in f.scene.people.iter().zip(&f.labels) {
+            if p.pose != Pose::Standing || l.visible < 0.99 || l.distance < 10.0 {
+                continue;
+            }
+            let (_, v, _) = cam.project(&V3::new(p.x, 0.0, p.z)).expect("feet ahead of the camera");
+            assert!((l.bbox[3] - (v + 0.5)).abs() < 4.0, "frame {i}: box ends at {} px, the ground at {}", l.bbox[3], v + 0.5);
+            feet += 1;
+        }
+    }
+    assert!(feet > 0, "no standing, fully visible person beyond 10 m to check");
+}

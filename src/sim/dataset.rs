@@ -80,6 +80,7 @@ pub fn scene_json(frame: &SimFrame) -> String {
     let s = &frame.scene;
     let mut v = serde_json::json!({
         "room": s.kind.name(), "ambient": s.ambient, "camera_height": s.camera.centre.y,
+        "camera_pitch": s.camera.pitch_degrees(),
         "spotlight": !s.hotspots.is_empty(), "radar_points": frame.points.len(), "people": people,
         "agc": frame.agc,
         "conditions": super::conditions::conditions(frame),

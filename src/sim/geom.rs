@@ -47,6 +47,11 @@ impl Camera {
         Camera { centre: V3::new(0.0, height, 0.0), x: V3::new(1.0, 0.0, 0.0), y: V3::new(0.0, -c, -s), z: V3::new(0.0, -s, c), k: intrinsics() }
     }
 
+    /// How far the optical axis looks below the horizon, degrees.
+    pub fn pitch_degrees(&self) -> f64 {
+        (-self.z.y).atan2(self.z.x.hypot(self.z.z)).to_degrees()
+    }
+
     /// World point in camera coordinates.
     pub fn to_camera(&self, p: &V3) -> V3 {
         let d = p - self.centre;

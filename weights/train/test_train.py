@@ -8,6 +8,7 @@ Needs the recipe's requirements (requirements.txt: torch, numpy, safetensors, op
 """
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -669,7 +670,7 @@ def test_radar_spread_scores_where_a_persons_returns_land() -> None:
     depth[19, 19] = depth[19, 20] = 25.0  # inside the box
     depth[19, 23] = 25.0  # outside it, within its grown window, at the person's depth
     depth[19, 21] = 5.0  # at another depth: not theirs
-    n, inside, dx, dy, iou = radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 2.0, 1.5)
+    n, inside, dx, dy, iou, _ = radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 2.0, 1.5)
     assert n == 3 and abs(inside - 2 / 3) < 1e-12
     u = (19 + 20 + 23) / 3 + 0.5  # pixel centres; the box's centre is (20, 20)
     assert abs(dx - (u - 20) / 4) < 1e-12 and abs(dy - (-0.5 / 20)) < 1e-12, (dx, dy)
@@ -692,3 +693,61 @@ def test_person_sized_radar_draws_a_far_return_as_large_as_a_person_at_its_depth
     assert (out[:, :, 2] == 204).sum() == 2 and (out[34:36, 30, 2] == 204).all(), "the farther box shows only where the nearer does not cover it"
     near = widen_radar.person_sized(frame, k, 50.0, 12.0, 12.0)
     assert near[30, 30, 2] == 255 and near[10, 10, 2] == round(10 / 12 * 255), "written again at 12 m: far depths clamp at 1.0"
+
+
+def test_standing_radar_puts_a_far_return_on_the_ground_beneath_it_whatever_its_elevation() -> None:
+    k = [[100.0, 0, 30.0], [0, 100.0, 30.0], [0, 0, 1]]
+    level = (2.0, 0.0)  # a camera 2 m up looking at the horizon: the ground 25 m ahead is 8 px below the centre
+    for row in (5, 30, 50):  # the same range and azimuth at any elevation
+        assert widen_radar.standing_box(k, level, 30, row, 25.0) == (29, 31, 31, 38), row
+    pitched = (4.0, math.radians(15.0))
+    for x, y, f in ((-3.0, 1.2, 30.0), (2.0, 0.0, 18.0), (0.5, 5.0, 40.0)):
+        u, v = widen_radar.pixel(k, pitched, x, y, f)
+        z = -math.sin(pitched[1]) * (y - pitched[0]) + math.cos(pitched[1]) * f  # the point's camera depth
+        gx, gf = widen_radar.ground_point(k, pitched, u, v, z)
+        assert abs(gx - x) < 1e-9 and abs(gf - f) < 1e-9, "a point's ground position is found again from its pixel and depth"
+    assert widen_radar.standing_box(k, pitched, 30, 0, 0.3) is None, "ground behind or beneath the camera: nothing to stand on"
+    frame = np.zeros((60, 60, 3), np.uint8)
+    frame[5, 30, 2] = 128  # 25.1 m at a 50 m scale, high above the horizon (elevation noise)
+    out = widen_radar.person_sized(frame, k, 50.0, 50.0, 12.0, level)
+    drawn = np.argwhere(out[:, :, 2] > 0)
+    assert drawn[:, 0].min() == 31 and drawn[:, 0].max() == 38 and drawn[:, 1].min() == 29 and drawn[:, 1].max() == 31, drawn
+    with pytest.raises(SystemExit, match="camera_pitch"):
+        widen_radar.camera_pose({"camera_height": 2.0})
+
+
+def test_radar_spread_stands_the_centroids_box_on_the_ground_where_the_pitch_is_known() -> None:
+    k = [[100.0, 0, 20.0], [0, 100.0, 20.0], [0, 0, 1]]
+    level = (2.0, 0.0)  # the ground 25 m ahead at row 28 (projection), 28.5 in box coordinates
+    depth = np.zeros((40, 40))
+    person = {"box": [18.0, 15.5, 22.0, 28.5], "distance": 25.0}
+    depth[10, 19] = depth[10, 20] = 25.0  # returns 10 rows above the body's middle: elevation noise
+    *_, centred, grounded = radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 4.0, 1.5, level)
+    assert centred < 0.5 and abs(grounded - 1.0) < 1e-9, (centred, grounded)
+    *_, none = radar_spread.spread(person, depth, k, people_radar.angle_noise({}), 4.0, 1.5)
+    assert math.isnan(none) and radar_spread.share(np.array([none]), 0.5) == "n/a"
+
+
+def test_augmentation_moves_radar_returns_as_points_keeping_each_one_pixel() -> None:
+    import augment
+    radar = np.zeros((20, 30), np.uint8)
+    radar[4, 10], radar[4, 11], radar[10, 20], radar[19, 29], radar[0, 0] = 90, 60, 200, 30, 70
+    valid = np.ones_like(radar, bool)
+    valid[0, 0] = False  # padding that happens to hold a depth's value: not a return
+    half = np.array([[0.5, 0, 0.9], [0, 0.5, 2.2]], np.float32)
+    out = augment.moved_returns(radar, valid, half)
+    assert out[4, 6] == 60, "(10, 4) and (11, 4) meet at (6, 4): the nearer depth wins"
+    assert out[7, 11] == 200 and out[12, 15] == 30 and (out > 0).sum() == 3, "each return one pixel, padding not moved"
+    grow = np.array([[2.0, 0, -1.0], [0, 2.0, 0.0]], np.float32)
+    out = augment.moved_returns(radar, valid, grow)
+    assert out[8, 19] == 90 and out[8, 21] == 60 and (out > 0).sum() == 2, "scaled up, returns stay single pixels; those pushed off the frame go"
+    # Through `affine`, at any scale, isolated returns are all still there.
+    rng = np.random.default_rng(3)
+    frame = np.full((1, 3, 64, 64), 50, np.uint8)
+    frame[0, 0] = 0
+    pts = [(y, x) for y in range(20, 44, 4) for x in range(21, 45, 4)]  # resampled at 0.6, 24 of these 36 would go
+    for y, x in pts:
+        frame[0, 0, y, x] = 100
+    labels, rects = [np.zeros((0, 6), np.float32)], [(0, 0, 64, 64)]
+    augment.affine(frame, labels, rects, rng, scale=(0.6, 0.6), shift=0.0, p=1.0)
+    assert (frame[0, 0] == 100).sum() == len(pts), "at scale 0.6 no isolated return is dropped"
