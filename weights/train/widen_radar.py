@@ -16,8 +16,9 @@ stay one pixel, where a body gives tens of returns): SRC is then best written wi
 `--max-range` (clamped at 1.0; its `calib.json` says so). With `--standing` (stage 35's question:
 is it the elevation noise that undoes a far return?) that box stands on the ground beneath the
 return, placed by the camera's height and pitch that SRC's `meta/` records, so only the return's
-range and azimuth say where it is. `labels/` and `meta/` are linked as they are. The engine does not draw radar this way: a frame widened here is for training and
-evaluating the question only.
+range and azimuth say where it is. `labels/` and `meta/` are linked as they are. The engine
+does not draw radar this way: a frame widened here is for training and evaluating the question
+only.
 """
 
 import argparse
