@@ -10,7 +10,7 @@ does not learn one camera's grey levels. The padding (114) stays padding."""
 import cv2
 import numpy as np
 
-PAD = 114
+from frames import PAD, nearest_returns
 
 
 def flip(batch, labels, rects, rng):
@@ -32,9 +32,7 @@ def moved_returns(radar, valid, m):
     u = np.rint(m[0, 0] * xs + m[0, 1] * ys + m[0, 2]).astype(np.int64)
     v = np.rint(m[1, 0] * xs + m[1, 1] * ys + m[1, 2]).astype(np.int64)
     on = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    out = np.full(h * w, 256, np.int32)  # above any depth: empty while the nearest is taken
-    np.minimum.at(out, v[on] * w + u[on], radar[ys[on], xs[on]].astype(np.int32))
-    return np.where(out == 256, 0, out).reshape(h, w).astype(np.uint8)
+    return nearest_returns((h, w), v[on], u[on], radar[ys[on], xs[on]])
 
 
 def affine(batch, labels, rects, rng, scale=(0.6, 1.5), shift=0.15, p=0.7):

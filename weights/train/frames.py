@@ -25,8 +25,15 @@ def pool_radar(depth, nw, nh):
     non-zero value) wins, so a radar point stays one pixel of its own depth at every input size."""
     h, w = depth.shape
     ys, xs = np.nonzero(depth)
-    out = np.full((nh, nw), 256, np.int32)
-    np.minimum.at(out, (((2 * ys + 1) * nh) // (2 * h), ((2 * xs + 1) * nw) // (2 * w)), depth[ys, xs].astype(np.int32))
+    return nearest_returns((nh, nw), ((2 * ys + 1) * nh) // (2 * h), ((2 * xs + 1) * nw) // (2 * w), depth[ys, xs])
+
+
+def nearest_returns(shape, rows, cols, depths):
+    """A radar channel of `shape` (uint8, 0 empty) holding each 8-bit depth at its (row, col), the
+    nearest depth (the smallest value) winning where returns meet: how the letterbox and the
+    augmentation draw moved returns."""
+    out = np.full(shape, 256, np.int32)  # above any depth: empty while the nearest is taken
+    np.minimum.at(out, (rows, cols), depths.astype(np.int32))
     out[out == 256] = 0
     return out.astype(np.uint8)
 

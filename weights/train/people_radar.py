@@ -16,7 +16,6 @@ The kept depths are written again at the scale `--max-range` (clamped at 1.0), a
 """
 
 import argparse
-import json
 import math
 import os
 
@@ -71,9 +70,7 @@ def main():
         raise SystemExit(f"{a.src} has no meta/ folder (a `utm simulate` folder is needed)")
 
     def draw(stem, frame, calib):
-        with open(os.path.join(a.src, "meta", stem + ".json")) as f:
-            meta = json.load(f)
-        return people_only(frame, meta, calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
+        return people_only(frame, redraw.frame_meta(a.src, stem), calib["K"], calib["max_range"], a.max_range, a.sigmas, a.depth)
 
     redraw.rescaled_folder(a.src, a.dst, a.max_range, draw)
 

@@ -1,8 +1,9 @@
 """A copy of a dataset folder with every picture redrawn, what `widen_radar.py` and
 `people_radar.py` share: `labels/` and `meta/` are linked, `calib.json` and `data.yaml` copied (or
 `calib.json` written at another depth scale, `rescaled_folder`), and files of `images/` that are
-not pictures (the simulator's index.csv) copied as they are; and the radar channel read as metres
-and written back at a depth scale, what they and `radar_spread.py` share.
+not pictures (the simulator's index.csv) copied as they are; a frame's `meta/` record; and the
+radar channel read as metres and written back at a depth scale, what they and `radar_spread.py`
+share.
 """
 
 import json
@@ -37,6 +38,12 @@ def redraw_folder(src, dst, draw):
         if frame is None:
             raise SystemExit(f"{os.path.join(images, name)} is not a picture OpenCV reads")
         cv2.imwrite(os.path.join(dst, "images", name), draw(stem, frame))
+
+
+def frame_meta(src, stem):
+    """The `meta/` record `utm simulate` wrote for the frame STEM of the folder `src`."""
+    with open(os.path.join(src, "meta", stem + ".json")) as f:
+        return json.load(f)
 
 
 def radar_depth(bgr, max_range):

@@ -22,9 +22,7 @@ only.
 """
 
 import argparse
-import json
 import math
-import os
 
 import cv2
 import numpy as np
@@ -132,10 +130,7 @@ def main():
         return
 
     def draw(stem, frame, calib):
-        pose = None
-        if a.standing:
-            with open(os.path.join(a.src, "meta", stem + ".json")) as f:
-                pose = camera_pose(json.load(f))
+        pose = camera_pose(redraw.frame_meta(a.src, stem)) if a.standing else None
         return person_sized(frame, calib["K"], calib["max_range"], a.max_range, a.beyond, pose)
 
     redraw.rescaled_folder(a.src, a.dst, a.max_range, draw)
