@@ -94,6 +94,15 @@ def distills_at(side, max_side):
     return max_side is None or side <= max_side
 
 
+def distilled_frames(kind, empty, taught, side, max_side):
+    """Which frames of a batch are distilled: those of the `taught` folders (`distill_sources`,
+    per frame) whose radar channel is `empty`, at steps whose canvas side `distills_at`. A tod
+    reads no radar, so to it every frame's channel is empty: it is held to its teacher on every
+    frame of those folders."""
+    seen_empty = np.ones_like(empty) if kind == "tod" else empty
+    return seen_empty & taught & distills_at(side, max_side)
+
+
 def distilled(out, teacher, batch, empty, yolo, device):
     """The distillation loss (loss.py `distillation`) of the model outputs `out` on the frames of
     `batch` whose radar channel is `empty`, towards the `teacher` TOD on their thermal channel; and

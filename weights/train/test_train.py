@@ -405,6 +405,13 @@ def test_a_checkpoint_records_a_split_folder_with_its_parent() -> None:
     assert datasets.short("train") == "train:1"
 
 
+def test_a_tod_is_distilled_on_every_frame_of_the_taught_folders() -> None:
+    empty, taught = np.array([True, False, False]), np.array([True, True, False])
+    assert batches.distilled_frames("ugf", empty, taught, 320, None).tolist() == [True, False, False]
+    assert batches.distilled_frames("tod", empty, taught, 320, None).tolist() == [True, True, False]
+    assert not batches.distilled_frames("tod", empty, taught, 640, 384).any()
+
+
 def test_distillation_stops_above_the_largest_side_asked() -> None:
     assert batches.distills_at(640, None)
     assert batches.distills_at(384, 384) and batches.distills_at(320, 384)
@@ -531,9 +538,11 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     assert no_such.returncode != 0 and "--distill-on streets: no --data folder" in no_such.stderr, no_such.stderr
     untaught = subprocess.run(args + ["--out", str(tmp_path / "ut"), "--distill-on", "real"], capture_output=True, text=True)
     assert untaught.returncode != 0 and "--distill-on goes with --distill" in untaught.stderr
-    tod_taught = subprocess.run(args[:-6] + ["--model", "tod", "--out", str(tmp_path / "t"), "--distill", str(tod_out)],
+    # A TOD held to its own starting checkpoint (it reads no radar: every frame of the named folders).
+    tod_taught = subprocess.run(["tod" if v == "ugf" else v for v in args] + ["--out", str(tmp_path / "tt"), "--init", str(tod_out),
+                                                                          "--distill", str(tod_out), "--distill-on", "real"],
                                 capture_output=True, text=True)
-    assert tod_taught.returncode != 0 and "--distill is for ugf or va" in tod_taught.stderr
+    assert tod_taught.returncode == 0 and " distill box " in tod_taught.stdout, tod_taught.stderr
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr

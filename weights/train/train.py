@@ -23,7 +23,9 @@ empties the radar channel of
 a frame with probability P (modality dropout, so UTM keeps working without radar); `--distill TOD`
 adds a loss on every frame whose radar channel is empty (the dropped ones and the real ones) that
 pulls a UTM's outputs towards those of a fixed TOD checkpoint on the same frame (loss.py
-`distillation`), so that without radar it learns to be at least that detector. `--init`
+`distillation`), so that without radar it learns to be at least that detector; a `tod` run with
+`--distill` is held so on every frame (it reads no radar), to its own starting checkpoint, say, so
+that a fine-tune on new scenes keeps what it found before (learning without forgetting). `--init`
 fine-tunes from an exported checkpoint of the same model (its anchors and weights); a UTM can also
 start from a `tod` checkpoint: its thermal branch and head take the TOD weights and the radar
 branch (fresh, or `--init-radar` a UTM checkpoint's) starts contributing zero, so training begins
@@ -59,7 +61,7 @@ from loss import YoloLoss
 from model import DROPOUT_RATE
 from nets import (freeze_thermal, hold_frozen, init_from, kmeans_anchors, learnt_part, make_model, model_input, radar_branch_of,
                   run_dropout_rate, set_fused_gain, start_from_thermal, start_misreads, teacher_of)
-from batches import distill_sources, distilled, distills_at, dropout_off_step, fused_gain_at, preparer, sized_batch
+from batches import distill_sources, distilled, distilled_frames, dropout_off_step, fused_gain_at, preparer, sized_batch
 
 
 class EMA:
@@ -204,7 +206,7 @@ def train(a):
         epoch, k = divmod(step, steps_per_epoch)
         picks = data.picks(step, epoch, k, a.batch)
         batch, sel, empty, valid, side = sized_batch(data, picks, preparer(a, step), a.model, a.seed, step, a.multi_scale)
-        held_on = empty & taught[[d for d, _ in picks]] & distills_at(side, a.distill_max_side)  # the frames distilled
+        held_on = distilled_frames(a.model, empty, taught[[d for d, _ in picks]], side, a.distill_max_side)
         # This process's share of the batch (all of it without torchrun).
         share = slice(rank * (a.batch // world), (rank + 1) * (a.batch // world))
         batch, sel, held_on = batch[share], sel[share], held_on[share]
@@ -277,8 +279,9 @@ def main():
                         "its radar branch learnt to add for an empty channel")
     p.add_argument("--radar-dropout", type=float, default=0.0, help="probability of emptying a frame's radar channel")
     p.add_argument("--distill", metavar="TOD",
-                   help="for ugf or va: on every frame whose radar channel is empty, also pull the outputs towards "
-                        "those of this tod checkpoint on the frame's thermal channel (the same anchors)")
+                   help="on every frame whose radar channel is empty, also pull the outputs towards those of this "
+                        "tod checkpoint on the frame's thermal channel (the same anchors); a tod, which reads no radar, "
+                        "on every frame (its own starting checkpoint, say, so a fine-tune keeps what it found)")
     p.add_argument("--distill-weight", type=float, default=1.0, metavar="W",
                    help="with --distill: that loss times W (1: a frame weighs as in the detection loss)")
     p.add_argument("--distill-on", action="append", default=[], metavar="NAME",
@@ -315,8 +318,6 @@ def main():
         p.error("--dropout-off-share is for ugf or va: tod has no dropout")
     elif not 0.0 <= a.dropout_off_share <= 1.0:
         p.error("--dropout-off-share is a share of the steps, from 0 to 1")
-    elif a.distill and a.model == "tod":
-        p.error("--distill is for ugf or va: it holds their radar-less outputs to a tod's")
     elif not 0.0 < a.multi_scale <= 1.0:
         p.error("--multi-scale is the smallest size as a share of --imgsz, above 0 and at most 1")
     elif a.steps is not None and a.steps < 1:
