@@ -542,7 +542,8 @@ def test_a_mixed_run_exports_a_checkpoint_utm_reads_and_init_checks_the_model(tm
     tod_taught = subprocess.run(["tod" if v == "ugf" else v for v in args] + ["--out", str(tmp_path / "tt"), "--init", str(tod_out),
                                                                           "--distill", str(tod_out), "--distill-on", "real"],
                                 capture_output=True, text=True)
-    assert tod_taught.returncode == 0 and " distill box " in tod_taught.stdout, tod_taught.stderr
+    assert tod_taught.returncode == 0 and "on every frame of real, weight 1" in tod_taught.stdout, tod_taught.stderr
+    assert " distill box " in tod_taught.stdout
     radar_of_tod = subprocess.run(args + ["--out", str(tmp_path / "r"), "--init", str(tod_out), "--init-radar", str(tod_out)],
                                   capture_output=True, text=True)
     assert radar_of_tod.returncode != 0 and "has no radar branch" in radar_of_tod.stderr
