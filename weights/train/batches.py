@@ -103,11 +103,11 @@ def distilled_frames(kind, empty, taught, side, max_side):
     return seen_empty & taught & distills_at(side, max_side)
 
 
-def distilled(out, teacher, batch, empty, yolo, device):
+def distilled(out, teacher, batch, held, yolo, device):
     """The distillation loss (loss.py `distillation`) of the model outputs `out` on the frames of
-    `batch` whose radar channel is `empty`, towards the `teacher` TOD on their thermal channel; and
-    its parts (zero where no frame is empty)."""
-    idx = np.nonzero(empty)[0]
+    `batch` marked `held` (`distilled_frames`), towards the `teacher` TOD on their thermal channel;
+    and its parts (zero where no frame is held)."""
+    idx = np.nonzero(held)[0]
     if not len(idx):
         return None, torch.zeros(3)
     with torch.no_grad():

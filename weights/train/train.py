@@ -160,8 +160,7 @@ def train(a):
     taught = distill_sources(a.data, a.distill_on)
     if teacher is not None:
         where = f" of {', '.join(a.distill_on)}" if a.distill_on else ""
-        which = "every frame" if a.model == "tod" else "frames"
-        radar = "" if a.model == "tod" else " with an empty radar channel"
+        which, radar = ("every frame", "") if a.model == "tod" else ("frames", " with an empty radar channel")
         print(f"distilling from {a.distill} on {which}{where}{radar}, weight {a.distill_weight:g}")
     detect = model.model[-1]
     loss_fn = YoloLoss(detect, a.imgsz)
